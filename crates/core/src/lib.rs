@@ -1,0 +1,34 @@
+//! # makrl-core
+//!
+//! The small vocabulary that every makrl learner and the experiment runner share:
+//!
+//! * [`Action`], [`ActionSpace`] and [`AgentSpec`]: what an agent can do and see;
+//! * [`JointTransition`] / [`AgentTransition`]: one environment step seen by all agents or one;
+//! * [`MultiAgentLearner`]: the interface the runner drives (act on every agent's local
+//!   observation, learn from a joint transition, train vs test [`Mode`]);
+//! * [`AgentLearner`] + [`Independent`]: independent per-agent learners (MAK-TD, MAK-SR, DQN,
+//!   DDPG) become a [`MultiAgentLearner`] without extra code, while a joint learner with
+//!   centralised critics (MADDPG) implements [`MultiAgentLearner`] directly;
+//! * [`Lookahead`]: a one-step "what if" query on the environment, which the paper-faithful
+//!   action rule of MAK-TD / MAK-SR needs (ambiguities.md item 1 F), without the learner ever
+//!   seeing the simulator type;
+//! * [`SeedTree`]: independent, reproducible RNG streams derived from
+//!   (seed, repeat, agent, purpose) or any other path of labels.
+//!
+//! The crate has no numeric dependencies; it is meant to stay small.
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
+
+mod action;
+mod error;
+mod learner;
+mod seed;
+mod transition;
+
+pub use action::{Action, ActionSpace, AgentSpec, ContinuousAction, MAX_CONTINUOUS_DIM};
+pub use error::{LearnerError, LookaheadError};
+pub use learner::{
+    ActContext, AgentLearner, Independent, Lookahead, Mode, MultiAgentLearner, Peek,
+    StepDiagnostics,
+};
+pub use seed::{MakrlRng, Purpose, SeedTree, stream_rng};
+pub use transition::{AgentTransition, JointTransition};
