@@ -1,1 +1,67 @@
-fn main() {}
+//! Project automation: `cargo xtask <command>`.
+//!
+//! * `bench [criterion args]`: every criterion benchmark of the workspace, in release mode.
+//! * `ci`: the checks of `.ci/run` (fmt, clippy, tests, benches in test mode, rustdoc).
+
+use std::process::{Command, ExitCode};
+
+fn cargo(args: &[&str]) -> Result<(), String> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    eprintln!("$ cargo {}", args.join(" "));
+    let status = Command::new(&cargo)
+        .args(args)
+        .status()
+        .map_err(|e| format!("could not start {cargo}: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("`cargo {}` failed ({status})", args.join(" ")))
+    }
+}
+
+fn usage() -> &'static str {
+    "usage: cargo xtask <command>\n\n\
+     commands:\n  \
+     bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
+     ci             fmt --check, clippy -D warnings, tests, benches in test mode, rustdoc"
+}
+
+fn run(args: &[String]) -> Result<(), String> {
+    match args.first().map(String::as_str) {
+        Some("bench") => {
+            let mut a = vec!["bench", "--workspace", "--"];
+            a.extend(args[1..].iter().map(String::as_str));
+            cargo(&a)
+        }
+        Some("ci") => {
+            cargo(&["fmt", "--all", "--check"])?;
+            cargo(&[
+                "clippy",
+                "--workspace",
+                "--all-targets",
+                "--",
+                "-D",
+                "warnings",
+            ])?;
+            cargo(&["test", "--workspace"])?;
+            cargo(&["bench", "--workspace", "--", "--test"])?;
+            cargo(&["doc", "--workspace", "--no-deps"])
+        }
+        Some("-h" | "--help" | "help") | None => {
+            println!("{}", usage());
+            Ok(())
+        }
+        Some(other) => Err(format!("unknown command `{other}`\n\n{}", usage())),
+    }
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

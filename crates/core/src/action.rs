@@ -108,9 +108,11 @@ impl ActionSpace {
     pub fn check(&self, action: &Action) -> Result<(), LearnerError> {
         match (self, action) {
             (ActionSpace::Discrete { n }, Action::Discrete(a)) if a < n => Ok(()),
-            (ActionSpace::Discrete { n }, Action::Discrete(a)) => Err(LearnerError::InvalidAction {
-                reason: format!("discrete action {a} out of range 0..{n}"),
-            }),
+            (ActionSpace::Discrete { n }, Action::Discrete(a)) => {
+                Err(LearnerError::InvalidAction {
+                    reason: format!("discrete action {a} out of range 0..{n}"),
+                })
+            }
             (ActionSpace::Continuous { dim, low, high }, Action::Continuous(v)) => {
                 if v.as_slice().len() != *dim {
                     return Err(LearnerError::Dimension {
@@ -119,7 +121,11 @@ impl ActionSpace {
                         got: v.as_slice().len(),
                     });
                 }
-                match v.as_slice().iter().position(|x| !(*low..=*high).contains(x)) {
+                match v
+                    .as_slice()
+                    .iter()
+                    .position(|x| !(*low..=*high).contains(x))
+                {
                     None => Ok(()),
                     Some(i) => Err(LearnerError::InvalidAction {
                         reason: format!("component {i} outside [{low}, {high}]"),
@@ -168,7 +174,11 @@ mod tests {
 
     #[test]
     fn continuous_space_checks_bounds_and_length() {
-        let space = ActionSpace::Continuous { dim: 5, low: 0.0, high: 1.0 };
+        let space = ActionSpace::Continuous {
+            dim: 5,
+            low: 0.0,
+            high: 1.0,
+        };
         let ok = ContinuousAction::new(&[0.0, 1.0, 0.5, 0.2, 0.0]).unwrap();
         assert!(space.check(&Action::Continuous(ok)).is_ok());
         let bad = ContinuousAction::new(&[0.0, 1.5, 0.5, 0.2, 0.0]).unwrap();

@@ -59,7 +59,10 @@ pub enum LearnerError {
 
 impl LearnerError {
     /// Wrap a numerical error from a lower-level crate.
-    pub fn numerical(agent: Option<usize>, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+    pub fn numerical(
+        agent: Option<usize>,
+        source: impl std::error::Error + Send + Sync + 'static,
+    ) -> Self {
         LearnerError::Numerical {
             agent,
             source: Box::new(source),
@@ -73,7 +76,10 @@ impl LearnerError {
                 agent: Some(agent),
                 what,
             },
-            LearnerError::Numerical { agent: None, source } => LearnerError::Numerical {
+            LearnerError::Numerical {
+                agent: None,
+                source,
+            } => LearnerError::Numerical {
                 agent: Some(agent),
                 source,
             },

@@ -1,7 +1,7 @@
 //! The learner interface the runner drives.
 
-use crate::{Action, AgentSpec, JointTransition, LearnerError, LookaheadError};
 use crate::transition::AgentTransition;
+use crate::{Action, AgentSpec, JointTransition, LearnerError, LookaheadError};
 
 /// Training (explore and learn) or testing (act greedily, never learn).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -188,9 +188,16 @@ impl<L: AgentLearner> MultiAgentLearner for Independent<L> {
         actions: &mut [Action],
     ) -> Result<(), LearnerError> {
         let n = self.agents.len();
-        for (what, got) in [("observations", observations.len()), ("actions", actions.len())] {
+        for (what, got) in [
+            ("observations", observations.len()),
+            ("actions", actions.len()),
+        ] {
             if got != n {
-                return Err(LearnerError::Dimension { what, expected: n, got });
+                return Err(LearnerError::Dimension {
+                    what,
+                    expected: n,
+                    got,
+                });
             }
         }
         for (i, learner) in self.agents.iter_mut().enumerate() {
@@ -224,7 +231,12 @@ impl<L: AgentLearner> MultiAgentLearner for Independent<L> {
                 got: diagnostics.len(),
             });
         }
-        for (i, (learner, diag)) in self.agents.iter_mut().zip(diagnostics.iter_mut()).enumerate() {
+        for (i, (learner, diag)) in self
+            .agents
+            .iter_mut()
+            .zip(diagnostics.iter_mut())
+            .enumerate()
+        {
             learner
                 .learn(&transition.agent(i), diag)
                 .map_err(|e| e.for_agent(i))?;
@@ -258,7 +270,12 @@ mod tests {
     }
 
     impl AgentLearner for Echo {
-        fn act(&mut self, obs: &[f64], _mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError> {
+        fn act(
+            &mut self,
+            obs: &[f64],
+            _mode: Mode,
+            ctx: ActContext<'_>,
+        ) -> Result<Action, LearnerError> {
             if let Some(la) = ctx.lookahead {
                 let mut next = vec![0.0; obs.len()];
                 la.peek(ctx.agent, &Action::Discrete(1), &mut next)?;
@@ -267,7 +284,11 @@ mod tests {
             }
             Ok(Action::Discrete(self.last))
         }
-        fn learn(&mut self, t: &AgentTransition<'_>, d: &mut StepDiagnostics) -> Result<(), LearnerError> {
+        fn learn(
+            &mut self,
+            t: &AgentTransition<'_>,
+            d: &mut StepDiagnostics,
+        ) -> Result<(), LearnerError> {
             self.last = usize::from(t.reward > 0.0);
             d.loss = Some(t.reward);
             Ok(())
@@ -279,15 +300,24 @@ mod tests {
 
     struct Shift;
     impl Lookahead for Shift {
-        fn peek(&mut self, agent: usize, _a: &Action, out: &mut [f64]) -> Result<Peek, LookaheadError> {
+        fn peek(
+            &mut self,
+            agent: usize,
+            _a: &Action,
+            out: &mut [f64],
+        ) -> Result<Peek, LookaheadError> {
             out[0] = agent as f64 + 1.0;
-            Ok(Peek { reward: 0.0, done: false })
+            Ok(Peek {
+                reward: 0.0,
+                done: false,
+            })
         }
     }
 
     #[test]
     fn independent_routes_each_agent_its_own_data() {
-        let mut learner = Independent::new(vec![Echo { last: 0, peeks: 0 }, Echo { last: 0, peeks: 0 }]);
+        let mut learner =
+            Independent::new(vec![Echo { last: 0, peeks: 0 }, Echo { last: 0, peeks: 0 }]);
         let obs = vec![vec![0.0], vec![0.0]];
         let actions = [Action::Discrete(0); 2];
         let rewards = [1.0, -1.0];
@@ -305,7 +335,9 @@ mod tests {
         assert_eq!(diag[1].loss, Some(-1.0));
         let mut out = [Action::Discrete(9); 2];
         let mut la = Shift;
-        learner.act(&obs, Mode::Train, Some(&mut la), &mut out).unwrap();
+        learner
+            .act(&obs, Mode::Train, Some(&mut la), &mut out)
+            .unwrap();
         assert_eq!(out, [Action::Discrete(1), Action::Discrete(0)]);
         assert!(learner.agents().iter().all(|a| a.peeks == 1));
     }
@@ -314,7 +346,16 @@ mod tests {
     fn independent_rejects_wrong_agent_count() {
         let mut learner = Independent::new(vec![Echo { last: 0, peeks: 0 }]);
         let mut out = [Action::Discrete(0); 2];
-        let err = learner.act(&[vec![0.0], vec![0.0]], Mode::Test, None, &mut out).unwrap_err();
-        assert!(matches!(err, LearnerError::Dimension { expected: 1, got: 2, .. }));
+        let err = learner
+            .act(&[vec![0.0], vec![0.0]], Mode::Test, None, &mut out)
+            .unwrap_err();
+        assert!(matches!(
+            err,
+            LearnerError::Dimension {
+                expected: 1,
+                got: 2,
+                ..
+            }
+        ));
     }
 }

@@ -133,8 +133,18 @@ mod tests {
 
     #[test]
     fn same_path_same_stream() {
-        let a: Vec<u64> = (0..5).map(|_| 0).scan(stream_rng(7, 2, 1, Purpose::Init), |r, _| Some(r.next_u64())).collect();
-        let b: Vec<u64> = (0..5).map(|_| 0).scan(stream_rng(7, 2, 1, Purpose::Init), |r, _| Some(r.next_u64())).collect();
+        let a: Vec<u64> = (0..5)
+            .map(|_| 0)
+            .scan(stream_rng(7, 2, 1, Purpose::Init), |r, _| {
+                Some(r.next_u64())
+            })
+            .collect();
+        let b: Vec<u64> = (0..5)
+            .map(|_| 0)
+            .scan(stream_rng(7, 2, 1, Purpose::Init), |r, _| {
+                Some(r.next_u64())
+            })
+            .collect();
         assert_eq!(a, b);
     }
 
@@ -144,14 +154,23 @@ mod tests {
         for seed in 0..4 {
             for repeat in 0..4 {
                 for agent in 0..4 {
-                    for p in [Purpose::Init, Purpose::Exploration, Purpose::Environment, Purpose::Replay, Purpose::Named("x")] {
+                    for p in [
+                        Purpose::Init,
+                        Purpose::Exploration,
+                        Purpose::Environment,
+                        Purpose::Replay,
+                        Purpose::Named("x"),
+                    ] {
                         assert!(seen.insert(first(stream_rng(seed, repeat, agent, p))));
                     }
                 }
             }
         }
         // swapping repeat and agent must not collide either
-        assert_ne!(first(stream_rng(0, 1, 2, Purpose::Init)), first(stream_rng(0, 2, 1, Purpose::Init)));
+        assert_ne!(
+            first(stream_rng(0, 1, 2, Purpose::Init)),
+            first(stream_rng(0, 2, 1, Purpose::Init))
+        );
         assert_ne!(
             SeedTree::new(0).child("ab").child("c").seed_u64(),
             SeedTree::new(0).child("a").child("bc").seed_u64()
@@ -163,7 +182,11 @@ mod tests {
     fn derivation_is_pinned() {
         let v = first(stream_rng(0, 0, 0, Purpose::Init));
         let w = first(SeedTree::new(42).child("scenario").index(3).rng());
-        assert_eq!((v, w), (PINNED.0, PINNED.1), "stream derivation changed: {v:#x} {w:#x}");
+        assert_eq!(
+            (v, w),
+            (PINNED.0, PINNED.1),
+            "stream derivation changed: {v:#x} {w:#x}"
+        );
     }
     const PINNED: (u64, u64) = (0x7f36_bb71_04ab_2bb5, 0xd849_90c2_0ec8_ef2c);
 
@@ -172,7 +195,13 @@ mod tests {
         // mean of 2^-64-scaled draws over 10^4 samples: within 5 sigma of 1/2
         let mut r = stream_rng(1, 0, 0, Purpose::Exploration);
         let n = 10_000;
-        let mean: f64 = (0..n).map(|_| r.next_u64() as f64 / u64::MAX as f64).sum::<f64>() / n as f64;
-        assert!((mean - 0.5).abs() < 5.0 * (1.0 / 12.0f64).sqrt() / (n as f64).sqrt(), "{mean}");
+        let mean: f64 = (0..n)
+            .map(|_| r.next_u64() as f64 / u64::MAX as f64)
+            .sum::<f64>()
+            / n as f64;
+        assert!(
+            (mean - 0.5).abs() < 5.0 * (1.0 / 12.0f64).sqrt() / (n as f64).sqrt(),
+            "{mean}"
+        );
     }
 }

@@ -56,7 +56,11 @@ impl<'a> JointTransition<'a> {
             ("transition terminals", self.terminals.len()),
         ] {
             if got != n {
-                return Err(crate::LearnerError::Dimension { what, expected: n, got });
+                return Err(crate::LearnerError::Dimension {
+                    what,
+                    expected: n,
+                    got,
+                });
             }
         }
         Ok(())

@@ -1,1 +1,45 @@
-//! tmp
+//! # makrl-kalman
+//!
+//! Gaussian / Kalman-filter algebra on [faer], in `f64`, for the learners of Salimibeni et al.
+//! (Sensors 2022):
+//!
+//! * [`Gaussian`]: a Gaussian state (mean, covariance) with predict (identity-F fast path),
+//!   the scalar-measurement update of MAK-TD's weights (paper Eq. 18–23, Joseph form Eq. 23 or
+//!   the standard form), the general vector-measurement update, and the information quantities
+//!   used for action selection (paper Eq. 39–40 and the D-optimal rule of ambiguities.md item 2 P);
+//! * [`MatrixNormal`]: the exact Kronecker-structured filter for MAK-SR's successor matrix
+//!   (paper Eq. Kronecker / SSpace, algorithms.md §1): Cov(vec M) = S ⊗ I_L, so one step is
+//!   O(L²) instead of the O(L⁴)–O(L⁶) dense filter over vec(M);
+//! * [`DenseSrReference`]: that dense filter, H = gᵀ ⊗ I, for tests and benchmarks only.
+//!
+//! Hot paths write into buffers sized when the filter is built, so a step never allocates.
+//! Non-finite inputs, a non-positive innovation variance or an asymmetric covariance are
+//! [`KalmanError`]s, never a panic or a silent NaN.
+//!
+//! ```
+//! use makrl_kalman::{CovarianceForm, Gaussian, ProcessNoise};
+//! let mut g = Gaussian::isotropic(3, 10.0);
+//! g.predict_identity(&ProcessNoise::Isotropic(1e-7)).unwrap();
+//! let up = g.update_scalar(&[1.0, 0.0, 0.5], 2.0, 1.0, CovarianceForm::Joseph).unwrap();
+//! let (k0, s) = (up.gain[0], up.innovation_variance);
+//! assert!(s > 1.0);
+//! assert!((g.mean()[0] - k0 * 2.0).abs() < 1e-12); // x = 0 + k e with e = 2
+//! ```
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
+
+mod dense_sr;
+mod error;
+mod gaussian;
+pub mod kernels;
+mod matrix_normal;
+
+pub use dense_sr::{DenseSrReference, kron_gt_identity};
+pub use error::KalmanError;
+pub use gaussian::{
+    CovarianceForm, Gaussian, ProcessNoise, ScalarProjection, ScalarUpdate, Transition,
+    VectorUpdate, gaussian_log_likelihood,
+};
+pub use matrix_normal::{MatrixNormal, SrProjection, SrUpdate};
+
+/// Re-export of the faer version this crate is built on.
+pub use faer;
