@@ -51,9 +51,9 @@ fn seed_sequence_pool(entropy: u64) -> [u32; POOL_SIZE] {
         }
     }
     for &w in words.iter().skip(POOL_SIZE) {
-        for dst in 0..POOL_SIZE {
+        for slot in pool.iter_mut() {
             let h = hashmix(w);
-            pool[dst] = mix(pool[dst], h);
+            *slot = mix(*slot, h);
         }
     }
     pool

@@ -180,7 +180,7 @@ impl Scenario {
                     ));
                 }
             }
-            Scenario::SimpleAdversary { n, .. } if n == 0 => {
+            Scenario::SimpleAdversary { n: 0, .. } => {
                 return Err("simple_adversary: n must be at least 1".into());
             }
             Scenario::SimpleTag {
