@@ -1,0 +1,383 @@
+//! State-action features with one bias per action block (paper Eq. 30n) and their gradients.
+
+use crate::bank::{MAX_DIM, RbfBank, RbfError};
+
+/// Whether all actions share one RBF bank (default) or each has its own (ambiguities.md
+/// item 14).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Sharing {
+    /// One bank φ(s), placed in the block of the action (Eq. 30n, AKF-SR, R1).
+    #[default]
+    Shared,
+    /// One bank per action (Alg. 1's μ_{n,i_d}, Σ_{n,i_d}).
+    PerAction,
+}
+
+/// The non-zero block of φ(s, a): `[1, φ_1(s), …, φ_{N_b}(s)]` at block `action`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SparseFeature {
+    /// The action whose block is non-zero.
+    pub action: usize,
+    /// The block values, length N_b + 1 (bias first).
+    pub block: Vec<f64>,
+}
+
+impl SparseFeature {
+    /// φ(s,a)ᵀθ in O(N_b).
+    pub fn dot(&self, theta: &[f64]) -> f64 {
+        let off = self.action * self.block.len();
+        self.block
+            .iter()
+            .zip(&theta[off..off + self.block.len()])
+            .map(|(a, b)| a * b)
+            .sum()
+    }
+
+    /// out += scale · φ(s,a) (out has length L).
+    pub fn add_to(&self, scale: f64, out: &mut [f64]) {
+        let off = self.action * self.block.len();
+        for (o, v) in out[off..off + self.block.len()].iter_mut().zip(&self.block) {
+            *o += scale * v;
+        }
+    }
+}
+
+/// One term of a loss gradient: the RBFs of the bank of `action`, evaluated at `x`, with
+/// weight `coef · θ_{action,n}` for RBF n, contribute 2·w·φ_n(x)·Σ_n⁻¹(x − μ_n) to ∂ℒ/∂μ_n and
+/// w·φ_n(x)·Σ_n⁻¹ddᵀΣ_n⁻¹ to ∂ℒ/∂Σ_n (algorithms.md §7).
+#[derive(Clone, Copy, Debug)]
+pub struct GradTerm<'a> {
+    /// The (unscaled) observation.
+    pub x: &'a [f64],
+    /// Whose block's weights multiply the RBFs.
+    pub action: usize,
+    /// The scalar factor (e for the reward loss, e_TD or −γ e_TD for the TD loss).
+    pub coef: f64,
+}
+
+/// ∂ℒ/∂μ_n and ∂ℒ/∂Σ_n of one RBF.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RbfGradient {
+    /// Bank index (0 when shared).
+    pub bank: usize,
+    /// RBF index in the bank.
+    pub rbf: usize,
+    /// ∂ℒ/∂μ_n (length d).
+    pub mu: Vec<f64>,
+    /// ∂ℒ/∂Σ_n (row-major d×d, symmetric).
+    pub sigma: Vec<f64>,
+}
+
+/// The state-action feature map φ(s, a) ∈ ℝ^L, L = D·(N_b + 1).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Features {
+    n_actions: usize,
+    sharing: Sharing,
+    banks: Vec<RbfBank>,
+}
+
+impl Features {
+    /// Features for `n_actions` actions; `banks` has one bank (shared) or `n_actions` banks.
+    pub fn new(n_actions: usize, sharing: Sharing, banks: Vec<RbfBank>) -> Result<Self, RbfError> {
+        if n_actions == 0 {
+            return Err(RbfError::Shape {
+                what: "actions",
+                message: "at least one action is needed".into(),
+            });
+        }
+        let want = match sharing {
+            Sharing::Shared => 1,
+            Sharing::PerAction => n_actions,
+        };
+        if banks.len() != want {
+            return Err(RbfError::Shape {
+                what: "banks",
+                message: format!("expected {want} for {sharing:?}, got {}", banks.len()),
+            });
+        }
+        let (nb, d) = (banks[0].len(), banks[0].dim());
+        if banks.iter().any(|b| b.len() != nb || b.dim() != d) {
+            return Err(RbfError::Shape {
+                what: "banks",
+                message: "every bank needs the same N_b and d".into(),
+            });
+        }
+        Ok(Self {
+            n_actions,
+            sharing,
+            banks,
+        })
+    }
+
+    /// Number of actions D.
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+
+    /// RBFs per bank N_b.
+    pub fn n_rbf(&self) -> usize {
+        self.banks[0].len()
+    }
+
+    /// Block length N_b + 1.
+    pub fn block_len(&self) -> usize {
+        self.n_rbf() + 1
+    }
+
+    /// Feature length L = D·(N_b + 1).
+    pub fn len(&self) -> usize {
+        self.n_actions * self.block_len()
+    }
+
+    /// Always false.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Observation dimension d.
+    pub fn obs_dim(&self) -> usize {
+        self.banks[0].dim()
+    }
+
+    /// Sharing mode.
+    pub fn sharing(&self) -> Sharing {
+        self.sharing
+    }
+
+    /// The banks (one if shared).
+    pub fn banks(&self) -> &[RbfBank] {
+        &self.banks
+    }
+
+    /// The banks, mutably.
+    pub fn banks_mut(&mut self) -> &mut [RbfBank] {
+        &mut self.banks
+    }
+
+    /// Index of the bank that serves `action`.
+    pub fn bank_of(&self, action: usize) -> usize {
+        match self.sharing {
+            Sharing::Shared => 0,
+            Sharing::PerAction => action,
+        }
+    }
+
+    fn check_obs(&self, s: &[f64]) -> Result<(), RbfError> {
+        if s.len() != self.obs_dim() {
+            return Err(RbfError::Shape {
+                what: "observation",
+                message: format!("expected length {}, got {}", self.obs_dim(), s.len()),
+            });
+        }
+        if !s.iter().all(|v| v.is_finite()) {
+            return Err(RbfError::NonFinite {
+                what: "observation",
+            });
+        }
+        Ok(())
+    }
+
+    /// Write the block `[1, φ_1(s), …]` of action `a` into `block` (length N_b + 1).
+    pub fn block_into(&self, s: &[f64], a: usize, block: &mut [f64]) -> Result<(), RbfError> {
+        self.check_obs(s)?;
+        if a >= self.n_actions {
+            return Err(RbfError::Shape {
+                what: "action",
+                message: format!("{a} is not below {}", self.n_actions),
+            });
+        }
+        block[0] = 1.0;
+        self.banks[self.bank_of(a)].eval(s, &mut block[1..]);
+        Ok(())
+    }
+
+    /// The sparse φ(s, a).
+    pub fn sparse(&self, s: &[f64], a: usize) -> Result<SparseFeature, RbfError> {
+        let mut block = vec![0.0; self.block_len()];
+        self.block_into(s, a, &mut block)?;
+        Ok(SparseFeature { action: a, block })
+    }
+
+    /// The dense φ(s, a) written into `out` (length L).
+    pub fn dense_into(&self, s: &[f64], a: usize, out: &mut [f64]) -> Result<(), RbfError> {
+        out.fill(0.0);
+        let bl = self.block_len();
+        self.block_into(s, a, &mut out[a * bl..(a + 1) * bl])
+    }
+
+    /// φ(s,a)ᵀθ for every action, written into `q` (length D); shared banks are evaluated once.
+    pub fn all_q(&self, s: &[f64], theta: &[f64], q: &mut [f64]) -> Result<(), RbfError> {
+        let bl = self.block_len();
+        let mut block = [0.0; MAX_DIM + 1];
+        let block = &mut block[..bl];
+        for (a, qa) in q.iter_mut().enumerate().take(self.n_actions) {
+            if a == 0 || self.sharing == Sharing::PerAction {
+                self.block_into(s, a, block)?;
+            }
+            *qa = block
+                .iter()
+                .zip(&theta[a * bl..(a + 1) * bl])
+                .map(|(x, t)| x * t)
+                .sum();
+        }
+        Ok(())
+    }
+
+    /// The greedy action argmax_a φ(s,a)ᵀθ (lowest index on ties) and its value.
+    pub fn greedy(&self, s: &[f64], theta: &[f64]) -> Result<(usize, f64), RbfError> {
+        let mut q = vec![0.0; self.n_actions];
+        self.all_q(s, theta, &mut q)?;
+        let mut best = (0, q[0]);
+        for (a, &v) in q.iter().enumerate().skip(1) {
+            if v > best.1 {
+                best = (a, v);
+            }
+        }
+        Ok(best)
+    }
+
+    /// The terms of ∂/∂(μ,Σ) of the reward loss ℒ = (φ(s,a)ᵀθ − r)² (paper Eq. 30): one term
+    /// with coefficient e = φᵀθ − r. Returns (e, terms).
+    pub fn reward_loss_terms<'a>(
+        &self,
+        s: &'a [f64],
+        a: usize,
+        theta: &[f64],
+        r: f64,
+    ) -> Result<(f64, [GradTerm<'a>; 1]), RbfError> {
+        let e = self.sparse(s, a)?.dot(theta) - r;
+        Ok((
+            e,
+            [GradTerm {
+                x: s,
+                action: a,
+                coef: e,
+            }],
+        ))
+    }
+
+    /// The terms of the TD loss ℒ = (r − hᵀθ)², h = φ(s,a) − γφ(s',a'): the current-state term
+    /// with e_TD = hᵀθ − r and, for the full gradient, the next-state term with −γ e_TD
+    /// (semi-gradient practice drops it). Returns (e_TD, terms).
+    #[allow(clippy::too_many_arguments)]
+    pub fn td_loss_terms<'a>(
+        &self,
+        s: &'a [f64],
+        a: usize,
+        s_next: &'a [f64],
+        a_next: usize,
+        gamma: f64,
+        theta: &[f64],
+        r: f64,
+        full: bool,
+    ) -> Result<(f64, Vec<GradTerm<'a>>), RbfError> {
+        let e = self.sparse(s, a)?.dot(theta) - gamma * self.sparse(s_next, a_next)?.dot(theta) - r;
+        let mut terms = vec![GradTerm {
+            x: s,
+            action: a,
+            coef: e,
+        }];
+        if full {
+            terms.push(GradTerm {
+                x: s_next,
+                action: a_next,
+                coef: -gamma * e,
+            });
+        }
+        Ok((e, terms))
+    }
+
+    /// Accumulate the gradient of RBF `n` of bank `bank` over `terms` into (g_mu, g_sigma),
+    /// returning Σ_t w_t φ_n(x_t) for each term (the per-term shrink coefficients).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn rbf_gradient(
+        &self,
+        bank: usize,
+        n: usize,
+        terms: &[GradTerm<'_>],
+        theta: &[f64],
+        g_mu: &mut [f64],
+        g_sigma: &mut [f64],
+        coefs: &mut Vec<f64>,
+    ) {
+        let b = &self.banks[bank];
+        let d = b.dim();
+        let bl = self.block_len();
+        g_mu[..d].fill(0.0);
+        g_sigma[..d * d].fill(0.0);
+        coefs.clear();
+        for t in terms {
+            if self.bank_of(t.action) != bank {
+                continue;
+            }
+            let w = t.coef * theta[t.action * bl + 1 + n];
+            let mut x = [0.0; MAX_DIM];
+            b.scaled_input(t.x, &mut x);
+            let mut v = [0.0; MAX_DIM];
+            let phi = b.eval_one(n, &x[..d], Some(&mut v[..d]));
+            let c = w * phi;
+            coefs.push(c);
+            for i in 0..d {
+                g_mu[i] += 2.0 * c * v[i];
+                for j in 0..d {
+                    g_sigma[i * d + j] += c * v[i] * v[j];
+                }
+            }
+        }
+    }
+
+    /// Every RBF's gradient of the loss given by `terms` (allocates; for inspection and tests).
+    pub fn gradient(&self, terms: &[GradTerm<'_>], theta: &[f64]) -> Vec<RbfGradient> {
+        let d = self.obs_dim();
+        let mut out = Vec::new();
+        let mut coefs = Vec::new();
+        for bank in 0..self.banks.len() {
+            for n in 0..self.n_rbf() {
+                let mut mu = vec![0.0; d];
+                let mut sigma = vec![0.0; d * d];
+                self.rbf_gradient(bank, n, terms, theta, &mut mu, &mut sigma, &mut coefs);
+                out.push(RbfGradient {
+                    bank,
+                    rbf: n,
+                    mu,
+                    sigma,
+                });
+            }
+        }
+        out
+    }
+
+    /// The reward-loss gradient (paper Eq. 30) of every RBF.
+    pub fn reward_loss_gradient(
+        &self,
+        s: &[f64],
+        a: usize,
+        theta: &[f64],
+        r: f64,
+    ) -> Result<Vec<RbfGradient>, RbfError> {
+        let (_, terms) = self.reward_loss_terms(s, a, theta, r)?;
+        Ok(self.gradient(&terms, theta))
+    }
+
+    /// The TD-loss gradient of every RBF (semi-gradient unless `full`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn td_loss_gradient(
+        &self,
+        s: &[f64],
+        a: usize,
+        s_next: &[f64],
+        a_next: usize,
+        gamma: f64,
+        theta: &[f64],
+        r: f64,
+        full: bool,
+    ) -> Result<Vec<RbfGradient>, RbfError> {
+        let (_, terms) = self.td_loss_terms(s, a, s_next, a_next, gamma, theta, r, full)?;
+        Ok(self.gradient(&terms, theta))
+    }
+
+    /// Bytes held by the banks.
+    pub fn memory_bytes(&self) -> usize {
+        self.banks.iter().map(RbfBank::memory_bytes).sum()
+    }
+}

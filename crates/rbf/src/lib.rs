@@ -1,0 +1,25 @@
+//! # makrl-rbf
+//!
+//! The adaptive features of MAK-TD and MAK-SR (paper Eq. 28n–38, algorithms.md §7):
+//!
+//! * [`RbfBank`]: N_b Gaussian RBFs φ_n(s) = exp(−½ (s−μ_n)ᵀ Σ_n⁻¹ (s−μ_n)) over a
+//!   d-dimensional observation (paper Eq. 29), full SPD covariances through a Cholesky factor
+//!   or a diagonal option, optional per-dimension input scaling (ambiguities.md item 19);
+//! * [`Features`]: the state-action layout of Eq. 30n with a bias per action block,
+//!   L = D·(N_b + 1) (paper: 5 × 10 = 50), blocks in action-index order (items 17, 18), with
+//!   RBF parameters shared across actions (default) or per action (item 14), and block-sparse
+//!   evaluation so that φ(s,a)ᵀθ costs O(N_b);
+//! * exact gradients of the reward loss (φᵀθ − r)² and of the TD loss (r − hᵀθ)², semi- or
+//!   full gradient ([`Features::reward_loss_gradient`], [`Features::td_loss_gradient`]);
+//! * restricted gradient descent ([`rgd_step`]) in the paper's literal reading
+//!   ([`RgdMode::Paper`], items 11 F, 12 F, 13 F) and the principled one
+//!   ([`RgdMode::Principled`], items 11 P, 12 P, 13 P).
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
+
+mod bank;
+mod features;
+mod rgd;
+
+pub use bank::{CovarianceKind, MAX_DIM, RbfBank, RbfError, cholesky};
+pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature};
+pub use rgd::{PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};

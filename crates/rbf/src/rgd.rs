@@ -1,0 +1,167 @@
+//! Restricted gradient descent on RBF centres and widths (paper Eq. 37–38; Barreto & Anderson
+//! 2008; ambiguities.md items 11–13, 15).
+
+use crate::bank::MAX_DIM;
+use crate::features::{Features, GradTerm};
+
+/// The scalar in the paper-mode step (item 11 F).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum PaperCoefficient {
+    /// The only dimensionally valid literal reading of Eq. 37/38: 2λ·√ℒ·Q with Q = θᵀφ(s,a).
+    #[default]
+    SqrtLossTimesQ,
+    /// The authors' multi-agent code (R1): 2λ·e·Q with the signed error e.
+    SignedErrorTimesQ,
+}
+
+/// How the step is chosen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RgdMode {
+    /// Items 11 F, 12 F, 13 F: one global test c > 0 (c the paper coefficient); if it holds
+    /// every Σ_n takes Eq. 38's step, otherwise every μ_n takes Eq. 37's step; a Σ step that
+    /// fails a Cholesky check is rejected (Σ_n kept).
+    Paper {
+        /// Which literal coefficient.
+        coefficient: PaperCoefficient,
+    },
+    /// Items 11 P, 12 P, 13 P: the exact gradient, per RBF: if every term's w·φ_n is ≥ 0 (and one
+    /// is > 0) the Σ_n step subtracts a PSD matrix (the width shrinks) and is taken, halving the
+    /// step until Σ_n stays SPD (at most `max_halvings` times, then the μ step instead);
+    /// otherwise the μ_n step is taken.
+    Principled {
+        /// Step halvings before falling back to the μ step.
+        max_halvings: u32,
+    },
+}
+
+/// Learning rates and mode (item 15: the paper gives no rates; R1 uses 100 / 200).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RgdParams {
+    /// Step rule.
+    pub mode: RgdMode,
+    /// λ_μ.
+    pub lr_mu: f64,
+    /// λ_Σ.
+    pub lr_sigma: f64,
+}
+
+/// What one RGD step did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RgdReport {
+    /// RBFs whose centre moved.
+    pub mu_steps: usize,
+    /// RBFs whose covariance changed.
+    pub sigma_steps: usize,
+    /// Σ steps rejected (paper mode) or fallen back to μ (principled) after the SPD guard.
+    pub rejected_sigma_steps: usize,
+    /// Step halvings applied (principled).
+    pub halvings: u32,
+}
+
+/// One restricted-gradient step on the RBFs touched by `terms`.
+///
+/// `q` and `e` are φ(s,a)ᵀθ and the loss residual of the measurement (they define the paper
+/// mode's coefficient and global test; the principled mode uses the exact per-RBF gradient).
+pub fn rgd_step(
+    features: &mut Features,
+    terms: &[GradTerm<'_>],
+    theta: &[f64],
+    q: f64,
+    e: f64,
+    params: &RgdParams,
+) -> RgdReport {
+    let mut report = RgdReport::default();
+    let d = features.obs_dim();
+    let nb = features.n_rbf();
+    let mut g_mu = [0.0; MAX_DIM];
+    let mut g_sigma = vec![0.0; d * d];
+    let mut coefs = Vec::with_capacity(terms.len());
+    // banks touched by the terms (one when shared)
+    let mut banks: Vec<usize> = terms.iter().map(|t| features.bank_of(t.action)).collect();
+    banks.sort_unstable();
+    banks.dedup();
+    match params.mode {
+        RgdMode::Paper { coefficient } => {
+            let c = match coefficient {
+                PaperCoefficient::SqrtLossTimesQ => e.abs() * q,
+                PaperCoefficient::SignedErrorTimesQ => e * q,
+            };
+            let sigma_phase = c > 0.0;
+            for &bank in &banks {
+                for n in 0..nb {
+                    // the literal step direction: Σ⁻¹d and Σ⁻¹ddᵀΣ⁻¹ of the first term's input,
+                    // without the φ_n factor (Eq. 37/38)
+                    let t = terms
+                        .iter()
+                        .find(|t| features.bank_of(t.action) == bank)
+                        .copied();
+                    let Some(t) = t else { continue };
+                    let b = &features.banks()[bank];
+                    let mut x = [0.0; MAX_DIM];
+                    b.scaled_input(t.x, &mut x);
+                    let mut v = [0.0; MAX_DIM];
+                    b.eval_one(n, &x[..d], Some(&mut v[..d]));
+                    if sigma_phase {
+                        for i in 0..d {
+                            for j in 0..d {
+                                g_sigma[i * d + j] = v[i] * v[j];
+                            }
+                        }
+                        if features.banks_mut()[bank].try_sigma_step(
+                            n,
+                            &g_sigma,
+                            2.0 * params.lr_sigma * c,
+                        ) {
+                            report.sigma_steps += 1;
+                        } else {
+                            report.rejected_sigma_steps += 1;
+                        }
+                    } else {
+                        features.banks_mut()[bank].shift_centre(n, &v[..d], 2.0 * params.lr_mu * c);
+                        report.mu_steps += 1;
+                    }
+                }
+            }
+        }
+        RgdMode::Principled { max_halvings } => {
+            for &bank in &banks {
+                for n in 0..nb {
+                    features.rbf_gradient(
+                        bank,
+                        n,
+                        terms,
+                        theta,
+                        &mut g_mu,
+                        &mut g_sigma,
+                        &mut coefs,
+                    );
+                    if coefs.iter().all(|c| *c == 0.0) {
+                        continue;
+                    }
+                    let shrinks = coefs.iter().all(|c| *c >= 0.0);
+                    let mut done = false;
+                    if shrinks {
+                        let mut step = params.lr_sigma;
+                        for h in 0..=max_halvings {
+                            if features.banks_mut()[bank].try_sigma_step(n, &g_sigma, step) {
+                                report.sigma_steps += 1;
+                                report.halvings += h;
+                                done = true;
+                                break;
+                            }
+                            step *= 0.5;
+                        }
+                        if !done {
+                            report.rejected_sigma_steps += 1;
+                        }
+                    }
+                    if !done {
+                        features.banks_mut()[bank].shift_centre(n, &g_mu[..d], params.lr_mu);
+                        report.mu_steps += 1;
+                    }
+                }
+            }
+        }
+    }
+    report
+}
