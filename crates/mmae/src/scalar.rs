@@ -1,0 +1,226 @@
+//! MAK-TD's bank over the reward-measurement noise (paper Eq. 18–28, algorithms.md §4).
+
+use makrl_kalman::faer::Mat;
+use makrl_kalman::{CovarianceForm, Gaussian, KalmanError};
+use thiserror::Error;
+
+use crate::weights::{WeightRule, Weights};
+
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// Errors of a bank.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum MmaeError {
+    /// The bank's configuration is invalid.
+    #[error("invalid MMAE bank: {0}")]
+    Config(String),
+    /// A filter operation failed.
+    #[error(transparent)]
+    Kalman(#[from] KalmanError),
+}
+
+/// How the merged posterior is computed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Implementation {
+    /// The exact single rank-one update (default; O(L²)).
+    #[default]
+    Collapsed,
+    /// M Joseph-form filters, then the moment-matched mixture (Eq. 26–28; O(M·L²) and an
+    /// allocation per step). Kept as the debug / reference path (item 22).
+    Explicit,
+}
+
+/// What one bank update reports.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MmaeUpdate {
+    /// e = y − hᵀθ⁻.
+    pub innovation: f64,
+    /// hᵀP⁻h.
+    pub h_p_h: f64,
+    /// E_w[1/s].
+    pub mean_inv_s: f64,
+    /// V_w[1/s].
+    pub var_inv_s: f64,
+    /// The mixture log-likelihood log Σ_j w⁻_j N(e; 0, s_j) with the prior weights.
+    pub log_likelihood: f64,
+}
+
+/// A bank of M scalar-measurement filters sharing one prior, merged every step.
+#[derive(Clone, Debug)]
+pub struct ScalarBank {
+    candidates: Vec<f64>,
+    rule: WeightRule,
+    implementation: Implementation,
+    weights: Weights,
+    log_l: Vec<f64>,
+    paper_log_l: Vec<f64>,
+}
+
+impl ScalarBank {
+    /// A bank over the candidate variances `candidates` (each > 0).
+    pub fn new(
+        candidates: Vec<f64>,
+        rule: WeightRule,
+        implementation: Implementation,
+    ) -> Result<Self, MmaeError> {
+        if candidates.is_empty() {
+            return Err(MmaeError::Config(
+                "the set of candidate noise variances R is empty".into(),
+            ));
+        }
+        if let Some(r) = candidates.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
+            return Err(MmaeError::Config(format!(
+                "candidate noise variance {r} is not a positive number"
+            )));
+        }
+        rule.validate().map_err(MmaeError::Config)?;
+        let m = candidates.len();
+        Ok(Self {
+            candidates,
+            rule,
+            implementation,
+            weights: Weights::uniform(m),
+            log_l: vec![0.0; m],
+            paper_log_l: vec![0.0; m],
+        })
+    }
+
+    /// The candidate variances R_j.
+    pub fn candidates(&self) -> &[f64] {
+        &self.candidates
+    }
+
+    /// The current weights.
+    pub fn weights(&self) -> &[f64] {
+        self.weights.values()
+    }
+
+    /// R̄ = (Σ w_j / R_j)⁻¹, the bank's effective noise for information rules (item 31 P).
+    pub fn effective_noise(&self) -> f64 {
+        1.0 / self
+            .weights()
+            .iter()
+            .zip(&self.candidates)
+            .map(|(w, r)| w / r)
+            .sum::<f64>()
+    }
+
+    /// The weights from this step's innovation e and c = hᵀP⁻h.
+    fn weigh(&mut self, e: f64, c: f64) -> f64 {
+        let prior: Vec<f64> = self.weights.values().to_vec();
+        for (j, r) in self.candidates.iter().enumerate() {
+            let s = c + r;
+            self.paper_log_l[j] = -0.5 * e * e / s;
+            self.log_l[j] = -0.5 * (LN_2PI + s.ln()) + self.paper_log_l[j];
+        }
+        let mix = {
+            let terms: Vec<f64> = prior
+                .iter()
+                .zip(&self.log_l)
+                .map(|(w, l)| w.ln() + l)
+                .collect();
+            let m = terms.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            m + terms.iter().map(|t| (t - m).exp()).sum::<f64>().ln()
+        };
+        self.weights
+            .update(self.rule, &self.log_l, &self.paper_log_l);
+        mix
+    }
+
+    /// One merged update of `state` (the shared prior θ⁻, P⁻ after predict) with y = hᵀθ + v.
+    /// On error `state` and the weights are unchanged.
+    pub fn update(
+        &mut self,
+        state: &mut Gaussian,
+        h: &[f64],
+        y: f64,
+    ) -> Result<MmaeUpdate, MmaeError> {
+        if !y.is_finite() {
+            return Err(KalmanError::NonFinite {
+                what: "measurement y",
+            }
+            .into());
+        }
+        match self.implementation {
+            Implementation::Collapsed => {
+                let proj = state.project(h)?;
+                let (c, e) = (proj.h_p_h, y - proj.predicted);
+                let saved = self.weights.clone();
+                let log_likelihood = self.weigh(e, c);
+                let w = self.weights.values();
+                let mean_inv_s: f64 = w
+                    .iter()
+                    .zip(&self.candidates)
+                    .map(|(w, r)| w / (c + r))
+                    .sum();
+                let var_inv_s: f64 = w
+                    .iter()
+                    .zip(&self.candidates)
+                    .map(|(w, r)| w * (1.0 / (c + r) - mean_inv_s).powi(2))
+                    .sum();
+                if let Err(err) = state.apply_scalar(mean_inv_s * e, mean_inv_s - e * e * var_inv_s)
+                {
+                    self.weights = saved;
+                    return Err(err.into());
+                }
+                Ok(MmaeUpdate {
+                    innovation: e,
+                    h_p_h: c,
+                    mean_inv_s,
+                    var_inv_s,
+                    log_likelihood,
+                })
+            }
+            Implementation::Explicit => {
+                let mut filters = Vec::with_capacity(self.candidates.len());
+                let mut e = 0.0;
+                let mut c = 0.0;
+                for &r in &self.candidates {
+                    let mut f = state.clone();
+                    let up = f.update_scalar(h, y, r, CovarianceForm::Joseph)?;
+                    e = up.innovation;
+                    c = up.innovation_variance - r;
+                    filters.push(f);
+                }
+                let log_likelihood = self.weigh(e, c);
+                let w = self.weights.values().to_vec();
+                let n = state.dim();
+                let mut mean = vec![0.0; n];
+                for (wj, f) in w.iter().zip(&filters) {
+                    for (m, x) in mean.iter_mut().zip(f.mean()) {
+                        *m += wj * x;
+                    }
+                }
+                let mut cov = Mat::<f64>::zeros(n, n);
+                for (wj, f) in w.iter().zip(&filters) {
+                    let dm: Vec<f64> = f.mean().iter().zip(&mean).map(|(a, b)| a - b).collect();
+                    for j in 0..n {
+                        for i in 0..n {
+                            cov[(i, j)] += wj * (f.cov()[(i, j)] + dm[i] * dm[j]);
+                        }
+                    }
+                }
+                makrl_kalman::kernels::symmetrize(&mut cov);
+                state.set_cov(cov)?;
+                state.mean_mut().copy_from_slice(&mean);
+                let mean_inv_s: f64 = w
+                    .iter()
+                    .zip(&self.candidates)
+                    .map(|(w, r)| w / (c + r))
+                    .sum();
+                let var_inv_s: f64 = w
+                    .iter()
+                    .zip(&self.candidates)
+                    .map(|(w, r)| w * (1.0 / (c + r) - mean_inv_s).powi(2))
+                    .sum();
+                Ok(MmaeUpdate {
+                    innovation: e,
+                    h_p_h: c,
+                    mean_inv_s,
+                    var_inv_s,
+                    log_likelihood,
+                })
+            }
+        }
+    }
+}
