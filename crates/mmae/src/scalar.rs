@@ -4,7 +4,7 @@ use makrl_kalman::faer::Mat;
 use makrl_kalman::{CovarianceForm, Gaussian, KalmanError};
 use thiserror::Error;
 
-use crate::weights::{WeightRule, Weights};
+use crate::weights::{WeightRule, Weights, inverse_variance_moments};
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
@@ -147,17 +147,8 @@ impl ScalarBank {
                 let (c, e) = (proj.h_p_h, y - proj.predicted);
                 let saved = self.weights.clone();
                 let log_likelihood = self.weigh(e, c);
-                let w = self.weights.values();
-                let mean_inv_s: f64 = w
-                    .iter()
-                    .zip(&self.candidates)
-                    .map(|(w, r)| w / (c + r))
-                    .sum();
-                let var_inv_s: f64 = w
-                    .iter()
-                    .zip(&self.candidates)
-                    .map(|(w, r)| w * (1.0 / (c + r) - mean_inv_s).powi(2))
-                    .sum();
+                let (mean_inv_s, var_inv_s) =
+                    inverse_variance_moments(self.weights.values(), &self.candidates, c);
                 if let Err(err) = state.apply_scalar(mean_inv_s * e, mean_inv_s - e * e * var_inv_s)
                 {
                     self.weights = saved;
@@ -203,16 +194,7 @@ impl ScalarBank {
                 makrl_kalman::kernels::symmetrize(&mut cov);
                 state.set_cov(cov)?;
                 state.mean_mut().copy_from_slice(&mean);
-                let mean_inv_s: f64 = w
-                    .iter()
-                    .zip(&self.candidates)
-                    .map(|(w, r)| w / (c + r))
-                    .sum();
-                let var_inv_s: f64 = w
-                    .iter()
-                    .zip(&self.candidates)
-                    .map(|(w, r)| w * (1.0 / (c + r) - mean_inv_s).powi(2))
-                    .sum();
+                let (mean_inv_s, var_inv_s) = inverse_variance_moments(&w, &self.candidates, c);
                 Ok(MmaeUpdate {
                     innovation: e,
                     h_p_h: c,

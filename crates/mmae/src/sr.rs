@@ -5,7 +5,7 @@ use makrl_kalman::faer::Mat;
 use makrl_kalman::{CovarianceForm, MatrixNormal};
 
 use crate::scalar::MmaeError;
-use crate::weights::{WeightRule, Weights};
+use crate::weights::{WeightRule, Weights, inverse_variance_moments};
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
@@ -93,17 +93,7 @@ impl SrMergedBank {
         let saved = self.weights.clone();
         self.weights
             .update(self.rule, &self.log_l, &self.paper_log_l);
-        let w = self.weights.values();
-        let mean: f64 = w
-            .iter()
-            .zip(&self.candidates)
-            .map(|(w, r)| w / (c + r))
-            .sum();
-        let var: f64 = w
-            .iter()
-            .zip(&self.candidates)
-            .map(|(w, r)| w * (1.0 / (c + r) - mean).powi(2))
-            .sum();
+        let (mean, var) = inverse_variance_moments(self.weights.values(), &self.candidates, c);
         if let Err(err) = state.apply(mean, mean - (e2 / l as f64) * var) {
             self.weights = saved;
             return Err(err.into());

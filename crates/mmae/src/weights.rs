@@ -49,6 +49,18 @@ pub struct Weights {
     w: Vec<f64>,
 }
 
+/// E_w[1/s] and V_w[1/s] over s_j = c + R_j: the two numbers the merged update needs
+/// (algorithms.md §3a, §4).
+pub(crate) fn inverse_variance_moments(w: &[f64], candidates: &[f64], c: f64) -> (f64, f64) {
+    let mean: f64 = w.iter().zip(candidates).map(|(w, r)| w / (c + r)).sum();
+    let var: f64 = w
+        .iter()
+        .zip(candidates)
+        .map(|(w, r)| w * (1.0 / (c + r) - mean).powi(2))
+        .sum();
+    (mean, var)
+}
+
 fn log_sum_exp(x: &[f64]) -> f64 {
     let m = x.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     if !m.is_finite() {

@@ -91,6 +91,26 @@ fn continuous_modern_action_matches_discrete_equivalent() {
     assert_eq!(out_a, out_b);
 }
 
+/// Rewards of the `steps`-th step of guided tag 2v1 from seed 5 with prey 1 running to +x.
+fn rewards_after(done_penalty: f64, steps: usize) -> Vec<f64> {
+    let mut c = EnvConfig::legacy(Scenario::GuidedTag {
+        variant: GuidedVariant::TwoVsOne,
+    });
+    c.done_penalty = done_penalty;
+    let mut env = Env::new(c).unwrap();
+    env.reset(Some(5));
+    let run = [
+        MpeAction::Discrete(0),
+        MpeAction::Discrete(1),
+        MpeAction::Discrete(0),
+    ];
+    let mut last = Vec::new();
+    for _ in 0..steps {
+        last = env.step(&run).unwrap().rewards.to_vec();
+    }
+    last
+}
+
 #[test]
 fn guided_tag_ends_on_exit_and_penalises_the_agent_that_left() {
     let mut config = EnvConfig::legacy(Scenario::GuidedTag {
@@ -126,49 +146,11 @@ fn guided_tag_ends_on_exit_and_penalises_the_agent_that_left() {
         }
         assert!(steps < 200, "prey never left");
     }
-    let rewards_ok = {
-        let mut e2 = Env::new(EnvConfig::legacy(Scenario::GuidedTag {
-            variant: GuidedVariant::TwoVsOne,
-        }))
-        .unwrap();
-        e2.reset(Some(5));
-        let mut last = Vec::new();
-        for _ in 0..steps {
-            last = e2
-                .step(&[
-                    MpeAction::Discrete(0),
-                    MpeAction::Discrete(1),
-                    MpeAction::Discrete(0),
-                ])
-                .unwrap()
-                .rewards
-                .to_vec();
-        }
-        last
-    };
-    // same run without the penalty: the leaving agent's reward is exactly 50 higher
-    let mut env3 = {
-        let mut c = EnvConfig::legacy(Scenario::GuidedTag {
-            variant: GuidedVariant::TwoVsOne,
-        });
-        c.done_penalty = -50.0;
-        Env::new(c).unwrap()
-    };
-    env3.reset(Some(5));
-    let mut with = Vec::new();
-    for _ in 0..steps {
-        with = env3
-            .step(&[
-                MpeAction::Discrete(0),
-                MpeAction::Discrete(1),
-                MpeAction::Discrete(0),
-            ])
-            .unwrap()
-            .rewards
-            .to_vec();
-    }
-    assert_eq!(with[1], rewards_ok[1] - 50.0);
-    assert_eq!(with[0], rewards_ok[0]);
+    // the same run with and without the penalty: the leaving agent's reward differs by exactly 50
+    let without = rewards_after(0.0, steps);
+    let with = rewards_after(-50.0, steps);
+    assert_eq!(with[1], without[1] - 50.0);
+    assert_eq!(with[0], without[0]);
 }
 
 #[test]
