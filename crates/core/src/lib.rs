@@ -20,12 +20,14 @@
 
 mod action;
 mod error;
+mod exploration;
 mod learner;
 mod seed;
 mod transition;
 
 pub use action::{Action, ActionSpace, AgentSpec, ContinuousAction, MAX_CONTINUOUS_DIM};
 pub use error::{LearnerError, LookaheadError};
+pub use exploration::{ActionRule, argmax_with_tie};
 pub use learner::{
     ActContext, AgentLearner, Independent, Lookahead, Mode, MultiAgentLearner, Peek,
     StepDiagnostics,

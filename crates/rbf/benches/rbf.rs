@@ -41,7 +41,10 @@ fn eval(c: &mut Criterion) {
 fn rgd(c: &mut Criterion) {
     let (mut f, obs, theta) = setup(CovarianceKind::Full);
     let params = RgdParams {
-        mode: RgdMode::Principled { max_halvings: 4 },
+        mode: RgdMode::Principled {
+            max_halvings: 4,
+            min_variance: 0.0,
+        },
         lr_mu: 1e-3,
         lr_sigma: 1e-3,
     };

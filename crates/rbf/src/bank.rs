@@ -446,12 +446,28 @@ impl RbfBank {
         }
     }
 
+    /// The smallest diagonal entry of Σ_n − step·G.
+    pub(crate) fn min_diagonal_after(&self, n: usize, grad: &[f64], step: f64) -> f64 {
+        let d = self.d;
+        let s = self.covariance(n);
+        (0..d)
+            .map(|i| {
+                let sii = match self.kind {
+                    CovarianceKind::Full => s[i * d + i],
+                    CovarianceKind::Diagonal => s[i],
+                };
+                sii - step * grad[i * d + i]
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Try Σ_n ← Σ_n − step·G (G symmetric, row-major d×d; only its diagonal is used for a
     /// diagonal bank). Keeps the old Σ_n and returns false if the result is not SPD.
     pub(crate) fn try_sigma_step(&mut self, n: usize, grad: &[f64], step: f64) -> bool {
         let p = self.per();
         let d = self.d;
-        let old: Vec<f64> = self.sigma[n * p..(n + 1) * p].to_vec();
+        let mut old = [0.0; MAX_DIM * MAX_DIM];
+        old[..p].copy_from_slice(&self.sigma[n * p..(n + 1) * p]);
         {
             let s = &mut self.sigma[n * p..(n + 1) * p];
             match self.kind {
@@ -466,7 +482,7 @@ impl RbfBank {
         if self.refactor(n) {
             true
         } else {
-            self.sigma[n * p..(n + 1) * p].copy_from_slice(&old);
+            self.sigma[n * p..(n + 1) * p].copy_from_slice(&old[..p]);
             let ok = self.refactor(n);
             debug_assert!(ok);
             false

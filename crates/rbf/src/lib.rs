@@ -17,9 +17,11 @@
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 mod bank;
+mod config;
 mod features;
 mod rgd;
 
 pub use bank::{CovarianceKind, MAX_DIM, RbfBank, RbfError, cholesky};
+pub use config::{RbfConfig, WidthInit};
 pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature};
 pub use rgd::{PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};

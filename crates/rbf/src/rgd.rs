@@ -27,10 +27,14 @@ pub enum RgdMode {
     /// Items 11 P, 12 P, 13 P: the exact gradient, per RBF: if every term's w·φ_n is ≥ 0 (and one
     /// is > 0) the Σ_n step subtracts a PSD matrix (the width shrinks) and is taken, halving the
     /// step until Σ_n stays SPD (at most `max_halvings` times, then the μ step instead);
-    /// otherwise the μ_n step is taken.
+    /// otherwise the μ_n step is taken. A width step is also halved while it would take any
+    /// diagonal entry of Σ_n below `min_variance` (item 13 P's eigenvalue floor, on the axes):
+    /// RGD only ever shrinks widths, and without a floor they collapse over long runs.
     Principled {
         /// Step halvings before falling back to the μ step.
         max_halvings: u32,
+        /// Smallest variance a width step may leave on any axis (0 for no floor).
+        min_variance: f64,
     },
 }
 
@@ -123,7 +127,10 @@ pub fn rgd_step(
                 }
             }
         }
-        RgdMode::Principled { max_halvings } => {
+        RgdMode::Principled {
+            max_halvings,
+            min_variance,
+        } => {
             for &bank in &banks {
                 for n in 0..nb {
                     features.rbf_gradient(
@@ -143,7 +150,10 @@ pub fn rgd_step(
                     if shrinks {
                         let mut step = params.lr_sigma;
                         for h in 0..=max_halvings {
-                            if features.banks_mut()[bank].try_sigma_step(n, &g_sigma, step) {
+                            if features.banks()[bank].min_diagonal_after(n, &g_sigma, step)
+                                >= min_variance
+                                && features.banks_mut()[bank].try_sigma_step(n, &g_sigma, step)
+                            {
                                 report.sigma_steps += 1;
                                 report.halvings += h;
                                 done = true;

@@ -227,7 +227,10 @@ fn td_loss_gradients_match_finite_differences() {
 
 fn principled(lr: f64) -> RgdParams {
     RgdParams {
-        mode: RgdMode::Principled { max_halvings: 8 },
+        mode: RgdMode::Principled {
+            max_halvings: 8,
+            min_variance: 0.0,
+        },
         lr_mu: lr,
         lr_sigma: lr,
     }
@@ -348,7 +351,10 @@ fn paper_mode_reproduces_the_documented_sign_and_size_flaw() {
         let code = run(RgdMode::Paper {
             coefficient: PaperCoefficient::SignedErrorTimesQ,
         });
-        let princ = run(RgdMode::Principled { max_halvings: 0 });
+        let princ = run(RgdMode::Principled {
+            max_halvings: 0,
+            min_variance: 0.0,
+        });
         for (n, g) in grads.iter().enumerate() {
             let g_norm: f64 = g.mu.iter().map(|v| v * v).sum::<f64>()
                 + g.sigma.iter().map(|v| v * v).sum::<f64>();

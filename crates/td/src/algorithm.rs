@@ -1,0 +1,389 @@
+//! The MAK-TD learner, written to be read beside Algorithm 1.
+
+use makrl_core::{
+    ActContext, Action, ActionRule, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode,
+    Purpose, SeedTree, StepDiagnostics, argmax_with_tie,
+};
+use makrl_kalman::faer::Side;
+use makrl_kalman::{Gaussian, ProcessNoise};
+use makrl_mmae::{Implementation, ScalarBank};
+use makrl_rbf::{Features, rgd_step};
+use rand::RngExt;
+
+use crate::{MakTdParams, TdError, TdLoss, Terminal, Theta0};
+
+/// One agent's MAK-TD learner.
+#[derive(Clone, Debug)]
+pub struct MakTd {
+    params: MakTdParams,
+    n_actions: usize,
+    features: Features,
+    /// θ and P_θ (Alg. 1 l.2).
+    theta: Gaussian,
+    /// The bank over R (Alg. 1 l.13–20).
+    bank: ScalarBank,
+    rng: MakrlRng,
+    train_steps: u64,
+    decisions: u64,
+    ties: u64,
+    last_tie: Option<bool>,
+    // scratch, sized once
+    h: Vec<f64>,
+    block_s: Vec<f64>,
+    block_n: Vec<f64>,
+    next_obs: Vec<f64>,
+    scores: Vec<f64>,
+}
+
+fn num(agent: Option<usize>, e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
+    LearnerError::numerical(agent, e)
+}
+
+impl MakTd {
+    /// A learner for `n_actions` discrete actions on `obs_dim`-dimensional observations.
+    /// Its random streams (RBF centres, θ̂₀, exploration) derive from `seed`.
+    pub fn new(
+        params: MakTdParams,
+        n_actions: usize,
+        obs_dim: usize,
+        seed: SeedTree,
+    ) -> Result<Self, TdError> {
+        let features =
+            params
+                .rbf
+                .build(n_actions, obs_dim, &mut seed.purpose(Purpose::Init).rng())?;
+        let l = features.len();
+        // Alg. 1 l.2: θ₀, P_θ,0 = p₀ I
+        let mut theta = Gaussian::isotropic(l, params.p0);
+        if params.theta0 == Theta0::SampleFromPrior {
+            let mut r = seed.child("theta0").rng();
+            let sd = params.p0.sqrt();
+            for x in theta.mean_mut() {
+                *x = sd * standard_normal(&mut r);
+            }
+        }
+        let bank = ScalarBank::new(
+            params.r_candidates.clone(),
+            params.weight_rule,
+            Implementation::Collapsed,
+        )?;
+        let block = features.block_len();
+        Ok(Self {
+            rng: seed.purpose(Purpose::Exploration).rng(),
+            params,
+            n_actions,
+            features,
+            theta,
+            bank,
+            train_steps: 0,
+            decisions: 0,
+            ties: 0,
+            last_tie: None,
+            h: vec![0.0; l],
+            block_s: vec![0.0; block],
+            block_n: vec![0.0; block],
+            next_obs: vec![0.0; obs_dim],
+            scores: vec![0.0; n_actions],
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &MakTdParams {
+        &self.params
+    }
+
+    /// θ̂ and P_θ.
+    pub fn theta(&self) -> &Gaussian {
+        &self.theta
+    }
+
+    /// The feature map.
+    pub fn features(&self) -> &Features {
+        &self.features
+    }
+
+    /// The estimated value Q(s, a) = φ(s,a)ᵀθ̂ (Eq. 7).
+    pub fn q_value(&self, s: &[f64], a: usize) -> Result<f64, LearnerError> {
+        Ok(self
+            .features
+            .sparse(s, a)
+            .map_err(|e| num(None, e))?
+            .dot(self.theta.mean()))
+    }
+
+    /// max_a Q(s, a): the value estimate V(s).
+    pub fn value(&self, s: &[f64]) -> Result<f64, LearnerError> {
+        Ok(self
+            .features
+            .greedy(s, self.theta.mean())
+            .map_err(|e| num(None, e))?
+            .1)
+    }
+
+    /// (training decisions, ties of the paper rule among them) (item 2 F).
+    pub fn tie_count(&self) -> (u64, u64) {
+        (self.decisions, self.ties)
+    }
+
+    /// Write h = φ(s,a) − γ φ(s', a') into `self.h` (or φ(s,a) when `cut`).
+    fn measurement_row(
+        &mut self,
+        s: &[f64],
+        a: usize,
+        s_next: &[f64],
+        a_next: usize,
+        cut: bool,
+    ) -> Result<(), LearnerError> {
+        self.features
+            .dense_into(s, a, &mut self.h)
+            .map_err(|e| num(None, e))?;
+        if !cut {
+            self.features
+                .sparse(s_next, a_next)
+                .map_err(|e| num(None, e))?
+                .add_to(-self.params.gamma, &mut self.h);
+        }
+        Ok(())
+    }
+
+    /// ‖h_a‖² of the paper rule for candidate a with next observation `self.next_obs`, from
+    /// the two non-zero blocks (algorithms.md §6).
+    fn paper_score(&mut self, s: &[f64], a: usize, cut: bool) -> Result<f64, LearnerError> {
+        let f = &self.features;
+        f.block_into(s, a, &mut self.block_s)
+            .map_err(|e| num(None, e))?;
+        let norm_s: f64 = self.block_s.iter().map(|v| v * v).sum();
+        if cut {
+            return Ok(norm_s);
+        }
+        let (a_star, _) = f
+            .greedy(&self.next_obs, self.theta.mean())
+            .map_err(|e| num(None, e))?;
+        f.block_into(&self.next_obs, a_star, &mut self.block_n)
+            .map_err(|e| num(None, e))?;
+        let g = self.params.gamma;
+        Ok(if a == a_star {
+            self.block_s
+                .iter()
+                .zip(&self.block_n)
+                .map(|(x, y)| (x - g * y).powi(2))
+                .sum()
+        } else {
+            norm_s + g * g * self.block_n.iter().map(|v| v * v).sum::<f64>()
+        })
+    }
+
+    fn greedy(&self, s: &[f64], theta: &[f64]) -> Result<usize, LearnerError> {
+        Ok(self.features.greedy(s, theta).map_err(|e| num(None, e))?.0)
+    }
+
+    fn explore(&mut self, s: &[f64], ctx: ActContext<'_>) -> Result<usize, LearnerError> {
+        let agent = ctx.agent;
+        let cut_on_done = self.params.terminal == Terminal::Cut;
+        match self.params.action_rule {
+            // Alg. 1 l.7 / Eq. 40 with the lookahead of item 1 F
+            ActionRule::Paper => {
+                let Some(la) = ctx.lookahead else {
+                    return Err(LearnerError::Unsupported("the paper action rule needs an environment lookahead (ambiguities.md item 1 F)".into()));
+                };
+                for a in 0..self.n_actions {
+                    let peek = la.peek(agent, &Action::Discrete(a), &mut self.next_obs)?;
+                    self.scores[a] = self.paper_score(s, a, cut_on_done && peek.done)?;
+                }
+                let (a, tie) = argmax_with_tie(&self.scores);
+                self.decisions += 1;
+                self.ties += u64::from(tie);
+                self.last_tie = Some(tie);
+                Ok(a)
+            }
+            // item 2 P: argmax h_aᵀ P h_a
+            ActionRule::InfoGain => {
+                let mut la = ctx.lookahead;
+                for a in 0..self.n_actions {
+                    match la.as_deref_mut() {
+                        Some(l) => {
+                            let peek = l.peek(agent, &Action::Discrete(a), &mut self.next_obs)?;
+                            let next = self.next_obs.clone();
+                            let a_star = self.greedy(&next, self.theta.mean())?;
+                            self.measurement_row(s, a, &next, a_star, cut_on_done && peek.done)?;
+                        }
+                        None => self
+                            .features
+                            .dense_into(s, a, &mut self.h)
+                            .map_err(|e| num(None, e))?,
+                    }
+                    self.scores[a] = self
+                        .theta
+                        .quadratic_form(&self.h)
+                        .map_err(|e| num(None, e))?;
+                }
+                Ok(argmax_with_tie(&self.scores).0)
+            }
+            // item 1 P: Q̂ + β_t σ_Q, σ²_Q = φᵀPφ
+            ActionRule::Ucb { beta, half_life } => {
+                let beta_t = beta / (1.0 + self.train_steps as f64 / half_life);
+                for a in 0..self.n_actions {
+                    self.features
+                        .dense_into(s, a, &mut self.h)
+                        .map_err(|e| num(None, e))?;
+                    let var = self
+                        .theta
+                        .quadratic_form(&self.h)
+                        .map_err(|e| num(None, e))?;
+                    let q: f64 = self
+                        .h
+                        .iter()
+                        .zip(self.theta.mean())
+                        .map(|(x, t)| x * t)
+                        .sum();
+                    self.scores[a] = q + beta_t * var.max(0.0).sqrt();
+                }
+                Ok(argmax_with_tie(&self.scores).0)
+            }
+            // item 1 P: θ̃ ~ N(θ̂, P), greedy under θ̃
+            ActionRule::Thompson => {
+                let llt = self.theta.cov().llt(Side::Lower).map_err(|_| {
+                    num(
+                        Some(agent),
+                        makrl_kalman::KalmanError::NotPositiveDefinite {
+                            what: "P_θ (Thompson draw)",
+                        },
+                    )
+                })?;
+                let l = llt.L();
+                let n = self.h.len();
+                let z: Vec<f64> = (0..n).map(|_| standard_normal(&mut self.rng)).collect();
+                let mut sample = self.theta.mean().to_vec();
+                for j in 0..n {
+                    for i in j..n {
+                        sample[i] += l[(i, j)] * z[j];
+                    }
+                }
+                self.greedy(s, &sample)
+            }
+            ActionRule::EpsilonGreedy {
+                epsilon,
+                min_epsilon,
+                decay,
+            } => {
+                let eps = (epsilon * decay.powf(self.train_steps as f64)).max(min_epsilon);
+                if self.rng.random::<f64>() < eps {
+                    Ok(self.rng.random_range(0..self.n_actions))
+                } else {
+                    self.greedy(s, self.theta.mean())
+                }
+            }
+        }
+    }
+}
+
+impl AgentLearner for MakTd {
+    fn act(
+        &mut self,
+        observation: &[f64],
+        mode: Mode,
+        ctx: ActContext<'_>,
+    ) -> Result<Action, LearnerError> {
+        let a = match mode {
+            // Alg. 1 testing phase: a = argmax_a φ(s,a)ᵀθ
+            Mode::Test => self.greedy(observation, self.theta.mean())?,
+            Mode::Train => self.explore(observation, ctx)?,
+        };
+        Ok(Action::Discrete(a))
+    }
+
+    fn learn(
+        &mut self,
+        t: &AgentTransition<'_>,
+        diag: &mut StepDiagnostics,
+    ) -> Result<(), LearnerError> {
+        let agent = Some(t.agent);
+        let Action::Discrete(a) = t.action else {
+            return Err(LearnerError::InvalidAction {
+                reason: "MAK-TD takes discrete actions".into(),
+            });
+        };
+        let (s, s_next, r) = (t.observation, t.next_observation, t.reward);
+        if !r.is_finite() {
+            return Err(LearnerError::NonFinite {
+                agent,
+                what: "reward".into(),
+            });
+        }
+        let cut = t.terminal && self.params.terminal == Terminal::Cut;
+        // Alg. 1 l.10, Eq. 12n: h = φ(s,a) − γ φ(s', a*), a* greedy under θ̂_{k|k−1} (item 6)
+        let a_star = self.greedy(s_next, self.theta.mean())?;
+        self.measurement_row(s, a, s_next, a_star, cut)?;
+        let q_prior = self
+            .features
+            .sparse(s, a)
+            .map_err(|e| num(agent, e))?
+            .dot(self.theta.mean());
+        let td_prior: f64 = r - self
+            .h
+            .iter()
+            .zip(self.theta.mean())
+            .map(|(x, t)| x * t)
+            .sum::<f64>();
+        // Alg. 1 l.11–12: θ⁻ = F θ, P⁻ = F P Fᵀ + Q with F = I
+        self.theta
+            .predict_identity(&ProcessNoise::Isotropic(self.params.q_theta))
+            .map_err(|e| num(agent, e))?;
+        // Alg. 1 l.13–20 (Eq. 18–28): the bank over R, merged exactly in one rank-one update
+        self.bank
+            .update(&mut self.theta, &self.h, r)
+            .map_err(|e| num(agent, e))?;
+        // Alg. 1 l.21–27 (Eq. 30–38): restricted gradient step on the RBFs
+        let theta = self.theta.mean();
+        let gamma = if cut { 0.0 } else { self.params.gamma };
+        let (e, q, terms) = match self.params.loss {
+            TdLoss::RewardEq30 => {
+                let (e, terms) = self
+                    .features
+                    .reward_loss_terms(s, a, theta, r)
+                    .map_err(|e| num(agent, e))?;
+                (e, e + r, terms.to_vec())
+            }
+            TdLoss::TdSemiGradient | TdLoss::TdFullGradient => {
+                let full = self.params.loss == TdLoss::TdFullGradient;
+                let (e, terms) = self
+                    .features
+                    .td_loss_terms(s, a, s_next, a_star, gamma, theta, r, full)
+                    .map_err(|e| num(agent, e))?;
+                let q = self
+                    .features
+                    .sparse(s, a)
+                    .map_err(|e| num(agent, e))?
+                    .dot(theta);
+                (e, q, terms)
+            }
+        };
+        rgd_step(&mut self.features, &terms, theta, q, e, &self.params.rgd);
+        self.train_steps += 1;
+
+        let reward_err = (q_prior - r).powi(2);
+        diag.reward_prediction_sq_error = Some(reward_err);
+        diag.td_sq_error = Some(td_prior * td_prior);
+        diag.loss = Some(reward_err);
+        diag.action_tie = self.last_tie.take();
+        Ok(())
+    }
+
+    fn mmae_weights(&self) -> Option<&[f64]> {
+        Some(self.bank.weights())
+    }
+
+    fn memory_bytes(&self) -> usize {
+        let l = self.h.len();
+        self.features.memory_bytes()
+            + (l * l + l) * 8
+            + (3 * l + 2 * self.block_s.len() + self.next_obs.len() + self.scores.len()) * 8
+            + self.bank.candidates().len() * 4 * 8
+    }
+}
+
+pub(crate) fn standard_normal(rng: &mut MakrlRng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}

@@ -1,0 +1,209 @@
+//! MAK-TD hyper-parameters: two presets and a builder whose `check()` validates them.
+
+use makrl_core::ActionRule;
+use makrl_kalman::CovarianceForm;
+use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
+use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
+
+use crate::TdError;
+
+/// Terminal transitions (ambiguities.md item 7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Terminal {
+    /// Always bootstrap: h = φ(s,a) − γφ(s',a*) (item 7 F, the authors' code).
+    Bootstrap,
+    /// h = φ(s,a) when the agent's own done is set (item 7 P).
+    Cut,
+}
+
+/// The loss RGD descends (ambiguities.md item 9).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum TdLoss {
+    /// Paper Eq. 30: (φ(s,a)ᵀθ − r)² (item 9 F).
+    RewardEq30,
+    /// (r − hᵀθ)², semi-gradient: the next-state features are held fixed (item 9 P).
+    TdSemiGradient,
+    /// (r − hᵀθ)², full gradient through φ(s', a*) as well.
+    TdFullGradient,
+}
+
+/// Initial θ̂ (ambiguities.md item 27).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Theta0 {
+    /// θ̂₀ ~ N(0, P₀), seeded (item 27 F: "sample from N(θ₀, P_θ,0)").
+    SampleFromPrior,
+    /// θ̂₀ = 0, the prior mean (item 27 P).
+    Zero,
+}
+
+/// Validated MAK-TD parameters. Build with [`MakTdParams::faithful`] or
+/// [`MakTdParams::principled`], override fields on the builder, then `check()`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MakTdParams {
+    /// Discount γ (0.95; item 42).
+    pub gamma: f64,
+    /// Process noise Q_θ = q·I (paper 1e−7; item 23).
+    pub q_theta: f64,
+    /// Prior covariance P₀ = p₀·I (paper 10).
+    pub p0: f64,
+    /// Candidate measurement-noise variances R_j (paper: 8 values; item 24).
+    pub r_candidates: Vec<f64>,
+    /// MMAE weight rule (items 20, 21).
+    pub weight_rule: WeightRule,
+    /// Covariance form of the filter updates (Eq. 23: Joseph).
+    pub covariance_form: CovarianceForm,
+    /// Terminal handling (item 7).
+    pub terminal: Terminal,
+    /// The loss RGD descends (item 9).
+    pub loss: TdLoss,
+    /// RGD mode and rates (items 11–13, 15).
+    pub rgd: RgdParams,
+    /// Training action rule (items 1–2).
+    pub action_rule: ActionRule,
+    /// θ̂₀ (item 27).
+    pub theta0: Theta0,
+    /// RBF feature settings (items 14, 16–19).
+    pub rbf: RbfConfig,
+}
+
+/// Builder over [`MakTdParams`]; every field can be overridden.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MakTdBuilder(MakTdParams);
+
+impl MakTdParams {
+    /// Every paper-faithful (F) choice of ambiguities.md.
+    pub fn faithful() -> MakTdBuilder {
+        MakTdBuilder(MakTdParams {
+            gamma: 0.95,
+            q_theta: 1e-7,
+            p0: 10.0,
+            r_candidates: PAPER_R_CANDIDATES.to_vec(),
+            weight_rule: WeightRule::PaperEq25,
+            covariance_form: CovarianceForm::Joseph,
+            terminal: Terminal::Bootstrap,
+            loss: TdLoss::RewardEq30,
+            rgd: RgdParams {
+                mode: RgdMode::Paper {
+                    coefficient: PaperCoefficient::SqrtLossTimesQ,
+                },
+                lr_mu: 100.0,
+                lr_sigma: 200.0,
+            },
+            action_rule: ActionRule::Paper,
+            theta0: Theta0::SampleFromPrior,
+            rbf: RbfConfig::default(),
+        })
+    }
+
+    /// Every principled (P) choice of ambiguities.md.
+    pub fn principled() -> MakTdBuilder {
+        MakTdBuilder(MakTdParams {
+            gamma: 0.95,
+            q_theta: 1e-4,
+            p0: 10.0,
+            r_candidates: PAPER_R_CANDIDATES.to_vec(),
+            weight_rule: WeightRule::principled(),
+            covariance_form: CovarianceForm::Joseph,
+            terminal: Terminal::Cut,
+            loss: TdLoss::TdSemiGradient,
+            rgd: RgdParams {
+                mode: RgdMode::Principled {
+                    max_halvings: 4,
+                    min_variance: 0.05,
+                },
+                lr_mu: 1e-3,
+                lr_sigma: 1e-3,
+            },
+            action_rule: ActionRule::Ucb {
+                beta: 1.0,
+                half_life: 2_000.0,
+            },
+            theta0: Theta0::Zero,
+            rbf: RbfConfig {
+                width: WidthInit::PerDimension(0.5),
+                centre_range: (-1.0, 1.0),
+                ..RbfConfig::default()
+            },
+        })
+    }
+}
+
+macro_rules! setter {
+    ($(#[$doc:meta] $name:ident : $ty:ty),* $(,)?) => {
+        $(#[$doc] pub fn $name(mut self, value: $ty) -> Self { self.0.$name = value; self })*
+    };
+}
+
+impl MakTdBuilder {
+    setter! {
+        /// Override γ.
+        gamma: f64,
+        /// Override Q_θ = q·I.
+        q_theta: f64,
+        /// Override P₀ = p₀·I.
+        p0: f64,
+        /// Override the candidate R set.
+        r_candidates: Vec<f64>,
+        /// Override the weight rule.
+        weight_rule: WeightRule,
+        /// Override the covariance form.
+        covariance_form: CovarianceForm,
+        /// Override terminal handling.
+        terminal: Terminal,
+        /// Override the RGD loss.
+        loss: TdLoss,
+        /// Override RGD.
+        rgd: RgdParams,
+        /// Override the action rule.
+        action_rule: ActionRule,
+        /// Override θ̂₀.
+        theta0: Theta0,
+        /// Override the RBF settings.
+        rbf: RbfConfig,
+    }
+
+    /// Validate and return the parameters.
+    pub fn check(self) -> Result<MakTdParams, TdError> {
+        let p = self.0;
+        let err = |field, message: String| Err(TdError::Param { field, message });
+        if !(0.0..1.0).contains(&p.gamma) {
+            return err("gamma", format!("{} must be in [0, 1)", p.gamma));
+        }
+        if !(p.q_theta.is_finite() && p.q_theta >= 0.0) {
+            return err(
+                "q_theta",
+                format!("{} must be a non-negative number", p.q_theta),
+            );
+        }
+        if !(p.p0.is_finite() && p.p0 > 0.0) {
+            return err("p0", format!("{} must be positive", p.p0));
+        }
+        if p.r_candidates.is_empty() {
+            return err(
+                "r_candidates",
+                "the set of candidate R values is empty".into(),
+            );
+        }
+        if let Some(r) = p
+            .r_candidates
+            .iter()
+            .find(|r| !(r.is_finite() && **r > 0.0))
+        {
+            return err(
+                "r_candidates",
+                format!("{r} is not a positive noise variance"),
+            );
+        }
+        for (field, v) in [("rgd.lr_mu", p.rgd.lr_mu), ("rgd.lr_sigma", p.rgd.lr_sigma)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return err(field, format!("{v} must be a non-negative number"));
+            }
+        }
+        p.action_rule.validate().map_err(|m| TdError::Param {
+            field: "action_rule",
+            message: m,
+        })?;
+        p.rbf.validate()?;
+        Ok(p)
+    }
+}
