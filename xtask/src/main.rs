@@ -8,15 +8,8 @@ use std::process::{Command, ExitCode};
 fn cargo(args: &[&str]) -> Result<(), String> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     eprintln!("$ cargo {}", args.join(" "));
-    let status = Command::new(&cargo)
-        .args(args)
-        .status()
-        .map_err(|e| format!("could not start {cargo}: {e}"))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("`cargo {}` failed ({status})", args.join(" ")))
-    }
+    let status = Command::new(&cargo).args(args).status().map_err(|e| format!("could not start {cargo}: {e}"))?;
+    if status.success() { Ok(()) } else { Err(format!("`cargo {}` failed ({status})", args.join(" "))) }
 }
 
 fn usage() -> &'static str {
@@ -35,14 +28,7 @@ fn run(args: &[String]) -> Result<(), String> {
         }
         Some("ci") => {
             cargo(&["fmt", "--all", "--check"])?;
-            cargo(&[
-                "clippy",
-                "--workspace",
-                "--all-targets",
-                "--",
-                "-D",
-                "warnings",
-            ])?;
+            cargo(&["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"])?;
             cargo(&["test", "--workspace"])?;
             cargo(&["bench", "--workspace", "--", "--test"])?;
             cargo(&["doc", "--workspace", "--no-deps"])

@@ -25,25 +25,16 @@ impl ContinuousAction {
             });
         }
         if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-            return Err(LearnerError::NonFinite {
-                agent: None,
-                what: format!("continuous action component {i}"),
-            });
+            return Err(LearnerError::NonFinite { agent: None, what: format!("continuous action component {i}") });
         }
         let mut out = [0.0; MAX_CONTINUOUS_DIM];
         out[..values.len()].copy_from_slice(values);
-        Ok(Self {
-            len: values.len() as u8,
-            values: out,
-        })
+        Ok(Self { len: values.len() as u8, values: out })
     }
 
     /// A vector of `len` zeros (`len` is clamped to [`MAX_CONTINUOUS_DIM`]).
     pub fn zeros(len: usize) -> Self {
-        Self {
-            len: len.min(MAX_CONTINUOUS_DIM) as u8,
-            values: [0.0; MAX_CONTINUOUS_DIM],
-        }
+        Self { len: len.min(MAX_CONTINUOUS_DIM) as u8, values: [0.0; MAX_CONTINUOUS_DIM] }
     }
 
     /// The components.
@@ -109,9 +100,7 @@ impl ActionSpace {
         match (self, action) {
             (ActionSpace::Discrete { n }, Action::Discrete(a)) if a < n => Ok(()),
             (ActionSpace::Discrete { n }, Action::Discrete(a)) => {
-                Err(LearnerError::InvalidAction {
-                    reason: format!("discrete action {a} out of range 0..{n}"),
-                })
+                Err(LearnerError::InvalidAction { reason: format!("discrete action {a} out of range 0..{n}") })
             }
             (ActionSpace::Continuous { dim, low, high }, Action::Continuous(v)) => {
                 if v.as_slice().len() != *dim {
@@ -121,20 +110,14 @@ impl ActionSpace {
                         got: v.as_slice().len(),
                     });
                 }
-                match v
-                    .as_slice()
-                    .iter()
-                    .position(|x| !(*low..=*high).contains(x))
-                {
+                match v.as_slice().iter().position(|x| !(*low..=*high).contains(x)) {
                     None => Ok(()),
-                    Some(i) => Err(LearnerError::InvalidAction {
-                        reason: format!("component {i} outside [{low}, {high}]"),
-                    }),
+                    Some(i) => {
+                        Err(LearnerError::InvalidAction { reason: format!("component {i} outside [{low}, {high}]") })
+                    }
                 }
             }
-            _ => Err(LearnerError::InvalidAction {
-                reason: "action kind does not match the action space".into(),
-            }),
+            _ => Err(LearnerError::InvalidAction { reason: "action kind does not match the action space".into() }),
         }
     }
 
@@ -174,11 +157,7 @@ mod tests {
 
     #[test]
     fn continuous_space_checks_bounds_and_length() {
-        let space = ActionSpace::Continuous {
-            dim: 5,
-            low: 0.0,
-            high: 1.0,
-        };
+        let space = ActionSpace::Continuous { dim: 5, low: 0.0, high: 1.0 };
         let ok = ContinuousAction::new(&[0.0, 1.0, 0.5, 0.2, 0.0]).unwrap();
         assert!(space.check(&Action::Continuous(ok)).is_ok());
         let bad = ContinuousAction::new(&[0.0, 1.5, 0.5, 0.2, 0.0]).unwrap();

@@ -59,30 +59,15 @@ pub enum LearnerError {
 
 impl LearnerError {
     /// Wrap a numerical error from a lower-level crate.
-    pub fn numerical(
-        agent: Option<usize>,
-        source: impl std::error::Error + Send + Sync + 'static,
-    ) -> Self {
-        LearnerError::Numerical {
-            agent,
-            source: Box::new(source),
-        }
+    pub fn numerical(agent: Option<usize>, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+        LearnerError::Numerical { agent, source: Box::new(source) }
     }
 
     /// Attach an agent index to an error that does not have one yet.
     pub fn for_agent(self, agent: usize) -> Self {
         match self {
-            LearnerError::NonFinite { agent: None, what } => LearnerError::NonFinite {
-                agent: Some(agent),
-                what,
-            },
-            LearnerError::Numerical {
-                agent: None,
-                source,
-            } => LearnerError::Numerical {
-                agent: Some(agent),
-                source,
-            },
+            LearnerError::NonFinite { agent: None, what } => LearnerError::NonFinite { agent: Some(agent), what },
+            LearnerError::Numerical { agent: None, source } => LearnerError::Numerical { agent: Some(agent), source },
             other => other,
         }
     }

@@ -46,16 +46,8 @@ impl ActionRule {
                     return Err(format!("ucb.half_life = {half_life} must be positive"));
                 }
             }
-            ActionRule::EpsilonGreedy {
-                epsilon,
-                min_epsilon,
-                decay,
-            } => {
-                for (name, v) in [
-                    ("epsilon", epsilon),
-                    ("min_epsilon", min_epsilon),
-                    ("decay", decay),
-                ] {
+            ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
+                for (name, v) in [("epsilon", epsilon), ("min_epsilon", min_epsilon), ("decay", decay)] {
                     if !(0.0..=1.0).contains(&v) {
                         return Err(format!("epsilon-greedy.{name} = {v} is outside [0, 1]"));
                     }
@@ -97,31 +89,10 @@ mod tests {
 
     #[test]
     fn rules_parse_from_toml_and_validate() {
-        let r: ActionRule =
-            toml::from_str("rule = \"ucb\"\nbeta = 1.0\nhalf_life = 1000.0").unwrap();
-        assert_eq!(
-            r,
-            ActionRule::Ucb {
-                beta: 1.0,
-                half_life: 1000.0
-            }
-        );
-        assert!(
-            ActionRule::EpsilonGreedy {
-                epsilon: 1.5,
-                min_epsilon: 0.0,
-                decay: 1.0
-            }
-            .validate()
-            .is_err()
-        );
-        assert!(
-            toml::from_str::<ActionRule>("rule = \"ucb\"\nbeta = 1.0\nhalf_life = 2.0\nextra = 1")
-                .is_err()
-        );
-        assert_eq!(
-            toml::from_str::<ActionRule>("rule = \"paper\"").unwrap(),
-            ActionRule::Paper
-        );
+        let r: ActionRule = toml::from_str("rule = \"ucb\"\nbeta = 1.0\nhalf_life = 1000.0").unwrap();
+        assert_eq!(r, ActionRule::Ucb { beta: 1.0, half_life: 1000.0 });
+        assert!(ActionRule::EpsilonGreedy { epsilon: 1.5, min_epsilon: 0.0, decay: 1.0 }.validate().is_err());
+        assert!(toml::from_str::<ActionRule>("rule = \"ucb\"\nbeta = 1.0\nhalf_life = 2.0\nextra = 1").is_err());
+        assert_eq!(toml::from_str::<ActionRule>("rule = \"paper\"").unwrap(), ActionRule::Paper);
     }
 }

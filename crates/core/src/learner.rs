@@ -30,12 +30,7 @@ pub struct Peek {
 pub trait Lookahead {
     /// Simulate agent `agent` taking `action` from the current state, write its next local
     /// observation into `next_observation` and return its reward and done flag.
-    fn peek(
-        &mut self,
-        agent: usize,
-        action: &Action,
-        next_observation: &mut [f64],
-    ) -> Result<Peek, LookaheadError>;
+    fn peek(&mut self, agent: usize, action: &Action, next_observation: &mut [f64]) -> Result<Peek, LookaheadError>;
 }
 
 /// What one agent's `act` may use besides its observation.
@@ -72,12 +67,7 @@ pub struct StepDiagnostics {
 /// It sees only its own local observation, its own action and reward.
 pub trait AgentLearner {
     /// Choose an action for the local observation `observation`.
-    fn act(
-        &mut self,
-        observation: &[f64],
-        mode: Mode,
-        ctx: ActContext<'_>,
-    ) -> Result<Action, LearnerError>;
+    fn act(&mut self, observation: &[f64], mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError>;
 
     /// Learn from one transition and write this step's diagnostics into `diagnostics`.
     fn learn(
@@ -156,11 +146,7 @@ impl<L: AgentLearner> Independent<L> {
         specs: &[AgentSpec],
         mut build: impl FnMut(usize, &AgentSpec) -> Result<L, E>,
     ) -> Result<Self, E> {
-        let agents = specs
-            .iter()
-            .enumerate()
-            .map(|(i, s)| build(i, s))
-            .collect::<Result<Vec<_>, E>>()?;
+        let agents = specs.iter().enumerate().map(|(i, s)| build(i, s)).collect::<Result<Vec<_>, E>>()?;
         Ok(Self { agents })
     }
 
@@ -188,16 +174,9 @@ impl<L: AgentLearner> MultiAgentLearner for Independent<L> {
         actions: &mut [Action],
     ) -> Result<(), LearnerError> {
         let n = self.agents.len();
-        for (what, got) in [
-            ("observations", observations.len()),
-            ("actions", actions.len()),
-        ] {
+        for (what, got) in [("observations", observations.len()), ("actions", actions.len())] {
             if got != n {
-                return Err(LearnerError::Dimension {
-                    what,
-                    expected: n,
-                    got,
-                });
+                return Err(LearnerError::Dimension { what, expected: n, got });
             }
         }
         for (i, learner) in self.agents.iter_mut().enumerate() {
@@ -206,13 +185,8 @@ impl<L: AgentLearner> MultiAgentLearner for Independent<L> {
                 Some(ref mut la) => Some(&mut **la),
                 None => None,
             };
-            let ctx = ActContext {
-                agent: i,
-                lookahead: lookahead_for_agent,
-            };
-            actions[i] = learner
-                .act(&observations[i], mode, ctx)
-                .map_err(|e| e.for_agent(i))?;
+            let ctx = ActContext { agent: i, lookahead: lookahead_for_agent };
+            actions[i] = learner.act(&observations[i], mode, ctx).map_err(|e| e.for_agent(i))?;
         }
         Ok(())
     }
@@ -225,21 +199,10 @@ impl<L: AgentLearner> MultiAgentLearner for Independent<L> {
         let n = self.agents.len();
         transition.check_len(n)?;
         if diagnostics.len() != n {
-            return Err(LearnerError::Dimension {
-                what: "diagnostics",
-                expected: n,
-                got: diagnostics.len(),
-            });
+            return Err(LearnerError::Dimension { what: "diagnostics", expected: n, got: diagnostics.len() });
         }
-        for (i, (learner, diag)) in self
-            .agents
-            .iter_mut()
-            .zip(diagnostics.iter_mut())
-            .enumerate()
-        {
-            learner
-                .learn(&transition.agent(i), diag)
-                .map_err(|e| e.for_agent(i))?;
+        for (i, (learner, diag)) in self.agents.iter_mut().zip(diagnostics.iter_mut()).enumerate() {
+            learner.learn(&transition.agent(i), diag).map_err(|e| e.for_agent(i))?;
         }
         Ok(())
     }
@@ -270,12 +233,7 @@ mod tests {
     }
 
     impl AgentLearner for Echo {
-        fn act(
-            &mut self,
-            obs: &[f64],
-            _mode: Mode,
-            ctx: ActContext<'_>,
-        ) -> Result<Action, LearnerError> {
+        fn act(&mut self, obs: &[f64], _mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError> {
             if let Some(la) = ctx.lookahead {
                 let mut next = vec![0.0; obs.len()];
                 la.peek(ctx.agent, &Action::Discrete(1), &mut next)?;
@@ -284,11 +242,7 @@ mod tests {
             }
             Ok(Action::Discrete(self.last))
         }
-        fn learn(
-            &mut self,
-            t: &AgentTransition<'_>,
-            d: &mut StepDiagnostics,
-        ) -> Result<(), LearnerError> {
+        fn learn(&mut self, t: &AgentTransition<'_>, d: &mut StepDiagnostics) -> Result<(), LearnerError> {
             self.last = usize::from(t.reward > 0.0);
             d.loss = Some(t.reward);
             Ok(())
@@ -300,24 +254,15 @@ mod tests {
 
     struct Shift;
     impl Lookahead for Shift {
-        fn peek(
-            &mut self,
-            agent: usize,
-            _a: &Action,
-            out: &mut [f64],
-        ) -> Result<Peek, LookaheadError> {
+        fn peek(&mut self, agent: usize, _a: &Action, out: &mut [f64]) -> Result<Peek, LookaheadError> {
             out[0] = agent as f64 + 1.0;
-            Ok(Peek {
-                reward: 0.0,
-                done: false,
-            })
+            Ok(Peek { reward: 0.0, done: false })
         }
     }
 
     #[test]
     fn independent_routes_each_agent_its_own_data() {
-        let mut learner =
-            Independent::new(vec![Echo { last: 0, peeks: 0 }, Echo { last: 0, peeks: 0 }]);
+        let mut learner = Independent::new(vec![Echo { last: 0, peeks: 0 }, Echo { last: 0, peeks: 0 }]);
         let obs = vec![vec![0.0], vec![0.0]];
         let actions = [Action::Discrete(0); 2];
         let rewards = [1.0, -1.0];
@@ -335,9 +280,7 @@ mod tests {
         assert_eq!(diag[1].loss, Some(-1.0));
         let mut out = [Action::Discrete(9); 2];
         let mut la = Shift;
-        learner
-            .act(&obs, Mode::Train, Some(&mut la), &mut out)
-            .unwrap();
+        learner.act(&obs, Mode::Train, Some(&mut la), &mut out).unwrap();
         assert_eq!(out, [Action::Discrete(1), Action::Discrete(0)]);
         assert!(learner.agents().iter().all(|a| a.peeks == 1));
     }
@@ -346,16 +289,7 @@ mod tests {
     fn independent_rejects_wrong_agent_count() {
         let mut learner = Independent::new(vec![Echo { last: 0, peeks: 0 }]);
         let mut out = [Action::Discrete(0); 2];
-        let err = learner
-            .act(&[vec![0.0], vec![0.0]], Mode::Test, None, &mut out)
-            .unwrap_err();
-        assert!(matches!(
-            err,
-            LearnerError::Dimension {
-                expected: 1,
-                got: 2,
-                ..
-            }
-        ));
+        let err = learner.act(&[vec![0.0], vec![0.0]], Mode::Test, None, &mut out).unwrap_err();
+        assert!(matches!(err, LearnerError::Dimension { expected: 1, got: 2, .. }));
     }
 }

@@ -52,31 +52,23 @@ fn mix(mut z: u64) -> u64 {
 
 /// FNV-1a over the label bytes: a stable (platform- and version-independent) string hash.
 fn fnv1a(label: &str) -> u64 {
-    label.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
+    label.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 impl SeedTree {
     /// The root of a tree.
     pub fn new(seed: u64) -> Self {
-        Self {
-            key: mix(seed ^ 0x6d61_6b72_6c00_0000),
-        }
+        Self { key: mix(seed ^ 0x6d61_6b72_6c00_0000) }
     }
 
     /// The child named `label`.
     pub fn child(self, label: &str) -> Self {
-        Self {
-            key: mix(self.key.rotate_left(17) ^ mix(fnv1a(label))),
-        }
+        Self { key: mix(self.key.rotate_left(17) ^ mix(fnv1a(label))) }
     }
 
     /// The `index`-th child (repeat number, agent index, ...).
     pub fn index(self, index: u64) -> Self {
-        Self {
-            key: mix(self.key.rotate_left(29) ^ mix(index.wrapping_add(0x9e37_79b9_7f4a_7c15))),
-        }
+        Self { key: mix(self.key.rotate_left(29) ^ mix(index.wrapping_add(0x9e37_79b9_7f4a_7c15))) }
     }
 
     /// `self → label → index`, the usual way to name "repeat 3" or "agent 1".
@@ -108,11 +100,7 @@ impl SeedTree {
 
 /// The stream for (seed, repeat, agent, purpose): `seed → "repeat" r → "agent" a → purpose`.
 pub fn stream_rng(seed: u64, repeat: u64, agent: u64, purpose: Purpose) -> MakrlRng {
-    SeedTree::new(seed)
-        .labelled("repeat", repeat)
-        .labelled("agent", agent)
-        .purpose(purpose)
-        .rng()
+    SeedTree::new(seed).labelled("repeat", repeat).labelled("agent", agent).purpose(purpose).rng()
 }
 
 impl From<SeedTree> for MakrlRng {
@@ -133,18 +121,10 @@ mod tests {
 
     #[test]
     fn same_path_same_stream() {
-        let a: Vec<u64> = (0..5)
-            .map(|_| 0)
-            .scan(stream_rng(7, 2, 1, Purpose::Init), |r, _| {
-                Some(r.next_u64())
-            })
-            .collect();
-        let b: Vec<u64> = (0..5)
-            .map(|_| 0)
-            .scan(stream_rng(7, 2, 1, Purpose::Init), |r, _| {
-                Some(r.next_u64())
-            })
-            .collect();
+        let a: Vec<u64> =
+            (0..5).map(|_| 0).scan(stream_rng(7, 2, 1, Purpose::Init), |r, _| Some(r.next_u64())).collect();
+        let b: Vec<u64> =
+            (0..5).map(|_| 0).scan(stream_rng(7, 2, 1, Purpose::Init), |r, _| Some(r.next_u64())).collect();
         assert_eq!(a, b);
     }
 
@@ -167,10 +147,7 @@ mod tests {
             }
         }
         // swapping repeat and agent must not collide either
-        assert_ne!(
-            first(stream_rng(0, 1, 2, Purpose::Init)),
-            first(stream_rng(0, 2, 1, Purpose::Init))
-        );
+        assert_ne!(first(stream_rng(0, 1, 2, Purpose::Init)), first(stream_rng(0, 2, 1, Purpose::Init)));
         assert_ne!(
             SeedTree::new(0).child("ab").child("c").seed_u64(),
             SeedTree::new(0).child("a").child("bc").seed_u64()
@@ -182,11 +159,7 @@ mod tests {
     fn derivation_is_pinned() {
         let v = first(stream_rng(0, 0, 0, Purpose::Init));
         let w = first(SeedTree::new(42).child("scenario").index(3).rng());
-        assert_eq!(
-            (v, w),
-            (PINNED.0, PINNED.1),
-            "stream derivation changed: {v:#x} {w:#x}"
-        );
+        assert_eq!((v, w), (PINNED.0, PINNED.1), "stream derivation changed: {v:#x} {w:#x}");
     }
     const PINNED: (u64, u64) = (0x7f36_bb71_04ab_2bb5, 0xd849_90c2_0ec8_ef2c);
 
@@ -195,13 +168,7 @@ mod tests {
         // mean of 2^-64-scaled draws over 10^4 samples: within 5 sigma of 1/2
         let mut r = stream_rng(1, 0, 0, Purpose::Exploration);
         let n = 10_000;
-        let mean: f64 = (0..n)
-            .map(|_| r.next_u64() as f64 / u64::MAX as f64)
-            .sum::<f64>()
-            / n as f64;
-        assert!(
-            (mean - 0.5).abs() < 5.0 * (1.0 / 12.0f64).sqrt() / (n as f64).sqrt(),
-            "{mean}"
-        );
+        let mean: f64 = (0..n).map(|_| r.next_u64() as f64 / u64::MAX as f64).sum::<f64>() / n as f64;
+        assert!((mean - 0.5).abs() < 5.0 * (1.0 / 12.0f64).sqrt() / (n as f64).sqrt(), "{mean}");
     }
 }

@@ -56,11 +56,7 @@ impl<'a> JointTransition<'a> {
             ("transition terminals", self.terminals.len()),
         ] {
             if got != n {
-                return Err(crate::LearnerError::Dimension {
-                    what,
-                    expected: n,
-                    got,
-                });
+                return Err(crate::LearnerError::Dimension { what, expected: n, got });
             }
         }
         Ok(())

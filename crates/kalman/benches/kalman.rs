@@ -4,9 +4,7 @@ use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use faer::{Accum, Mat, Par};
-use makrl_kalman::{
-    CovarianceForm, DenseSrReference, Gaussian, MatrixNormal, ProcessNoise, kernels,
-};
+use makrl_kalman::{CovarianceForm, DenseSrReference, Gaussian, MatrixNormal, ProcessNoise, kernels};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -27,10 +25,7 @@ fn dense_vec(rng: &mut Pcg64, l: usize) -> Vec<f64> {
 fn scalar_update(c: &mut Criterion) {
     let l = 50;
     let mut group = c.benchmark_group("scalar_update_L50");
-    for (name, form) in [
-        ("joseph", CovarianceForm::Joseph),
-        ("standard", CovarianceForm::Standard),
-    ] {
+    for (name, form) in [("joseph", CovarianceForm::Joseph), ("standard", CovarianceForm::Standard)] {
         let mut rng = Pcg64::seed_from_u64(1);
         let mut g = Gaussian::isotropic(l, 10.0);
         let hs: Vec<Vec<f64>> = (0..64).map(|_| dense_vec(&mut rng, l)).collect();
@@ -50,10 +45,7 @@ fn scalar_update(c: &mut Criterion) {
 fn sr_step(c: &mut Criterion) {
     let l = 50;
     let mut group = c.benchmark_group("sr_step_L50");
-    for (name, form) in [
-        ("joseph", CovarianceForm::Joseph),
-        ("standard", CovarianceForm::Standard),
-    ] {
+    for (name, form) in [("joseph", CovarianceForm::Joseph), ("standard", CovarianceForm::Standard)] {
         let mut rng = Pcg64::seed_from_u64(2);
         let mut sr = MatrixNormal::isotropic(l, 0.0, 10.0);
         let data: Vec<(Vec<f64>, Vec<f64>)> = (0..64)
@@ -69,9 +61,7 @@ fn sr_step(c: &mut Criterion) {
             b.iter(|| {
                 i = (i + 1) % data.len();
                 sr.predict(1.0, &ProcessNoise::Isotropic(1e-2)).unwrap();
-                let up = sr
-                    .update(black_box(&data[i].0), black_box(&data[i].1), 1.0, form)
-                    .unwrap();
+                let up = sr.update(black_box(&data[i].0), black_box(&data[i].1), 1.0, form).unwrap();
                 black_box(up.log_likelihood)
             })
         });
@@ -87,20 +77,13 @@ fn sr_structured_vs_dense(c: &mut Criterion) {
         let g = dense_vec(&mut rng, l);
         let phi = dense_vec(&mut rng, l);
         let q = Mat::from_fn(l, l, |i, j| if i == j { 1e-2 } else { 0.0 });
-        let mut dense = DenseSrReference::new(
-            &Mat::zeros(l, l),
-            &Mat::from_fn(l, l, |i, j| if i == j { 10.0 } else { 0.0 }),
-        )
-        .unwrap();
+        let mut dense =
+            DenseSrReference::new(&Mat::zeros(l, l), &Mat::from_fn(l, l, |i, j| if i == j { 10.0 } else { 0.0 }))
+                .unwrap();
         group.bench_function(BenchmarkId::new("dense_joseph", l), |b| {
             b.iter(|| {
                 dense.predict(1.0, &q).unwrap();
-                black_box(
-                    dense
-                        .update(&g, &phi, 1.0, CovarianceForm::Joseph)
-                        .unwrap()
-                        .log_likelihood,
-                )
+                black_box(dense.update(&g, &phi, 1.0, CovarianceForm::Joseph).unwrap().log_likelihood)
             })
         });
         let mut sr = MatrixNormal::isotropic(l, 0.0, 10.0);
@@ -108,11 +91,7 @@ fn sr_structured_vs_dense(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new("structured_joseph", l), |b| {
             b.iter(|| {
                 sr.predict(1.0, &qn).unwrap();
-                black_box(
-                    sr.update(&g, &phi, 1.0, CovarianceForm::Joseph)
-                        .unwrap()
-                        .log_likelihood,
-                )
+                black_box(sr.update(&g, &phi, 1.0, CovarianceForm::Joseph).unwrap().log_likelihood)
             })
         });
     }
@@ -151,11 +130,5 @@ fn matvec_choice(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(
-    benches,
-    scalar_update,
-    sr_step,
-    sr_structured_vs_dense,
-    matvec_choice
-);
+criterion_group!(benches, scalar_update, sr_step, sr_structured_vs_dense, matvec_choice);
 criterion_main!(benches);

@@ -33,24 +33,14 @@ impl DenseSrReference {
             let (j, q) = (b / l, b % l);
             if p == q { s0[(i, j)] } else { 0.0 }
         });
-        Ok(Self {
-            l,
-            state: Gaussian::new(mean, cov)?,
-        })
+        Ok(Self { l, state: Gaussian::new(mean, cov)? })
     }
 
     /// Predict: vec M ← a vec M, P ← a² P + Q_S ⊗ I_L.
     pub fn predict(&mut self, a: f64, q_s: &Mat<f64>) -> Result<(), KalmanError> {
         let l = self.l;
-        let q = Mat::from_fn(l * l, l * l, |x, y| {
-            if x % l == y % l {
-                q_s[(x / l, y / l)]
-            } else {
-                0.0
-            }
-        });
-        self.state
-            .predict(&Transition::Scaled(a), &ProcessNoise::Full(q))
+        let q = Mat::from_fn(l * l, l * l, |x, y| if x % l == y % l { q_s[(x / l, y / l)] } else { 0.0 });
+        self.state.predict(&Transition::Scaled(a), &ProcessNoise::Full(q))
     }
 
     /// Update with φ = (gᵀ ⊗ I) vec(M) + n, n ~ N(0, r I_L).

@@ -4,9 +4,7 @@ use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, Par, Side};
 
 use crate::KalmanError;
-use crate::kernels::{
-    all_finite, asymmetry, dot, joseph_rank2, mat_all_finite, matvec, sym_rank1_sub, symmetrize,
-};
+use crate::kernels::{all_finite, asymmetry, dot, joseph_rank2, mat_all_finite, matvec, sym_rank1_sub, symmetrize};
 
 /// Relative tolerance for "this covariance is symmetric" checks on user-supplied matrices.
 pub(crate) const SYMMETRY_TOL: f64 = 1e-10;
@@ -47,35 +45,21 @@ impl ProcessNoise {
         match self {
             ProcessNoise::Isotropic(q) => {
                 if !q.is_finite() {
-                    return Err(KalmanError::NonFinite {
-                        what: "process noise",
-                    });
+                    return Err(KalmanError::NonFinite { what: "process noise" });
                 }
                 if *q < 0.0 {
-                    return Err(KalmanError::NegativeNoise {
-                        what: "process noise q",
-                        value: *q,
-                    });
+                    return Err(KalmanError::NegativeNoise { what: "process noise q", value: *q });
                 }
             }
             ProcessNoise::Diagonal(d) => {
                 if d.len() != n {
-                    return Err(KalmanError::Dimension {
-                        what: "process noise diagonal",
-                        expected: n,
-                        got: d.len(),
-                    });
+                    return Err(KalmanError::Dimension { what: "process noise diagonal", expected: n, got: d.len() });
                 }
                 if !all_finite(d) {
-                    return Err(KalmanError::NonFinite {
-                        what: "process noise",
-                    });
+                    return Err(KalmanError::NonFinite { what: "process noise" });
                 }
                 if let Some(&v) = d.iter().find(|v| **v < 0.0) {
-                    return Err(KalmanError::NegativeNoise {
-                        what: "process noise diagonal",
-                        value: v,
-                    });
+                    return Err(KalmanError::NegativeNoise { what: "process noise diagonal", value: v });
                 }
             }
             ProcessNoise::Full(q) => {
@@ -123,18 +107,10 @@ pub enum Transition {
 
 pub(crate) fn check_square(a: &Mat<f64>, n: usize, what: &'static str) -> Result<(), KalmanError> {
     if a.nrows() != n {
-        return Err(KalmanError::Dimension {
-            what,
-            expected: n,
-            got: a.nrows(),
-        });
+        return Err(KalmanError::Dimension { what, expected: n, got: a.nrows() });
     }
     if a.ncols() != n {
-        return Err(KalmanError::Dimension {
-            what,
-            expected: n,
-            got: a.ncols(),
-        });
+        return Err(KalmanError::Dimension { what, expected: n, got: a.ncols() });
     }
     if !mat_all_finite(a) {
         return Err(KalmanError::NonFinite { what });
@@ -145,12 +121,7 @@ pub(crate) fn check_square(a: &Mat<f64>, n: usize, what: &'static str) -> Result
 pub(crate) fn check_symmetric(a: &Mat<f64>, what: &'static str) -> Result<(), KalmanError> {
     let (gap, row, col) = asymmetry(a);
     if gap > SYMMETRY_TOL || gap.is_nan() {
-        return Err(KalmanError::Asymmetric {
-            what,
-            row,
-            col,
-            gap,
-        });
+        return Err(KalmanError::Asymmetric { what, row, col, gap });
     }
     Ok(())
 }
@@ -215,13 +186,7 @@ impl Gaussian {
         }
         check_square(&cov, n, "covariance")?;
         check_symmetric(&cov, "P")?;
-        Ok(Self {
-            mean,
-            cov,
-            u: vec![0.0; n],
-            k: vec![0.0; n],
-            tmp: None,
-        })
+        Ok(Self { mean, cov, u: vec![0.0; n], k: vec![0.0; n], tmp: None })
     }
 
     /// N(0, p₀ I) of dimension `n` (the paper's θ₀ = 0, P₀ = 10 I with p₀ = 10).
@@ -230,13 +195,7 @@ impl Gaussian {
         for i in 0..n {
             cov[(i, i)] = p0;
         }
-        Self {
-            mean: vec![0.0; n],
-            cov,
-            u: vec![0.0; n],
-            k: vec![0.0; n],
-            tmp: None,
-        }
+        Self { mean: vec![0.0; n], cov, u: vec![0.0; n], k: vec![0.0; n], tmp: None }
     }
 
     /// State dimension.
@@ -277,9 +236,7 @@ impl Gaussian {
         }
         check_symmetric(&self.cov, "P")?;
         if (0..self.dim()).any(|i| self.cov[(i, i)] < 0.0) {
-            return Err(KalmanError::NotPositiveDefinite {
-                what: "P (negative diagonal)",
-            });
+            return Err(KalmanError::NotPositiveDefinite { what: "P (negative diagonal)" });
         }
         Ok(())
     }
@@ -299,17 +256,12 @@ impl Gaussian {
             Transition::Identity => {}
             Transition::Scaled(a) => {
                 if !a.is_finite() {
-                    return Err(KalmanError::NonFinite {
-                        what: "transition scale",
-                    });
+                    return Err(KalmanError::NonFinite { what: "transition scale" });
                 }
                 self.mean.iter_mut().for_each(|x| *x *= a);
                 let a2 = a * a;
                 for j in 0..n {
-                    self.cov
-                        .col_as_slice_mut(j)
-                        .iter_mut()
-                        .for_each(|p| *p *= a2);
+                    self.cov.col_as_slice_mut(j).iter_mut().for_each(|p| *p *= a2);
                 }
             }
             Transition::Dense(fm) => {
@@ -342,16 +294,10 @@ impl Gaussian {
 
     fn check_row(&self, h: &[f64]) -> Result<(), KalmanError> {
         if h.len() != self.dim() {
-            return Err(KalmanError::Dimension {
-                what: "measurement row h",
-                expected: self.dim(),
-                got: h.len(),
-            });
+            return Err(KalmanError::Dimension { what: "measurement row h", expected: self.dim(), got: h.len() });
         }
         if !all_finite(h) {
-            return Err(KalmanError::NonFinite {
-                what: "measurement row h",
-            });
+            return Err(KalmanError::NonFinite { what: "measurement row h" });
         }
         Ok(())
     }
@@ -366,14 +312,9 @@ impl Gaussian {
         let h_p_h = dot(h, &self.u);
         let predicted = dot(h, &self.mean);
         if !h_p_h.is_finite() || !predicted.is_finite() || !all_finite(&self.u) {
-            return Err(KalmanError::NonFinite {
-                what: "projection P h",
-            });
+            return Err(KalmanError::NonFinite { what: "projection P h" });
         }
-        Ok(ScalarProjection {
-            h_p_h: h_p_h.max(0.0),
-            predicted,
-        })
+        Ok(ScalarProjection { h_p_h: h_p_h.max(0.0), predicted })
     }
 
     /// u = P h of the last [`Gaussian::project`].
@@ -385,9 +326,7 @@ impl Gaussian {
     /// [`Gaussian::project`]. For one filter with noise r: mean_step = e/s, cov_coeff = 1/s.
     pub fn apply_scalar(&mut self, mean_step: f64, cov_coeff: f64) -> Result<(), KalmanError> {
         if !mean_step.is_finite() || !cov_coeff.is_finite() {
-            return Err(KalmanError::NonFinite {
-                what: "rank-one update coefficient",
-            });
+            return Err(KalmanError::NonFinite { what: "rank-one update coefficient" });
         }
         for (x, &u) in self.mean.iter_mut().zip(&self.u) {
             *x += mean_step * u;
@@ -407,9 +346,7 @@ impl Gaussian {
         form: CovarianceForm,
     ) -> Result<ScalarUpdate<'_>, KalmanError> {
         if !y.is_finite() {
-            return Err(KalmanError::NonFinite {
-                what: "measurement y",
-            });
+            return Err(KalmanError::NonFinite { what: "measurement y" });
         }
         check_noise(r)?;
         let proj = self.project(h)?;
@@ -478,26 +415,16 @@ impl Gaussian {
         let n = self.dim();
         let m = y.len();
         if h.nrows() != m {
-            return Err(KalmanError::Dimension {
-                what: "H rows",
-                expected: m,
-                got: h.nrows(),
-            });
+            return Err(KalmanError::Dimension { what: "H rows", expected: m, got: h.nrows() });
         }
         if h.ncols() != n {
-            return Err(KalmanError::Dimension {
-                what: "H columns",
-                expected: n,
-                got: h.ncols(),
-            });
+            return Err(KalmanError::Dimension { what: "H columns", expected: n, got: h.ncols() });
         }
         if !mat_all_finite(h) {
             return Err(KalmanError::NonFinite { what: "H" });
         }
         if !all_finite(y) {
-            return Err(KalmanError::NonFinite {
-                what: "measurement y",
-            });
+            return Err(KalmanError::NonFinite { what: "measurement y" });
         }
         check_square(r, m, "R")?;
         check_symmetric(r, "R")?;
@@ -505,22 +432,12 @@ impl Gaussian {
         let par = Par::Seq;
         // P Hᵀ (n×m), S = H P Hᵀ + R (m×m)
         let mut pht = Mat::<f64>::zeros(n, m);
-        faer::linalg::matmul::matmul(
-            pht.as_mut(),
-            Accum::Replace,
-            self.cov.as_ref(),
-            h.transpose(),
-            1.0,
-            par,
-        );
+        faer::linalg::matmul::matmul(pht.as_mut(), Accum::Replace, self.cov.as_ref(), h.transpose(), 1.0, par);
         let mut s = r.clone();
         faer::linalg::matmul::matmul(s.as_mut(), Accum::Add, h.as_ref(), pht.as_ref(), 1.0, par);
         symmetrize(&mut s);
-        let llt = s
-            .llt(Side::Lower)
-            .map_err(|_| KalmanError::NotPositiveDefinite {
-                what: "innovation covariance S",
-            })?;
+        let llt =
+            s.llt(Side::Lower).map_err(|_| KalmanError::NotPositiveDefinite { what: "innovation covariance S" })?;
         // K = P Hᵀ S⁻¹ = (S⁻¹ H P)ᵀ
         let kt = llt.solve(pht.transpose().to_owned());
         let gain = kt.transpose().to_owned();
@@ -537,9 +454,7 @@ impl Gaussian {
         let log_det: f64 = (0..m).map(|i| 2.0 * l[(i, i)].ln()).sum();
         let log_likelihood = -0.5 * (m as f64 * LN_2PI + log_det + quad);
         if !log_likelihood.is_finite() || !mat_all_finite(&gain) {
-            return Err(KalmanError::NonFinite {
-                what: "vector update",
-            });
+            return Err(KalmanError::NonFinite { what: "vector update" });
         }
 
         // x += K e
@@ -549,95 +464,41 @@ impl Gaussian {
             CovarianceForm::Standard => {
                 // P − K (P Hᵀ)ᵀ
                 let mut p = self.cov.clone();
-                faer::linalg::matmul::matmul(
-                    p.as_mut(),
-                    Accum::Add,
-                    gain.as_ref(),
-                    pht.transpose(),
-                    -1.0,
-                    par,
-                );
+                faer::linalg::matmul::matmul(p.as_mut(), Accum::Add, gain.as_ref(), pht.transpose(), -1.0, par);
                 p
             }
             CovarianceForm::Joseph => {
                 let mut a = Mat::<f64>::identity(n, n);
-                faer::linalg::matmul::matmul(
-                    a.as_mut(),
-                    Accum::Add,
-                    gain.as_ref(),
-                    h.as_ref(),
-                    -1.0,
-                    par,
-                );
+                faer::linalg::matmul::matmul(a.as_mut(), Accum::Add, gain.as_ref(), h.as_ref(), -1.0, par);
                 let mut ap = Mat::<f64>::zeros(n, n);
-                faer::linalg::matmul::matmul(
-                    ap.as_mut(),
-                    Accum::Replace,
-                    a.as_ref(),
-                    self.cov.as_ref(),
-                    1.0,
-                    par,
-                );
+                faer::linalg::matmul::matmul(ap.as_mut(), Accum::Replace, a.as_ref(), self.cov.as_ref(), 1.0, par);
                 let mut p = Mat::<f64>::zeros(n, n);
-                faer::linalg::matmul::matmul(
-                    p.as_mut(),
-                    Accum::Replace,
-                    ap.as_ref(),
-                    a.transpose(),
-                    1.0,
-                    par,
-                );
+                faer::linalg::matmul::matmul(p.as_mut(), Accum::Replace, ap.as_ref(), a.transpose(), 1.0, par);
                 let mut kr = Mat::<f64>::zeros(n, m);
-                faer::linalg::matmul::matmul(
-                    kr.as_mut(),
-                    Accum::Replace,
-                    gain.as_ref(),
-                    r.as_ref(),
-                    1.0,
-                    par,
-                );
-                faer::linalg::matmul::matmul(
-                    p.as_mut(),
-                    Accum::Add,
-                    kr.as_ref(),
-                    gain.transpose(),
-                    1.0,
-                    par,
-                );
+                faer::linalg::matmul::matmul(kr.as_mut(), Accum::Replace, gain.as_ref(), r.as_ref(), 1.0, par);
+                faer::linalg::matmul::matmul(p.as_mut(), Accum::Add, kr.as_ref(), gain.transpose(), 1.0, par);
                 p
             }
         };
         let mut new_cov = new_cov;
         symmetrize(&mut new_cov);
         if !mat_all_finite(&new_cov) {
-            return Err(KalmanError::NonFinite {
-                what: "posterior covariance",
-            });
+            return Err(KalmanError::NonFinite { what: "posterior covariance" });
         }
         for (x, d) in self.mean.iter_mut().zip(&dx) {
             *x += d;
         }
         self.cov = new_cov;
-        Ok(VectorUpdate {
-            innovation,
-            innovation_covariance: s,
-            gain,
-            log_likelihood,
-        })
+        Ok(VectorUpdate { innovation, innovation_covariance: s, gain, log_likelihood })
     }
 }
 
 pub(crate) fn check_noise(r: f64) -> Result<(), KalmanError> {
     if !r.is_finite() {
-        return Err(KalmanError::NonFinite {
-            what: "measurement noise r",
-        });
+        return Err(KalmanError::NonFinite { what: "measurement noise r" });
     }
     if r < 0.0 {
-        return Err(KalmanError::NegativeNoise {
-            what: "r",
-            value: r,
-        });
+        return Err(KalmanError::NegativeNoise { what: "r", value: r });
     }
     Ok(())
 }

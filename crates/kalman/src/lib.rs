@@ -36,8 +36,8 @@ mod matrix_normal;
 pub use dense_sr::{DenseSrReference, kron_gt_identity};
 pub use error::KalmanError;
 pub use gaussian::{
-    CovarianceForm, Gaussian, ProcessNoise, ScalarProjection, ScalarUpdate, Transition,
-    VectorUpdate, gaussian_log_likelihood,
+    CovarianceForm, Gaussian, ProcessNoise, ScalarProjection, ScalarUpdate, Transition, VectorUpdate,
+    gaussian_log_likelihood,
 };
 pub use matrix_normal::{MatrixNormal, SrProjection, SrUpdate};
 

@@ -68,13 +68,7 @@ impl MatrixNormal {
         check_square(&m0, l, "successor matrix M")?;
         check_square(&s0, l, "row covariance S")?;
         check_symmetric(&s0, "S")?;
-        Ok(Self {
-            m: m0,
-            s: s0,
-            u: vec![0.0; l],
-            e: vec![0.0; l],
-            k: vec![0.0; l],
-        })
+        Ok(Self { m: m0, s: s0, u: vec![0.0; l], e: vec![0.0; l], k: vec![0.0; l] })
     }
 
     /// M₀ = m_diag · I (0 for the paper's M̂₀ = 0, 1 for the SR prior M̂₀ = I) and S₀ = p₀ I
@@ -86,13 +80,7 @@ impl MatrixNormal {
             m[(i, i)] = m_diag;
             s[(i, i)] = p0;
         }
-        Self {
-            m,
-            s,
-            u: vec![0.0; l],
-            e: vec![0.0; l],
-            k: vec![0.0; l],
-        }
+        Self { m, s, u: vec![0.0; l], e: vec![0.0; l], k: vec![0.0; l] }
     }
 
     /// L, the feature length.
@@ -113,9 +101,7 @@ impl MatrixNormal {
     /// Predict: M ← a M, S ← a² S + Q_S (paper: a = 1; AKF-SR: a = 0.9).
     pub fn predict(&mut self, a: f64, q_s: &ProcessNoise) -> Result<(), KalmanError> {
         if !a.is_finite() {
-            return Err(KalmanError::NonFinite {
-                what: "transition scale a",
-            });
+            return Err(KalmanError::NonFinite { what: "transition scale a" });
         }
         q_s.check(self.dim())?;
         if a != 1.0 {
@@ -131,11 +117,7 @@ impl MatrixNormal {
 
     fn check_vec(&self, v: &[f64], what: &'static str) -> Result<(), KalmanError> {
         if v.len() != self.dim() {
-            return Err(KalmanError::Dimension {
-                what,
-                expected: self.dim(),
-                got: v.len(),
-            });
+            return Err(KalmanError::Dimension { what, expected: self.dim(), got: v.len() });
         }
         if !all_finite(v) {
             return Err(KalmanError::NonFinite { what });
@@ -155,14 +137,9 @@ impl MatrixNormal {
         let g_s_g = dot(g, &self.u);
         let innovation_sq_norm = dot(&self.e, &self.e);
         if !g_s_g.is_finite() || !innovation_sq_norm.is_finite() || !all_finite(&self.u) {
-            return Err(KalmanError::NonFinite {
-                what: "SR projection",
-            });
+            return Err(KalmanError::NonFinite { what: "SR projection" });
         }
-        Ok(SrProjection {
-            g_s_g: g_s_g.max(0.0),
-            innovation_sq_norm,
-        })
+        Ok(SrProjection { g_s_g: g_s_g.max(0.0), innovation_sq_norm })
     }
 
     /// u = S g of the last [`MatrixNormal::project`].
@@ -180,9 +157,7 @@ impl MatrixNormal {
     /// (algorithms.md §3a): mean_coeff = E_w[1/s], cov_coeff = E_w[1/s] − (‖e‖²/L) V_w[1/s].
     pub fn apply(&mut self, mean_coeff: f64, cov_coeff: f64) -> Result<(), KalmanError> {
         if !mean_coeff.is_finite() || !cov_coeff.is_finite() {
-            return Err(KalmanError::NonFinite {
-                what: "rank-one update coefficient",
-            });
+            return Err(KalmanError::NonFinite { what: "rank-one update coefficient" });
         }
         for (k, &u) in self.k.iter_mut().zip(&self.u) {
             *k = mean_coeff * u;
@@ -245,13 +220,7 @@ impl MatrixNormal {
     /// `Var(Q) = (M̂φ)ᵀ P_θ (M̂φ) + (φᵀSφ)(‖θ̂‖² + tr P_θ)`.
     ///
     /// `scratch` must have length L.
-    pub fn q_variance(
-        &self,
-        theta_mean: &[f64],
-        theta_cov: &Mat<f64>,
-        phi: &[f64],
-        scratch: &mut [f64],
-    ) -> f64 {
+    pub fn q_variance(&self, theta_mean: &[f64], theta_cov: &Mat<f64>, phi: &[f64], scratch: &mut [f64]) -> f64 {
         matvec(&self.m, phi, scratch);
         let mut quad = 0.0;
         for (j, &yj) in scratch.iter().enumerate() {

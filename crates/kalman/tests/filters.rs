@@ -3,8 +3,8 @@
 use faer::Mat;
 use faer::linalg::solvers::Solve;
 use makrl_kalman::{
-    CovarianceForm, DenseSrReference, Gaussian, KalmanError, MatrixNormal, ProcessNoise,
-    Transition, gaussian_log_likelihood, kron_gt_identity,
+    CovarianceForm, DenseSrReference, Gaussian, KalmanError, MatrixNormal, ProcessNoise, Transition,
+    gaussian_log_likelihood, kron_gt_identity,
 };
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -54,13 +54,7 @@ fn max_abs_diff(a: &Mat<f64>, b: &Mat<f64>) -> f64 {
 
 fn kron_identity(s: &Mat<f64>) -> Mat<f64> {
     let l = s.nrows();
-    Mat::from_fn(l * l, l * l, |a, b| {
-        if a % l == b % l {
-            s[(a / l, b / l)]
-        } else {
-            0.0
-        }
-    })
+    Mat::from_fn(l * l, l * l, |a, b| if a % l == b % l { s[(a / l, b / l)] } else { 0.0 })
 }
 
 #[test]
@@ -93,9 +87,7 @@ fn structured_sr_filter_equals_dense_over_50_steps() {
         let mut worst_cov = 0.0f64;
         for step in 0..50 {
             let a = if step % 2 == 0 { 1.0 } else { 0.9 };
-            structured
-                .predict(a, &ProcessNoise::Full(q_s.clone()))
-                .unwrap();
+            structured.predict(a, &ProcessNoise::Full(q_s.clone())).unwrap();
             dense.predict(a, &q_s).unwrap();
             let g = random_vec(&mut r, l);
             let phi = random_vec(&mut r, l);
@@ -103,28 +95,15 @@ fn structured_sr_filter_equals_dense_over_50_steps() {
             let up = structured.update(&g, &phi, rr, form).unwrap();
             let (ll_s, e_s) = (up.log_likelihood, up.innovation.to_vec());
             let dup = dense.update(&g, &phi, rr, form).unwrap();
-            assert!(
-                (ll_s - dup.log_likelihood).abs() < 1e-9,
-                "log-likelihood {ll_s} vs {}",
-                dup.log_likelihood
-            );
+            assert!((ll_s - dup.log_likelihood).abs() < 1e-9, "log-likelihood {ll_s} vs {}", dup.log_likelihood);
             for (a, b) in e_s.iter().zip(&dup.innovation) {
                 assert!((a - b).abs() < 1e-10);
             }
             worst_mean = worst_mean.max(max_abs_diff(structured.mean(), &dense.mean_matrix()));
-            worst_cov = worst_cov.max(max_abs_diff(
-                &kron_identity(structured.row_cov()),
-                dense.cov(),
-            ));
+            worst_cov = worst_cov.max(max_abs_diff(&kron_identity(structured.row_cov()), dense.cov()));
         }
-        assert!(
-            worst_mean <= 1e-10,
-            "{form:?}: mean differs by {worst_mean:e}"
-        );
-        assert!(
-            worst_cov <= 1e-10,
-            "{form:?}: covariance differs by {worst_cov:e}"
-        );
+        assert!(worst_mean <= 1e-10, "{form:?}: mean differs by {worst_mean:e}");
+        assert!(worst_cov <= 1e-10, "{form:?}: covariance differs by {worst_cov:e}");
     }
 }
 
@@ -139,14 +118,8 @@ fn joseph_equals_standard_for_optimal_gain() {
         let h = random_vec(&mut r, n);
         let y = normal(&mut r);
         let rr = 10f64.powf(r.random_range(-3.0..3.0));
-        let ua = a
-            .update_scalar(&h, y, rr, CovarianceForm::Joseph)
-            .unwrap()
-            .innovation_variance;
-        let ub = b
-            .update_scalar(&h, y, rr, CovarianceForm::Standard)
-            .unwrap()
-            .innovation_variance;
+        let ua = a.update_scalar(&h, y, rr, CovarianceForm::Joseph).unwrap().innovation_variance;
+        let ub = b.update_scalar(&h, y, rr, CovarianceForm::Standard).unwrap().innovation_variance;
         assert!((ua - ub).abs() <= 1e-9 * ua.abs().max(1.0));
         a.predict_identity(&ProcessNoise::Isotropic(1e-3)).unwrap();
         b.predict_identity(&ProcessNoise::Isotropic(1e-3)).unwrap();
@@ -161,10 +134,8 @@ fn joseph_equals_standard_for_optimal_gain() {
     let h = Mat::from_fn(3, n, |_, _| normal(&mut r));
     let rm = random_spd(&mut r, 3, 0.2);
     let y = random_vec(&mut r, 3);
-    c.update_vector(&h, &y, &rm, CovarianceForm::Joseph)
-        .unwrap();
-    d.update_vector(&h, &y, &rm, CovarianceForm::Standard)
-        .unwrap();
+    c.update_vector(&h, &y, &rm, CovarianceForm::Joseph).unwrap();
+    d.update_vector(&h, &y, &rm, CovarianceForm::Standard).unwrap();
     assert!(max_abs_diff(c.cov(), d.cov()) < 1e-12);
 }
 
@@ -181,10 +152,8 @@ fn scalar_kf_equals_bayesian_linear_regression() {
     let mut xty = vec![0.0; n];
     for _ in 0..k {
         let x = random_vec(&mut r, n);
-        let y: f64 =
-            x.iter().zip(&truth).map(|(a, b)| a * b).sum::<f64>() + noise.sqrt() * normal(&mut r);
-        g.update_scalar(&x, y, noise, CovarianceForm::Joseph)
-            .unwrap();
+        let y: f64 = x.iter().zip(&truth).map(|(a, b)| a * b).sum::<f64>() + noise.sqrt() * normal(&mut r);
+        g.update_scalar(&x, y, noise, CovarianceForm::Joseph).unwrap();
         for i in 0..n {
             xty[i] += x[i] * y / noise;
             for j in 0..n {
@@ -198,11 +167,7 @@ fn scalar_kf_equals_bayesian_linear_regression() {
     let llt = xtx.llt(faer::Side::Lower).unwrap();
     let post_cov = llt.solve(Mat::<f64>::identity(n, n));
     let post_mean = llt.solve(Mat::from_fn(n, 1, |i, _| xty[i]));
-    assert!(
-        max_abs_diff(g.cov(), &post_cov) < 1e-12,
-        "{:e}",
-        max_abs_diff(g.cov(), &post_cov)
-    );
+    assert!(max_abs_diff(g.cov(), &post_cov) < 1e-12, "{:e}", max_abs_diff(g.cov(), &post_cov));
     for i in 0..n {
         assert!((g.mean()[i] - post_mean[(i, 0)]).abs() < 1e-10);
     }
@@ -210,18 +175,12 @@ fn scalar_kf_equals_bayesian_linear_regression() {
 
 #[test]
 fn scalar_update_reports_closed_form_quantities() {
-    let mut g = Gaussian::new(
-        vec![1.0, 2.0],
-        Mat::from_fn(2, 2, |i, j| if i == j { 2.0 } else { 0.5 }),
-    )
-    .unwrap();
+    let mut g = Gaussian::new(vec![1.0, 2.0], Mat::from_fn(2, 2, |i, j| if i == j { 2.0 } else { 0.5 })).unwrap();
     let h = [1.0, -1.0];
     // hᵀPh = 2 + 2 − 2·0.5 = 3, hᵀx = −1
     assert!((g.measurement_information(&h, 2.0).unwrap() - 1.5).abs() < 1e-15);
     assert!((g.d_optimal_gain(&h, 2.0).unwrap() - 0.5 * 2.5f64.ln()).abs() < 1e-15);
-    let up = g
-        .update_scalar(&h, 1.0, 2.0, CovarianceForm::Standard)
-        .unwrap();
+    let up = g.update_scalar(&h, 1.0, 2.0, CovarianceForm::Standard).unwrap();
     assert_eq!(up.innovation, 2.0);
     assert_eq!(up.innovation_variance, 5.0);
     let expect_ll = -0.5 * (2.0 * std::f64::consts::PI * 5.0).ln() - 4.0 / 10.0;
@@ -230,11 +189,7 @@ fn scalar_update_reports_closed_form_quantities() {
     // u = Ph = (1.5, −1.5), k = u/5
     assert!((up.gain[0] - 0.3).abs() < 1e-15 && (up.gain[1] + 0.3).abs() < 1e-15);
     // vector update with m = 1 reports the same log-likelihood
-    let mut v = Gaussian::new(
-        vec![1.0, 2.0],
-        Mat::from_fn(2, 2, |i, j| if i == j { 2.0 } else { 0.5 }),
-    )
-    .unwrap();
+    let mut v = Gaussian::new(vec![1.0, 2.0], Mat::from_fn(2, 2, |i, j| if i == j { 2.0 } else { 0.5 })).unwrap();
     let vu = v
         .update_vector(
             &Mat::from_fn(1, 2, |_, j| h[j]),
@@ -255,11 +210,7 @@ fn dense_transition_predict_matches_formula() {
     let p = random_spd(&mut r, n, 0.1);
     let x = random_vec(&mut r, n);
     let mut g = Gaussian::new(x.clone(), p.clone()).unwrap();
-    g.predict(
-        &Transition::Dense(f.clone()),
-        &ProcessNoise::Diagonal(vec![0.5; n]),
-    )
-    .unwrap();
+    g.predict(&Transition::Dense(f.clone()), &ProcessNoise::Diagonal(vec![0.5; n])).unwrap();
     let fp = &f * &p;
     let mut fpf = &fp * f.transpose();
     for i in 0..n {
@@ -296,58 +247,32 @@ fn bad_inputs_are_typed_errors_and_leave_state_unchanged() {
         g.update_scalar(&[0.0, 0.0, 0.0], 1.0, 0.0, CovarianceForm::Joseph),
         Err(KalmanError::NonPositiveInnovationVariance { .. })
     ));
-    assert!(matches!(
-        g.predict_identity(&ProcessNoise::Isotropic(-1.0)),
-        Err(KalmanError::NegativeNoise { .. })
-    ));
+    assert!(matches!(g.predict_identity(&ProcessNoise::Isotropic(-1.0)), Err(KalmanError::NegativeNoise { .. })));
     assert_eq!(g.mean(), &before.0[..]);
     assert_eq!(max_abs_diff(g.cov(), &before.1), 0.0);
 
-    let asym = Mat::from_fn(
-        2,
-        2,
-        |i, j| if i < j { 1.0 } else { 0.0 } + if i == j { 2.0 } else { 0.0 },
-    );
-    assert!(matches!(
-        Gaussian::new(vec![0.0; 2], asym.clone()),
-        Err(KalmanError::Asymmetric { .. })
-    ));
-    assert!(matches!(
-        MatrixNormal::new(Mat::zeros(2, 2), asym),
-        Err(KalmanError::Asymmetric { .. })
-    ));
+    let asym = Mat::from_fn(2, 2, |i, j| if i < j { 1.0 } else { 0.0 } + if i == j { 2.0 } else { 0.0 });
+    assert!(matches!(Gaussian::new(vec![0.0; 2], asym.clone()), Err(KalmanError::Asymmetric { .. })));
+    assert!(matches!(MatrixNormal::new(Mat::zeros(2, 2), asym), Err(KalmanError::Asymmetric { .. })));
 
     let mut sr = MatrixNormal::isotropic(3, 0.0, 1.0);
     let m_before = sr.mean().clone();
     assert!(matches!(
-        sr.update(
-            &[1.0, f64::NAN, 0.0],
-            &[0.0; 3],
-            1.0,
-            CovarianceForm::Joseph
-        ),
+        sr.update(&[1.0, f64::NAN, 0.0], &[0.0; 3], 1.0, CovarianceForm::Joseph),
         Err(KalmanError::NonFinite { .. })
     ));
     assert!(matches!(
         sr.update(&[0.0; 3], &[0.0; 3], 0.0, CovarianceForm::Joseph),
         Err(KalmanError::NonPositiveInnovationVariance { .. })
     ));
-    assert!(matches!(
-        sr.update(&[0.0; 2], &[0.0; 3], 1.0, CovarianceForm::Joseph),
-        Err(KalmanError::Dimension { .. })
-    ));
+    assert!(matches!(sr.update(&[0.0; 2], &[0.0; 3], 1.0, CovarianceForm::Joseph), Err(KalmanError::Dimension { .. })));
     assert_eq!(max_abs_diff(sr.mean(), &m_before), 0.0);
 
     // a non-SPD measurement noise in the vector update
     let mut v = Gaussian::isotropic(2, 1.0);
     let bad_r = Mat::from_fn(1, 1, |_, _| -5.0);
     assert!(matches!(
-        v.update_vector(
-            &Mat::from_fn(1, 2, |_, _| 1.0),
-            &[0.0],
-            &bad_r,
-            CovarianceForm::Joseph
-        ),
+        v.update_vector(&Mat::from_fn(1, 2, |_, _| 1.0), &[0.0], &bad_r, CovarianceForm::Joseph),
         Err(KalmanError::NotPositiveDefinite { .. })
     ));
 }
@@ -372,15 +297,12 @@ fn q_variance_matches_monte_carlo() {
     for _ in 0..n {
         // θ̃ = θ + L_P z; each row of M̃ = row of M + (L_S z_p)ᵀ
         let z = random_vec(&mut r, l);
-        let th: Vec<f64> = (0..l)
-            .map(|i| theta[i] + (0..l).map(|j| chol_p[(i, j)] * z[j]).sum::<f64>())
-            .collect();
+        let th: Vec<f64> = (0..l).map(|i| theta[i] + (0..l).map(|j| chol_p[(i, j)] * z[j]).sum::<f64>()).collect();
         let mut q = 0.0;
         for p in 0..l {
             let zp = random_vec(&mut r, l);
-            let row: Vec<f64> = (0..l)
-                .map(|i| m0[(p, i)] + (0..l).map(|j| chol_s[(i, j)] * zp[j]).sum::<f64>())
-                .collect();
+            let row: Vec<f64> =
+                (0..l).map(|i| m0[(p, i)] + (0..l).map(|j| chol_s[(i, j)] * zp[j]).sum::<f64>()).collect();
             q += th[p] * row.iter().zip(&phi).map(|(a, b)| a * b).sum::<f64>();
         }
         sum += q;
@@ -388,10 +310,7 @@ fn q_variance_matches_monte_carlo() {
     }
     let mean = sum / n as f64;
     let var = sum2 / n as f64 - mean * mean;
-    assert!(
-        (var - exact).abs() < 0.03 * exact,
-        "MC {var} vs exact {exact}"
-    );
+    assert!((var - exact).abs() < 0.03 * exact, "MC {var} vs exact {exact}");
     assert!((mean - sr.q_value(&theta, &phi)).abs() < 0.03 * exact.sqrt() * 3.0);
 }
 
@@ -400,11 +319,7 @@ fn structured_filter_bank_primitives_compose_to_an_update() {
     // project + apply(1/s, 1/s) is the standard update
     let l = 5;
     let mut r = rng(7);
-    let mut a = MatrixNormal::new(
-        Mat::from_fn(l, l, |_, _| normal(&mut r)),
-        random_spd(&mut r, l, 0.5),
-    )
-    .unwrap();
+    let mut a = MatrixNormal::new(Mat::from_fn(l, l, |_, _| normal(&mut r)), random_spd(&mut r, l, 0.5)).unwrap();
     let mut b = a.clone();
     let g = random_vec(&mut r, l);
     let phi = random_vec(&mut r, l);

@@ -6,9 +6,7 @@ use proptest::prelude::*;
 
 /// Smallest eigenvalue of a symmetric matrix relative to its largest |eigenvalue|.
 fn min_rel_eigenvalue(p: &Mat<f64>) -> f64 {
-    let ev = p
-        .self_adjoint_eigenvalues(faer::Side::Lower)
-        .expect("eigenvalues");
+    let ev = p.self_adjoint_eigenvalues(faer::Side::Lower).expect("eigenvalues");
     let max = ev.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     ev.iter().fold(f64::INFINITY, |m, v| m.min(*v)) / max.max(f64::MIN_POSITIVE)
 }
@@ -18,16 +16,10 @@ fn exactly_symmetric(p: &Mat<f64>) -> bool {
 }
 
 fn check_cov(p: &Mat<f64>) -> Result<(), TestCaseError> {
-    prop_assert!(
-        (0..p.ncols()).all(|j| p.col_as_slice(j).iter().all(|v| v.is_finite())),
-        "non-finite covariance"
-    );
+    prop_assert!((0..p.ncols()).all(|j| p.col_as_slice(j).iter().all(|v| v.is_finite())), "non-finite covariance");
     prop_assert!(exactly_symmetric(p), "covariance not symmetric");
     let m = min_rel_eigenvalue(p);
-    prop_assert!(
-        m > -1e-9,
-        "covariance lost PSD: min eigenvalue / max = {m:e}"
-    );
+    prop_assert!(m > -1e-9, "covariance lost PSD: min eigenvalue / max = {m:e}");
     Ok(())
 }
 

@@ -23,25 +23,15 @@ fn bank_update(c: &mut Criterion) {
         })
         .collect();
     let mut group = c.benchmark_group("mmae_update_L50_M8");
-    for (name, imp) in [
-        ("collapsed", Implementation::Collapsed),
-        ("explicit", Implementation::Explicit),
-    ] {
+    for (name, imp) in [("collapsed", Implementation::Collapsed), ("explicit", Implementation::Explicit)] {
         let mut state = Gaussian::isotropic(l, 10.0);
-        let mut bank = ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), WeightRule::principled(), imp)
-            .expect("bank");
+        let mut bank = ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), WeightRule::principled(), imp).expect("bank");
         let mut i = 0;
         group.bench_function(name, |b| {
             b.iter(|| {
                 i = (i + 1) % rows.len();
-                state
-                    .predict_identity(&ProcessNoise::Isotropic(1e-7))
-                    .expect("predict");
-                black_box(
-                    bank.update(&mut state, black_box(&rows[i]), 0.3)
-                        .expect("update")
-                        .innovation,
-                )
+                state.predict_identity(&ProcessNoise::Isotropic(1e-7)).expect("predict");
+                black_box(bank.update(&mut state, black_box(&rows[i]), 0.3).expect("update").innovation)
             })
         });
     }

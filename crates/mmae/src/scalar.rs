@@ -58,20 +58,12 @@ pub struct ScalarBank {
 
 impl ScalarBank {
     /// A bank over the candidate variances `candidates` (each > 0).
-    pub fn new(
-        candidates: Vec<f64>,
-        rule: WeightRule,
-        implementation: Implementation,
-    ) -> Result<Self, MmaeError> {
+    pub fn new(candidates: Vec<f64>, rule: WeightRule, implementation: Implementation) -> Result<Self, MmaeError> {
         if candidates.is_empty() {
-            return Err(MmaeError::Config(
-                "the set of candidate noise variances R is empty".into(),
-            ));
+            return Err(MmaeError::Config("the set of candidate noise variances R is empty".into()));
         }
         if let Some(r) = candidates.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
-            return Err(MmaeError::Config(format!(
-                "candidate noise variance {r} is not a positive number"
-            )));
+            return Err(MmaeError::Config(format!("candidate noise variance {r} is not a positive number")));
         }
         rule.validate().map_err(MmaeError::Config)?;
         let m = candidates.len();
@@ -97,12 +89,7 @@ impl ScalarBank {
 
     /// R̄ = (Σ w_j / R_j)⁻¹, the bank's effective noise for information rules (item 31 P).
     pub fn effective_noise(&self) -> f64 {
-        1.0 / self
-            .weights()
-            .iter()
-            .zip(&self.candidates)
-            .map(|(w, r)| w / r)
-            .sum::<f64>()
+        1.0 / self.weights().iter().zip(&self.candidates).map(|(w, r)| w / r).sum::<f64>()
     }
 
     /// The weights from this step's innovation e and c = hᵀP⁻h.
@@ -114,32 +101,19 @@ impl ScalarBank {
             self.log_l[j] = -0.5 * (LN_2PI + s.ln()) + self.paper_log_l[j];
         }
         let mix = {
-            let terms: Vec<f64> = prior
-                .iter()
-                .zip(&self.log_l)
-                .map(|(w, l)| w.ln() + l)
-                .collect();
+            let terms: Vec<f64> = prior.iter().zip(&self.log_l).map(|(w, l)| w.ln() + l).collect();
             let m = terms.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
             m + terms.iter().map(|t| (t - m).exp()).sum::<f64>().ln()
         };
-        self.weights
-            .update(self.rule, &self.log_l, &self.paper_log_l);
+        self.weights.update(self.rule, &self.log_l, &self.paper_log_l);
         mix
     }
 
     /// One merged update of `state` (the shared prior θ⁻, P⁻ after predict) with y = hᵀθ + v.
     /// On error `state` and the weights are unchanged.
-    pub fn update(
-        &mut self,
-        state: &mut Gaussian,
-        h: &[f64],
-        y: f64,
-    ) -> Result<MmaeUpdate, MmaeError> {
+    pub fn update(&mut self, state: &mut Gaussian, h: &[f64], y: f64) -> Result<MmaeUpdate, MmaeError> {
         if !y.is_finite() {
-            return Err(KalmanError::NonFinite {
-                what: "measurement y",
-            }
-            .into());
+            return Err(KalmanError::NonFinite { what: "measurement y" }.into());
         }
         match self.implementation {
             Implementation::Collapsed => {
@@ -147,20 +121,12 @@ impl ScalarBank {
                 let (c, e) = (proj.h_p_h, y - proj.predicted);
                 let saved = self.weights.clone();
                 let log_likelihood = self.weigh(e, c);
-                let (mean_inv_s, var_inv_s) =
-                    inverse_variance_moments(self.weights.values(), &self.candidates, c);
-                if let Err(err) = state.apply_scalar(mean_inv_s * e, mean_inv_s - e * e * var_inv_s)
-                {
+                let (mean_inv_s, var_inv_s) = inverse_variance_moments(self.weights.values(), &self.candidates, c);
+                if let Err(err) = state.apply_scalar(mean_inv_s * e, mean_inv_s - e * e * var_inv_s) {
                     self.weights = saved;
                     return Err(err.into());
                 }
-                Ok(MmaeUpdate {
-                    innovation: e,
-                    h_p_h: c,
-                    mean_inv_s,
-                    var_inv_s,
-                    log_likelihood,
-                })
+                Ok(MmaeUpdate { innovation: e, h_p_h: c, mean_inv_s, var_inv_s, log_likelihood })
             }
             Implementation::Explicit => {
                 let mut filters = Vec::with_capacity(self.candidates.len());
@@ -195,13 +161,7 @@ impl ScalarBank {
                 state.set_cov(cov)?;
                 state.mean_mut().copy_from_slice(&mean);
                 let (mean_inv_s, var_inv_s) = inverse_variance_moments(&w, &self.candidates, c);
-                Ok(MmaeUpdate {
-                    innovation: e,
-                    h_p_h: c,
-                    mean_inv_s,
-                    var_inv_s,
-                    log_likelihood,
-                })
+                Ok(MmaeUpdate { innovation: e, h_p_h: c, mean_inv_s, var_inv_s, log_likelihood })
             }
         }
     }

@@ -20,14 +20,10 @@ pub struct SrMmaeUpdate {
 
 fn check_candidates(c: &[f64]) -> Result<(), MmaeError> {
     if c.is_empty() {
-        return Err(MmaeError::Config(
-            "the set of candidate noise variances r_M is empty".into(),
-        ));
+        return Err(MmaeError::Config("the set of candidate noise variances r_M is empty".into()));
     }
     if let Some(r) = c.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
-        return Err(MmaeError::Config(format!(
-            "candidate noise variance {r} is not a positive number"
-        )));
+        return Err(MmaeError::Config(format!("candidate noise variance {r} is not a positive number")));
     }
     Ok(())
 }
@@ -58,13 +54,7 @@ impl SrMergedBank {
         check_candidates(&candidates)?;
         rule.validate().map_err(MmaeError::Config)?;
         let m = candidates.len();
-        Ok(Self {
-            candidates,
-            rule,
-            weights: Weights::uniform(m),
-            log_l: vec![0.0; m],
-            paper_log_l: vec![0.0; m],
-        })
+        Ok(Self { candidates, rule, weights: Weights::uniform(m), log_l: vec![0.0; m], paper_log_l: vec![0.0; m] })
     }
 
     /// The current weights.
@@ -73,35 +63,19 @@ impl SrMergedBank {
     }
 
     /// One merged update of `state` with φ = M g + n.
-    pub fn update(
-        &mut self,
-        state: &mut MatrixNormal,
-        g: &[f64],
-        phi: &[f64],
-    ) -> Result<SrMmaeUpdate, MmaeError> {
+    pub fn update(&mut self, state: &mut MatrixNormal, g: &[f64], phi: &[f64]) -> Result<SrMmaeUpdate, MmaeError> {
         let p = state.project(g, phi)?;
         let (c, e2) = (p.g_s_g, p.innovation_sq_norm);
         let l = state.dim();
-        sr_log_likelihoods(
-            l,
-            c,
-            e2,
-            &self.candidates,
-            &mut self.log_l,
-            &mut self.paper_log_l,
-        );
+        sr_log_likelihoods(l, c, e2, &self.candidates, &mut self.log_l, &mut self.paper_log_l);
         let saved = self.weights.clone();
-        self.weights
-            .update(self.rule, &self.log_l, &self.paper_log_l);
+        self.weights.update(self.rule, &self.log_l, &self.paper_log_l);
         let (mean, var) = inverse_variance_moments(self.weights.values(), &self.candidates, c);
         if let Err(err) = state.apply(mean, mean - (e2 / l as f64) * var) {
             self.weights = saved;
             return Err(err.into());
         }
-        Ok(SrMmaeUpdate {
-            innovation_sq_norm: e2,
-            g_s_g: c,
-        })
+        Ok(SrMmaeUpdate { innovation_sq_norm: e2, g_s_g: c })
     }
 }
 
@@ -146,26 +120,14 @@ impl SrStaticBank {
     }
 
     /// Update every filter with its own r_j and reweigh recursively (AKF-SR Eq. 29).
-    pub fn update(
-        &mut self,
-        g: &[f64],
-        phi: &[f64],
-        form: CovarianceForm,
-    ) -> Result<(), MmaeError> {
+    pub fn update(&mut self, g: &[f64], phi: &[f64], form: CovarianceForm) -> Result<(), MmaeError> {
         let mut next = self.filters.clone();
         for (j, f) in next.iter_mut().enumerate() {
             let up = f.update(g, phi, self.candidates[j], form)?;
             self.log_l[j] = up.log_likelihood;
         }
         self.filters = next;
-        self.weights.update(
-            WeightRule::Recursive {
-                stickiness: 1.0,
-                floor: 0.0,
-            },
-            &self.log_l,
-            &self.paper_log_l,
-        );
+        self.weights.update(WeightRule::Recursive { stickiness: 1.0, floor: 0.0 }, &self.log_l, &self.paper_log_l);
         Ok(())
     }
 

@@ -23,10 +23,7 @@ pub enum WeightRule {
 impl WeightRule {
     /// The principled default: recursive, stickiness 0.97, floor 1e−4 (item 21 P).
     pub fn principled() -> Self {
-        WeightRule::Recursive {
-            stickiness: 0.97,
-            floor: 1e-4,
-        }
+        WeightRule::Recursive { stickiness: 0.97, floor: 1e-4 }
     }
 
     pub(crate) fn validate(&self) -> Result<(), String> {
@@ -53,11 +50,7 @@ pub struct Weights {
 /// (algorithms.md §3a, §4).
 pub(crate) fn inverse_variance_moments(w: &[f64], candidates: &[f64], c: f64) -> (f64, f64) {
     let mean: f64 = w.iter().zip(candidates).map(|(w, r)| w / (c + r)).sum();
-    let var: f64 = w
-        .iter()
-        .zip(candidates)
-        .map(|(w, r)| w * (1.0 / (c + r) - mean).powi(2))
-        .sum();
+    let var: f64 = w.iter().zip(candidates).map(|(w, r)| w * (1.0 / (c + r) - mean).powi(2)).sum();
     (mean, var)
 }
 
@@ -73,10 +66,7 @@ impl Weights {
     /// Uniform weights over `m` models.
     pub fn uniform(m: usize) -> Self {
         let w = 1.0 / m as f64;
-        Self {
-            log_w: vec![w.ln(); m],
-            w: vec![w; m],
-        }
+        Self { log_w: vec![w.ln(); m], w: vec![w; m] }
     }
 
     /// The normalised weights.
@@ -94,9 +84,9 @@ impl Weights {
         let mut next: Vec<f64> = match rule {
             WeightRule::PaperEq25 => paper_log_l.to_vec(),
             WeightRule::PerStepLikelihood => log_l.to_vec(),
-            WeightRule::Recursive { stickiness, .. } => (0..m)
-                .map(|j| (stickiness * self.w[j] + (1.0 - stickiness) / m as f64).ln() + log_l[j])
-                .collect(),
+            WeightRule::Recursive { stickiness, .. } => {
+                (0..m).map(|j| (stickiness * self.w[j] + (1.0 - stickiness) / m as f64).ln() + log_l[j]).collect()
+            }
         };
         next.iter_mut().for_each(|v| {
             if v.is_nan() {

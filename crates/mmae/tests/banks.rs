@@ -3,9 +3,7 @@
 
 use makrl_kalman::faer::Mat;
 use makrl_kalman::{CovarianceForm, DenseSrReference, Gaussian, MatrixNormal, ProcessNoise};
-use makrl_mmae::{
-    Implementation, PAPER_R_CANDIDATES, ScalarBank, SrMergedBank, SrStaticBank, WeightRule,
-};
+use makrl_mmae::{Implementation, PAPER_R_CANDIDATES, ScalarBank, SrMergedBank, SrStaticBank, WeightRule};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -19,10 +17,7 @@ fn rules() -> [WeightRule; 4] {
     [
         WeightRule::PaperEq25,
         WeightRule::PerStepLikelihood,
-        WeightRule::Recursive {
-            stickiness: 1.0,
-            floor: 0.0,
-        },
+        WeightRule::Recursive { stickiness: 1.0, floor: 0.0 },
         WeightRule::principled(),
     ]
 }
@@ -34,23 +29,13 @@ fn collapsed_equals_explicit_over_200_steps_for_every_rule() {
         let mut r = Pcg64::seed_from_u64(1);
         let mut a = Gaussian::isotropic(l, 10.0);
         let mut b = a.clone();
-        let mut ca =
-            ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), rule, Implementation::Collapsed).unwrap();
-        let mut cb =
-            ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), rule, Implementation::Explicit).unwrap();
+        let mut ca = ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), rule, Implementation::Collapsed).unwrap();
+        let mut cb = ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), rule, Implementation::Explicit).unwrap();
         let mut worst = (0.0f64, 0.0f64, 0.0f64);
         for _ in 0..200 {
             a.predict_identity(&ProcessNoise::Isotropic(1e-3)).unwrap();
             b.predict_identity(&ProcessNoise::Isotropic(1e-3)).unwrap();
-            let h: Vec<f64> = (0..l)
-                .map(|_| {
-                    if r.random::<f64>() < 0.5 {
-                        0.0
-                    } else {
-                        normal(&mut r)
-                    }
-                })
-                .collect();
+            let h: Vec<f64> = (0..l).map(|_| if r.random::<f64>() < 0.5 { 0.0 } else { normal(&mut r) }).collect();
             let y = 3.0 * normal(&mut r);
             let ua = ca.update(&mut a, &h, y).unwrap();
             let ub = cb.update(&mut b, &h, y).unwrap();
@@ -67,10 +52,7 @@ fn collapsed_equals_explicit_over_200_steps_for_every_rule() {
                 worst.2 = worst.2.max((x - y).abs());
             }
         }
-        assert!(
-            worst.0 <= 1e-12 && worst.1 <= 1e-12 && worst.2 <= 1e-12,
-            "{rule:?}: {worst:?}"
-        );
+        assert!(worst.0 <= 1e-12 && worst.1 <= 1e-12 && worst.2 <= 1e-12, "{rule:?}: {worst:?}");
     }
 }
 
@@ -83,28 +65,15 @@ fn recursive_weights_concentrate_on_the_true_noise() {
         let theta_true: Vec<f64> = (0..l).map(|_| normal(&mut r)).collect();
         let mut state = Gaussian::isotropic(l, 10.0);
         let mut sticky_state = Gaussian::isotropic(l, 10.0);
-        let pure = WeightRule::Recursive {
-            stickiness: 1.0,
-            floor: 1e-4,
-        };
-        let mut bank =
-            ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), pure, Implementation::Collapsed).unwrap();
-        let mut sticky = ScalarBank::new(
-            PAPER_R_CANDIDATES.to_vec(),
-            WeightRule::principled(),
-            Implementation::Collapsed,
-        )
-        .unwrap();
+        let pure = WeightRule::Recursive { stickiness: 1.0, floor: 1e-4 };
+        let mut bank = ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), pure, Implementation::Collapsed).unwrap();
+        let mut sticky =
+            ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), WeightRule::principled(), Implementation::Collapsed).unwrap();
         for _ in 0..3000 {
-            state
-                .predict_identity(&ProcessNoise::Isotropic(1e-7))
-                .unwrap();
-            sticky_state
-                .predict_identity(&ProcessNoise::Isotropic(1e-7))
-                .unwrap();
+            state.predict_identity(&ProcessNoise::Isotropic(1e-7)).unwrap();
+            sticky_state.predict_identity(&ProcessNoise::Isotropic(1e-7)).unwrap();
             let h: Vec<f64> = (0..l).map(|_| normal(&mut r)).collect();
-            let y = h.iter().zip(&theta_true).map(|(a, b)| a * b).sum::<f64>()
-                + r_true.sqrt() * normal(&mut r);
+            let y = h.iter().zip(&theta_true).map(|(a, b)| a * b).sum::<f64>() + r_true.sqrt() * normal(&mut r);
             bank.update(&mut state, &h, y).unwrap();
             sticky.update(&mut sticky_state, &h, y).unwrap();
         }
@@ -121,12 +90,8 @@ fn recursive_weights_concentrate_on_the_true_noise() {
             .sum();
         assert!(far < 0.05, "sticky weights {ws:?}");
         // and per-step Eq. 25 weights cannot do this: they favour the largest R
-        let mut paper = ScalarBank::new(
-            PAPER_R_CANDIDATES.to_vec(),
-            WeightRule::PaperEq25,
-            Implementation::Collapsed,
-        )
-        .unwrap();
+        let mut paper =
+            ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), WeightRule::PaperEq25, Implementation::Collapsed).unwrap();
         let mut s2 = Gaussian::isotropic(l, 10.0);
         let h: Vec<f64> = (0..l).map(|_| normal(&mut r)).collect();
         paper.update(&mut s2, &h, 0.1).unwrap();
@@ -141,27 +106,17 @@ fn eq25_weights_are_monotone_in_r_for_every_innovation() {
     for _ in 0..500 {
         let l = 4;
         let mut state = Gaussian::isotropic(l, r.random_range(0.01..10.0));
-        let mut bank = ScalarBank::new(
-            PAPER_R_CANDIDATES.to_vec(),
-            WeightRule::PaperEq25,
-            Implementation::Collapsed,
-        )
-        .unwrap();
+        let mut bank =
+            ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), WeightRule::PaperEq25, Implementation::Collapsed).unwrap();
         let h: Vec<f64> = (0..l).map(|_| normal(&mut r)).collect();
         let y = 10f64.powf(r.random_range(-3.0..3.0)) * normal(&mut r);
         bank.update(&mut state, &h, y).unwrap();
         let w = bank.weights();
-        assert!(
-            w.windows(2).all(|p| p[1] >= p[0]),
-            "Eq. 25 weights not monotone: {w:?}"
-        );
+        assert!(w.windows(2).all(|p| p[1] >= p[0]), "Eq. 25 weights not monotone: {w:?}");
         // the full likelihood is not monotone for a small innovation
-        let mut full = ScalarBank::new(
-            PAPER_R_CANDIDATES.to_vec(),
-            WeightRule::PerStepLikelihood,
-            Implementation::Collapsed,
-        )
-        .unwrap();
+        let mut full =
+            ScalarBank::new(PAPER_R_CANDIDATES.to_vec(), WeightRule::PerStepLikelihood, Implementation::Collapsed)
+                .unwrap();
         let mut s = Gaussian::isotropic(l, 1e-3);
         full.update(&mut s, &[1.0, 0.0, 0.0, 0.0], 0.0).unwrap();
         assert!(full.weights()[0] > full.weights()[7]);
@@ -172,37 +127,19 @@ fn eq25_weights_are_monotone_in_r_for_every_innovation() {
 fn underflowing_likelihoods_still_give_normalised_weights() {
     for rule in rules() {
         let mut state = Gaussian::isotropic(3, 1e-6);
-        let mut bank =
-            ScalarBank::new(vec![1e-8, 1e-6, 1e-4], rule, Implementation::Collapsed).unwrap();
+        let mut bank = ScalarBank::new(vec![1e-8, 1e-6, 1e-4], rule, Implementation::Collapsed).unwrap();
         // e = 1e12: every likelihood underflows in the linear domain
         bank.update(&mut state, &[1.0, 0.0, 0.0], 1e12).unwrap();
         let w = bank.weights();
-        assert!(
-            w.iter().all(|x| x.is_finite() && *x >= 0.0),
-            "{rule:?}: {w:?}"
-        );
+        assert!(w.iter().all(|x| x.is_finite() && *x >= 0.0), "{rule:?}: {w:?}");
         assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         assert!(state.mean().iter().all(|v| v.is_finite()));
     }
     assert!(ScalarBank::new(vec![], WeightRule::PaperEq25, Implementation::Collapsed).is_err());
+    assert!(ScalarBank::new(vec![1.0, -0.1], WeightRule::PaperEq25, Implementation::Collapsed).is_err());
     assert!(
-        ScalarBank::new(
-            vec![1.0, -0.1],
-            WeightRule::PaperEq25,
-            Implementation::Collapsed
-        )
-        .is_err()
-    );
-    assert!(
-        ScalarBank::new(
-            vec![1.0],
-            WeightRule::Recursive {
-                stickiness: 1.5,
-                floor: 0.0
-            },
-            Implementation::Collapsed
-        )
-        .is_err()
+        ScalarBank::new(vec![1.0], WeightRule::Recursive { stickiness: 1.5, floor: 0.0 }, Implementation::Collapsed)
+            .is_err()
     );
 }
 
@@ -241,18 +178,10 @@ fn merged_sr_projection_equals_partial_trace_and_stays_spd() {
         }
         let mut cov = vec![0.0; n * n];
         for (wj, f) in w.iter().zip(&filters) {
-            let d: Vec<f64> = vec_of(f.mean())
-                .iter()
-                .zip(&mean)
-                .map(|(a, b)| a - b)
-                .collect();
+            let d: Vec<f64> = vec_of(f.mean()).iter().zip(&mean).map(|(a, b)| a - b).collect();
             for x in 0..n {
                 for y in 0..n {
-                    let kron = if x % l == y % l {
-                        f.row_cov()[(x / l, y / l)]
-                    } else {
-                        0.0
-                    };
+                    let kron = if x % l == y % l { f.row_cov()[(x / l, y / l)] } else { 0.0 };
                     cov[x * n + y] += wj * (kron + d[x] * d[y]);
                 }
             }
@@ -263,20 +192,11 @@ fn merged_sr_projection_equals_partial_trace_and_stays_spd() {
         // partial trace over the row index p: X_ij = (1/L) Σ_p Cov[(i,p),(j,p)]
         for i in 0..l {
             for j in 0..l {
-                let x: f64 = (0..l)
-                    .map(|p| cov[(i * l + p) * n + (j * l + p)])
-                    .sum::<f64>()
-                    / l as f64;
-                assert!(
-                    (state.row_cov()[(i, j)] - x).abs() < 1e-12,
-                    "step {step}: partial trace ({i},{j})"
-                );
+                let x: f64 = (0..l).map(|p| cov[(i * l + p) * n + (j * l + p)]).sum::<f64>() / l as f64;
+                assert!((state.row_cov()[(i, j)] - x).abs() < 1e-12, "step {step}: partial trace ({i},{j})");
             }
         }
-        assert!(
-            state.row_cov().llt(makrl_kalman::faer::Side::Lower).is_ok(),
-            "S′ lost positive definiteness"
-        );
+        assert!(state.row_cov().llt(makrl_kalman::faer::Side::Lower).is_ok(), "S′ lost positive definiteness");
     }
 }
 
@@ -290,29 +210,16 @@ fn static_sr_bank_equals_dense_bank() {
     let mut bank = SrStaticBank::new(&prior, cands.clone()).unwrap();
     let m0 = Mat::<f64>::zeros(l, l);
     let s0 = Mat::from_fn(l, l, |i, j| if i == j { 5.0 } else { 0.0 });
-    let mut dense: Vec<DenseSrReference> = cands
-        .iter()
-        .map(|_| DenseSrReference::new(&m0, &s0).unwrap())
-        .collect();
+    let mut dense: Vec<DenseSrReference> = cands.iter().map(|_| DenseSrReference::new(&m0, &s0).unwrap()).collect();
     let mut log_w = [(1.0 / 3.0f64).ln(); 3];
-    let truth = Mat::from_fn(l, l, |i, j| {
-        if i == j {
-            1.0
-        } else {
-            0.1 * (i as f64 - j as f64)
-        }
-    });
+    let truth = Mat::from_fn(l, l, |i, j| if i == j { 1.0 } else { 0.1 * (i as f64 - j as f64) });
     for _ in 0..50 {
         let g: Vec<f64> = (0..l).map(|_| normal(&mut r)).collect();
-        let phi: Vec<f64> = (0..l)
-            .map(|p| (0..l).map(|i| truth[(p, i)] * g[i]).sum::<f64>() + normal(&mut r))
-            .collect();
+        let phi: Vec<f64> =
+            (0..l).map(|p| (0..l).map(|i| truth[(p, i)] * g[i]).sum::<f64>() + normal(&mut r)).collect();
         bank.update(&g, &phi, CovarianceForm::Joseph).unwrap();
         for (j, d) in dense.iter_mut().enumerate() {
-            log_w[j] += d
-                .update(&g, &phi, cands[j], CovarianceForm::Joseph)
-                .unwrap()
-                .log_likelihood;
+            log_w[j] += d.update(&g, &phi, cands[j], CovarianceForm::Joseph).unwrap().log_likelihood;
         }
         let z = log_w.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         let s: f64 = log_w.iter().map(|v| (v - z).exp()).sum();
@@ -323,11 +230,7 @@ fn static_sr_bank_equals_dense_bank() {
         let mean = bank.mean();
         for p in 0..l {
             for i in 0..l {
-                let want: f64 = wd
-                    .iter()
-                    .zip(&dense)
-                    .map(|(w, d)| w * d.mean_matrix()[(p, i)])
-                    .sum();
+                let want: f64 = wd.iter().zip(&dense).map(|(w, d)| w * d.mean_matrix()[(p, i)]).sum();
                 assert!((mean[(p, i)] - want).abs() < 1e-12);
             }
         }

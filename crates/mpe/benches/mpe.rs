@@ -29,22 +29,8 @@ fn run(env: &mut Env, rng: &mut rand_pcg::Pcg64Mcg, actions: &mut [MpeAction], s
 
 fn cases() -> Vec<(&'static str, Scenario)> {
     vec![
-        (
-            "simple_spread_N3",
-            Scenario::SimpleSpread {
-                n: 3,
-                local_ratio: 0.5,
-                reward: Default::default(),
-            },
-        ),
-        (
-            "simple_tag_1adv_2good",
-            Scenario::SimpleTag {
-                num_good: 2,
-                num_adversaries: 1,
-                num_obstacles: 0,
-            },
-        ),
+        ("simple_spread_N3", Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default() }),
+        ("simple_tag_1adv_2good", Scenario::SimpleTag { num_good: 2, num_adversaries: 1, num_obstacles: 0 }),
     ]
 }
 
@@ -56,9 +42,7 @@ fn single_thread(c: &mut Criterion) {
         env.reset(Some(0));
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(1);
         let mut actions = vec![MpeAction::Discrete(0); env.num_agents()];
-        group.bench_function(name, |b| {
-            b.iter(|| black_box(run(&mut env, &mut rng, &mut actions, STEPS)))
-        });
+        group.bench_function(name, |b| b.iter(|| black_box(run(&mut env, &mut rng, &mut actions, STEPS))));
     }
     group.finish();
 }
@@ -73,20 +57,11 @@ fn batch_rayon(c: &mut Criterion) {
                 let mut env = Env::new(EnvConfig::mpe2(scenario.clone())).expect("env");
                 env.reset(Some(i));
                 let n = env.num_agents();
-                (
-                    env,
-                    rand_pcg::Pcg64Mcg::seed_from_u64(i),
-                    vec![MpeAction::Discrete(0); n],
-                )
+                (env, rand_pcg::Pcg64Mcg::seed_from_u64(i), vec![MpeAction::Discrete(0); n])
             })
             .collect();
         group.bench_function(name, |b| {
-            b.iter(|| {
-                batch
-                    .par_iter_mut()
-                    .map(|(env, rng, actions)| run(env, rng, actions, STEPS / 8))
-                    .sum::<f64>()
-            })
+            b.iter(|| batch.par_iter_mut().map(|(env, rng, actions)| run(env, rng, actions, STEPS / 8)).sum::<f64>())
         });
     }
     group.finish();

@@ -121,20 +121,16 @@ impl EnvConfig {
 
     /// The done rule in force.
     pub fn effective_done_rule(&self) -> DoneRule {
-        self.done_rule
-            .unwrap_or(if self.scenario.default_arena_exit() {
-                DoneRule::ArenaExit { bound: 1.0 }
-            } else {
-                DoneRule::Never
-            })
+        self.done_rule.unwrap_or(if self.scenario.default_arena_exit() {
+            DoneRule::ArenaExit { bound: 1.0 }
+        } else {
+            DoneRule::Never
+        })
     }
 
     /// Check every field; the message names the field.
     pub fn validate(&self) -> Result<(), MpeError> {
-        self.scenario.validate().map_err(|m| MpeError::Config {
-            field: "scenario",
-            message: m,
-        })?;
+        self.scenario.validate().map_err(|m| MpeError::Config { field: "scenario", message: m })?;
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(MpeError::Config {
                 field: "dt",
@@ -142,22 +138,13 @@ impl EnvConfig {
             });
         }
         if self.max_cycles == Some(0) {
-            return Err(MpeError::Config {
-                field: "max_cycles",
-                message: "must be at least 1".into(),
-            });
+            return Err(MpeError::Config { field: "max_cycles", message: "must be at least 1".into() });
         }
         if !self.done_penalty.is_finite() {
-            return Err(MpeError::Config {
-                field: "done_penalty",
-                message: "must be finite".into(),
-            });
+            return Err(MpeError::Config { field: "done_penalty", message: "must be finite".into() });
         }
         if !self.adversary_action_scale.is_finite() {
-            return Err(MpeError::Config {
-                field: "adversary_action_scale",
-                message: "must be finite".into(),
-            });
+            return Err(MpeError::Config { field: "adversary_action_scale", message: "must be finite".into() });
         }
         if let Some(DoneRule::ArenaExit { bound }) = self.done_rule {
             if !(bound.is_finite() && bound > 0.0) {
@@ -202,9 +189,7 @@ pub enum MpeError {
         action: usize,
     },
     /// A continuous action outside its box or not finite.
-    #[error(
-        "agent {agent} ({name}): continuous action component {component} = {value} is invalid ({why})"
-    )]
+    #[error("agent {agent} ({name}): continuous action component {component} = {value} is invalid ({why})")]
     InvalidContinuousAction {
         /// Agent index.
         agent: usize,
@@ -279,16 +264,10 @@ impl Env {
         config.validate()?;
         let legacy = config.core == Core::Legacy;
         let (agents, landmarks, built) = config.scenario.build(legacy);
-        let physics = Physics {
-            dt: config.dt,
-            integrator: config.effective_integrator(),
-            ..Physics::default()
-        };
+        let physics = Physics { dt: config.dt, integrator: config.effective_integrator(), ..Physics::default() };
         let world = World::new(agents, landmarks, physics);
         let n = world.agents.len();
-        let obs = (0..n)
-            .map(|i| vec![0.0; built.obs_dim(&world, i)])
-            .collect();
+        let obs = (0..n).map(|i| vec![0.0; built.obs_dim(&world, i)]).collect();
         let rng = match config.core {
             Core::Modern => ResetRng::Numpy(NumpyPcg64::new(0)),
             Core::Legacy => ResetRng::Legacy(Mt19937::new(0)),
@@ -387,14 +366,8 @@ impl Env {
     }
 
     /// Set an exact world state (and goal) and start an episode from it (for goldens).
-    pub fn set_state(
-        &mut self,
-        state: &WorldState,
-        goal: Option<usize>,
-    ) -> Result<&[Vec<f64>], MpeError> {
-        if state.agents.len() != self.world.agents.len()
-            || state.landmarks.len() != self.world.landmarks.len()
-        {
+    pub fn set_state(&mut self, state: &WorldState, goal: Option<usize>) -> Result<&[Vec<f64>], MpeError> {
+        if state.agents.len() != self.world.agents.len() || state.landmarks.len() != self.world.landmarks.len() {
             return Err(MpeError::InvalidState(format!(
                 "expected {} agents and {} landmarks, got {} and {}",
                 self.world.agents.len(),
@@ -403,27 +376,18 @@ impl Env {
                 state.landmarks.len()
             )));
         }
-        let finite =
-            |e: &crate::world::EntityState| e.p_pos.iter().chain(&e.p_vel).all(|v| v.is_finite());
+        let finite = |e: &crate::world::EntityState| e.p_pos.iter().chain(&e.p_vel).all(|v| v.is_finite());
         if !state.agents.iter().chain(&state.landmarks).all(finite) {
-            return Err(MpeError::InvalidState(
-                "non-finite position or velocity".into(),
-            ));
+            return Err(MpeError::InvalidState("non-finite position or velocity".into()));
         }
         if let Some(g) = goal {
             if g >= self.world.landmarks.len() {
-                return Err(MpeError::InvalidState(format!(
-                    "goal landmark {g} does not exist"
-                )));
+                return Err(MpeError::InvalidState(format!("goal landmark {g} does not exist")));
             }
         }
         self.world.state.clone_from(state);
-        self.draws = EpisodeDraws {
-            goal: goal.or(self.draws.goal),
-        };
-        if matches!(self.built.kind, Kind::Adversary { .. } | Kind::Push)
-            && self.draws.goal.is_none()
-        {
+        self.draws = EpisodeDraws { goal: goal.or(self.draws.goal) };
+        if matches!(self.built.kind, Kind::Adversary { .. } | Kind::Push) && self.draws.goal.is_none() {
             self.draws.goal = Some(0);
         }
         self.begin_episode();
@@ -469,8 +433,7 @@ impl Env {
 
     fn refresh_observations(&mut self) {
         for i in 0..self.obs.len() {
-            self.built
-                .observe(&self.world, self.draws, i, &mut self.obs[i]);
+            self.built.observe(&self.world, self.draws, i, &mut self.obs[i]);
         }
     }
 
@@ -478,11 +441,9 @@ impl Env {
         let s = self.world.sensitivity(i);
         let name = || self.world.agents[i].name.clone();
         match (self.config.core, action) {
-            (_, MpeAction::Discrete(a)) if *a >= 5 => Err(MpeError::ActionOutOfRange {
-                agent: i,
-                name: name(),
-                action: *a,
-            }),
+            (_, MpeAction::Discrete(a)) if *a >= 5 => {
+                Err(MpeError::ActionOutOfRange { agent: i, name: name(), action: *a })
+            }
             (Core::Modern, MpeAction::Discrete(a)) => {
                 let mut u = [0.0f64; 2];
                 match a {
@@ -496,11 +457,7 @@ impl Env {
             }
             (Core::Legacy, MpeAction::Discrete(a)) => {
                 let mut v = [0.0f64; 5];
-                v[*a] = if self.world.agents[i].adversary {
-                    self.config.adversary_action_scale
-                } else {
-                    1.0
-                };
+                v[*a] = if self.world.agents[i].adversary { self.config.adversary_action_scale } else { 1.0 };
                 Ok(legacy_vector_force(&v, s))
             }
             (core, MpeAction::Vector(v)) => {
@@ -540,18 +497,14 @@ impl Env {
             return Err(MpeError::EpisodeOver);
         }
         if actions.len() != n {
-            return Err(MpeError::WrongActionCount {
-                expected: n,
-                got: actions.len(),
-            });
+            return Err(MpeError::WrongActionCount { expected: n, got: actions.len() });
         }
         for (i, a) in actions.iter().enumerate() {
             self.forces[i] = self.action_force(i, a)?;
         }
         self.world.step(&self.forces);
         self.steps += 1;
-        self.built
-            .rewards(&self.world, self.draws, &mut self.raw_rewards);
+        self.built.rewards(&self.world, self.draws, &mut self.raw_rewards);
         self.refresh_observations();
         self.built.collisions(&self.world, &mut self.collisions);
         let mut any_done = false;
@@ -565,11 +518,7 @@ impl Env {
             };
             self.terminations[i] = done;
             any_done |= done;
-            self.rewards[i] = if done {
-                self.raw_rewards[i] + self.config.done_penalty
-            } else {
-                self.raw_rewards[i]
-            };
+            self.rewards[i] = if done { self.raw_rewards[i] + self.config.done_penalty } else { self.raw_rewards[i] };
         }
         let truncated = self.config.max_cycles.is_some_and(|m| self.steps >= m);
         self.truncations.fill(truncated);

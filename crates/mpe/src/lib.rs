@@ -29,6 +29,4 @@ mod world;
 
 pub use env::{Core, DoneRule, Env, EnvConfig, MpeAction, MpeError, StepOutput};
 pub use scenario::{GuidedVariant, RewardVariant, Scenario};
-pub use world::{
-    AgentBody, EntityState, Integrator, LandmarkBody, Physics, World, WorldState, dist,
-};
+pub use world::{AgentBody, EntityState, Integrator, LandmarkBody, Physics, World, WorldState, dist};

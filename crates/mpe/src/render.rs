@@ -21,11 +21,7 @@ pub struct RenderOptions {
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        Self {
-            pixels: 480,
-            extent: 1.3,
-            arena: true,
-        }
+        Self { pixels: 480, extent: 1.3, arena: true }
     }
 }
 
@@ -81,13 +77,7 @@ pub fn render_svg(
             let pts: Vec<String> = trail
                 .iter()
                 .chain(std::iter::once(state))
-                .map(|st| {
-                    format!(
-                        "{:.2},{:.2}",
-                        sx(st.agents[i].p_pos[0]),
-                        sy(st.agents[i].p_pos[1])
-                    )
-                })
+                .map(|st| format!("{:.2},{:.2}", sx(st.agents[i].p_pos[0]), sy(st.agents[i].p_pos[1])))
                 .collect();
             let _ = writeln!(
                 s,
@@ -108,10 +98,7 @@ pub fn render_svg(
         );
     }
     if let Some(text) = caption {
-        let escaped = text
-            .replace('&', "&amp;")
-            .replace('<', "&lt;")
-            .replace('>', "&gt;");
+        let escaped = text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
         let _ = writeln!(
             s,
             r##"<text x="8" y="20" font-family="sans-serif" font-size="14" fill="#222222">{escaped}</text>"##
@@ -123,15 +110,5 @@ pub fn render_svg(
 
 /// One SVG per state of an episode, each with the trail so far and a "step k" caption.
 pub fn render_episode(world: &World, states: &[WorldState], opts: RenderOptions) -> Vec<String> {
-    (0..states.len())
-        .map(|k| {
-            render_svg(
-                world,
-                &states[k],
-                &states[..k],
-                Some(&format!("step {k}")),
-                opts,
-            )
-        })
-        .collect()
+    (0..states.len()).map(|k| render_svg(world, &states[k], &states[..k], Some(&format!("step {k}")), opts)).collect()
 }

@@ -33,9 +33,7 @@ fn seed_sequence_pool(entropy: u64) -> [u32; POOL_SIZE] {
         v ^ (v >> XSHIFT)
     };
     let mix = |x: u32, y: u32| -> u32 {
-        let r = MIX_MULT_L
-            .wrapping_mul(x)
-            .wrapping_sub(MIX_MULT_R.wrapping_mul(y));
+        let r = MIX_MULT_L.wrapping_mul(x).wrapping_sub(MIX_MULT_R.wrapping_mul(y));
         r ^ (r >> XSHIFT)
     };
     let mut pool = [0u32; POOL_SIZE];
@@ -71,10 +69,7 @@ pub fn seed_sequence_u64(entropy: u64, n: usize) -> Vec<u64> {
             v ^ (v >> XSHIFT)
         })
         .collect();
-    words
-        .chunks(2)
-        .map(|c| u64::from(c[0]) | (u64::from(c[1]) << 32))
-        .collect()
+    words.chunks(2).map(|c| u64::from(c[0]) | (u64::from(c[1]) << 32)).collect()
 }
 
 /// numpy's `Generator(PCG64(seed))` restricted to the draws MPE resets use.
@@ -89,9 +84,7 @@ impl NumpyPcg64 {
         let s = seed_sequence_u64(seed, 4);
         let state = (u128::from(s[0]) << 64) | u128::from(s[1]);
         let stream = (u128::from(s[2]) << 64) | u128::from(s[3]);
-        Self {
-            core: rand_pcg::Pcg64::new(state, stream),
-        }
+        Self { core: rand_pcg::Pcg64::new(state, stream) }
     }
 
     /// The next raw 64-bit output.
@@ -152,9 +145,7 @@ impl Mt19937 {
         let mut mt = Box::new([0u32; 624]);
         mt[0] = seed;
         for i in 1..624 {
-            mt[i] = 1_812_433_253u32
-                .wrapping_mul(mt[i - 1] ^ (mt[i - 1] >> 30))
-                .wrapping_add(i as u32);
+            mt[i] = 1_812_433_253u32.wrapping_mul(mt[i - 1] ^ (mt[i - 1] >> 30)).wrapping_add(i as u32);
         }
         Self { mt, index: 624 }
     }

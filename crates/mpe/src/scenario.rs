@@ -114,18 +114,10 @@ pub(crate) struct Built {
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum Kind {
     Simple,
-    Spread {
-        local_ratio: f64,
-        reward: RewardVariant,
-    },
-    Adversary {
-        reward: RewardVariant,
-    },
+    Spread { local_ratio: f64, reward: RewardVariant },
+    Adversary { reward: RewardVariant },
     Push,
-    Tag {
-        catch: f64,
-        shaping: bool,
-    },
+    Tag { catch: f64, shaping: bool },
 }
 
 const SPREAD_COLOR: [f64; 3] = [0.35, 0.35, 0.85];
@@ -145,25 +137,11 @@ fn agent_name(legacy: bool, adversary: bool, team_index: usize, world_index: usi
 }
 
 fn body(name: String, adversary: bool, size: f64, collide: bool, color: [f64; 3]) -> AgentBody {
-    AgentBody {
-        name,
-        adversary,
-        size,
-        accel: None,
-        max_speed: None,
-        collide,
-        mass: 1.0,
-        color,
-    }
+    AgentBody { name, adversary, size, accel: None, max_speed: None, collide, mass: 1.0, color }
 }
 
 fn landmark(j: usize, size: f64, collide: bool, color: [f64; 3]) -> LandmarkBody {
-    LandmarkBody {
-        name: format!("landmark {j}"),
-        size,
-        collide,
-        color,
-    }
+    LandmarkBody { name: format!("landmark {j}"), size, collide, color }
 }
 
 impl Scenario {
@@ -175,19 +153,13 @@ impl Scenario {
                     return Err("simple_spread: n must be at least 1".into());
                 }
                 if !(0.0..=1.0).contains(&local_ratio) {
-                    return Err(format!(
-                        "simple_spread: local_ratio = {local_ratio} is outside [0, 1]"
-                    ));
+                    return Err(format!("simple_spread: local_ratio = {local_ratio} is outside [0, 1]"));
                 }
             }
             Scenario::SimpleAdversary { n: 0, .. } => {
                 return Err("simple_adversary: n must be at least 1".into());
             }
-            Scenario::SimpleTag {
-                num_good,
-                num_adversaries,
-                ..
-            } if num_good == 0 || num_adversaries == 0 => {
+            Scenario::SimpleTag { num_good, num_adversaries, .. } if num_good == 0 || num_adversaries == 0 => {
                 return Err("simple_tag: num_good and num_adversaries must be at least 1".into());
             }
             _ => {}
@@ -206,54 +178,21 @@ impl Scenario {
         let mut landmarks = Vec::new();
         let built = match *self {
             Scenario::Simple => {
-                agents.push(body(
-                    agent_name(legacy_names, false, 0, 0),
-                    false,
-                    0.05,
-                    false,
-                    [0.25, 0.25, 0.25],
-                ));
+                agents.push(body(agent_name(legacy_names, false, 0, 0), false, 0.05, false, [0.25, 0.25, 0.25]));
                 landmarks.push(landmark(0, 0.05, false, [0.75, 0.25, 0.25]));
-                Built {
-                    kind: Kind::Simple,
-                    num_adv: 0,
-                    dim_c: 0,
-                }
+                Built { kind: Kind::Simple, num_adv: 0, dim_c: 0 }
             }
-            Scenario::SimpleSpread {
-                n,
-                local_ratio,
-                reward,
-            } => {
+            Scenario::SimpleSpread { n, local_ratio, reward } => {
                 for i in 0..n {
-                    agents.push(body(
-                        agent_name(legacy_names, false, i, i),
-                        false,
-                        0.15,
-                        true,
-                        SPREAD_COLOR,
-                    ));
+                    agents.push(body(agent_name(legacy_names, false, i, i), false, 0.15, true, SPREAD_COLOR));
                 }
                 for j in 0..n {
                     landmarks.push(landmark(j, 0.05, false, LANDMARK_COLOR));
                 }
-                Built {
-                    kind: Kind::Spread {
-                        local_ratio,
-                        reward,
-                    },
-                    num_adv: 0,
-                    dim_c: 2,
-                }
+                Built { kind: Kind::Spread { local_ratio, reward }, num_adv: 0, dim_c: 2 }
             }
             Scenario::SimpleAdversary { n, reward } => {
-                agents.push(body(
-                    agent_name(legacy_names, true, 0, 0),
-                    true,
-                    0.15,
-                    false,
-                    ADV_COLOR,
-                ));
+                agents.push(body(agent_name(legacy_names, true, 0, 0), true, 0.15, false, ADV_COLOR));
                 for i in 0..n {
                     agents.push(body(
                         agent_name(legacy_names, false, i, i + 1),
@@ -266,59 +205,21 @@ impl Scenario {
                 for j in 0..n {
                     landmarks.push(landmark(j, 0.08, false, [0.15, 0.15, 0.15]));
                 }
-                Built {
-                    kind: Kind::Adversary { reward },
-                    num_adv: 1,
-                    dim_c: 2,
-                }
+                Built { kind: Kind::Adversary { reward }, num_adv: 1, dim_c: 2 }
             }
             Scenario::SimplePush => {
-                agents.push(body(
-                    agent_name(legacy_names, true, 0, 0),
-                    true,
-                    0.05,
-                    true,
-                    [0.75, 0.25, 0.25],
-                ));
-                agents.push(body(
-                    agent_name(legacy_names, false, 0, 1),
-                    false,
-                    0.05,
-                    true,
-                    [0.25, 0.25, 0.25],
-                ));
+                agents.push(body(agent_name(legacy_names, true, 0, 0), true, 0.05, true, [0.75, 0.25, 0.25]));
+                agents.push(body(agent_name(legacy_names, false, 0, 1), false, 0.05, true, [0.25, 0.25, 0.25]));
                 for j in 0..2 {
                     let mut color = [0.1, 0.1, 0.1];
                     color[j + 1] += 0.8;
                     landmarks.push(landmark(j, 0.05, false, color));
                 }
-                Built {
-                    kind: Kind::Push,
-                    num_adv: 1,
-                    dim_c: 2,
-                }
+                Built { kind: Kind::Push, num_adv: 1, dim_c: 2 }
             }
-            Scenario::SimpleTag {
-                num_good,
-                num_adversaries,
-                num_obstacles,
-            } => {
-                tag_bodies(
-                    &mut agents,
-                    &mut landmarks,
-                    legacy_names,
-                    num_adversaries,
-                    num_good,
-                    num_obstacles,
-                );
-                Built {
-                    kind: Kind::Tag {
-                        catch: 10.0,
-                        shaping: false,
-                    },
-                    num_adv: num_adversaries,
-                    dim_c: 2,
-                }
+            Scenario::SimpleTag { num_good, num_adversaries, num_obstacles } => {
+                tag_bodies(&mut agents, &mut landmarks, legacy_names, num_adversaries, num_good, num_obstacles);
+                Built { kind: Kind::Tag { catch: 10.0, shaping: false }, num_adv: num_adversaries, dim_c: 2 }
             }
             Scenario::GuidedTag { variant } => {
                 let (adv, good, catch) = match variant {
@@ -327,14 +228,7 @@ impl Scenario {
                     GuidedVariant::TwoVsOne => (1, 2, 100.0),
                 };
                 tag_bodies(&mut agents, &mut landmarks, legacy_names, adv, good, 0);
-                Built {
-                    kind: Kind::Tag {
-                        catch,
-                        shaping: true,
-                    },
-                    num_adv: adv,
-                    dim_c: 2,
-                }
+                Built { kind: Kind::Tag { catch, shaping: true }, num_adv: adv, dim_c: 2 }
             }
         };
         (agents, landmarks, built)
@@ -418,11 +312,7 @@ impl Built {
             st.p_pos = [x, y];
             st.p_vel = [0.0, 0.0];
         }
-        let lim = if matches!(self.kind, Kind::Tag { .. }) {
-            0.9
-        } else {
-            1.0
-        };
+        let lim = if matches!(self.kind, Kind::Tag { .. }) { 0.9 } else { 1.0 };
         for st in &mut world.state.landmarks {
             let x = rng.uniform(-lim, lim);
             let y = rng.uniform(-lim, lim);
@@ -554,17 +444,10 @@ impl Built {
                 let d = rel(st.agents[0].p_pos, st.landmarks[0].p_pos);
                 out[0] = -(d[0] * d[0] + d[1] * d[1]);
             }
-            Kind::Spread {
-                local_ratio,
-                reward,
-            } => {
+            Kind::Spread { local_ratio, reward } => {
                 let mut global = 0.0;
                 for l in &st.landmarks {
-                    let m = st
-                        .agents
-                        .iter()
-                        .map(|a| dist(a.p_pos, l.p_pos))
-                        .fold(f64::INFINITY, f64::min);
+                    let m = st.agents.iter().map(|a| dist(a.p_pos, l.p_pos)).fold(f64::INFINITY, f64::min);
                     global -= m;
                 }
                 match reward {
@@ -597,12 +480,8 @@ impl Built {
             }
             Kind::Adversary { reward } => {
                 let goal = st.landmarks[draws.goal.unwrap_or(0)].p_pos;
-                let adv_sum: f64 = (0..self.num_adv)
-                    .map(|a| dist(st.agents[a].p_pos, goal))
-                    .fold(0.0, |s, d| s + d);
-                let good_min = (self.num_adv..n)
-                    .map(|g| dist(st.agents[g].p_pos, goal))
-                    .fold(f64::INFINITY, f64::min);
+                let adv_sum: f64 = (0..self.num_adv).map(|a| dist(st.agents[a].p_pos, goal)).fold(0.0, |s, d| s + d);
+                let good_min = (self.num_adv..n).map(|g| dist(st.agents[g].p_pos, goal)).fold(f64::INFINITY, f64::min);
                 for (i, r) in out.iter_mut().enumerate().take(n) {
                     *r = if i < self.num_adv {
                         match reward {
@@ -619,9 +498,7 @@ impl Built {
             }
             Kind::Push => {
                 let goal = st.landmarks[draws.goal.unwrap_or(0)].p_pos;
-                let good_min = (self.num_adv..n)
-                    .map(|g| dist(st.agents[g].p_pos, goal))
-                    .fold(f64::INFINITY, f64::min);
+                let good_min = (self.num_adv..n).map(|g| dist(st.agents[g].p_pos, goal)).fold(f64::INFINITY, f64::min);
                 for (i, r) in out.iter_mut().enumerate().take(n) {
                     *r = if i < self.num_adv {
                         good_min - dist(goal, st.agents[i].p_pos)
@@ -636,9 +513,8 @@ impl Built {
                 let mut adv = 0.0;
                 if shaping {
                     for a in 0..na {
-                        let m = (na..n)
-                            .map(|g| dist(st.agents[g].p_pos, st.agents[a].p_pos))
-                            .fold(f64::INFINITY, f64::min);
+                        let m =
+                            (na..n).map(|g| dist(st.agents[g].p_pos, st.agents[a].p_pos)).fold(f64::INFINITY, f64::min);
                         adv -= 0.1 * m;
                     }
                 }

@@ -151,43 +151,26 @@ impl World {
             agents: vec![EntityState::default(); n],
             landmarks: vec![EntityState::default(); landmarks.len()],
         };
-        Self {
-            agents,
-            landmarks,
-            physics,
-            state,
-            pairs,
-            force: vec![[0.0; 2]; n],
-        }
+        Self { agents, landmarks, physics, state, pairs, force: vec![[0.0; 2]; n] }
     }
 
     /// Position of entity `e` in entity order (agents, then landmarks).
     #[inline]
     fn pos(&self, e: usize) -> [f64; 2] {
         let n = self.agents.len();
-        if e < n {
-            self.state.agents[e].p_pos
-        } else {
-            self.state.landmarks[e - n].p_pos
-        }
+        if e < n { self.state.agents[e].p_pos } else { self.state.landmarks[e - n].p_pos }
     }
 
     #[inline]
     fn size(&self, e: usize) -> f64 {
         let n = self.agents.len();
-        if e < n {
-            self.agents[e].size
-        } else {
-            self.landmarks[e - n].size
-        }
+        if e < n { self.agents[e].size } else { self.landmarks[e - n].size }
     }
 
     /// The force gain of agent `i`.
     #[inline]
     pub fn sensitivity(&self, i: usize) -> f64 {
-        self.agents[i]
-            .accel
-            .unwrap_or(self.physics.default_sensitivity)
+        self.agents[i].accel.unwrap_or(self.physics.default_sensitivity)
     }
 
     /// One world step with the scaled action force `u[i]` of every agent (mpe.md §3).
@@ -226,28 +209,16 @@ impl World {
             let f = self.force[i];
             match self.physics.integrator {
                 Integrator::Modern => {
-                    st.p_pos = [
-                        st.p_pos[0] + st.p_vel[0] * dt,
-                        st.p_pos[1] + st.p_vel[1] * dt,
-                    ];
+                    st.p_pos = [st.p_pos[0] + st.p_vel[0] * dt, st.p_pos[1] + st.p_vel[1] * dt];
                     st.p_vel = [st.p_vel[0] * keep, st.p_vel[1] * keep];
-                    st.p_vel = [
-                        st.p_vel[0] + (f[0] / body.mass) * dt,
-                        st.p_vel[1] + (f[1] / body.mass) * dt,
-                    ];
+                    st.p_vel = [st.p_vel[0] + (f[0] / body.mass) * dt, st.p_vel[1] + (f[1] / body.mass) * dt];
                     clamp_speed(&mut st.p_vel, body.max_speed);
                 }
                 Integrator::Legacy => {
                     st.p_vel = [st.p_vel[0] * keep, st.p_vel[1] * keep];
-                    st.p_vel = [
-                        st.p_vel[0] + (f[0] / body.mass) * dt,
-                        st.p_vel[1] + (f[1] / body.mass) * dt,
-                    ];
+                    st.p_vel = [st.p_vel[0] + (f[0] / body.mass) * dt, st.p_vel[1] + (f[1] / body.mass) * dt];
                     clamp_speed(&mut st.p_vel, body.max_speed);
-                    st.p_pos = [
-                        st.p_pos[0] + st.p_vel[0] * dt,
-                        st.p_pos[1] + st.p_vel[1] * dt,
-                    ];
+                    st.p_pos = [st.p_pos[0] + st.p_vel[0] * dt, st.p_pos[1] + st.p_vel[1] * dt];
                 }
             }
         }
@@ -256,8 +227,7 @@ impl World {
     /// Whether agents `i` and `j` overlap: dist < size_i + size_j (strict).
     #[inline]
     pub fn agents_touch(&self, i: usize, j: usize) -> bool {
-        dist(self.state.agents[i].p_pos, self.state.agents[j].p_pos)
-            < self.agents[i].size + self.agents[j].size
+        dist(self.state.agents[i].p_pos, self.state.agents[j].p_pos) < self.agents[i].size + self.agents[j].size
     }
 }
 

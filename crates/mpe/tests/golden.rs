@@ -4,15 +4,12 @@
 use std::path::{Path, PathBuf};
 
 use makrl_mpe::{
-    Core, EntityState, Env, EnvConfig, GuidedVariant, MpeAction, MpeError, RewardVariant, Scenario,
-    WorldState,
+    Core, EntityState, Env, EnvConfig, GuidedVariant, MpeAction, MpeError, RewardVariant, Scenario, WorldState,
 };
 use serde_json::Value;
 
 fn golden_dir(sub: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/golden")
-        .join(sub)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/golden").join(sub)
 }
 
 fn files(sub: &str) -> Vec<PathBuf> {
@@ -34,23 +31,10 @@ fn pair(v: &Value) -> [f64; 2] {
 }
 
 fn state_of(v: &Value) -> WorldState {
-    let ent = |e: &Value| EntityState {
-        p_pos: pair(&e["p_pos"]),
-        p_vel: pair(&e["p_vel"]),
-    };
+    let ent = |e: &Value| EntityState { p_pos: pair(&e["p_pos"]), p_vel: pair(&e["p_vel"]) };
     WorldState {
-        agents: v["agents"]
-            .as_array()
-            .expect("agents")
-            .iter()
-            .map(ent)
-            .collect(),
-        landmarks: v["landmarks"]
-            .as_array()
-            .expect("landmarks")
-            .iter()
-            .map(ent)
-            .collect(),
+        agents: v["agents"].as_array().expect("agents").iter().map(ent).collect(),
+        landmarks: v["landmarks"].as_array().expect("landmarks").iter().map(ent).collect(),
     }
 }
 
@@ -70,17 +54,9 @@ struct Worst {
 
 fn cmp_state(w: &mut Worst, got: &WorldState, want: &WorldState, ctx: &str) {
     assert_eq!(got.agents.len(), want.agents.len(), "{ctx}");
-    for (g, e) in got
-        .agents
-        .iter()
-        .zip(&want.agents)
-        .chain(got.landmarks.iter().zip(&want.landmarks))
-    {
+    for (g, e) in got.agents.iter().zip(&want.agents).chain(got.landmarks.iter().zip(&want.landmarks)) {
         for k in 0..2 {
-            w.state = w
-                .state
-                .max((g.p_pos[k] - e.p_pos[k]).abs())
-                .max((g.p_vel[k] - e.p_vel[k]).abs());
+            w.state = w.state.max((g.p_pos[k] - e.p_pos[k]).abs()).max((g.p_vel[k] - e.p_vel[k]).abs());
         }
     }
     assert!(w.state <= 1e-12, "{ctx}: state differs by {:e}", w.state);
@@ -103,11 +79,7 @@ fn cmp_obs(w: &mut Worst, env: &Env, obs64: &Value, obs32: &Value, names: &[Stri
         }
         w.compared += got.len();
     }
-    assert!(
-        w.obs <= 1e-12,
-        "{ctx}: f64 observation differs by {:e}",
-        w.obs
-    );
+    assert!(w.obs <= 1e-12, "{ctx}: f64 observation differs by {:e}", w.obs);
     assert_eq!(w.f32_mismatches, 0, "{ctx}: f32 observations differ");
 }
 
@@ -120,10 +92,7 @@ fn modern_scenario(g: &Value) -> Scenario {
             local_ratio: f(&kw["local_ratio"]),
             reward: RewardVariant::Modern,
         },
-        "simple_adversary_v3" => Scenario::SimpleAdversary {
-            n: usize_of(kw, "N"),
-            reward: RewardVariant::Modern,
-        },
+        "simple_adversary_v3" => Scenario::SimpleAdversary { n: usize_of(kw, "N"), reward: RewardVariant::Modern },
         "simple_push_v3" => Scenario::SimplePush,
         "simple_tag_v3" => Scenario::SimpleTag {
             num_good: usize_of(kw, "num_good"),
@@ -136,111 +105,44 @@ fn modern_scenario(g: &Value) -> Scenario {
 
 fn legacy_scenario(g: &Value) -> Scenario {
     match g["env"].as_str().expect("env") {
-        "simple_tag_guided" => Scenario::GuidedTag {
-            variant: GuidedVariant::OneVsOne,
-        },
-        "simple_tag_guided_1v2" => Scenario::GuidedTag {
-            variant: GuidedVariant::OneVsTwo,
-        },
-        "simple_tag_guided_2v1" => Scenario::GuidedTag {
-            variant: GuidedVariant::TwoVsOne,
-        },
-        "simple_tag" => Scenario::SimpleTag {
-            num_good: 1,
-            num_adversaries: 3,
-            num_obstacles: 2,
-        },
-        "simple_spread" => Scenario::SimpleSpread {
-            n: 3,
-            local_ratio: 0.5,
-            reward: RewardVariant::Original,
-        },
-        "simple_adversary" => Scenario::SimpleAdversary {
-            n: 2,
-            reward: RewardVariant::Original,
-        },
+        "simple_tag_guided" => Scenario::GuidedTag { variant: GuidedVariant::OneVsOne },
+        "simple_tag_guided_1v2" => Scenario::GuidedTag { variant: GuidedVariant::OneVsTwo },
+        "simple_tag_guided_2v1" => Scenario::GuidedTag { variant: GuidedVariant::TwoVsOne },
+        "simple_tag" => Scenario::SimpleTag { num_good: 1, num_adversaries: 3, num_obstacles: 2 },
+        "simple_spread" => Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: RewardVariant::Original },
+        "simple_adversary" => Scenario::SimpleAdversary { n: 2, reward: RewardVariant::Original },
         "simple_push" => Scenario::SimplePush,
         other => panic!("unknown env {other}"),
     }
 }
 
 fn names_of(g: &Value) -> Vec<String> {
-    g["agents"]
-        .as_array()
-        .expect("agents")
-        .iter()
-        .map(|a| a["name"].as_str().expect("name").to_string())
-        .collect()
+    g["agents"].as_array().expect("agents").iter().map(|a| a["name"].as_str().expect("name").to_string()).collect()
 }
 
 fn check_bodies(env: &Env, g: &Value, ctx: &str) {
-    for (body, want) in env
-        .world()
-        .agents
-        .iter()
-        .zip(g["agents"].as_array().expect("agents"))
-    {
+    for (body, want) in env.world().agents.iter().zip(g["agents"].as_array().expect("agents")) {
         assert_eq!(body.name, want["name"].as_str().expect("name"), "{ctx}");
         assert_eq!(body.size, f(&want["size"]), "{ctx}: size of {}", body.name);
-        assert_eq!(
-            body.accel,
-            want["accel"].as_f64(),
-            "{ctx}: accel of {}",
-            body.name
-        );
-        assert_eq!(
-            body.max_speed,
-            want["max_speed"].as_f64(),
-            "{ctx}: max_speed of {}",
-            body.name
-        );
-        assert_eq!(
-            body.collide,
-            want["collide"].as_bool().expect("collide"),
-            "{ctx}"
-        );
-        assert_eq!(
-            body.adversary,
-            want["adversary"].as_bool().expect("adversary"),
-            "{ctx}"
-        );
+        assert_eq!(body.accel, want["accel"].as_f64(), "{ctx}: accel of {}", body.name);
+        assert_eq!(body.max_speed, want["max_speed"].as_f64(), "{ctx}: max_speed of {}", body.name);
+        assert_eq!(body.collide, want["collide"].as_bool().expect("collide"), "{ctx}");
+        assert_eq!(body.adversary, want["adversary"].as_bool().expect("adversary"), "{ctx}");
     }
-    assert_eq!(
-        env.world().landmarks.len(),
-        g["landmarks"].as_array().expect("landmarks").len(),
-        "{ctx}"
-    );
-    for (body, want) in env
-        .world()
-        .landmarks
-        .iter()
-        .zip(g["landmarks"].as_array().expect("landmarks"))
-    {
+    assert_eq!(env.world().landmarks.len(), g["landmarks"].as_array().expect("landmarks").len(), "{ctx}");
+    for (body, want) in env.world().landmarks.iter().zip(g["landmarks"].as_array().expect("landmarks")) {
         assert_eq!(body.size, f(&want["size"]), "{ctx}");
-        assert_eq!(
-            body.collide,
-            want["collide"].as_bool().expect("collide"),
-            "{ctx}"
-        );
+        assert_eq!(body.collide, want["collide"].as_bool().expect("collide"), "{ctx}");
     }
     let dims = env.obs_dims();
     for (i, n) in names_of(g).iter().enumerate() {
-        assert_eq!(
-            dims[i],
-            usize_of(&g["obs_dims"], n),
-            "{ctx}: obs dim of {n}"
-        );
+        assert_eq!(dims[i], usize_of(&g["obs_dims"], n), "{ctx}: obs dim of {n}");
     }
 }
 
 fn replay(path: &Path, legacy: bool) -> Worst {
-    let ctx = path
-        .file_name()
-        .expect("name")
-        .to_string_lossy()
-        .to_string();
-    let g: Value =
-        serde_json::from_str(&std::fs::read_to_string(path).expect("read")).expect("json");
+    let ctx = path.file_name().expect("name").to_string_lossy().to_string();
+    let g: Value = serde_json::from_str(&std::fs::read_to_string(path).expect("read")).expect("json");
     let mut config = if legacy {
         let mut c = EnvConfig::legacy(legacy_scenario(&g));
         c.end_on_done = false; // the files keep stepping after done
@@ -264,88 +166,37 @@ fn replay(path: &Path, legacy: bool) -> Worst {
 
     // seed parity: the reference reset from the recorded seed, bit for bit
     env.reset(Some(g["seed"].as_u64().expect("seed")));
-    assert_eq!(
-        env.state(),
-        &initial,
-        "{ctx}: initial state from the seed differs"
-    );
+    assert_eq!(env.state(), &initial, "{ctx}: initial state from the seed differs");
     assert_eq!(env.goal(), goal, "{ctx}: goal from the seed differs");
 
     env.set_state(&initial, goal).expect("set_state");
-    cmp_obs(
-        &mut w,
-        &env,
-        &g["initial_obs_f64"],
-        &g["initial_obs"],
-        &names,
-        &ctx,
-    );
+    cmp_obs(&mut w, &env, &g["initial_obs_f64"], &g["initial_obs"], &names, &ctx);
     let steps = g["steps"].as_array().expect("steps");
     for step in steps {
         let t = step["t"].as_u64().expect("t");
         let sctx = format!("{ctx} t={t}");
-        let actions: Vec<MpeAction> = names
-            .iter()
-            .map(|n| MpeAction::Discrete(step["actions"][n].as_u64().expect("action") as usize))
-            .collect();
+        let actions: Vec<MpeAction> =
+            names.iter().map(|n| MpeAction::Discrete(step["actions"][n].as_u64().expect("action") as usize)).collect();
         let out = env.step(&actions).expect("step");
-        let (rewards, terms, truncs, over) = (
-            out.rewards.to_vec(),
-            out.terminations.to_vec(),
-            out.truncations.to_vec(),
-            out.episode_over,
-        );
+        let (rewards, terms, truncs, over) =
+            (out.rewards.to_vec(), out.terminations.to_vec(), out.truncations.to_vec(), out.episode_over);
         for (i, n) in names.iter().enumerate() {
-            assert_eq!(
-                env.action_forces()[i],
-                pair(&step["action_force"][n]),
-                "{sctx}: action force of {n}"
-            );
-            let raw = if legacy {
-                env.raw_rewards()[i]
-            } else {
-                rewards[i]
-            };
+            assert_eq!(env.action_forces()[i], pair(&step["action_force"][n]), "{sctx}: action force of {n}");
+            let raw = if legacy { env.raw_rewards()[i] } else { rewards[i] };
             w.reward = w.reward.max((raw - f(&step["rewards"][n])).abs());
-            assert_eq!(
-                terms[i],
-                step["terminations"][n].as_bool().expect("term"),
-                "{sctx}: termination of {n}"
-            );
-            assert_eq!(
-                truncs[i],
-                step["truncations"][n].as_bool().expect("trunc"),
-                "{sctx}: truncation of {n}"
-            );
+            assert_eq!(terms[i], step["terminations"][n].as_bool().expect("term"), "{sctx}: termination of {n}");
+            assert_eq!(truncs[i], step["truncations"][n].as_bool().expect("trunc"), "{sctx}: truncation of {n}");
             if legacy {
-                w.reward = w
-                    .reward
-                    .max((rewards[i] - f(&step["loop_rewards"][n])).abs());
-                assert_eq!(
-                    terms[i],
-                    step["dones"][n].as_bool().expect("done"),
-                    "{sctx}"
-                );
+                w.reward = w.reward.max((rewards[i] - f(&step["loop_rewards"][n])).abs());
+                assert_eq!(terms[i], step["dones"][n].as_bool().expect("done"), "{sctx}");
                 if let Some(c) = step["collisions"].get(n).and_then(Value::as_u64) {
-                    assert_eq!(
-                        u64::from(env.collisions()[i]),
-                        c,
-                        "{sctx}: collisions of {n}"
-                    );
+                    assert_eq!(u64::from(env.collisions()[i]), c, "{sctx}: collisions of {n}");
                 }
             }
         }
-        assert!(
-            w.reward <= 1e-12,
-            "{sctx}: reward differs by {:e}",
-            w.reward
-        );
+        assert!(w.reward <= 1e-12, "{sctx}: reward differs by {:e}", w.reward);
         if legacy {
-            assert_eq!(
-                terms.iter().any(|d| *d),
-                step["any_done"].as_bool().expect("any_done"),
-                "{sctx}"
-            );
+            assert_eq!(terms.iter().any(|d| *d), step["any_done"].as_bool().expect("any_done"), "{sctx}");
         }
         cmp_state(&mut w, env.state(), &state_of(&step["state"]), &sctx);
         cmp_obs(&mut w, &env, &step["obs_f64"], &step["obs"], &names, &sctx);
@@ -355,14 +206,8 @@ fn replay(path: &Path, legacy: bool) -> Worst {
     }
     if !legacy {
         // PettingZoo removes every agent after the truncating step
-        assert_eq!(
-            g["agents_after_last_step"].as_array().map(Vec::len),
-            Some(0)
-        );
-        assert_eq!(
-            env.step(&vec![MpeAction::Discrete(0); names.len()]).err(),
-            Some(MpeError::EpisodeOver)
-        );
+        assert_eq!(g["agents_after_last_step"].as_array().map(Vec::len), Some(0));
+        assert_eq!(env.step(&vec![MpeAction::Discrete(0); names.len()]).err(), Some(MpeError::EpisodeOver));
     }
     w
 }

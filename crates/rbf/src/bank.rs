@@ -77,21 +77,16 @@ pub struct RbfBank {
     chol: Vec<f64>,
     /// per-dimension input scale (item 19); empty means none
     scale: Vec<f64>,
+    /// scratch for a factorisation or a saved Σ_n (2 × d²), so updates never allocate
+    scratch: Vec<f64>,
 }
 
 impl RbfBank {
     /// A bank from centres and covariances (row-major d×d, or length-d diagonals).
-    pub fn new(
-        centres: Vec<Vec<f64>>,
-        covariances: Vec<Vec<f64>>,
-        kind: CovarianceKind,
-    ) -> Result<Self, RbfError> {
+    pub fn new(centres: Vec<Vec<f64>>, covariances: Vec<Vec<f64>>, kind: CovarianceKind) -> Result<Self, RbfError> {
         let n_b = centres.len();
         if n_b == 0 {
-            return Err(RbfError::Shape {
-                what: "centres",
-                message: "at least one RBF is needed".into(),
-            });
+            return Err(RbfError::Shape { what: "centres", message: "at least one RBF is needed".into() });
         }
         let d = centres[0].len();
         if d == 0 || d > MAX_DIM {
@@ -123,18 +118,10 @@ impl RbfBank {
             sigma.extend_from_slice(s);
         }
         if !mu.iter().chain(&sigma).all(|v| v.is_finite()) {
-            return Err(RbfError::NonFinite {
-                what: "RBF parameter",
-            });
+            return Err(RbfError::NonFinite { what: "RBF parameter" });
         }
-        let mut bank = Self {
-            d,
-            kind,
-            mu,
-            sigma,
-            chol: vec![0.0; n_b * per],
-            scale: Vec::new(),
-        };
+        let mut bank =
+            Self { d, kind, mu, sigma, chol: vec![0.0; n_b * per], scale: Vec::new(), scratch: vec![0.0; 2 * d * d] };
         for n in 0..n_b {
             if !bank.refactor(n) {
                 return Err(RbfError::NotSpd { index: n });
@@ -153,13 +140,8 @@ impl RbfBank {
         kind: CovarianceKind,
         rng: &mut R,
     ) -> Result<Self, RbfError> {
-        let centres = (0..n_b)
-            .map(|_| {
-                (0..d)
-                    .map(|_| standard_normal(rng).clamp(range.0, range.1))
-                    .collect()
-            })
-            .collect();
+        let centres =
+            (0..n_b).map(|_| (0..d).map(|_| standard_normal(rng).clamp(range.0, range.1)).collect()).collect();
         let covs = (0..n_b).map(|_| isotropic(d, sigma0_sq, kind)).collect();
         Self::new(centres, covs, kind)
     }
@@ -179,19 +161,11 @@ impl RbfBank {
             });
         }
         let d = samples[0].len();
-        let sq =
-            |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+        let sq = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
         let mut centres: Vec<Vec<f64>> = vec![samples[rng.random_range(0..samples.len())].clone()];
         while centres.len() < n_b {
-            let w: Vec<f64> = samples
-                .iter()
-                .map(|s| {
-                    centres
-                        .iter()
-                        .map(|c| sq(s, c))
-                        .fold(f64::INFINITY, f64::min)
-                })
-                .collect();
+            let w: Vec<f64> =
+                samples.iter().map(|s| centres.iter().map(|c| sq(s, c)).fold(f64::INFINITY, f64::min)).collect();
             let total: f64 = w.iter().sum();
             let mut pick = rng.random::<f64>() * total;
             let mut idx = samples.len() - 1;
@@ -208,9 +182,7 @@ impl RbfBank {
             let mut sums = vec![vec![0.0; d]; n_b];
             let mut counts = vec![0usize; n_b];
             for s in samples {
-                let k = (0..n_b)
-                    .min_by(|&a, &b| sq(s, &centres[a]).total_cmp(&sq(s, &centres[b])))
-                    .unwrap_or(0);
+                let k = (0..n_b).min_by(|&a, &b| sq(s, &centres[a]).total_cmp(&sq(s, &centres[b]))).unwrap_or(0);
                 counts[k] += 1;
                 sums[k].iter_mut().zip(s).for_each(|(a, x)| *a += x);
             }
@@ -220,18 +192,9 @@ impl RbfBank {
                 }
             }
         }
-        let mean: Vec<f64> = (0..d)
-            .map(|i| samples.iter().map(|s| s[i]).sum::<f64>() / samples.len() as f64)
-            .collect();
+        let mean: Vec<f64> = (0..d).map(|i| samples.iter().map(|s| s[i]).sum::<f64>() / samples.len() as f64).collect();
         let var: Vec<f64> = (0..d)
-            .map(|i| {
-                (samples
-                    .iter()
-                    .map(|s| (s[i] - mean[i]).powi(2))
-                    .sum::<f64>()
-                    / samples.len() as f64)
-                    .max(1e-6)
-            })
+            .map(|i| (samples.iter().map(|s| (s[i] - mean[i]).powi(2)).sum::<f64>() / samples.len() as f64).max(1e-6))
             .collect();
         let cov = match kind {
             CovarianceKind::Diagonal => var.clone(),
@@ -255,9 +218,7 @@ impl RbfBank {
             });
         }
         if !scale.iter().all(|v| v.is_finite() && *v > 0.0) {
-            return Err(RbfError::NonFinite {
-                what: "input scale (must be positive)",
-            });
+            return Err(RbfError::NonFinite { what: "input scale (must be positive)" });
         }
         self.scale = scale;
         Ok(self)
@@ -304,10 +265,7 @@ impl RbfBank {
     /// Set centre μ_n.
     pub fn set_centre(&mut self, n: usize, centre: &[f64]) -> Result<(), RbfError> {
         if centre.len() != self.d || !centre.iter().all(|v| v.is_finite()) {
-            return Err(RbfError::Shape {
-                what: "centre",
-                message: format!("need {} finite values", self.d),
-            });
+            return Err(RbfError::Shape { what: "centre", message: format!("need {} finite values", self.d) });
         }
         self.mu[n * self.d..(n + 1) * self.d].copy_from_slice(centre);
         Ok(())
@@ -317,10 +275,7 @@ impl RbfBank {
     pub fn set_covariance(&mut self, n: usize, cov: &[f64]) -> Result<(), RbfError> {
         let p = self.per();
         if cov.len() != p {
-            return Err(RbfError::Shape {
-                what: "covariance",
-                message: format!("need {p} values"),
-            });
+            return Err(RbfError::Shape { what: "covariance", message: format!("need {p} values") });
         }
         let old = self.sigma[n * p..(n + 1) * p].to_vec();
         self.sigma[n * p..(n + 1) * p].copy_from_slice(cov);
@@ -337,26 +292,21 @@ impl RbfBank {
     fn refactor(&mut self, n: usize) -> bool {
         let p = self.per();
         let d = self.d;
-        let (s, c) = (
-            &self.sigma[n * p..(n + 1) * p],
-            &mut self.chol[n * p..(n + 1) * p],
-        );
+        let (s, c) = (&self.sigma[n * p..(n + 1) * p], &mut self.chol[n * p..(n + 1) * p]);
         match self.kind {
             CovarianceKind::Full => {
-                // symmetric check first
                 for i in 0..d {
                     for j in 0..i {
-                        if (s[i * d + j] - s[j * d + i]).abs() > 1e-12 * (1.0 + s[i * d + j].abs())
-                        {
+                        if (s[i * d + j] - s[j * d + i]).abs() > 1e-12 * (1.0 + s[i * d + j].abs()) {
                             return false;
                         }
                     }
                 }
-                let mut tmp = [0.0; MAX_DIM * MAX_DIM];
-                if !cholesky(s, d, &mut tmp) {
+                let tmp = &mut self.scratch[..d * d];
+                if !cholesky(s, d, tmp) {
                     return false;
                 }
-                c.copy_from_slice(&tmp[..d * d]);
+                c.copy_from_slice(tmp);
                 true
             }
             CovarianceKind::Diagonal => {
@@ -466,8 +416,8 @@ impl RbfBank {
     pub(crate) fn try_sigma_step(&mut self, n: usize, grad: &[f64], step: f64) -> bool {
         let p = self.per();
         let d = self.d;
-        let mut old = [0.0; MAX_DIM * MAX_DIM];
-        old[..p].copy_from_slice(&self.sigma[n * p..(n + 1) * p]);
+        // keep the old Σ_n in the second half of the scratch (refactor uses the first half)
+        self.scratch[d * d..d * d + p].copy_from_slice(&self.sigma[n * p..(n + 1) * p]);
         {
             let s = &mut self.sigma[n * p..(n + 1) * p];
             match self.kind {
@@ -482,7 +432,8 @@ impl RbfBank {
         if self.refactor(n) {
             true
         } else {
-            self.sigma[n * p..(n + 1) * p].copy_from_slice(&old[..p]);
+            let (old, sigma) = (&self.scratch[d * d..d * d + p], &mut self.sigma[n * p..(n + 1) * p]);
+            sigma.copy_from_slice(old);
             let ok = self.refactor(n);
             debug_assert!(ok);
             false
@@ -491,7 +442,7 @@ impl RbfBank {
 
     /// Bytes held by the parameters and factors.
     pub fn memory_bytes(&self) -> usize {
-        (self.mu.len() + self.sigma.len() + self.chol.len() + self.scale.len())
+        (self.mu.len() + self.sigma.len() + self.chol.len() + self.scale.len() + self.scratch.len())
             * std::mem::size_of::<f64>()
     }
 }

@@ -49,26 +49,17 @@ impl RbfConfig {
     /// Check the settings.
     pub fn validate(&self) -> Result<(), RbfError> {
         if self.n_rbf == 0 {
-            return Err(RbfError::Shape {
-                what: "n_rbf",
-                message: "at least one RBF is needed".into(),
-            });
+            return Err(RbfError::Shape { what: "n_rbf", message: "at least one RBF is needed".into() });
         }
         let (lo, hi) = self.centre_range;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(RbfError::Shape {
-                what: "centre_range",
-                message: format!("({lo}, {hi}) is not an interval"),
-            });
+            return Err(RbfError::Shape { what: "centre_range", message: format!("({lo}, {hi}) is not an interval") });
         }
         let w = match self.width {
             WidthInit::Fixed(v) | WidthInit::PerDimension(v) => v,
         };
         if !(w.is_finite() && w > 0.0) {
-            return Err(RbfError::Shape {
-                what: "width",
-                message: format!("{w} must be positive"),
-            });
+            return Err(RbfError::Shape { what: "width", message: format!("{w} must be positive") });
         }
         if !(self.input_scale.is_finite() && self.input_scale > 0.0) {
             return Err(RbfError::Shape {
@@ -80,12 +71,7 @@ impl RbfConfig {
     }
 
     /// The feature map for `n_actions` actions over `obs_dim`-dimensional observations.
-    pub fn build<R: Rng>(
-        &self,
-        n_actions: usize,
-        obs_dim: usize,
-        rng: &mut R,
-    ) -> Result<Features, RbfError> {
+    pub fn build<R: Rng>(&self, n_actions: usize, obs_dim: usize, rng: &mut R) -> Result<Features, RbfError> {
         self.validate()?;
         let sigma0_sq = match self.width {
             WidthInit::Fixed(v) => v,
@@ -97,19 +83,8 @@ impl RbfConfig {
         };
         let banks = (0..banks)
             .map(|_| {
-                let b = RbfBank::random(
-                    self.n_rbf,
-                    obs_dim,
-                    self.centre_range,
-                    sigma0_sq,
-                    self.kind,
-                    rng,
-                )?;
-                if self.input_scale == 1.0 {
-                    Ok(b)
-                } else {
-                    b.with_input_scale(vec![self.input_scale; obs_dim])
-                }
+                let b = RbfBank::random(self.n_rbf, obs_dim, self.centre_range, sigma0_sq, self.kind, rng)?;
+                if self.input_scale == 1.0 { Ok(b) } else { b.with_input_scale(vec![self.input_scale; obs_dim]) }
             })
             .collect::<Result<Vec<_>, _>>()?;
         Features::new(n_actions, self.sharing, banks)

@@ -26,11 +26,7 @@ impl SparseFeature {
     /// φ(s,a)ᵀθ in O(N_b).
     pub fn dot(&self, theta: &[f64]) -> f64 {
         let off = self.action * self.block.len();
-        self.block
-            .iter()
-            .zip(&theta[off..off + self.block.len()])
-            .map(|(a, b)| a * b)
-            .sum()
+        self.block.iter().zip(&theta[off..off + self.block.len()]).map(|(a, b)| a * b).sum()
     }
 
     /// out += scale · φ(s,a) (out has length L).
@@ -74,16 +70,15 @@ pub struct Features {
     n_actions: usize,
     sharing: Sharing,
     banks: Vec<RbfBank>,
+    /// d×d scratch for restricted-gradient steps
+    pub(crate) scratch: Vec<f64>,
 }
 
 impl Features {
     /// Features for `n_actions` actions; `banks` has one bank (shared) or `n_actions` banks.
     pub fn new(n_actions: usize, sharing: Sharing, banks: Vec<RbfBank>) -> Result<Self, RbfError> {
         if n_actions == 0 {
-            return Err(RbfError::Shape {
-                what: "actions",
-                message: "at least one action is needed".into(),
-            });
+            return Err(RbfError::Shape { what: "actions", message: "at least one action is needed".into() });
         }
         let want = match sharing {
             Sharing::Shared => 1,
@@ -97,16 +92,10 @@ impl Features {
         }
         let (nb, d) = (banks[0].len(), banks[0].dim());
         if banks.iter().any(|b| b.len() != nb || b.dim() != d) {
-            return Err(RbfError::Shape {
-                what: "banks",
-                message: "every bank needs the same N_b and d".into(),
-            });
+            return Err(RbfError::Shape { what: "banks", message: "every bank needs the same N_b and d".into() });
         }
-        Ok(Self {
-            n_actions,
-            sharing,
-            banks,
-        })
+        let d = banks[0].dim();
+        Ok(Self { n_actions, sharing, banks, scratch: vec![0.0; d * d] })
     }
 
     /// Number of actions D.
@@ -170,9 +159,7 @@ impl Features {
             });
         }
         if !s.iter().all(|v| v.is_finite()) {
-            return Err(RbfError::NonFinite {
-                what: "observation",
-            });
+            return Err(RbfError::NonFinite { what: "observation" });
         }
         Ok(())
     }
@@ -181,10 +168,7 @@ impl Features {
     pub fn block_into(&self, s: &[f64], a: usize, block: &mut [f64]) -> Result<(), RbfError> {
         self.check_obs(s)?;
         if a >= self.n_actions {
-            return Err(RbfError::Shape {
-                what: "action",
-                message: format!("{a} is not below {}", self.n_actions),
-            });
+            return Err(RbfError::Shape { what: "action", message: format!("{a} is not below {}", self.n_actions) });
         }
         block[0] = 1.0;
         self.banks[self.bank_of(a)].eval(s, &mut block[1..]);
@@ -207,32 +191,55 @@ impl Features {
 
     /// φ(s,a)ᵀθ for every action, written into `q` (length D); shared banks are evaluated once.
     pub fn all_q(&self, s: &[f64], theta: &[f64], q: &mut [f64]) -> Result<(), RbfError> {
+        self.for_each_block(s, |a, block| {
+            q[a] = block.iter().zip(&theta[a * block.len()..(a + 1) * block.len()]).map(|(x, t)| x * t).sum();
+        })
+    }
+
+    /// Call `f(a, block)` with the block `[1, φ(s)…]` of every action in order; a shared bank
+    /// is evaluated once. Allocation-free for N_b ≤ 64.
+    pub fn for_each_block(&self, s: &[f64], mut f: impl FnMut(usize, &[f64])) -> Result<(), RbfError> {
         let bl = self.block_len();
-        let mut block = [0.0; MAX_DIM + 1];
-        let block = &mut block[..bl];
-        for (a, qa) in q.iter_mut().enumerate().take(self.n_actions) {
+        let mut stack = [0.0; MAX_DIM + 1];
+        let mut heap = Vec::new();
+        let block: &mut [f64] = if bl <= stack.len() {
+            &mut stack[..bl]
+        } else {
+            heap.resize(bl, 0.0);
+            &mut heap
+        };
+        for a in 0..self.n_actions {
             if a == 0 || self.sharing == Sharing::PerAction {
                 self.block_into(s, a, block)?;
             }
-            *qa = block
-                .iter()
-                .zip(&theta[a * bl..(a + 1) * bl])
-                .map(|(x, t)| x * t)
-                .sum();
+            f(a, block);
         }
         Ok(())
     }
 
+    /// The greedy action argmax_a φ(s,a)ᵀθ (lowest index on ties), its value, and its block
+    /// written into `block_out` (length N_b + 1).
+    pub fn greedy_into(&self, s: &[f64], theta: &[f64], block_out: &mut [f64]) -> Result<(usize, f64), RbfError> {
+        let mut best = (0, f64::NEG_INFINITY);
+        self.for_each_block(s, |a, block| {
+            let q: f64 = block.iter().zip(&theta[a * block.len()..(a + 1) * block.len()]).map(|(x, t)| x * t).sum();
+            if a == 0 || q > best.1 {
+                best = (a, q);
+                block_out.copy_from_slice(block);
+            }
+        })?;
+        Ok(best)
+    }
+
     /// The greedy action argmax_a φ(s,a)ᵀθ (lowest index on ties) and its value.
     pub fn greedy(&self, s: &[f64], theta: &[f64]) -> Result<(usize, f64), RbfError> {
-        let mut q = vec![0.0; self.n_actions];
-        self.all_q(s, theta, &mut q)?;
-        let mut best = (0, q[0]);
-        for (a, &v) in q.iter().enumerate().skip(1) {
-            if v > best.1 {
-                best = (a, v);
+        let mut best = (0, f64::NEG_INFINITY);
+        self.for_each_block(s, |a, block| {
+            let q: f64 = block.iter().zip(&theta[a * block.len()..(a + 1) * block.len()]).map(|(x, t)| x * t).sum();
+            if a == 0 || q > best.1 {
+                best = (a, q);
             }
-        }
+        })?;
         Ok(best)
     }
 
@@ -246,14 +253,7 @@ impl Features {
         r: f64,
     ) -> Result<(f64, [GradTerm<'a>; 1]), RbfError> {
         let e = self.sparse(s, a)?.dot(theta) - r;
-        Ok((
-            e,
-            [GradTerm {
-                x: s,
-                action: a,
-                coef: e,
-            }],
-        ))
+        Ok((e, [GradTerm { x: s, action: a, coef: e }]))
     }
 
     /// The terms of the TD loss ℒ = (r − hᵀθ)², h = φ(s,a) − γφ(s',a'): the current-state term
@@ -272,17 +272,9 @@ impl Features {
         full: bool,
     ) -> Result<(f64, Vec<GradTerm<'a>>), RbfError> {
         let e = self.sparse(s, a)?.dot(theta) - gamma * self.sparse(s_next, a_next)?.dot(theta) - r;
-        let mut terms = vec![GradTerm {
-            x: s,
-            action: a,
-            coef: e,
-        }];
+        let mut terms = vec![GradTerm { x: s, action: a, coef: e }];
         if full {
-            terms.push(GradTerm {
-                x: s_next,
-                action: a_next,
-                coef: -gamma * e,
-            });
+            terms.push(GradTerm { x: s_next, action: a_next, coef: -gamma * e });
         }
         Ok((e, terms))
     }
@@ -336,12 +328,7 @@ impl Features {
                 let mut mu = vec![0.0; d];
                 let mut sigma = vec![0.0; d * d];
                 self.rbf_gradient(bank, n, terms, theta, &mut mu, &mut sigma, &mut coefs);
-                out.push(RbfGradient {
-                    bank,
-                    rbf: n,
-                    mu,
-                    sigma,
-                });
+                out.push(RbfGradient { bank, rbf: n, mu, sigma });
             }
         }
         out

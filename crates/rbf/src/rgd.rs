@@ -62,6 +62,32 @@ pub struct RgdReport {
     pub halvings: u32,
 }
 
+/// Bank indices touched by a step: at most two terms, so at most two banks.
+#[derive(Default)]
+struct BankList {
+    len: usize,
+    items: [usize; 2],
+}
+
+impl FromIterator<usize> for BankList {
+    fn from_iter<I: IntoIterator<Item = usize>>(iter: I) -> Self {
+        let mut out = BankList::default();
+        for b in iter {
+            if out.len < 2 {
+                out.items[out.len] = b;
+                out.len += 1;
+            }
+        }
+        out
+    }
+}
+
+impl BankList {
+    fn as_slice(&self) -> &[usize] {
+        &self.items[..self.len]
+    }
+}
+
 /// One restricted-gradient step on the RBFs touched by `terms`.
 ///
 /// `q` and `e` are φ(s,a)ᵀθ and the loss residual of the measurement (they define the paper
@@ -78,12 +104,15 @@ pub fn rgd_step(
     let d = features.obs_dim();
     let nb = features.n_rbf();
     let mut g_mu = [0.0; MAX_DIM];
-    let mut g_sigma = vec![0.0; d * d];
-    let mut coefs = Vec::with_capacity(terms.len());
-    // banks touched by the terms (one when shared)
-    let mut banks: Vec<usize> = terms.iter().map(|t| features.bank_of(t.action)).collect();
-    banks.sort_unstable();
-    banks.dedup();
+    // the d×d gradient buffer lives in the feature map, so a step never allocates
+    let mut g_sigma_buf = std::mem::take(&mut features.scratch);
+    g_sigma_buf.resize(d * d, 0.0);
+    let g_sigma = &mut g_sigma_buf[..];
+    let mut coefs = Vec::new();
+    // banks touched by the terms (one when shared), in ascending order, without allocating
+    let n_banks = features.banks().len();
+    let touched = |b: usize| terms.iter().any(|t| features.bank_of(t.action) == b);
+    let banks = (0..n_banks).filter(|&b| touched(b)).collect::<BankList>();
     match params.mode {
         RgdMode::Paper { coefficient } => {
             let c = match coefficient {
@@ -91,14 +120,11 @@ pub fn rgd_step(
                 PaperCoefficient::SignedErrorTimesQ => e * q,
             };
             let sigma_phase = c > 0.0;
-            for &bank in &banks {
+            for &bank in banks.as_slice() {
                 for n in 0..nb {
                     // the literal step direction: Σ⁻¹d and Σ⁻¹ddᵀΣ⁻¹ of the first term's input,
                     // without the φ_n factor (Eq. 37/38)
-                    let t = terms
-                        .iter()
-                        .find(|t| features.bank_of(t.action) == bank)
-                        .copied();
+                    let t = terms.iter().find(|t| features.bank_of(t.action) == bank).copied();
                     let Some(t) = t else { continue };
                     let b = &features.banks()[bank];
                     let mut x = [0.0; MAX_DIM];
@@ -111,11 +137,7 @@ pub fn rgd_step(
                                 g_sigma[i * d + j] = v[i] * v[j];
                             }
                         }
-                        if features.banks_mut()[bank].try_sigma_step(
-                            n,
-                            &g_sigma,
-                            2.0 * params.lr_sigma * c,
-                        ) {
+                        if features.banks_mut()[bank].try_sigma_step(n, g_sigma, 2.0 * params.lr_sigma * c) {
                             report.sigma_steps += 1;
                         } else {
                             report.rejected_sigma_steps += 1;
@@ -127,21 +149,10 @@ pub fn rgd_step(
                 }
             }
         }
-        RgdMode::Principled {
-            max_halvings,
-            min_variance,
-        } => {
-            for &bank in &banks {
+        RgdMode::Principled { max_halvings, min_variance } => {
+            for &bank in banks.as_slice() {
                 for n in 0..nb {
-                    features.rbf_gradient(
-                        bank,
-                        n,
-                        terms,
-                        theta,
-                        &mut g_mu,
-                        &mut g_sigma,
-                        &mut coefs,
-                    );
+                    features.rbf_gradient(bank, n, terms, theta, &mut g_mu, g_sigma, &mut coefs);
                     if coefs.iter().all(|c| *c == 0.0) {
                         continue;
                     }
@@ -150,9 +161,8 @@ pub fn rgd_step(
                     if shrinks {
                         let mut step = params.lr_sigma;
                         for h in 0..=max_halvings {
-                            if features.banks()[bank].min_diagonal_after(n, &g_sigma, step)
-                                >= min_variance
-                                && features.banks_mut()[bank].try_sigma_step(n, &g_sigma, step)
+                            if features.banks()[bank].min_diagonal_after(n, g_sigma, step) >= min_variance
+                                && features.banks_mut()[bank].try_sigma_step(n, g_sigma, step)
                             {
                                 report.sigma_steps += 1;
                                 report.halvings += h;
@@ -173,5 +183,6 @@ pub fn rgd_step(
             }
         }
     }
+    features.scratch = g_sigma_buf;
     report
 }

@@ -1,9 +1,6 @@
 //! RBF features, gradients (against central finite differences) and restricted gradient descent.
 
-use makrl_rbf::{
-    CovarianceKind, Features, GradTerm, PaperCoefficient, RbfBank, RgdMode, RgdParams, Sharing,
-    rgd_step,
-};
+use makrl_rbf::{CovarianceKind, Features, GradTerm, PaperCoefficient, RbfBank, RgdMode, RgdParams, Sharing, rgd_step};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -16,8 +13,7 @@ fn random_spd(r: &mut Pcg64, d: usize) -> Vec<f64> {
     let mut s = vec![0.0; d * d];
     for i in 0..d {
         for j in 0..d {
-            s[i * d + j] = (0..d).map(|k| a[i * d + k] * a[j * d + k]).sum::<f64>()
-                + if i == j { 0.8 } else { 0.0 };
+            s[i * d + j] = (0..d).map(|k| a[i * d + k] * a[j * d + k]).sum::<f64>() + if i == j { 0.8 } else { 0.0 };
         }
     }
     s
@@ -31,15 +27,9 @@ fn random_features(
     sharing: Sharing,
     kind: CovarianceKind,
 ) -> Features {
-    let banks = (0..if sharing == Sharing::Shared {
-        1
-    } else {
-        actions
-    })
+    let banks = (0..if sharing == Sharing::Shared { 1 } else { actions })
         .map(|_| {
-            let centres = (0..nb)
-                .map(|_| (0..d).map(|_| r.random_range(-1.0..1.0)).collect())
-                .collect();
+            let centres = (0..nb).map(|_| (0..d).map(|_| r.random_range(-1.0..1.0)).collect()).collect();
             let covs = (0..nb)
                 .map(|_| match kind {
                     CovarianceKind::Full => random_spd(r, d),
@@ -65,11 +55,7 @@ fn rel_err(got: f64, want: f64) -> f64 {
 }
 
 /// Central differences of `loss` in every μ and Σ entry of every RBF, compared with `analytic`.
-fn check_fd(
-    f: &Features,
-    analytic: &[makrl_rbf::RbfGradient],
-    loss: &dyn Fn(&Features) -> f64,
-) -> f64 {
+fn check_fd(f: &Features, analytic: &[makrl_rbf::RbfGradient], loss: &dyn Fn(&Features) -> f64) -> f64 {
     let d = f.obs_dim();
     let kind = f.banks()[0].kind();
     let h = 1e-5;
@@ -109,11 +95,7 @@ fn check_fd(
                 };
                 let fd = (perturb(1.0) - perturb(-1.0)) / (2.0 * h);
                 // a symmetric perturbation of (i,j) and (j,i) measures G_ij + G_ji
-                let want = if i == j {
-                    g.sigma[i * d + i]
-                } else {
-                    g.sigma[i * d + j] + g.sigma[j * d + i]
-                };
+                let want = if i == j { g.sigma[i * d + i] } else { g.sigma[i * d + j] + g.sigma[j * d + i] };
                 worst = worst.max(rel_err(want, fd));
             }
         }
@@ -140,26 +122,14 @@ fn layout_is_five_blocks_of_bias_plus_nine() {
     assert_eq!(v, q.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
     assert_eq!(q[a], v);
     // φ_n against the closed form for a diagonal bank
-    let bank = RbfBank::new(
-        vec![vec![0.5, -0.5]],
-        vec![vec![2.0, 0.5]],
-        CovarianceKind::Diagonal,
-    )
-    .unwrap();
+    let bank = RbfBank::new(vec![vec![0.5, -0.5]], vec![vec![2.0, 0.5]], CovarianceKind::Diagonal).unwrap();
     let mut out = [0.0];
     bank.eval(&[1.0, 0.0], &mut out);
     assert!((out[0] - (-0.5f64 * (0.25 / 2.0 + 0.25 / 0.5)).exp()).abs() < 1e-15);
     // bad inputs are errors
     assert!(f.sparse(&s[..5], 0).is_err());
     assert!(f.sparse(&s, 5).is_err());
-    assert!(
-        RbfBank::new(
-            vec![vec![0.0, 0.0]],
-            vec![vec![1.0, 2.0, 2.0, 1.0]],
-            CovarianceKind::Full
-        )
-        .is_err()
-    );
+    assert!(RbfBank::new(vec![vec![0.0, 0.0]], vec![vec![1.0, 2.0, 2.0, 1.0]], CovarianceKind::Full).is_err());
 }
 
 #[test]
@@ -176,22 +146,11 @@ fn reward_loss_gradient_matches_finite_differences() {
         let (a, rew) = (1, 0.7);
         let g = f.reward_loss_gradient(&s, a, &theta, rew).unwrap();
         let worst = check_fd(&f, &g, &|p| reward_loss(p, &s, a, &theta, rew));
-        assert!(
-            worst <= 1e-6,
-            "{kind:?} {sharing:?}: relative error {worst:e}"
-        );
+        assert!(worst <= 1e-6, "{kind:?} {sharing:?}: relative error {worst:e}");
         if sharing == Sharing::PerAction {
             // only the taken action's bank receives gradient
-            assert!(
-                g.iter()
-                    .filter(|x| x.bank != a)
-                    .all(|x| x.mu.iter().all(|v| *v == 0.0))
-            );
-            assert!(
-                g.iter()
-                    .filter(|x| x.bank == a)
-                    .any(|x| x.mu.iter().any(|v| *v != 0.0))
-            );
+            assert!(g.iter().filter(|x| x.bank != a).all(|x| x.mu.iter().all(|v| *v == 0.0)));
+            assert!(g.iter().filter(|x| x.bank == a).any(|x| x.mu.iter().any(|v| *v != 0.0)));
         }
     }
 }
@@ -203,37 +162,23 @@ fn td_loss_gradients_match_finite_differences() {
     let (s, s2) = (obs(&mut r, 3), obs(&mut r, 3));
     let theta: Vec<f64> = (0..f.len()).map(|_| r.random_range(-2.0..2.0)).collect();
     let (a, a2, gamma, rew) = (0, 2, 0.95, -0.3);
-    let full = f
-        .td_loss_gradient(&s, a, &s2, a2, gamma, &theta, rew, true)
-        .unwrap();
+    let full = f.td_loss_gradient(&s, a, &s2, a2, gamma, &theta, rew, true).unwrap();
     let td = |p: &Features| {
-        (rew - (p.sparse(&s, a).unwrap().dot(&theta)
-            - gamma * p.sparse(&s2, a2).unwrap().dot(&theta)))
-        .powi(2)
+        (rew - (p.sparse(&s, a).unwrap().dot(&theta) - gamma * p.sparse(&s2, a2).unwrap().dot(&theta))).powi(2)
     };
     let worst = check_fd(&f, &full, &td);
     assert!(worst <= 1e-6, "full TD gradient: {worst:e}");
     // semi-gradient: the next-state features are held at their current values
     let frozen_next = f.sparse(&s2, a2).unwrap().dot(&theta);
-    let semi = f
-        .td_loss_gradient(&s, a, &s2, a2, gamma, &theta, rew, false)
-        .unwrap();
-    let semi_loss =
-        |p: &Features| (rew - (p.sparse(&s, a).unwrap().dot(&theta) - gamma * frozen_next)).powi(2);
+    let semi = f.td_loss_gradient(&s, a, &s2, a2, gamma, &theta, rew, false).unwrap();
+    let semi_loss = |p: &Features| (rew - (p.sparse(&s, a).unwrap().dot(&theta) - gamma * frozen_next)).powi(2);
     let worst = check_fd(&f, &semi, &semi_loss);
     assert!(worst <= 1e-6, "semi TD gradient: {worst:e}");
     assert_ne!(full, semi);
 }
 
 fn principled(lr: f64) -> RgdParams {
-    RgdParams {
-        mode: RgdMode::Principled {
-            max_halvings: 8,
-            min_variance: 0.0,
-        },
-        lr_mu: lr,
-        lr_sigma: lr,
-    }
+    RgdParams { mode: RgdMode::Principled { max_halvings: 8, min_variance: 0.0 }, lr_mu: lr, lr_sigma: lr }
 }
 
 #[test]
@@ -249,17 +194,12 @@ fn principled_steps_keep_sigma_spd_over_ten_thousand_steps() {
         let (e, terms) = f.reward_loss_terms(&s, a, &theta, rew).unwrap();
         let q = e + rew;
         rejected += rgd_step(&mut f, &terms, &theta, q, e, &principled(0.5)).rejected_sigma_steps;
-        theta
-            .iter_mut()
-            .for_each(|t| *t += r.random_range(-0.01..0.01));
+        theta.iter_mut().for_each(|t| *t += r.random_range(-0.01..0.01));
     }
     for n in 0..4 {
         let cov = f.banks()[0].covariance(n).to_vec();
         let mut l = vec![0.0; 25];
-        assert!(
-            makrl_rbf::cholesky(&cov, 5, &mut l),
-            "Σ_{n} lost positive definiteness"
-        );
+        assert!(makrl_rbf::cholesky(&cov, 5, &mut l), "Σ_{n} lost positive definiteness");
         assert!(cov.iter().all(|v| v.is_finite()));
     }
     eprintln!("SPD guard rejections: {rejected}");
@@ -270,45 +210,26 @@ fn principled_step_never_increases_the_loss_for_a_small_rate() {
     let mut r = rng(7);
     let mut checked = 0;
     for trial in 0..500 {
-        let kind = if trial % 2 == 0 {
-            CovarianceKind::Full
-        } else {
-            CovarianceKind::Diagonal
-        };
+        let kind = if trial % 2 == 0 { CovarianceKind::Full } else { CovarianceKind::Diagonal };
         let f = random_features(&mut r, 4, 3, 3, Sharing::Shared, kind);
         let (s, s2) = (obs(&mut r, 4), obs(&mut r, 4));
         let theta: Vec<f64> = (0..f.len()).map(|_| r.random_range(-2.0..2.0)).collect();
-        let (a, a2, rew) = (
-            r.random_range(0..3),
-            r.random_range(0..3),
-            r.random_range(-2.0..2.0),
-        );
+        let (a, a2, rew) = (r.random_range(0..3), r.random_range(0..3), r.random_range(-2.0..2.0));
         let before = reward_loss(&f, &s, a, &theta, rew);
         let mut g = f.clone();
         let (e, terms) = g.reward_loss_terms(&s, a, &theta, rew).unwrap();
         rgd_step(&mut g, &terms, &theta, e + rew, e, &principled(1e-4));
         let after = reward_loss(&g, &s, a, &theta, rew);
-        assert!(
-            after <= before + 1e-15,
-            "reward loss rose {before} → {after}"
-        );
+        assert!(after <= before + 1e-15, "reward loss rose {before} → {after}");
         // the full TD gradient too
         let td = |p: &Features| {
-            (rew - (p.sparse(&s, a).unwrap().dot(&theta)
-                - 0.95 * p.sparse(&s2, a2).unwrap().dot(&theta)))
-            .powi(2)
+            (rew - (p.sparse(&s, a).unwrap().dot(&theta) - 0.95 * p.sparse(&s2, a2).unwrap().dot(&theta))).powi(2)
         };
         let before = td(&f);
         let mut g = f.clone();
-        let (e, terms) = g
-            .td_loss_terms(&s, a, &s2, a2, 0.95, &theta, rew, true)
-            .unwrap();
+        let (e, terms) = g.td_loss_terms(&s, a, &s2, a2, 0.95, &theta, rew, true).unwrap();
         rgd_step(&mut g, &terms, &theta, 0.0, e, &principled(1e-4));
-        assert!(
-            td(&g) <= before + 1e-15,
-            "TD loss rose {before} → {}",
-            td(&g)
-        );
+        assert!(td(&g) <= before + 1e-15, "TD loss rose {before} → {}", td(&g));
         checked += 1;
     }
     assert_eq!(checked, 500);
@@ -337,27 +258,15 @@ fn paper_mode_reproduces_the_documented_sign_and_size_flaw() {
         let block = base.sparse(&s, a).unwrap();
         let run = |mode: RgdMode| {
             let mut f = base.clone();
-            let params = RgdParams {
-                mode,
-                lr_mu: 1e-6,
-                lr_sigma: 1e-6,
-            };
+            let params = RgdParams { mode, lr_mu: 1e-6, lr_sigma: 1e-6 };
             rgd_step(&mut f, &terms, &theta, q, e, &params);
             f
         };
-        let paper = run(RgdMode::Paper {
-            coefficient: PaperCoefficient::SqrtLossTimesQ,
-        });
-        let code = run(RgdMode::Paper {
-            coefficient: PaperCoefficient::SignedErrorTimesQ,
-        });
-        let princ = run(RgdMode::Principled {
-            max_halvings: 0,
-            min_variance: 0.0,
-        });
+        let paper = run(RgdMode::Paper { coefficient: PaperCoefficient::SqrtLossTimesQ });
+        let code = run(RgdMode::Paper { coefficient: PaperCoefficient::SignedErrorTimesQ });
+        let princ = run(RgdMode::Principled { max_halvings: 0, min_variance: 0.0 });
         for (n, g) in grads.iter().enumerate() {
-            let g_norm: f64 = g.mu.iter().map(|v| v * v).sum::<f64>()
-                + g.sigma.iter().map(|v| v * v).sum::<f64>();
+            let g_norm: f64 = g.mu.iter().map(|v| v * v).sum::<f64>() + g.sigma.iter().map(|v| v * v).sum::<f64>();
             if g_norm < 1e-24 {
                 continue;
             }
@@ -389,21 +298,12 @@ fn paper_mode_reproduces_the_documented_sign_and_size_flaw() {
     }
     ratios.sort_by(f64::total_cmp);
     let median = ratios[ratios.len() / 2];
-    let (fp, fc) = (
-        wrong as f64 / total as f64,
-        wrong_code as f64 / total as f64,
-    );
+    let (fp, fc) = (wrong as f64 / total as f64, wrong_code as f64 / total as f64);
     eprintln!(
         "wrong-sign steps: paper {fp:.3}, code {fc:.3}, principled {wrong_principled}; median inflation {median:.1}"
     );
-    assert!(
-        (0.35..=0.65).contains(&fp),
-        "paper rule wrong-sign fraction {fp}"
-    );
-    assert!(
-        (0.35..=0.65).contains(&fc),
-        "code rule wrong-sign fraction {fc}"
-    );
+    assert!((0.35..=0.65).contains(&fp), "paper rule wrong-sign fraction {fp}");
+    assert!((0.35..=0.65).contains(&fc), "code rule wrong-sign fraction {fc}");
     assert_eq!(wrong_principled, 0);
     assert!(median > 10.0, "median |Q| / |θ_(a,n) φ_n| = {median}");
 }
@@ -421,29 +321,14 @@ fn data_initialisation_and_input_scaling() {
     let bank = RbfBank::from_data(&samples, 2, CovarianceKind::Diagonal, &mut r).unwrap();
     let mut xs: Vec<f64> = (0..2).map(|n| bank.centre(n)[0]).collect();
     xs.sort_by(f64::total_cmp);
-    assert!(
-        (xs[0] + 5.0).abs() < 0.05 && (xs[1] - 5.0).abs() < 0.05,
-        "{xs:?}"
-    );
-    assert!(
-        (bank.covariance(0)[0] - 25.0).abs() < 0.5,
-        "variance of x ≈ 25"
-    );
+    assert!((xs[0] + 5.0).abs() < 0.05 && (xs[1] - 5.0).abs() < 0.05, "{xs:?}");
+    assert!((bank.covariance(0)[0] - 25.0).abs() < 0.5, "variance of x ≈ 25");
     // scaling by 1/2: φ at x equals the unscaled φ at x/2
-    let plain = RbfBank::new(
-        vec![vec![0.0, 0.0]],
-        vec![vec![1.0, 1.0]],
-        CovarianceKind::Diagonal,
-    )
-    .unwrap();
+    let plain = RbfBank::new(vec![vec![0.0, 0.0]], vec![vec![1.0, 1.0]], CovarianceKind::Diagonal).unwrap();
     let scaled = plain.clone().with_input_scale(vec![0.5, 0.5]).unwrap();
     let (mut a, mut b) = ([0.0], [0.0]);
     scaled.eval(&[1.0, -2.0], &mut a);
     plain.eval(&[0.5, -1.0], &mut b);
     assert_eq!(a, b);
-    let _ = GradTerm {
-        x: &[0.0],
-        action: 0,
-        coef: 0.0,
-    };
+    let _ = GradTerm { x: &[0.0], action: 0, coef: 0.0 };
 }

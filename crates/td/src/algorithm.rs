@@ -1,13 +1,13 @@
 //! The MAK-TD learner, written to be read beside Algorithm 1.
 
 use makrl_core::{
-    ActContext, Action, ActionRule, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode,
-    Purpose, SeedTree, StepDiagnostics, argmax_with_tie,
+    ActContext, Action, ActionRule, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode, Purpose, SeedTree,
+    StepDiagnostics, argmax_with_tie,
 };
 use makrl_kalman::faer::Side;
 use makrl_kalman::{Gaussian, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank};
-use makrl_rbf::{Features, rgd_step};
+use makrl_rbf::{Features, GradTerm, rgd_step};
 use rand::RngExt;
 
 use crate::{MakTdParams, TdError, TdLoss, Terminal, Theta0};
@@ -42,16 +42,15 @@ fn num(agent: Option<usize>, e: impl std::error::Error + Send + Sync + 'static) 
 impl MakTd {
     /// A learner for `n_actions` discrete actions on `obs_dim`-dimensional observations.
     /// Its random streams (RBF centres, θ̂₀, exploration) derive from `seed`.
-    pub fn new(
-        params: MakTdParams,
-        n_actions: usize,
-        obs_dim: usize,
-        seed: SeedTree,
-    ) -> Result<Self, TdError> {
-        let features =
-            params
-                .rbf
-                .build(n_actions, obs_dim, &mut seed.purpose(Purpose::Init).rng())?;
+    pub fn new(params: MakTdParams, n_actions: usize, obs_dim: usize, seed: SeedTree) -> Result<Self, TdError> {
+        let features = params.rbf.build(n_actions, obs_dim, &mut seed.purpose(Purpose::Init).rng())?;
+        Self::with_features(params, features, seed)
+    }
+
+    /// A learner on a feature map built elsewhere (e.g. centres from data, item 16 P);
+    /// `params.rbf` is then ignored.
+    pub fn with_features(params: MakTdParams, features: Features, seed: SeedTree) -> Result<Self, TdError> {
+        let (n_actions, obs_dim) = (features.n_actions(), features.obs_dim());
         let l = features.len();
         // Alg. 1 l.2: θ₀, P_θ,0 = p₀ I
         let mut theta = Gaussian::isotropic(l, params.p0);
@@ -62,11 +61,7 @@ impl MakTd {
                 *x = sd * standard_normal(&mut r);
             }
         }
-        let bank = ScalarBank::new(
-            params.r_candidates.clone(),
-            params.weight_rule,
-            Implementation::Collapsed,
-        )?;
+        let bank = ScalarBank::new(params.r_candidates.clone(), params.weight_rule, Implementation::Collapsed)?;
         let block = features.block_len();
         Ok(Self {
             rng: seed.purpose(Purpose::Exploration).rng(),
@@ -104,20 +99,12 @@ impl MakTd {
 
     /// The estimated value Q(s, a) = φ(s,a)ᵀθ̂ (Eq. 7).
     pub fn q_value(&self, s: &[f64], a: usize) -> Result<f64, LearnerError> {
-        Ok(self
-            .features
-            .sparse(s, a)
-            .map_err(|e| num(None, e))?
-            .dot(self.theta.mean()))
+        Ok(self.features.sparse(s, a).map_err(|e| num(None, e))?.dot(self.theta.mean()))
     }
 
     /// max_a Q(s, a): the value estimate V(s).
     pub fn value(&self, s: &[f64]) -> Result<f64, LearnerError> {
-        Ok(self
-            .features
-            .greedy(s, self.theta.mean())
-            .map_err(|e| num(None, e))?
-            .1)
+        Ok(self.features.greedy(s, self.theta.mean()).map_err(|e| num(None, e))?.1)
     }
 
     /// (training decisions, ties of the paper rule among them) (item 2 F).
@@ -134,14 +121,9 @@ impl MakTd {
         a_next: usize,
         cut: bool,
     ) -> Result<(), LearnerError> {
-        self.features
-            .dense_into(s, a, &mut self.h)
-            .map_err(|e| num(None, e))?;
+        self.features.dense_into(s, a, &mut self.h).map_err(|e| num(None, e))?;
         if !cut {
-            self.features
-                .sparse(s_next, a_next)
-                .map_err(|e| num(None, e))?
-                .add_to(-self.params.gamma, &mut self.h);
+            self.features.sparse(s_next, a_next).map_err(|e| num(None, e))?.add_to(-self.params.gamma, &mut self.h);
         }
         Ok(())
     }
@@ -150,24 +132,16 @@ impl MakTd {
     /// the two non-zero blocks (algorithms.md §6).
     fn paper_score(&mut self, s: &[f64], a: usize, cut: bool) -> Result<f64, LearnerError> {
         let f = &self.features;
-        f.block_into(s, a, &mut self.block_s)
-            .map_err(|e| num(None, e))?;
+        f.block_into(s, a, &mut self.block_s).map_err(|e| num(None, e))?;
         let norm_s: f64 = self.block_s.iter().map(|v| v * v).sum();
         if cut {
             return Ok(norm_s);
         }
-        let (a_star, _) = f
-            .greedy(&self.next_obs, self.theta.mean())
-            .map_err(|e| num(None, e))?;
-        f.block_into(&self.next_obs, a_star, &mut self.block_n)
-            .map_err(|e| num(None, e))?;
+        let (a_star, _) = f.greedy(&self.next_obs, self.theta.mean()).map_err(|e| num(None, e))?;
+        f.block_into(&self.next_obs, a_star, &mut self.block_n).map_err(|e| num(None, e))?;
         let g = self.params.gamma;
         Ok(if a == a_star {
-            self.block_s
-                .iter()
-                .zip(&self.block_n)
-                .map(|(x, y)| (x - g * y).powi(2))
-                .sum()
+            self.block_s.iter().zip(&self.block_n).map(|(x, y)| (x - g * y).powi(2)).sum()
         } else {
             norm_s + g * g * self.block_n.iter().map(|v| v * v).sum::<f64>()
         })
@@ -184,7 +158,9 @@ impl MakTd {
             // Alg. 1 l.7 / Eq. 40 with the lookahead of item 1 F
             ActionRule::Paper => {
                 let Some(la) = ctx.lookahead else {
-                    return Err(LearnerError::Unsupported("the paper action rule needs an environment lookahead (ambiguities.md item 1 F)".into()));
+                    return Err(LearnerError::Unsupported(
+                        "the paper action rule needs an environment lookahead (ambiguities.md item 1 F)".into(),
+                    ));
                 };
                 for a in 0..self.n_actions {
                     let peek = la.peek(agent, &Action::Discrete(a), &mut self.next_obs)?;
@@ -207,48 +183,29 @@ impl MakTd {
                             let a_star = self.greedy(&next, self.theta.mean())?;
                             self.measurement_row(s, a, &next, a_star, cut_on_done && peek.done)?;
                         }
-                        None => self
-                            .features
-                            .dense_into(s, a, &mut self.h)
-                            .map_err(|e| num(None, e))?,
+                        None => self.features.dense_into(s, a, &mut self.h).map_err(|e| num(None, e))?,
                     }
-                    self.scores[a] = self
-                        .theta
-                        .quadratic_form(&self.h)
-                        .map_err(|e| num(None, e))?;
+                    self.scores[a] = self.theta.quadratic_form(&self.h).map_err(|e| num(None, e))?;
                 }
                 Ok(argmax_with_tie(&self.scores).0)
             }
             // item 1 P: Q̂ + β_t σ_Q, σ²_Q = φᵀPφ
             ActionRule::Ucb { beta, half_life } => {
                 let beta_t = beta / (1.0 + self.train_steps as f64 / half_life);
-                for a in 0..self.n_actions {
-                    self.features
-                        .dense_into(s, a, &mut self.h)
-                        .map_err(|e| num(None, e))?;
-                    let var = self
-                        .theta
-                        .quadratic_form(&self.h)
-                        .map_err(|e| num(None, e))?;
-                    let q: f64 = self
-                        .h
-                        .iter()
-                        .zip(self.theta.mean())
-                        .map(|(x, t)| x * t)
-                        .sum();
-                    self.scores[a] = q + beta_t * var.max(0.0).sqrt();
-                }
+                let (theta, cov, scores) = (self.theta.mean(), self.theta.cov(), &mut self.scores);
+                self.features
+                    .for_each_block(s, |a, block| {
+                        let off = a * block.len();
+                        let q: f64 = block.iter().zip(&theta[off..off + block.len()]).map(|(x, t)| x * t).sum();
+                        scores[a] = q + beta_t * block_quadratic(cov, off, block).max(0.0).sqrt();
+                    })
+                    .map_err(|e| num(None, e))?;
                 Ok(argmax_with_tie(&self.scores).0)
             }
             // item 1 P: θ̃ ~ N(θ̂, P), greedy under θ̃
             ActionRule::Thompson => {
                 let llt = self.theta.cov().llt(Side::Lower).map_err(|_| {
-                    num(
-                        Some(agent),
-                        makrl_kalman::KalmanError::NotPositiveDefinite {
-                            what: "P_θ (Thompson draw)",
-                        },
-                    )
+                    num(Some(agent), makrl_kalman::KalmanError::NotPositiveDefinite { what: "P_θ (Thompson draw)" })
                 })?;
                 let l = llt.L();
                 let n = self.h.len();
@@ -261,11 +218,7 @@ impl MakTd {
                 }
                 self.greedy(s, &sample)
             }
-            ActionRule::EpsilonGreedy {
-                epsilon,
-                min_epsilon,
-                decay,
-            } => {
+            ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
                 let eps = (epsilon * decay.powf(self.train_steps as f64)).max(min_epsilon);
                 if self.rng.random::<f64>() < eps {
                     Ok(self.rng.random_range(0..self.n_actions))
@@ -278,12 +231,7 @@ impl MakTd {
 }
 
 impl AgentLearner for MakTd {
-    fn act(
-        &mut self,
-        observation: &[f64],
-        mode: Mode,
-        ctx: ActContext<'_>,
-    ) -> Result<Action, LearnerError> {
+    fn act(&mut self, observation: &[f64], mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError> {
         let a = match mode {
             // Alg. 1 testing phase: a = argmax_a φ(s,a)ᵀθ
             Mode::Test => self.greedy(observation, self.theta.mean())?,
@@ -292,73 +240,55 @@ impl AgentLearner for MakTd {
         Ok(Action::Discrete(a))
     }
 
-    fn learn(
-        &mut self,
-        t: &AgentTransition<'_>,
-        diag: &mut StepDiagnostics,
-    ) -> Result<(), LearnerError> {
+    fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
         let agent = Some(t.agent);
         let Action::Discrete(a) = t.action else {
-            return Err(LearnerError::InvalidAction {
-                reason: "MAK-TD takes discrete actions".into(),
-            });
+            return Err(LearnerError::InvalidAction { reason: "MAK-TD takes discrete actions".into() });
         };
+        if a >= self.n_actions {
+            return Err(LearnerError::InvalidAction { reason: format!("action {a} is not below {}", self.n_actions) });
+        }
         let (s, s_next, r) = (t.observation, t.next_observation, t.reward);
         if !r.is_finite() {
-            return Err(LearnerError::NonFinite {
-                agent,
-                what: "reward".into(),
-            });
+            return Err(LearnerError::NonFinite { agent, what: "reward".into() });
         }
         let cut = t.terminal && self.params.terminal == Terminal::Cut;
-        // Alg. 1 l.10, Eq. 12n: h = φ(s,a) − γ φ(s', a*), a* greedy under θ̂_{k|k−1} (item 6)
-        let a_star = self.greedy(s_next, self.theta.mean())?;
-        self.measurement_row(s, a, s_next, a_star, cut)?;
-        let q_prior = self
-            .features
-            .sparse(s, a)
-            .map_err(|e| num(agent, e))?
-            .dot(self.theta.mean());
-        let td_prior: f64 = r - self
-            .h
-            .iter()
-            .zip(self.theta.mean())
-            .map(|(x, t)| x * t)
-            .sum::<f64>();
+        let gamma = if cut { 0.0 } else { self.params.gamma };
+        let bl = self.block_s.len();
+        // Alg. 1 l.9: φ(s,a) (Eq. 28n–30n); a* greedy at s' under θ̂_{k|k−1} (item 6)
+        let f = &self.features;
+        f.block_into(s, a, &mut self.block_s).map_err(|e| num(agent, e))?;
+        let (a_star, _) = f.greedy_into(s_next, self.theta.mean(), &mut self.block_n).map_err(|e| num(agent, e))?;
+        // Alg. 1 l.10, Eq. 12n: h = φ(s,a) − γ φ(s', a*)
+        self.h.fill(0.0);
+        self.h[a * bl..(a + 1) * bl].copy_from_slice(&self.block_s);
+        for (x, b) in self.h[a_star * bl..(a_star + 1) * bl].iter_mut().zip(&self.block_n) {
+            *x -= gamma * b;
+        }
+        let q_sa = |theta: &[f64], blk: &[f64], act: usize| -> f64 {
+            blk.iter().zip(&theta[act * bl..(act + 1) * bl]).map(|(x, w)| x * w).sum()
+        };
+        let q_prior = q_sa(self.theta.mean(), &self.block_s, a);
+        let td_prior = r - (q_prior - gamma * q_sa(self.theta.mean(), &self.block_n, a_star));
         // Alg. 1 l.11–12: θ⁻ = F θ, P⁻ = F P Fᵀ + Q with F = I
-        self.theta
-            .predict_identity(&ProcessNoise::Isotropic(self.params.q_theta))
-            .map_err(|e| num(agent, e))?;
+        self.theta.predict_identity(&ProcessNoise::Isotropic(self.params.q_theta)).map_err(|e| num(agent, e))?;
         // Alg. 1 l.13–20 (Eq. 18–28): the bank over R, merged exactly in one rank-one update
-        self.bank
-            .update(&mut self.theta, &self.h, r)
-            .map_err(|e| num(agent, e))?;
+        self.bank.update(&mut self.theta, &self.h, r).map_err(|e| num(agent, e))?;
         // Alg. 1 l.21–27 (Eq. 30–38): restricted gradient step on the RBFs
         let theta = self.theta.mean();
-        let gamma = if cut { 0.0 } else { self.params.gamma };
-        let (e, q, terms) = match self.params.loss {
+        let q = q_sa(theta, &self.block_s, a);
+        let (e, terms) = match self.params.loss {
             TdLoss::RewardEq30 => {
-                let (e, terms) = self
-                    .features
-                    .reward_loss_terms(s, a, theta, r)
-                    .map_err(|e| num(agent, e))?;
-                (e, e + r, terms.to_vec())
+                (q - r, [GradTerm { x: s, action: a, coef: q - r }, GradTerm { x: s, action: a, coef: 0.0 }])
             }
             TdLoss::TdSemiGradient | TdLoss::TdFullGradient => {
-                let full = self.params.loss == TdLoss::TdFullGradient;
-                let (e, terms) = self
-                    .features
-                    .td_loss_terms(s, a, s_next, a_star, gamma, theta, r, full)
-                    .map_err(|e| num(agent, e))?;
-                let q = self
-                    .features
-                    .sparse(s, a)
-                    .map_err(|e| num(agent, e))?
-                    .dot(theta);
-                (e, q, terms)
+                let e = q - gamma * q_sa(theta, &self.block_n, a_star) - r;
+                let next_coef = if self.params.loss == TdLoss::TdFullGradient { -gamma * e } else { 0.0 };
+                (e, [GradTerm { x: s, action: a, coef: e }, GradTerm { x: s_next, action: a_star, coef: next_coef }])
             }
         };
-        rgd_step(&mut self.features, &terms, theta, q, e, &self.params.rgd);
+        let used = if terms[1].coef == 0.0 { 1 } else { 2 };
+        rgd_step(&mut self.features, &terms[..used], theta, q, e, &self.params.rgd);
         self.train_steps += 1;
 
         let reward_err = (q_prior - r).powi(2);
@@ -380,6 +310,18 @@ impl AgentLearner for MakTd {
             + (3 * l + 2 * self.block_s.len() + self.next_obs.len() + self.scores.len()) * 8
             + self.bank.candidates().len() * 4 * 8
     }
+}
+
+/// φᵀPφ for a φ whose only non-zero entries are `block` at offset `off`.
+fn block_quadratic(p: &makrl_kalman::faer::Mat<f64>, off: usize, block: &[f64]) -> f64 {
+    let mut acc = 0.0;
+    for (j, bj) in block.iter().enumerate() {
+        if *bj != 0.0 {
+            let col = &p.col_as_slice(off + j)[off..off + block.len()];
+            acc += bj * col.iter().zip(block).map(|(x, y)| x * y).sum::<f64>();
+        }
+    }
+    acc
 }
 
 pub(crate) fn standard_normal(rng: &mut MakrlRng) -> f64 {

@@ -83,9 +83,7 @@ impl MakTdParams {
             terminal: Terminal::Bootstrap,
             loss: TdLoss::RewardEq30,
             rgd: RgdParams {
-                mode: RgdMode::Paper {
-                    coefficient: PaperCoefficient::SqrtLossTimesQ,
-                },
+                mode: RgdMode::Paper { coefficient: PaperCoefficient::SqrtLossTimesQ },
                 lr_mu: 100.0,
                 lr_sigma: 200.0,
             },
@@ -106,24 +104,18 @@ impl MakTdParams {
             covariance_form: CovarianceForm::Joseph,
             terminal: Terminal::Cut,
             loss: TdLoss::TdSemiGradient,
+            // Small rates: the exact gradient carries θ (values of tens in MPE); larger rates
+            // degraded every control run we measured (docs/algorithms.md).
             rgd: RgdParams {
-                mode: RgdMode::Principled {
-                    max_halvings: 4,
-                    min_variance: 0.05,
-                },
-                lr_mu: 1e-3,
-                lr_sigma: 1e-3,
+                mode: RgdMode::Principled { max_halvings: 4, min_variance: 0.05 },
+                lr_mu: 1e-5,
+                lr_sigma: 1e-5,
             },
-            action_rule: ActionRule::Ucb {
-                beta: 1.0,
-                half_life: 2_000.0,
-            },
+            action_rule: ActionRule::Ucb { beta: 2.0, half_life: 5_000.0 },
             theta0: Theta0::Zero,
-            rbf: RbfConfig {
-                width: WidthInit::PerDimension(0.5),
-                centre_range: (-1.0, 1.0),
-                ..RbfConfig::default()
-            },
+            // inputs halved to about unit range (item 19 P) and Σ₀ = (d/2)·I, so that φ_n does
+            // not vanish in 10–12 dimensions (item 16 P)
+            rbf: RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() },
         })
     }
 }
@@ -170,39 +162,23 @@ impl MakTdBuilder {
             return err("gamma", format!("{} must be in [0, 1)", p.gamma));
         }
         if !(p.q_theta.is_finite() && p.q_theta >= 0.0) {
-            return err(
-                "q_theta",
-                format!("{} must be a non-negative number", p.q_theta),
-            );
+            return err("q_theta", format!("{} must be a non-negative number", p.q_theta));
         }
         if !(p.p0.is_finite() && p.p0 > 0.0) {
             return err("p0", format!("{} must be positive", p.p0));
         }
         if p.r_candidates.is_empty() {
-            return err(
-                "r_candidates",
-                "the set of candidate R values is empty".into(),
-            );
+            return err("r_candidates", "the set of candidate R values is empty".into());
         }
-        if let Some(r) = p
-            .r_candidates
-            .iter()
-            .find(|r| !(r.is_finite() && **r > 0.0))
-        {
-            return err(
-                "r_candidates",
-                format!("{r} is not a positive noise variance"),
-            );
+        if let Some(r) = p.r_candidates.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
+            return err("r_candidates", format!("{r} is not a positive noise variance"));
         }
         for (field, v) in [("rgd.lr_mu", p.rgd.lr_mu), ("rgd.lr_sigma", p.rgd.lr_sigma)] {
             if !(v.is_finite() && v >= 0.0) {
                 return err(field, format!("{v} must be a non-negative number"));
             }
         }
-        p.action_rule.validate().map_err(|m| TdError::Param {
-            field: "action_rule",
-            message: m,
-        })?;
+        p.action_rule.validate().map_err(|m| TdError::Param { field: "action_rule", message: m })?;
         p.rbf.validate()?;
         Ok(p)
     }

@@ -8,9 +8,7 @@
 //! which is unbiased only when s' is a deterministic function of (s, a); with stochastic
 //! transitions it converges to the Bellman-residual solution instead (see the note in the test).
 
-use makrl_core::{
-    ActContext, Action, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics,
-};
+use makrl_core::{ActContext, Action, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
 use makrl_rbf::{RbfConfig, WidthInit};
 use makrl_td::{MakTd, MakTdParams};
 use rand::{RngExt, SeedableRng};
@@ -21,16 +19,7 @@ fn run(params: MakTdParams, steps: usize, seed: u64) -> (f64, MakTd) {
     let mut s = vec![rng.random_range(-1.0..1.0)];
     let mut diag = StepDiagnostics::default();
     for _ in 0..steps {
-        let a = learner
-            .act(
-                &s,
-                Mode::Train,
-                ActContext {
-                    agent: 0,
-                    lookahead: None,
-                },
-            )
-            .unwrap();
+        let a = learner.act(&s, Mode::Train, ActContext { agent: 0, lookahead: None }).unwrap();
         assert_eq!(a, Action::Discrete(0));
         let t = AgentTransition {
             agent: 0,
@@ -47,10 +36,7 @@ fn run(params: MakTdParams, steps: usize, seed: u64) -> (f64, MakTd) {
         }
     }
     let grid: Vec<f64> = (0..=20).map(|i| -1.0 + 0.1 * i as f64).collect();
-    let rms = (grid
-        .iter()
-        .map(|x| (learner.value(&[*x]).unwrap() - 20.0 * (x + 1.0)).powi(2))
-        .sum::<f64>()
+    let rms = (grid.iter().map(|x| (learner.value(&[*x]).unwrap() - 20.0 * (x + 1.0)).powi(2)).sum::<f64>()
         / grid.len() as f64)
         .sqrt();
     (rms, learner)
@@ -62,23 +48,12 @@ fn eval_params() -> makrl_td::MakTdBuilder {
     MakTdParams::principled()
         .q_theta(1e-6)
         .rgd(makrl_rbf::RgdParams {
-            mode: makrl_rbf::RgdMode::Principled {
-                max_halvings: 4,
-                min_variance: 0.05,
-            },
+            mode: makrl_rbf::RgdMode::Principled { max_halvings: 4, min_variance: 0.05 },
             lr_mu: 0.0,
             lr_sigma: 0.0,
         })
-        .rbf(RbfConfig {
-            n_rbf: 9,
-            width: WidthInit::Fixed(0.5),
-            ..RbfConfig::default()
-        })
-        .action_rule(makrl_core::ActionRule::EpsilonGreedy {
-            epsilon: 0.0,
-            min_epsilon: 0.0,
-            decay: 1.0,
-        })
+        .rbf(RbfConfig { n_rbf: 9, width: WidthInit::Fixed(0.5), ..RbfConfig::default() })
+        .action_rule(makrl_core::ActionRule::EpsilonGreedy { epsilon: 0.0, min_epsilon: 0.0, decay: 1.0 })
 }
 
 #[test]
@@ -95,11 +70,7 @@ fn mak_td_converges_to_the_true_value_function() {
 #[test]
 fn faithful_preset_also_runs_the_evaluation_without_numerical_failure() {
     let params = MakTdParams::faithful()
-        .action_rule(makrl_core::ActionRule::EpsilonGreedy {
-            epsilon: 0.0,
-            min_epsilon: 0.0,
-            decay: 1.0,
-        })
+        .action_rule(makrl_core::ActionRule::EpsilonGreedy { epsilon: 0.0, min_epsilon: 0.0, decay: 1.0 })
         .check()
         .unwrap();
     let (rms, learner) = run(params, 5_000, 4);
@@ -113,17 +84,8 @@ fn presets_validate_and_bad_parameters_are_named() {
     assert!(MakTdParams::principled().check().is_ok());
     let err = MakTdParams::principled().gamma(1.0).check().unwrap_err();
     assert!(err.to_string().contains("`gamma`"), "{err}");
-    let err = MakTdParams::principled()
-        .r_candidates(vec![])
-        .check()
-        .unwrap_err();
+    let err = MakTdParams::principled().r_candidates(vec![]).check().unwrap_err();
     assert!(err.to_string().contains("empty"), "{err}");
-    let err = MakTdParams::principled()
-        .rbf(RbfConfig {
-            n_rbf: 0,
-            ..RbfConfig::default()
-        })
-        .check()
-        .unwrap_err();
+    let err = MakTdParams::principled().rbf(RbfConfig { n_rbf: 0, ..RbfConfig::default() }).check().unwrap_err();
     assert!(err.to_string().contains("n_rbf"), "{err}");
 }
