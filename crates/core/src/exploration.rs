@@ -84,7 +84,7 @@ mod tests {
         assert_eq!(argmax_with_tie(&[1.0, 3.0, 2.0]), (1, false));
         assert_eq!(argmax_with_tie(&[5.0]), (0, false));
         // round-off-level differences count as ties (algorithms.md §6)
-        assert_eq!(argmax_with_tie(&[2.0, 2.0 + 1e-15, 1.0]).1, true);
+        assert!(argmax_with_tie(&[2.0, 2.0 + 1e-15, 1.0]).1);
     }
 
     #[test]
