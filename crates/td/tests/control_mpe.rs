@@ -1,141 +1,12 @@
 //! MAK-TD learns to act in MPE: single-agent go-to-landmark (`simple`) and guided tag 2v1.
 
-use makrl_core::{
-    Action, Independent, Lookahead, LookaheadError, Mode, MultiAgentLearner, Peek, SeedTree, StepDiagnostics,
-};
-use makrl_mpe::{Env, EnvConfig, GuidedVariant, MpeAction, Scenario};
+#[path = "../../../tests/common/mpe_loop.rs"]
+mod mpe_loop;
+
+use makrl_core::{Independent, Mode, SeedTree};
+use makrl_mpe::{Env, EnvConfig, Scenario};
 use makrl_td::{MakTd, MakTdParams};
-use rand::{Rng, SeedableRng};
-
-fn to_mpe(a: &Action) -> MpeAction {
-    match a {
-        Action::Discrete(i) => MpeAction::Discrete(*i),
-        Action::Continuous(v) => {
-            let mut out = [0.0; 5];
-            out.copy_from_slice(&v.as_slice()[..5]);
-            MpeAction::Vector(out)
-        }
-    }
-}
-
-/// One-step lookahead on a clone; the other agents hold their previous actions (item 1 F).
-struct CloneLookahead<'a> {
-    env: &'a Env,
-    previous: &'a [MpeAction],
-}
-
-impl Lookahead for CloneLookahead<'_> {
-    fn peek(&mut self, agent: usize, action: &Action, next: &mut [f64]) -> Result<Peek, LookaheadError> {
-        let mut sim = self.env.clone();
-        let mut joint = self.previous.to_vec();
-        joint[agent] = to_mpe(action);
-        let out = sim.step(&joint).map_err(|e| LookaheadError::Step(e.to_string()))?;
-        next.copy_from_slice(&out.observations[agent]);
-        Ok(Peek { reward: out.rewards[agent], done: out.terminations[agent] })
-    }
-}
-
-/// Run `episodes` episodes; returns the mean per-agent return of each episode.
-fn run_episodes(
-    env: &mut Env,
-    learner: &mut dyn MultiAgentLearner,
-    mode: Mode,
-    episodes: usize,
-    seed0: u64,
-    lookahead: bool,
-) -> Vec<Vec<f64>> {
-    run_mixed(env, learner, mode, episodes, seed0, lookahead, &[])
-}
-
-/// As `run_episodes`, with the agents flagged in `random` replaced by uniform random actions.
-fn run_mixed(
-    env: &mut Env,
-    learner: &mut dyn MultiAgentLearner,
-    mode: Mode,
-    episodes: usize,
-    seed0: u64,
-    lookahead: bool,
-    random: &[bool],
-) -> Vec<Vec<f64>> {
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed0 ^ 0x5eed);
-    let n = env.num_agents();
-    let mut returns = Vec::new();
-    let mut actions = vec![Action::Discrete(0); n];
-    let mut diag = vec![StepDiagnostics::default(); n];
-    for ep in 0..episodes {
-        let mut obs = env.reset(Some(seed0 + ep as u64)).to_vec();
-        let mut previous = vec![MpeAction::Discrete(0); n];
-        let mut ret = vec![0.0; n];
-        learner.begin_episode(mode);
-        loop {
-            if lookahead {
-                let mut la = CloneLookahead { env, previous: &previous };
-                learner.act(&obs, mode, Some(&mut la), &mut actions).unwrap();
-            } else {
-                learner.act(&obs, mode, None, &mut actions).unwrap();
-            }
-            for (i, a) in actions.iter_mut().enumerate() {
-                if random.get(i).copied().unwrap_or(false) {
-                    *a = Action::Discrete((rng.next_u32() % 5) as usize);
-                }
-            }
-            let joint: Vec<MpeAction> = actions.iter().map(to_mpe).collect();
-            let out = env.step(&joint).unwrap();
-            let next = out.observations.to_vec();
-            let rewards = out.rewards.to_vec();
-            let terminals = out.terminations.to_vec();
-            let over = out.episode_over;
-            for (r, x) in ret.iter_mut().zip(&rewards) {
-                *r += x;
-            }
-            if mode == Mode::Train {
-                let t = makrl_core::JointTransition {
-                    observations: &obs,
-                    actions: &actions,
-                    rewards: &rewards,
-                    next_observations: &next,
-                    terminals: &terminals,
-                    episode_end: over,
-                };
-                learner.learn(&t, &mut diag).unwrap();
-            }
-            previous = joint;
-            obs = next;
-            if over {
-                break;
-            }
-        }
-        returns.push(ret);
-    }
-    returns
-}
-
-/// The uniform random policy's mean return per agent over the same test seeds.
-fn random_returns(config: &EnvConfig, episodes: usize, seed0: u64) -> Vec<f64> {
-    let mut env = Env::new(config.clone()).unwrap();
-    let n = env.num_agents();
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(99);
-    let mut total = vec![0.0; n];
-    for ep in 0..episodes {
-        env.reset(Some(seed0 + ep as u64));
-        loop {
-            let joint: Vec<MpeAction> = (0..n).map(|_| MpeAction::Discrete((rng.next_u32() % 5) as usize)).collect();
-            let out = env.step(&joint).unwrap();
-            for (t, r) in total.iter_mut().zip(out.rewards) {
-                *t += r;
-            }
-            if out.episode_over {
-                break;
-            }
-        }
-    }
-    total.iter().map(|t| t / episodes as f64).collect()
-}
-
-fn mean_per_agent(returns: &[Vec<f64>]) -> Vec<f64> {
-    let n = returns[0].len();
-    (0..n).map(|i| returns.iter().map(|r| r[i]).sum::<f64>() / returns.len() as f64).collect()
-}
+use mpe_loop::*;
 
 fn learners(env: &Env, params: MakTdParams, seed: u64) -> Independent<MakTd> {
     let dims = env.obs_dims();
@@ -145,8 +16,6 @@ fn learners(env: &Env, params: MakTdParams, seed: u64) -> Independent<MakTd> {
             .collect(),
     )
 }
-
-const TEST_SEED0: u64 = 1_000_000;
 
 #[test]
 fn principled_mak_td_goes_to_the_landmark() {
@@ -164,13 +33,6 @@ fn principled_mak_td_goes_to_the_landmark() {
     let mean = tests.iter().sum::<f64>() / tests.len() as f64;
     eprintln!("simple: mean greedy test return {mean:.2} vs uniform random {random:.2}");
     assert!(mean > random + 0.15 * random.abs(), "mean {mean} does not beat random {random} by 15 %");
-}
-
-fn guided_2v1() -> EnvConfig {
-    let mut c = EnvConfig::legacy(Scenario::GuidedTag { variant: GuidedVariant::TwoVsOne });
-    c.done_penalty = -50.0;
-    c.max_cycles = Some(100);
-    c
 }
 
 /// Both teams learn together; each team's greedy policy is then tested against uniform random

@@ -6,7 +6,8 @@
 //!
 //! The transitions are deterministic on purpose: Kalman TD regresses r on h = φ(s) − γφ(s'),
 //! which is unbiased only when s' is a deterministic function of (s, a); with stochastic
-//! transitions it converges to the Bellman-residual solution instead (see the note in the test).
+//! transitions it converges to the Bellman-residual solution instead (measured here with
+//! s' redrawn uniformly: a slope of about 1/(1 + γ²) instead of 1).
 
 use makrl_core::{ActContext, Action, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
 use makrl_rbf::{RbfConfig, WidthInit};

@@ -1,0 +1,25 @@
+//! Errors of MAK-SR.
+
+use thiserror::Error;
+
+/// A parameter of MAK-SR is invalid, or a numerical step failed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SrError {
+    /// A hyper-parameter is out of range; the message names it.
+    #[error("invalid MAK-SR parameter `{field}`: {message}")]
+    Param {
+        /// The parameter.
+        field: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// The RBF features could not be built or evaluated.
+    #[error(transparent)]
+    Rbf(#[from] makrl_rbf::RbfError),
+    /// The weight filter failed (non-finite input, non-positive innovation variance, ...).
+    #[error(transparent)]
+    Mmae(#[from] makrl_mmae::MmaeError),
+    /// The weight filter failed.
+    #[error(transparent)]
+    Kalman(#[from] makrl_kalman::KalmanError),
+}

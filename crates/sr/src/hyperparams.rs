@@ -1,0 +1,236 @@
+//! MAK-SR hyper-parameters: two presets and a builder whose `check()` validates them.
+
+use makrl_core::ActionRule;
+use makrl_kalman::CovarianceForm;
+use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
+use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
+
+use crate::SrError;
+
+/// Terminal transitions (ambiguities.md item 7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Terminal {
+    /// Always bootstrap (item 7 F).
+    Bootstrap,
+    /// g = φ(s,a) when the agent's own done is set (item 7 P).
+    Cut,
+}
+
+/// Which next action a' enters g = φ(s,a) − γφ(s',a') (ambiguities.md item 8).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SrTarget {
+    /// The next action actually taken (Eq. TD_SR2, SARSA-like): the SR update of a step waits
+    /// for the next step's action (item 8 F); at the end of an episode a' is greedy.
+    NextActionTaken,
+    /// a' = argmax θᵀMφ(s', a') (successor-feature control; item 8 P).
+    Greedy,
+}
+
+/// Initial successor matrix (ambiguities.md item 26).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum M0 {
+    /// M̂₀ = 0 (item 26 F).
+    Zero,
+    /// M̂₀ = I, the γ = 0 SR (item 26 P option).
+    Identity,
+}
+
+/// Initial reward weights (ambiguities.md item 27).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Theta0 {
+    /// θ̂₀ ~ N(0, P₀) (item 27 F).
+    SampleFromPrior,
+    /// θ̂₀ = 0 (item 27 P).
+    Zero,
+}
+
+/// Validated MAK-SR parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MakSrParams {
+    /// Discount γ (0.95).
+    pub gamma: f64,
+    /// Reward-weight process noise Q_θ = q·I (paper 1e−7).
+    pub q_theta: f64,
+    /// Reward-weight prior P_θ,0 = p₀·I (paper 10).
+    pub p0: f64,
+    /// Candidate reward-noise variances R_θ,j (paper's 8).
+    pub r_candidates: Vec<f64>,
+    /// MMAE weight rule for the reward bank (items 20, 21).
+    pub weight_rule: WeightRule,
+    /// Covariance form of both filters.
+    pub covariance_form: CovarianceForm,
+    /// SR transition M ← a·M (item 30: 1; AKF-SR 0.9).
+    pub sr_transition: f64,
+    /// Q_M = q_M·I ⊗ I (item 26: 1e−2).
+    pub q_m: f64,
+    /// R_M = r_M·I (item 26: 1).
+    pub r_m: f64,
+    /// P_M,0 = p_M·I ⊗ I (item 26: 10).
+    pub p_m0: f64,
+    /// M̂₀ (item 26).
+    pub m0: M0,
+    /// A merged bank over r_M with these candidates (item 25 P; algorithms.md §3a); `None`: a
+    /// single filter with `r_m` (item 25 F).
+    pub sr_bank: Option<Vec<f64>>,
+    /// The next action in g (item 8).
+    pub sr_target: SrTarget,
+    /// Terminal handling (item 7).
+    pub terminal: Terminal,
+    /// RGD on the reward loss (items 11–13, 15).
+    pub rgd: RgdParams,
+    /// Training action rule (items 1, 2, 4).
+    pub action_rule: ActionRule,
+    /// θ̂₀ (item 27).
+    pub theta0: Theta0,
+    /// RBF features (items 14, 16–19).
+    pub rbf: RbfConfig,
+}
+
+/// Builder over [`MakSrParams`]; every field can be overridden.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MakSrBuilder(MakSrParams);
+
+impl MakSrParams {
+    /// Every paper-faithful (F) choice of ambiguities.md.
+    pub fn faithful() -> MakSrBuilder {
+        MakSrBuilder(MakSrParams {
+            gamma: 0.95,
+            q_theta: 1e-7,
+            p0: 10.0,
+            r_candidates: PAPER_R_CANDIDATES.to_vec(),
+            weight_rule: WeightRule::PaperEq25,
+            covariance_form: CovarianceForm::Joseph,
+            sr_transition: 1.0,
+            q_m: 1e-2,
+            r_m: 1.0,
+            p_m0: 10.0,
+            m0: M0::Zero,
+            sr_bank: None,
+            sr_target: SrTarget::NextActionTaken,
+            terminal: Terminal::Bootstrap,
+            rgd: RgdParams {
+                mode: RgdMode::Paper { coefficient: PaperCoefficient::SqrtLossTimesQ },
+                lr_mu: 100.0,
+                lr_sigma: 200.0,
+            },
+            action_rule: ActionRule::Paper,
+            theta0: Theta0::SampleFromPrior,
+            rbf: RbfConfig::default(),
+        })
+    }
+
+    /// Every principled (P) choice of ambiguities.md.
+    pub fn principled() -> MakSrBuilder {
+        MakSrBuilder(MakSrParams {
+            gamma: 0.95,
+            q_theta: 1e-4,
+            p0: 10.0,
+            r_candidates: PAPER_R_CANDIDATES.to_vec(),
+            weight_rule: WeightRule::principled(),
+            covariance_form: CovarianceForm::Joseph,
+            sr_transition: 1.0,
+            q_m: 1e-4,
+            r_m: 1.0,
+            p_m0: 10.0,
+            m0: M0::Zero,
+            sr_bank: Some(vec![0.01, 0.1, 1.0, 10.0]),
+            sr_target: SrTarget::Greedy,
+            terminal: Terminal::Cut,
+            rgd: RgdParams {
+                mode: RgdMode::Principled { max_halvings: 4, min_variance: 0.05 },
+                lr_mu: 1e-5,
+                lr_sigma: 1e-5,
+            },
+            action_rule: ActionRule::Ucb { beta: 2.0, half_life: 5_000.0 },
+            theta0: Theta0::Zero,
+            rbf: RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() },
+        })
+    }
+}
+
+macro_rules! setter {
+    ($(#[$doc:meta] $name:ident : $ty:ty),* $(,)?) => {
+        $(#[$doc] pub fn $name(mut self, value: $ty) -> Self { self.0.$name = value; self })*
+    };
+}
+
+impl MakSrBuilder {
+    setter! {
+        /// Override γ.
+        gamma: f64,
+        /// Override Q_θ.
+        q_theta: f64,
+        /// Override P_θ,0.
+        p0: f64,
+        /// Override the reward-noise candidates.
+        r_candidates: Vec<f64>,
+        /// Override the weight rule.
+        weight_rule: WeightRule,
+        /// Override the covariance form.
+        covariance_form: CovarianceForm,
+        /// Override the SR transition a.
+        sr_transition: f64,
+        /// Override Q_M.
+        q_m: f64,
+        /// Override R_M.
+        r_m: f64,
+        /// Override P_M,0.
+        p_m0: f64,
+        /// Override M̂₀.
+        m0: M0,
+        /// Override the r_M bank.
+        sr_bank: Option<Vec<f64>>,
+        /// Override the SR target.
+        sr_target: SrTarget,
+        /// Override terminal handling.
+        terminal: Terminal,
+        /// Override RGD.
+        rgd: RgdParams,
+        /// Override the action rule.
+        action_rule: ActionRule,
+        /// Override θ̂₀.
+        theta0: Theta0,
+        /// Override the RBFs.
+        rbf: RbfConfig,
+    }
+
+    /// Validate and return the parameters.
+    pub fn check(self) -> Result<MakSrParams, SrError> {
+        let p = self.0;
+        let err = |field, message: String| Err(SrError::Param { field, message });
+        if !(0.0..1.0).contains(&p.gamma) {
+            return err("gamma", format!("{} must be in [0, 1)", p.gamma));
+        }
+        for (field, v) in [("q_theta", p.q_theta), ("q_m", p.q_m)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return err(field, format!("{v} must be a non-negative number"));
+            }
+        }
+        for (field, v) in [("p0", p.p0), ("p_m0", p.p_m0), ("r_m", p.r_m)] {
+            if !(v.is_finite() && v > 0.0) {
+                return err(field, format!("{v} must be positive"));
+            }
+        }
+        if !p.sr_transition.is_finite() {
+            return err("sr_transition", "must be finite".into());
+        }
+        for (field, set) in [("r_candidates", Some(&p.r_candidates)), ("sr_bank", p.sr_bank.as_ref())] {
+            if let Some(set) = set {
+                if set.is_empty() {
+                    return err(field, "the set of candidate noise variances is empty".into());
+                }
+                if let Some(r) = set.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
+                    return err(field, format!("{r} is not a positive noise variance"));
+                }
+            }
+        }
+        for (field, v) in [("rgd.lr_mu", p.rgd.lr_mu), ("rgd.lr_sigma", p.rgd.lr_sigma)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return err(field, format!("{v} must be a non-negative number"));
+            }
+        }
+        p.action_rule.validate().map_err(|m| SrError::Param { field: "action_rule", message: m })?;
+        p.rbf.validate()?;
+        Ok(p)
+    }
+}

@@ -1,0 +1,24 @@
+//! # makrl-sr: MAK-SR (Salimibeni et al., Sensors 2022, Algorithm 2)
+//!
+//! One independent learner per agent on its local observation:
+//!
+//! * the reward model r = φ(s,a)ᵀθ + v (Eq. reward) with θ estimated by a multiple-model bank
+//!   over the unknown noise variance (Alg. 2 l.12, makrl-mmae);
+//! * the successor matrix M with m(s,a) = M φ(s,a) (Eq. linear_SR) estimated by the exact
+//!   Kronecker-structured Kalman filter on φ = M g + n, g = φ(s,a) − γ φ(s',a')
+//!   (Eq. 11, Kronecker, SSpace; algorithms.md §1; Alg. 2 l.13), optionally with a bank over
+//!   r_M (item 25 P);
+//! * Q(s,a) = θᵀ M φ(s,a) (Eq. Q_estimation);
+//! * a restricted-gradient step on the RBFs on the reward loss Eq. 30 (Alg. 2 l.14).
+//!
+//! Presets [`MakSrParams::faithful`] and [`MakSrParams::principled`], overridable through
+//! [`MakSrBuilder`].
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
+
+mod algorithm;
+mod errors;
+mod hyperparams;
+
+pub use algorithm::{MakSr, SrBackend};
+pub use errors::SrError;
+pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrTarget, Terminal, Theta0};

@@ -1,0 +1,122 @@
+//! MAK-SR policy evaluation on the task of makrl-td's evaluation test (V(s) = 20 (s + 1)), the
+//! structured SR filter against the dense one inside the learner, and parameter checks.
+
+use makrl_core::{ActContext, Action, ActionRule, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
+use makrl_rbf::{RbfConfig, RgdMode, RgdParams, WidthInit};
+use makrl_sr::{MakSr, MakSrParams, SrBackend, SrTarget};
+use rand::{RngExt, SeedableRng};
+
+/// One action, s' = s, r = s + 1; a new start state every 10 steps on average (episode end).
+fn run(learner: &mut MakSr, steps: usize, seed: u64) {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut s = vec![rng.random_range(-1.0..1.0)];
+    let mut diag = StepDiagnostics::default();
+    for _ in 0..steps {
+        let a = learner.act(&s, Mode::Train, ActContext { agent: 0, lookahead: None }).unwrap();
+        assert_eq!(a, Action::Discrete(0));
+        let restart = rng.random::<f64>() < 0.1;
+        let t = AgentTransition {
+            agent: 0,
+            observation: &s,
+            action: a,
+            reward: s[0] + 1.0,
+            next_observation: &s,
+            terminal: false,
+            episode_end: restart,
+        };
+        learner.learn(&t, &mut diag).unwrap();
+        assert!(diag.sr_feature_sq_error.is_none_or(f64::is_finite));
+        if restart {
+            learner.begin_episode(Mode::Train);
+            s = vec![rng.random_range(-1.0..1.0)];
+        }
+    }
+}
+
+fn rms_error(learner: &MakSr) -> f64 {
+    let grid: Vec<f64> = (0..=20).map(|i| -1.0 + 0.1 * i as f64).collect();
+    (grid.iter().map(|x| (learner.value(&[*x]).unwrap() - 20.0 * (x + 1.0)).powi(2)).sum::<f64>() / grid.len() as f64)
+        .sqrt()
+}
+
+/// The principled preset with fixed features (λ = 0 isolates the filters; RGD is tested in
+/// makrl-rbf), no exploration (one action) and slow process noise for a stationary task.
+fn eval_params() -> makrl_sr::MakSrBuilder {
+    MakSrParams::principled()
+        .q_theta(1e-6)
+        .q_m(1e-6)
+        .rgd(RgdParams { mode: RgdMode::Principled { max_halvings: 4, min_variance: 0.05 }, lr_mu: 0.0, lr_sigma: 0.0 })
+        .rbf(RbfConfig { n_rbf: 9, width: WidthInit::Fixed(0.5), ..RbfConfig::default() })
+        .action_rule(ActionRule::EpsilonGreedy { epsilon: 0.0, min_epsilon: 0.0, decay: 1.0 })
+}
+
+#[test]
+fn mak_sr_converges_to_the_true_value_function() {
+    for target in [SrTarget::Greedy, SrTarget::NextActionTaken] {
+        for seed in [1, 2, 3] {
+            let mut learner =
+                MakSr::new(eval_params().sr_target(target).check().unwrap(), 1, 1, SeedTree::new(seed)).unwrap();
+            run(&mut learner, 20_000, seed);
+            let rms = rms_error(&learner);
+            eprintln!("{target:?}, seed {seed}: RMS value error {rms:.4}");
+            // tolerance: 0.5 on values spanning 0..40
+            assert!(rms < 0.5, "{target:?}, seed {seed}: RMS value error {rms}");
+        }
+    }
+}
+
+/// Structured SR = dense SR inside the learner (L = 2 × 3 = 6, so vec(M) has 36 entries).
+#[test]
+fn structured_sr_equals_dense_sr_inside_the_learner() {
+    let params = MakSrParams::principled()
+        .sr_bank(None)
+        .rbf(RbfConfig { n_rbf: 2, ..RbfConfig::default() })
+        .action_rule(ActionRule::EpsilonGreedy { epsilon: 0.3, min_epsilon: 0.3, decay: 1.0 })
+        .check()
+        .unwrap();
+    let mut structured = MakSr::with_backend(params.clone(), 2, 2, SeedTree::new(5), SrBackend::Structured).unwrap();
+    let mut dense = MakSr::with_backend(params, 2, 2, SeedTree::new(5), SrBackend::Dense).unwrap();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    let mut s = vec![rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+    let (mut da, mut db) = (StepDiagnostics::default(), StepDiagnostics::default());
+    let mut worst = 0.0f64;
+    for step in 0..60 {
+        let a = structured.act(&s, Mode::Train, ActContext { agent: 0, lookahead: None }).unwrap();
+        let b = dense.act(&s, Mode::Train, ActContext { agent: 0, lookahead: None }).unwrap();
+        assert_eq!(a, b, "step {step}: the two learners chose different actions");
+        let Action::Discrete(ai) = a else { unreachable!() };
+        let next = vec![(s[0] + 0.2 * (ai as f64 - 0.5)).clamp(-1.0, 1.0), s[1]];
+        let t = AgentTransition {
+            agent: 0,
+            observation: &s,
+            action: a,
+            reward: -next[0].abs(),
+            next_observation: &next,
+            terminal: false,
+            episode_end: false,
+        };
+        structured.learn(&t, &mut da).unwrap();
+        dense.learn(&t, &mut db).unwrap();
+        let (ms, md) = (structured.sr_mean(), dense.sr_mean());
+        for j in 0..ms.ncols() {
+            for i in 0..ms.nrows() {
+                worst = worst.max((ms[(i, j)] - md[(i, j)]).abs());
+            }
+        }
+        assert!((da.sr_feature_sq_error.unwrap() - db.sr_feature_sq_error.unwrap()).abs() < 1e-9);
+        s = next;
+    }
+    assert!(worst < 1e-9, "structured and dense M differ by {worst:e}");
+}
+
+#[test]
+fn presets_validate_and_bad_parameters_are_named() {
+    assert!(MakSrParams::faithful().check().is_ok());
+    assert!(MakSrParams::principled().check().is_ok());
+    let err = MakSrParams::principled().r_m(-1.0).check().unwrap_err();
+    assert!(err.to_string().contains("`r_m`"), "{err}");
+    let err = MakSrParams::principled().sr_bank(Some(vec![])).check().unwrap_err();
+    assert!(err.to_string().contains("`sr_bank`"), "{err}");
+    let err = MakSrParams::principled().gamma(1.5).check().unwrap_err();
+    assert!(err.to_string().contains("`gamma`"), "{err}");
+}
