@@ -176,6 +176,11 @@ impl MakSr {
         Ok(self.features.sparse(s, a).map_err(|e| num(None, e))?.dot(&self.w))
     }
 
+    /// argmax_a Q(s,a) (lowest index on ties): the test-phase action.
+    pub fn greedy_action(&self, s: &[f64]) -> Result<usize, LearnerError> {
+        self.greedy(s, &self.w)
+    }
+
     /// max_a Q(s,a).
     pub fn value(&self, s: &[f64]) -> Result<f64, LearnerError> {
         Ok(self.features.greedy(s, &self.w).map_err(|e| num(None, e))?.1)

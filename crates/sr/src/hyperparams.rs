@@ -132,7 +132,8 @@ impl MakSrParams {
             q_m: 1e-4,
             r_m: 1.0,
             p_m0: 10.0,
-            m0: M0::Zero,
+            // the γ = 0 SR as the prior mean (item 26 P option; better in every control run measured)
+            m0: M0::Identity,
             sr_bank: Some(vec![0.01, 0.1, 1.0, 10.0]),
             sr_target: SrTarget::Greedy,
             terminal: Terminal::Cut,
