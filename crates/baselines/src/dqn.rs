@@ -1,0 +1,240 @@
+//! DQN (Mnih et al. 2015), one independent learner per agent: ε-greedy, replay, a target
+//! network, MSE (or Huber) TD loss.
+
+use faer::Mat;
+use makrl_core::{
+    ActContext, Action, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode, Purpose, SeedTree, StepDiagnostics,
+};
+use rand::RngExt;
+
+use crate::mlp::{Activation, Adam, Cache, Grads, Mlp, huber, mse};
+use crate::replay::Replay;
+
+/// The TD loss.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum TdLossKind {
+    /// ½ mean squared TD error.
+    Mse,
+    /// Huber (δ = 1).
+    Huber,
+}
+
+/// DQN hyper-parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DqnParams {
+    /// Hidden layer widths (ReLU).
+    pub hidden: Vec<usize>,
+    /// Adam step size.
+    pub lr: f64,
+    /// Discount.
+    pub gamma: f64,
+    /// Replay capacity.
+    pub replay_capacity: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Learning starts once the memory holds this many transitions.
+    pub learning_starts: usize,
+    /// Probability of the greedy action at the start (the lineage's `eps_greedy`).
+    pub greedy_start: f64,
+    /// Added to the greedy probability after every learning call.
+    pub greedy_increment: f64,
+    /// Cap of the greedy probability.
+    pub greedy_max: f64,
+    /// Soft target update rate τ.
+    pub tau: f64,
+    /// Gradient-norm clip, if any.
+    pub grad_clip: Option<f64>,
+    /// TD loss.
+    pub loss: TdLossKind,
+}
+
+impl DqnParams {
+    /// The paper's baseline lineage (anchors.md): 2×50 ReLU, Adam 1e−3, γ 0.9, replay 10⁴,
+    /// batch 128, greedy probability 0.5 rising by 1e−5 per learning call to 0.9, learning
+    /// after 10 batches. The lineage's target-network schedule is not recorded; a soft update
+    /// with τ = 0.01 (the lineage's DDPG value) is used.
+    pub fn paper_lineage() -> Self {
+        Self {
+            hidden: vec![50, 50],
+            lr: 1e-3,
+            gamma: 0.9,
+            replay_capacity: 10_000,
+            batch_size: 128,
+            learning_starts: 1280,
+            greedy_start: 0.5,
+            greedy_increment: 1e-5,
+            greedy_max: 0.9,
+            tau: 0.01,
+            grad_clip: None,
+            loss: TdLossKind::Mse,
+        }
+    }
+
+    /// Check the parameters; the message names the field.
+    pub fn check(self) -> Result<Self, LearnerError> {
+        let bad = |field: &str, why: String| Err(LearnerError::Unsupported(format!("DQN parameter `{field}`: {why}")));
+        if !(0.0..1.0).contains(&self.gamma) {
+            return bad("gamma", format!("{} must be in [0, 1)", self.gamma));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr", format!("{} must be positive", self.lr));
+        }
+        if self.batch_size == 0 || self.replay_capacity < self.batch_size {
+            return bad("batch_size", "must be ≥ 1 and at most replay_capacity".into());
+        }
+        for (f, v) in [("greedy_start", self.greedy_start), ("greedy_max", self.greedy_max), ("tau", self.tau)] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(f, format!("{v} is outside [0, 1]"));
+            }
+        }
+        if self.hidden.contains(&0) {
+            return bad("hidden", "a layer has width 0".into());
+        }
+        Ok(self)
+    }
+}
+
+/// One agent's DQN.
+#[derive(Clone, Debug)]
+pub struct Dqn {
+    params: DqnParams,
+    n_actions: usize,
+    q: Mlp,
+    target: Mlp,
+    adam: Adam,
+    replay: Replay,
+    rng: MakrlRng,
+    greedy: f64,
+    cache: Cache,
+    target_cache: Cache,
+    grads: Grads,
+}
+
+impl Dqn {
+    /// A DQN for `n_actions` actions on `obs_dim`-dimensional observations.
+    pub fn new(params: DqnParams, n_actions: usize, obs_dim: usize, seed: SeedTree) -> Result<Self, LearnerError> {
+        let params = params.check()?;
+        let mut sizes = vec![obs_dim];
+        sizes.extend(&params.hidden);
+        sizes.push(n_actions);
+        let q = Mlp::new(&sizes, Activation::Relu, Activation::Identity, &mut seed.purpose(Purpose::Init).rng());
+        Ok(Self {
+            target: q.clone(),
+            adam: Adam::new(&q, params.lr),
+            grads: Grads::zeros_like(&q),
+            replay: Replay::new(params.replay_capacity, obs_dim, 1),
+            rng: seed.purpose(Purpose::Exploration).rng(),
+            greedy: params.greedy_start,
+            cache: Cache::default(),
+            target_cache: Cache::default(),
+            n_actions,
+            q,
+            params,
+        })
+    }
+
+    /// Q(s, ·) of the online network.
+    pub fn q_values(&mut self, s: &[f64]) -> Vec<f64> {
+        let x = Mat::from_fn(s.len(), 1, |i, _| s[i]);
+        self.q.forward(&x, &mut self.cache);
+        (0..self.n_actions).map(|a| self.cache.output()[(a, 0)]).collect()
+    }
+
+    fn greedy_action(&mut self, s: &[f64]) -> usize {
+        let q = self.q_values(s);
+        let mut best = 0;
+        for a in 1..q.len() {
+            if q[a] > q[best] {
+                best = a;
+            }
+        }
+        best
+    }
+
+    /// One minibatch update; returns the TD loss.
+    fn train_batch(&mut self) -> f64 {
+        let p = &self.params;
+        let idx = self.replay.sample(p.batch_size, &mut self.rng);
+        let d = self.replay.obs(0).len();
+        let b = idx.len();
+        let x = Mat::from_fn(d, b, |i, j| self.replay.obs(idx[j])[i]);
+        let xn = Mat::from_fn(d, b, |i, j| self.replay.next_obs(idx[j])[i]);
+        self.target.forward(&xn, &mut self.target_cache);
+        self.q.forward(&x, &mut self.cache);
+        let qn = self.target_cache.output();
+        let pred = self.cache.output();
+        // only the taken action's output receives gradient
+        let mut chosen_pred = Mat::<f64>::zeros(1, b);
+        let mut target = Mat::<f64>::zeros(1, b);
+        for j in 0..b {
+            let e = idx[j];
+            let a = self.replay.action(e)[0] as usize;
+            let max_next = (0..self.n_actions).map(|k| qn[(k, j)]).fold(f64::NEG_INFINITY, f64::max);
+            let boot = if self.replay.terminal(e) { 0.0 } else { p.gamma * max_next };
+            target[(0, j)] = self.replay.reward(e) + boot;
+            chosen_pred[(0, j)] = pred[(a, j)];
+        }
+        let (loss, g) = match p.loss {
+            TdLossKind::Mse => mse(&chosen_pred, &target),
+            TdLossKind::Huber => huber(&chosen_pred, &target),
+        };
+        let mut d_out = Mat::<f64>::zeros(self.n_actions, b);
+        for j in 0..b {
+            let a = self.replay.action(idx[j])[0] as usize;
+            d_out[(a, j)] = g[(0, j)];
+        }
+        self.q.backward(&self.cache, &d_out, &mut self.grads);
+        if let Some(c) = p.grad_clip {
+            self.grads.clip_norm(c);
+        }
+        self.adam.step(&mut self.q, &self.grads);
+        self.target.soft_update_from(&self.q, p.tau);
+        self.greedy = (self.greedy + p.greedy_increment).min(p.greedy_max);
+        loss
+    }
+}
+
+impl AgentLearner for Dqn {
+    fn act(&mut self, observation: &[f64], mode: Mode, _ctx: ActContext<'_>) -> Result<Action, LearnerError> {
+        let a = match mode {
+            Mode::Test => self.greedy_action(observation),
+            Mode::Train => {
+                if self.rng.random::<f64>() < self.greedy {
+                    self.greedy_action(observation)
+                } else {
+                    self.rng.random_range(0..self.n_actions)
+                }
+            }
+        };
+        Ok(Action::Discrete(a))
+    }
+
+    fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
+        let Action::Discrete(a) = t.action else {
+            return Err(LearnerError::InvalidAction { reason: "DQN takes discrete actions".into() });
+        };
+        if a >= self.n_actions {
+            return Err(LearnerError::InvalidAction { reason: format!("action {a} is not below {}", self.n_actions) });
+        }
+        if !t.reward.is_finite() || !t.observation.iter().chain(t.next_observation).all(|v| v.is_finite()) {
+            return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "transition".into() });
+        }
+        self.replay.push(t.observation, &[a as f64], t.reward, t.next_observation, t.terminal);
+        if self.replay.len() >= self.params.learning_starts.max(self.params.batch_size) {
+            let loss = self.train_batch();
+            if !loss.is_finite() {
+                return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "DQN loss".into() });
+            }
+            diag.loss = Some(loss);
+            diag.td_sq_error = Some(2.0 * loss);
+        } else {
+            diag.loss = None;
+            diag.td_sq_error = None;
+        }
+        Ok(())
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.q.memory_bytes() * 2 + self.adam.memory_bytes(&self.q) + self.replay.memory_bytes()
+    }
+}

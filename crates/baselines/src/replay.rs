@@ -1,0 +1,94 @@
+//! A fixed-capacity replay memory with seeded uniform sampling.
+
+use rand::{Rng, RngExt};
+
+/// A ring buffer of (s, a, r, s', terminal) with flat storage.
+#[derive(Clone, Debug)]
+pub struct Replay {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<f64>,
+    next_obs: Vec<f64>,
+    actions: Vec<f64>,
+    rewards: Vec<f64>,
+    terminals: Vec<bool>,
+}
+
+impl Replay {
+    /// A memory of `capacity` transitions with observations of `obs_dim` and actions stored as
+    /// `act_dim` reals (a discrete action is stored as one value).
+    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
+        Self {
+            obs_dim,
+            act_dim,
+            capacity,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            next_obs: vec![0.0; capacity * obs_dim],
+            actions: vec![0.0; capacity * act_dim],
+            rewards: vec![0.0; capacity],
+            terminals: vec![false; capacity],
+        }
+    }
+
+    /// Stored transitions.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True before the first push.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Add a transition, overwriting the oldest when full.
+    pub fn push(&mut self, obs: &[f64], action: &[f64], reward: f64, next_obs: &[f64], terminal: bool) {
+        let i = self.next;
+        self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(obs);
+        self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(next_obs);
+        self.actions[i * self.act_dim..(i + 1) * self.act_dim].copy_from_slice(action);
+        self.rewards[i] = reward;
+        self.terminals[i] = terminal;
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// `batch` indices drawn uniformly with replacement.
+    pub fn sample<R: Rng>(&self, batch: usize, rng: &mut R) -> Vec<usize> {
+        (0..batch).map(|_| rng.random_range(0..self.len)).collect()
+    }
+
+    /// Observation of entry `i`.
+    pub fn obs(&self, i: usize) -> &[f64] {
+        &self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+    }
+
+    /// Next observation of entry `i`.
+    pub fn next_obs(&self, i: usize) -> &[f64] {
+        &self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+    }
+
+    /// Action of entry `i`.
+    pub fn action(&self, i: usize) -> &[f64] {
+        &self.actions[i * self.act_dim..(i + 1) * self.act_dim]
+    }
+
+    /// Reward of entry `i`.
+    pub fn reward(&self, i: usize) -> f64 {
+        self.rewards[i]
+    }
+
+    /// Terminal flag of entry `i`.
+    pub fn terminal(&self, i: usize) -> bool {
+        self.terminals[i]
+    }
+
+    /// Bytes held (allocated capacity).
+    pub fn memory_bytes(&self) -> usize {
+        (self.obs.len() + self.next_obs.len() + self.actions.len() + self.rewards.len()) * 8 + self.terminals.len()
+    }
+}
