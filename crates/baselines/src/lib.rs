@@ -2,11 +2,16 @@
 //!
 //! The deep-RL baselines the paper compares MAK-TD / MAK-SR with, on a small MLP written on
 //! faer ([`mlp`]): for now **DQN** ([`Dqn`]), independent per agent, with the `paper-lineage`
-//! preset. DDPG and MADDPG are still to come (see the project's issues).
+//! preset, and **DDPG** ([`Ddpg`]), independent per agent, over real action vectors with OU or
+//! Gaussian noise. MADDPG is still to come (see the project's issues).
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
+mod ddpg;
 mod dqn;
 pub mod mlp;
+pub mod noise;
 pub mod replay;
 
+pub use ddpg::{Ddpg, DdpgParams};
 pub use dqn::{Dqn, DqnParams, TdLossKind};
+pub use noise::{Noise, NoiseKind};

@@ -1,0 +1,258 @@
+//! DDPG (Lillicrap et al. 2016), one independent learner per agent: a deterministic actor over
+//! the 5-vector action with exploration noise, a critic on (own observation, own action).
+
+use faer::Mat;
+use makrl_core::{
+    ActContext, Action, AgentLearner, AgentTransition, ContinuousAction, LearnerError, MakrlRng, Mode, Purpose,
+    SeedTree, StepDiagnostics,
+};
+
+use crate::mlp::{Activation, Adam, Cache, Grads, Mlp, mse};
+use crate::noise::{Noise, NoiseKind};
+use crate::replay::Replay;
+
+/// DDPG hyper-parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DdpgParams {
+    /// Actor hidden widths (ReLU), tanh output.
+    pub actor_hidden: Vec<usize>,
+    /// Critic hidden widths (ReLU), linear output.
+    pub critic_hidden: Vec<usize>,
+    /// Actor Adam step size.
+    pub actor_lr: f64,
+    /// Critic Adam step size.
+    pub critic_lr: f64,
+    /// Discount.
+    pub gamma: f64,
+    /// Soft target rate τ.
+    pub tau: f64,
+    /// Replay capacity.
+    pub replay_capacity: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Learning starts with this many stored transitions.
+    pub learning_starts: usize,
+    /// Exploration noise.
+    pub noise: NoiseKind,
+    /// Actions are clipped to [−clip, clip] after the noise (lineage: 2).
+    pub action_clip: f64,
+    /// Gradient-norm clip, if any.
+    pub grad_clip: Option<f64>,
+}
+
+impl DdpgParams {
+    /// The paper's lineage (anchors.md): actor 1×50 ReLU → tanh, critic 1×50, Adam 1e−3, γ 0.9,
+    /// τ 0.01, replay 10⁴, batch 32, OU noise (σ 0.3, θ 0.15, dt 0.01), clip to [−2, 2]. The
+    /// action bound (0.8 for adversaries) is a constructor argument.
+    pub fn paper_lineage() -> Self {
+        Self {
+            actor_hidden: vec![50],
+            critic_hidden: vec![50],
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            gamma: 0.9,
+            tau: 0.01,
+            replay_capacity: 10_000,
+            batch_size: 32,
+            learning_starts: 32,
+            noise: NoiseKind::OrnsteinUhlenbeck { theta: 0.15, sigma: 0.3, dt: 0.01 },
+            action_clip: 2.0,
+            grad_clip: None,
+        }
+    }
+
+    /// Check the parameters; the message names the field.
+    pub fn check(self) -> Result<Self, LearnerError> {
+        let bad = |field: &str, why: String| Err(LearnerError::Unsupported(format!("DDPG parameter `{field}`: {why}")));
+        if !(0.0..1.0).contains(&self.gamma) {
+            return bad("gamma", format!("{} must be in [0, 1)", self.gamma));
+        }
+        if !(0.0..=1.0).contains(&self.tau) {
+            return bad("tau", format!("{} is outside [0, 1]", self.tau));
+        }
+        for (f, v) in [("actor_lr", self.actor_lr), ("critic_lr", self.critic_lr), ("action_clip", self.action_clip)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(f, format!("{v} must be positive"));
+            }
+        }
+        if self.batch_size == 0 || self.replay_capacity < self.batch_size {
+            return bad("batch_size", "must be ≥ 1 and at most replay_capacity".into());
+        }
+        Ok(self)
+    }
+}
+
+/// One agent's DDPG.
+#[derive(Clone, Debug)]
+pub struct Ddpg {
+    params: DdpgParams,
+    act_dim: usize,
+    bound: f64,
+    actor: Mlp,
+    actor_target: Mlp,
+    critic: Mlp,
+    critic_target: Mlp,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    replay: Replay,
+    noise: Noise,
+    rng: MakrlRng,
+    cache: Cache,
+    cache2: Cache,
+    actor_grads: Grads,
+    critic_grads: Grads,
+}
+
+fn sizes(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
+    let mut s = vec![input];
+    s.extend(hidden);
+    s.push(output);
+    s
+}
+
+impl Ddpg {
+    /// A DDPG agent with `act_dim`-dimensional actions in [−bound, bound] before the noise.
+    pub fn new(
+        params: DdpgParams,
+        obs_dim: usize,
+        act_dim: usize,
+        bound: f64,
+        seed: SeedTree,
+    ) -> Result<Self, LearnerError> {
+        let params = params.check()?;
+        let mut init = seed.purpose(Purpose::Init).rng();
+        let actor =
+            Mlp::new(&sizes(obs_dim, &params.actor_hidden, act_dim), Activation::Relu, Activation::Tanh, &mut init);
+        let critic = Mlp::new(
+            &sizes(obs_dim + act_dim, &params.critic_hidden, 1),
+            Activation::Relu,
+            Activation::Identity,
+            &mut init,
+        );
+        Ok(Self {
+            act_dim,
+            bound,
+            actor_target: actor.clone(),
+            critic_target: critic.clone(),
+            actor_opt: Adam::new(&actor, params.actor_lr),
+            critic_opt: Adam::new(&critic, params.critic_lr),
+            actor_grads: Grads::zeros_like(&actor),
+            critic_grads: Grads::zeros_like(&critic),
+            replay: Replay::new(params.replay_capacity, obs_dim, act_dim),
+            noise: Noise::new(params.noise, act_dim),
+            rng: seed.purpose(Purpose::Exploration).rng(),
+            cache: Cache::default(),
+            cache2: Cache::default(),
+            actor,
+            critic,
+            params,
+        })
+    }
+
+    /// The deterministic action μ(s) (scaled by the bound).
+    pub fn policy(&mut self, s: &[f64]) -> Vec<f64> {
+        let x = Mat::from_fn(s.len(), 1, |i, _| s[i]);
+        self.actor.forward(&x, &mut self.cache);
+        (0..self.act_dim).map(|k| self.bound * self.cache.output()[(k, 0)]).collect()
+    }
+
+    /// Q(s, a) of the online critic.
+    pub fn q_value(&mut self, s: &[f64], a: &[f64]) -> f64 {
+        let x = Mat::from_fn(s.len() + a.len(), 1, |i, _| if i < s.len() { s[i] } else { a[i - s.len()] });
+        self.critic.forward(&x, &mut self.cache);
+        self.cache.output()[(0, 0)]
+    }
+
+    /// One critic and one actor update; returns (critic MSE, actor loss −mean Q).
+    fn train_batch(&mut self) -> (f64, f64) {
+        let p = &self.params;
+        let idx = self.replay.sample(p.batch_size, &mut self.rng);
+        let (d, k, b) = (self.replay.obs(0).len(), self.act_dim, idx.len());
+        let s = Mat::from_fn(d, b, |i, j| self.replay.obs(idx[j])[i]);
+        let sn = Mat::from_fn(d, b, |i, j| self.replay.next_obs(idx[j])[i]);
+        // critic target y = r + γ (1 − done) Q′(s′, μ′(s′))
+        self.actor_target.forward(&sn, &mut self.cache2);
+        let an = Mat::from_fn(k, b, |i, j| self.bound * self.cache2.output()[(i, j)]);
+        let xn = Mat::from_fn(d + k, b, |i, j| if i < d { sn[(i, j)] } else { an[(i - d, j)] });
+        self.critic_target.forward(&xn, &mut self.cache2);
+        let y = Mat::from_fn(1, b, |_, j| {
+            let e = idx[j];
+            self.replay.reward(e) + if self.replay.terminal(e) { 0.0 } else { p.gamma * self.cache2.output()[(0, j)] }
+        });
+        let x = Mat::from_fn(d + k, b, |i, j| if i < d { s[(i, j)] } else { self.replay.action(idx[j])[i - d] });
+        self.critic.forward(&x, &mut self.cache);
+        let (critic_loss, g) = mse(self.cache.output(), &y);
+        self.critic.backward(&self.cache, &g, &mut self.critic_grads);
+        if let Some(c) = p.grad_clip {
+            self.critic_grads.clip_norm(c);
+        }
+        self.critic_opt.step(&mut self.critic, &self.critic_grads);
+        // actor: maximise Q(s, μ(s)); ∂(−mean Q)/∂a through the critic, then through the actor
+        self.actor.forward(&s, &mut self.cache2);
+        let a = Mat::from_fn(k, b, |i, j| self.bound * self.cache2.output()[(i, j)]);
+        let xa = Mat::from_fn(d + k, b, |i, j| if i < d { s[(i, j)] } else { a[(i - d, j)] });
+        self.critic.forward(&xa, &mut self.cache);
+        let actor_loss = -(0..b).map(|j| self.cache.output()[(0, j)]).sum::<f64>() / b as f64;
+        let dq = Mat::from_fn(1, b, |_, _| -1.0 / b as f64);
+        let mut scratch = Grads::zeros_like(&self.critic);
+        let d_in = self.critic.backward(&self.cache, &dq, &mut scratch);
+        let d_actor_out = Mat::from_fn(k, b, |i, j| self.bound * d_in[(d + i, j)]);
+        self.actor.backward(&self.cache2, &d_actor_out, &mut self.actor_grads);
+        if let Some(c) = p.grad_clip {
+            self.actor_grads.clip_norm(c);
+        }
+        self.actor_opt.step(&mut self.actor, &self.actor_grads);
+        self.actor_target.soft_update_from(&self.actor, p.tau);
+        self.critic_target.soft_update_from(&self.critic, p.tau);
+        (critic_loss, actor_loss)
+    }
+}
+
+impl AgentLearner for Ddpg {
+    fn act(&mut self, observation: &[f64], mode: Mode, _ctx: ActContext<'_>) -> Result<Action, LearnerError> {
+        let mut a = self.policy(observation);
+        if mode == Mode::Train {
+            let n = self.noise.sample(&mut self.rng);
+            let c = self.params.action_clip;
+            for (x, e) in a.iter_mut().zip(n) {
+                *x = (*x + e).clamp(-c, c);
+            }
+        }
+        Ok(Action::Continuous(ContinuousAction::new(&a)?))
+    }
+
+    fn begin_episode(&mut self, _mode: Mode) {
+        self.noise.reset();
+    }
+
+    fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
+        let Action::Continuous(a) = t.action else {
+            return Err(LearnerError::InvalidAction { reason: "DDPG takes continuous actions".into() });
+        };
+        if a.as_slice().len() != self.act_dim {
+            return Err(LearnerError::Dimension {
+                what: "DDPG action",
+                expected: self.act_dim,
+                got: a.as_slice().len(),
+            });
+        }
+        if !t.reward.is_finite() || !t.observation.iter().chain(t.next_observation).all(|v| v.is_finite()) {
+            return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "transition".into() });
+        }
+        self.replay.push(t.observation, a.as_slice(), t.reward, t.next_observation, t.terminal);
+        if self.replay.len() >= self.params.learning_starts.max(self.params.batch_size) {
+            let (c, a) = self.train_batch();
+            if !(c.is_finite() && a.is_finite()) {
+                return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "DDPG loss".into() });
+            }
+            diag.loss = Some(c);
+            diag.td_sq_error = Some(2.0 * c);
+            diag.actor_loss = Some(a);
+        }
+        Ok(())
+    }
+
+    fn memory_bytes(&self) -> usize {
+        4 * self.actor.memory_bytes() + 4 * self.critic.memory_bytes() + self.replay.memory_bytes()
+    }
+}

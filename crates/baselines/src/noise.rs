@@ -1,0 +1,69 @@
+//! Exploration noise for deterministic actors.
+
+use makrl_core::MakrlRng;
+use rand::RngExt;
+
+fn standard_normal(rng: &mut MakrlRng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The noise process added to the actor's output in training.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum NoiseKind {
+    /// Ornstein–Uhlenbeck: x += θ(μ − x)dt + σ√dt·N(0, 1) (the paper's lineage: μ 0, σ 0.3,
+    /// θ 0.15, dt 0.01).
+    OrnsteinUhlenbeck {
+        /// Mean reversion rate θ.
+        theta: f64,
+        /// Scale σ.
+        sigma: f64,
+        /// Time step.
+        dt: f64,
+    },
+    /// Independent N(0, σ²) per step.
+    Gaussian {
+        /// Standard deviation.
+        sigma: f64,
+    },
+    /// No noise (e.g. Gumbel-softmax actors explore by sampling).
+    None,
+}
+
+/// A noise process of a fixed dimension.
+#[derive(Clone, Debug)]
+pub struct Noise {
+    kind: NoiseKind,
+    state: Vec<f64>,
+}
+
+impl Noise {
+    /// A process of dimension `dim`, started at 0.
+    pub fn new(kind: NoiseKind, dim: usize) -> Self {
+        Self { kind, state: vec![0.0; dim] }
+    }
+
+    /// Restart at 0 (at every episode start).
+    pub fn reset(&mut self) {
+        self.state.fill(0.0);
+    }
+
+    /// Advance and return the next sample.
+    pub fn sample(&mut self, rng: &mut MakrlRng) -> &[f64] {
+        match self.kind {
+            NoiseKind::OrnsteinUhlenbeck { theta, sigma, dt } => {
+                for x in &mut self.state {
+                    *x += theta * (0.0 - *x) * dt + sigma * dt.sqrt() * standard_normal(rng);
+                }
+            }
+            NoiseKind::Gaussian { sigma } => {
+                for x in &mut self.state {
+                    *x = sigma * standard_normal(rng);
+                }
+            }
+            NoiseKind::None => self.state.fill(0.0),
+        }
+        &self.state
+    }
+}
