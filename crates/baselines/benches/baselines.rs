@@ -76,5 +76,49 @@ fn mlp(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, dqn_step, mlp);
+fn maddpg_update(c: &mut Criterion) {
+    use makrl_baselines::{Maddpg, MaddpgParams};
+    use makrl_core::{JointTransition, MultiAgentLearner};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+    let dims = [12usize, 10, 10];
+    let obs: Vec<Vec<Vec<f64>>> = (0..64)
+        .map(|_| dims.iter().map(|d| (0..*d).map(|_| rng.random_range(-1.0..1.0)).collect()).collect())
+        .collect();
+    for (name, params) in [
+        ("maddpg_update_paper_lineage_3_agents", MaddpgParams::paper_lineage()),
+        (
+            "maddpg_update_openai_3_agents_batch1024",
+            MaddpgParams { learning_starts: 1024, update_every: 1, ..MaddpgParams::openai_maddpg() },
+        ),
+    ] {
+        let mut m = Maddpg::new(params, &dims, 5, &[0.8, 1.0, 1.0], SeedTree::new(1)).expect("maddpg");
+        let mut actions = vec![Action::Discrete(0); 3];
+        let mut diag = vec![StepDiagnostics::default(); 3];
+        let step = |i: usize, m: &mut Maddpg, actions: &mut Vec<Action>, diag: &mut Vec<StepDiagnostics>| {
+            m.act(&obs[i], Mode::Train, None, actions).expect("act");
+            let t = JointTransition {
+                observations: &obs[i],
+                actions,
+                rewards: &[-0.1, 0.1, 0.1],
+                next_observations: &obs[i + 1],
+                terminals: &[false; 3],
+                episode_end: false,
+            };
+            m.learn(&t, diag).expect("learn");
+        };
+        for i in 0..1100 {
+            step(i % 63, &mut m, &mut actions, &mut diag);
+        }
+        let mut i = 0;
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                i = (i + 1) % 63;
+                step(i, &mut m, &mut actions, &mut diag);
+                black_box(diag[0].loss)
+            })
+        });
+    }
+}
+
+criterion_group!(benches, dqn_step, mlp, maddpg_update);
 criterion_main!(benches);

@@ -3,15 +3,19 @@
 //! The deep-RL baselines the paper compares MAK-TD / MAK-SR with, on a small MLP written on
 //! faer ([`mlp`]): for now **DQN** ([`Dqn`]), independent per agent, with the `paper-lineage`
 //! preset, and **DDPG** ([`Ddpg`]), independent per agent, over real action vectors with OU or
-//! Gaussian noise. MADDPG is still to come (see the project's issues).
+//! Gaussian noise, and **MADDPG** ([`Maddpg`]) with centralised critics and tanh or
+//! Gumbel-softmax actors. Presets: `paper_lineage()` (the code the paper's baselines came
+//! from) and, for MADDPG, `openai_maddpg()` (the MADDPG paper's defaults).
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 mod ddpg;
 mod dqn;
+mod maddpg;
 pub mod mlp;
 pub mod noise;
 pub mod replay;
 
 pub use ddpg::{Ddpg, DdpgParams};
 pub use dqn::{Dqn, DqnParams, TdLossKind};
+pub use maddpg::{ActorOutput, Maddpg, MaddpgParams};
 pub use noise::{Noise, NoiseKind};

@@ -360,3 +360,9 @@ pub fn softmax_columns(x: &Mat<f64>) -> Mat<f64> {
     }
     y
 }
+
+/// Backward pass of y = softmax(z / T) for one column: returns ∂ℒ/∂z = y ⊙ (∂ℒ/∂y − yᵀ∂ℒ/∂y) / T.
+pub fn softmax_backward(y: &[f64], dy: &[f64], temperature: f64) -> Vec<f64> {
+    let dot: f64 = y.iter().zip(dy).map(|(a, b)| a * b).sum();
+    y.iter().zip(dy).map(|(yi, di)| yi * (di - dot) / temperature).collect()
+}

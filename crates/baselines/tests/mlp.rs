@@ -1,7 +1,7 @@
 //! The MLP's gradients against central finite differences; Adam on a convex problem.
 
 use faer::Mat;
-use makrl_baselines::mlp::{Activation, Adam, Cache, Grads, Mlp, huber, mse, softmax_columns};
+use makrl_baselines::mlp::{Activation, Adam, Cache, Grads, Mlp, huber, mse, softmax_backward, softmax_columns};
 use rand::{RngExt, SeedableRng};
 
 fn rng(seed: u64) -> rand_pcg::Pcg64 {
@@ -106,4 +106,28 @@ fn clipping_soft_updates_and_softmax() {
     assert!((g.norm() - 1.0).abs() < 1e-15);
     let s = softmax_columns(&Mat::from_fn(3, 1, |i, _| [1000.0, 1000.0, 0.0][i]));
     assert!((s[(0, 0)] - 0.5).abs() < 1e-12 && s[(2, 0)] < 1e-300 + 1e-12);
+}
+
+#[test]
+fn softmax_backward_matches_finite_differences() {
+    let mut r = rng(6);
+    for t in [0.5, 1.0, 2.0] {
+        let z: Vec<f64> = (0..5).map(|_| r.random_range(-2.0..2.0)).collect();
+        let w: Vec<f64> = (0..5).map(|_| r.random_range(-1.0..1.0)).collect();
+        // ℒ = wᵀ softmax(z / T)
+        let loss = |z: &[f64]| {
+            let y = softmax_columns(&Mat::from_fn(5, 1, |i, _| z[i] / t));
+            (0..5).map(|i| w[i] * y[(i, 0)]).sum::<f64>()
+        };
+        let y = softmax_columns(&Mat::from_fn(5, 1, |i, _| z[i] / t));
+        let yv: Vec<f64> = (0..5).map(|i| y[(i, 0)]).collect();
+        let g = softmax_backward(&yv, &w, t);
+        for i in 0..5 {
+            let (mut zp, mut zm) = (z.clone(), z.clone());
+            zp[i] += 1e-6;
+            zm[i] -= 1e-6;
+            let fd = (loss(&zp) - loss(&zm)) / 2e-6;
+            assert!(rel(g[i], fd) < 1e-6, "T = {t}, i = {i}: {} vs {fd}", g[i]);
+        }
+    }
 }
