@@ -13,39 +13,47 @@ use rand::{RngExt, SeedableRng};
 fn dqn_step(c: &mut Criterion) {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
     let obs: Vec<Vec<f64>> = (0..256).map(|_| (0..12).map(|_| rng.random_range(-1.0..1.0)).collect()).collect();
-    let mut dqn = Dqn::new(DqnParams::paper_lineage(), 5, 12, SeedTree::new(1)).expect("dqn");
-    let mut diag = StepDiagnostics::default();
-    // fill past learning_starts so every step trains on a batch of 128
-    for i in 0..2000 {
-        let t = AgentTransition {
-            agent: 0,
-            observation: &obs[i % 255],
-            action: Action::Discrete(i % 5),
-            reward: -0.1,
-            next_observation: &obs[i % 255 + 1],
-            terminal: false,
-            episode_end: false,
-        };
-        dqn.learn(&t, &mut diag).expect("learn");
-    }
-    let mut i = 0;
-    c.bench_function("dqn_act_learn_paper_lineage_batch128", |b| {
-        b.iter(|| {
-            i = (i + 1) % 255;
-            let a = dqn.act(&obs[i], Mode::Train, ActContext { agent: 0, lookahead: None }).expect("act");
+    for (name, params) in [
+        ("dqn_act_learn_paper_lineage_batch128", DqnParams::paper_lineage()),
+        (
+            "dqn_update_openai_batch1024",
+            DqnParams { learning_starts: 1024, update_every: 1, ..DqnParams::openai_maddpg() },
+        ),
+    ] {
+        let mut dqn = Dqn::new(params, 5, 12, SeedTree::new(1)).expect("dqn");
+        let mut diag = StepDiagnostics::default();
+        // fill past learning_starts so every step trains on a batch
+        for i in 0..2000 {
             let t = AgentTransition {
                 agent: 0,
-                observation: &obs[i],
-                action: a,
+                observation: &obs[i % 255],
+                action: Action::Discrete(i % 5),
                 reward: -0.1,
-                next_observation: &obs[i + 1],
+                next_observation: &obs[i % 255 + 1],
                 terminal: false,
                 episode_end: false,
             };
             dqn.learn(&t, &mut diag).expect("learn");
-            black_box(diag.loss)
-        })
-    });
+        }
+        let mut i = 0;
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                i = (i + 1) % 255;
+                let a = dqn.act(&obs[i], Mode::Train, ActContext { agent: 0, lookahead: None }).expect("act");
+                let t = AgentTransition {
+                    agent: 0,
+                    observation: &obs[i],
+                    action: a,
+                    reward: -0.1,
+                    next_observation: &obs[i + 1],
+                    terminal: false,
+                    episode_end: false,
+                };
+                dqn.learn(&t, &mut diag).expect("learn");
+                black_box(diag.loss)
+            })
+        });
+    }
 }
 
 fn mlp(c: &mut Criterion) {
@@ -120,5 +128,45 @@ fn maddpg_update(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, dqn_step, mlp, maddpg_update);
+fn ddpg_update(c: &mut Criterion) {
+    use makrl_baselines::{Ddpg, DdpgParams};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+    let obs: Vec<Vec<f64>> = (0..256).map(|_| (0..12).map(|_| rng.random_range(-1.0..1.0)).collect()).collect();
+    for (name, params) in [
+        ("ddpg_act_learn_paper_lineage_batch32", DdpgParams::paper_lineage()),
+        (
+            "ddpg_update_openai_batch1024",
+            DdpgParams { learning_starts: 1024, update_every: 1, ..DdpgParams::openai_maddpg() },
+        ),
+    ] {
+        let mut agent = Ddpg::new(params, 12, 5, 1.0, SeedTree::new(1)).expect("ddpg");
+        let mut diag = StepDiagnostics::default();
+        let mut step = |i: usize, agent: &mut Ddpg| {
+            let a = agent.act(&obs[i], Mode::Train, ActContext { agent: 0, lookahead: None }).expect("act");
+            let t = AgentTransition {
+                agent: 0,
+                observation: &obs[i],
+                action: a,
+                reward: -0.1,
+                next_observation: &obs[i + 1],
+                terminal: false,
+                episode_end: false,
+            };
+            agent.learn(&t, &mut diag).expect("learn");
+            diag.loss
+        };
+        for i in 0..1100 {
+            step(i % 255, &mut agent);
+        }
+        let mut i = 0;
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                i = (i + 1) % 255;
+                black_box(step(i, &mut agent))
+            })
+        });
+    }
+}
+
+criterion_group!(benches, dqn_step, mlp, maddpg_update, ddpg_update);
 criterion_main!(benches);

@@ -32,6 +32,8 @@ pub struct DdpgParams {
     pub batch_size: usize,
     /// Learning starts with this many stored transitions.
     pub learning_starts: usize,
+    /// One update every this many environment steps.
+    pub update_every: usize,
     /// Exploration noise.
     pub noise: NoiseKind,
     /// Actions are clipped to [−clip, clip] after the noise (lineage: 2).
@@ -55,15 +57,41 @@ impl DdpgParams {
             replay_capacity: 10_000,
             batch_size: 32,
             learning_starts: 32,
+            update_every: 1,
             noise: NoiseKind::OrnsteinUhlenbeck { theta: 0.15, sigma: 0.3, dt: 0.01 },
             action_clip: 2.0,
             grad_clip: None,
         }
     }
 
+    /// The MADDPG paper's settings (openai/maddpg) with a local critic: 2×64 ReLU, Adam 1e−2,
+    /// γ 0.95, batch 1024, replay 10⁶, learning after 1024 × 25 samples, τ 0.01, an update every
+    /// 100 steps, gradient-norm clip 0.5; a tanh actor with Gaussian noise σ = 0.1 (openai's
+    /// "ddpg" mode uses Gumbel-softmax actors, which makrl offers through MADDPG).
+    pub fn openai_maddpg() -> Self {
+        Self {
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![64, 64],
+            actor_lr: 1e-2,
+            critic_lr: 1e-2,
+            gamma: 0.95,
+            tau: 0.01,
+            replay_capacity: 1_000_000,
+            batch_size: 1024,
+            learning_starts: 25_600,
+            update_every: 100,
+            noise: NoiseKind::Gaussian { sigma: 0.1 },
+            action_clip: 1.0,
+            grad_clip: Some(0.5),
+        }
+    }
+
     /// Check the parameters; the message names the field.
     pub fn check(self) -> Result<Self, LearnerError> {
         let bad = |field: &str, why: String| Err(LearnerError::Unsupported(format!("DDPG parameter `{field}`: {why}")));
+        if self.update_every == 0 {
+            return bad("update_every", "must be at least 1".into());
+        }
         if !(0.0..1.0).contains(&self.gamma) {
             return bad("gamma", format!("{} must be in [0, 1)", self.gamma));
         }
@@ -97,6 +125,7 @@ pub struct Ddpg {
     replay: Replay,
     noise: Noise,
     rng: MakrlRng,
+    steps: usize,
     cache: Cache,
     cache2: Cache,
     actor_grads: Grads,
@@ -141,6 +170,7 @@ impl Ddpg {
             replay: Replay::new(params.replay_capacity, obs_dim, act_dim),
             noise: Noise::new(params.noise, act_dim),
             rng: seed.purpose(Purpose::Exploration).rng(),
+            steps: 0,
             cache: Cache::default(),
             cache2: Cache::default(),
             actor,
@@ -240,7 +270,9 @@ impl AgentLearner for Ddpg {
             return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "transition".into() });
         }
         self.replay.push(t.observation, a.as_slice(), t.reward, t.next_observation, t.terminal);
-        if self.replay.len() >= self.params.learning_starts.max(self.params.batch_size) {
+        self.steps += 1;
+        let ready = self.replay.len() >= self.params.learning_starts.max(self.params.batch_size);
+        if ready && self.steps % self.params.update_every == 0 {
             let (c, a) = self.train_batch();
             if !(c.is_finite() && a.is_finite()) {
                 return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "DDPG loss".into() });

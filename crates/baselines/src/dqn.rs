@@ -34,6 +34,8 @@ pub struct DqnParams {
     pub batch_size: usize,
     /// Learning starts once the memory holds this many transitions.
     pub learning_starts: usize,
+    /// One minibatch update every this many environment steps.
+    pub update_every: usize,
     /// Probability of the greedy action at the start (the lineage's `eps_greedy`).
     pub greedy_start: f64,
     /// Added to the greedy probability after every learning call.
@@ -61,6 +63,7 @@ impl DqnParams {
             replay_capacity: 10_000,
             batch_size: 128,
             learning_starts: 1280,
+            update_every: 1,
             greedy_start: 0.5,
             greedy_increment: 1e-5,
             greedy_max: 0.9,
@@ -70,9 +73,30 @@ impl DqnParams {
         }
     }
 
+    /// The MADDPG paper's network and optimiser settings (openai/maddpg) applied to DQN:
+    /// 2×64 ReLU, Adam 1e−2, γ 0.95, batch 1024, replay 10⁶, learning after 1024 × 25 samples,
+    /// τ 0.01, an update every 100 steps, gradient-norm clip 0.5; exploration as the lineage.
+    pub fn openai_maddpg() -> Self {
+        Self {
+            hidden: vec![64, 64],
+            lr: 1e-2,
+            gamma: 0.95,
+            replay_capacity: 1_000_000,
+            batch_size: 1024,
+            learning_starts: 25_600,
+            update_every: 100,
+            tau: 0.01,
+            grad_clip: Some(0.5),
+            ..Self::paper_lineage()
+        }
+    }
+
     /// Check the parameters; the message names the field.
     pub fn check(self) -> Result<Self, LearnerError> {
         let bad = |field: &str, why: String| Err(LearnerError::Unsupported(format!("DQN parameter `{field}`: {why}")));
+        if self.update_every == 0 {
+            return bad("update_every", "must be at least 1".into());
+        }
         if !(0.0..1.0).contains(&self.gamma) {
             return bad("gamma", format!("{} must be in [0, 1)", self.gamma));
         }
@@ -105,6 +129,7 @@ pub struct Dqn {
     replay: Replay,
     rng: MakrlRng,
     greedy: f64,
+    steps: usize,
     cache: Cache,
     target_cache: Cache,
     grads: Grads,
@@ -125,6 +150,7 @@ impl Dqn {
             replay: Replay::new(params.replay_capacity, obs_dim, 1),
             rng: seed.purpose(Purpose::Exploration).rng(),
             greedy: params.greedy_start,
+            steps: 0,
             cache: Cache::default(),
             target_cache: Cache::default(),
             n_actions,
@@ -220,7 +246,9 @@ impl AgentLearner for Dqn {
             return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "transition".into() });
         }
         self.replay.push(t.observation, &[a as f64], t.reward, t.next_observation, t.terminal);
-        if self.replay.len() >= self.params.learning_starts.max(self.params.batch_size) {
+        self.steps += 1;
+        let ready = self.replay.len() >= self.params.learning_starts.max(self.params.batch_size);
+        if ready && self.steps % self.params.update_every == 0 {
             let loss = self.train_batch();
             if !loss.is_finite() {
                 return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "DQN loss".into() });
