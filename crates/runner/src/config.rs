@@ -1,0 +1,182 @@
+//! Scenario files: `[environment]`, `[protocol]`, `[algorithms.<name>]` (unknown keys rejected).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use makrl_mpe::EnvConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::RunnerError;
+
+/// The experiment protocol (ambiguities.md item 40: 1000 training + 1000 test episodes, 10
+/// repeats in the paper).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Protocol {
+    /// Training episodes per repeat.
+    pub train_episodes: usize,
+    /// Test episodes per repeat (greedy policies, no learning).
+    pub test_episodes: usize,
+    /// Monte-Carlo repeats.
+    pub repeats: usize,
+    /// The base seed every random stream derives from.
+    #[serde(default)]
+    pub base_seed: u64,
+}
+
+/// Which learner an algorithm entry runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LearnerKind {
+    /// MAK-TD (crates/td).
+    MakTd,
+    /// MAK-SR (crates/sr).
+    MakSr,
+    /// DQN (crates/baselines).
+    Dqn,
+    /// DDPG (crates/baselines).
+    Ddpg,
+    /// MADDPG (crates/baselines).
+    Maddpg,
+}
+
+/// A named parameter set of a learner.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PresetName {
+    /// Every paper-faithful choice (MAK-TD, MAK-SR).
+    Faithful,
+    /// Every principled choice (MAK-TD, MAK-SR).
+    Principled,
+    /// The paper's baseline code lineage (DQN, DDPG, MADDPG).
+    PaperLineage,
+    /// The MADDPG paper's defaults (DQN, DDPG, MADDPG).
+    OpenaiMaddpg,
+}
+
+/// One `[algorithms.<name>]` table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlgorithmConfig {
+    /// The learner.
+    pub learner: LearnerKind,
+    /// Its preset.
+    pub preset: PresetName,
+}
+
+/// A whole scenario file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// The environment (makrl-mpe's `EnvConfig`).
+    pub environment: EnvConfig,
+    /// The protocol.
+    pub protocol: Protocol,
+    /// The algorithms, by name (a table keeps them in name order).
+    pub algorithms: BTreeMap<String, AlgorithmConfig>,
+}
+
+/// A parsed and validated scenario with where it came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// The file.
+    pub path: PathBuf,
+    /// Its name (the file stem), part of every seed path.
+    pub name: String,
+    /// The content.
+    pub file: ScenarioFile,
+}
+
+impl ScenarioFile {
+    /// Check the semantics the types do not: counts, learner / preset pairs.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        self.environment.validate().map_err(|e| ("environment".to_string(), e.to_string()))?;
+        let p = &self.protocol;
+        if p.repeats == 0 {
+            return Err(("protocol.repeats".into(), "must be at least 1".into()));
+        }
+        if p.train_episodes == 0 && p.test_episodes == 0 {
+            return Err(("protocol".into(), "train_episodes and test_episodes are both 0: nothing to run".into()));
+        }
+        if self.algorithms.is_empty() {
+            return Err(("algorithms".into(), "no algorithm is listed (add an [algorithms.<name>] table)".into()));
+        }
+        for (name, a) in &self.algorithms {
+            let ok = match a.learner {
+                LearnerKind::MakTd | LearnerKind::MakSr => {
+                    matches!(a.preset, PresetName::Faithful | PresetName::Principled)
+                }
+                _ => matches!(a.preset, PresetName::PaperLineage | PresetName::OpenaiMaddpg),
+            };
+            if !ok {
+                return Err((
+                    format!("algorithms.{name}.preset"),
+                    format!(
+                        "{:?} has no preset {:?} (MAK-* take faithful / principled; DQN, DDPG, MADDPG take paper-lineage / openai-maddpg)",
+                        a.learner, a.preset
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Line (1-based) of a byte offset in `text`.
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
+}
+
+impl Scenario {
+    /// Parse `text` as the scenario file `path`; errors name the file, the line and the key.
+    pub fn parse(path: &Path, text: &str) -> Result<Self, RunnerError> {
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| RunnerError::Config {
+            path: path.to_path_buf(),
+            line: e.span().map(|s| line_of(text, s.start)),
+            key: None,
+            message: e.message().to_string(),
+        })?;
+        file.validate().map_err(|(key, message)| {
+            let line = text.lines().position(|l| {
+                let last = key.rsplit('.').next().unwrap_or(&key);
+                l.trim_start().starts_with(last) || l.contains(&format!("[{key}]"))
+            });
+            RunnerError::Config { path: path.to_path_buf(), line: line.map(|l| l + 1), key: Some(key), message }
+        })?;
+        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
+        Ok(Self { path: path.to_path_buf(), name, file })
+    }
+
+    /// Read and parse a scenario file.
+    pub fn load(path: &Path) -> Result<Self, RunnerError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| RunnerError::Io { path: path.to_path_buf(), source: e })?;
+        Self::parse(path, &text)
+    }
+
+    /// A quick variant for smoke runs: at most 5 training and 5 test episodes, 2 repeats, and a
+    /// 50-step cap.
+    pub fn quick(mut self) -> Self {
+        let p = &mut self.file.protocol;
+        p.train_episodes = p.train_episodes.min(5);
+        p.test_episodes = p.test_episodes.min(5);
+        p.repeats = p.repeats.min(2);
+        self.file.environment.max_cycles = Some(self.file.environment.max_cycles.unwrap_or(50).min(50));
+        self
+    }
+
+    /// A stable hash of everything that determines an algorithm's results (the environment,
+    /// the protocol and the algorithm entry), so that a changed config recomputes.
+    pub fn config_hash(&self, algorithm: &str) -> String {
+        let key = serde_json::json!({
+            "environment": self.file.environment,
+            "protocol": self.file.protocol,
+            "algorithm": self.file.algorithms.get(algorithm),
+            "name": algorithm,
+        })
+        .to_string();
+        let h =
+            key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3));
+        format!("{h:016x}")
+    }
+}

@@ -1,0 +1,210 @@
+//! The episode loop and its per-episode records.
+
+use makrl_core::{Action, JointTransition, Lookahead, LookaheadError, Mode, MultiAgentLearner, Peek, StepDiagnostics};
+use makrl_mpe::{Env, MpeAction};
+use serde::{Deserialize, Serialize};
+
+/// Per-episode, per-agent numbers (ambiguities.md item 39: each quantity separately).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// Steps of the episode (Table 3).
+    pub steps: usize,
+    /// Per agent: the sum of rewards, including the done penalty.
+    pub returns: Vec<f64>,
+    /// Per agent: the per-step average reward (Table 2's definition).
+    pub reward_per_step: Vec<f64>,
+    /// Per agent: the mean of the loss the learner reports (Table 1), over the steps that had one.
+    pub loss: Vec<Option<f64>>,
+    /// Per agent: mean squared TD error, where defined.
+    pub td_sq_error: Vec<Option<f64>>,
+    /// Per agent: mean SR feature-prediction error ‖φ − Mg‖²/L (MAK-SR).
+    pub sr_feature_sq_error: Vec<Option<f64>>,
+    /// Per agent: other-team overlaps summed over the steps (the fork's statistic).
+    pub collisions: Vec<u64>,
+    /// Per agent: ties of the paper's action rule in this episode.
+    pub ties: Vec<u64>,
+}
+
+/// Everything one repeat of one algorithm produced.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RepeatResult {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The algorithm's name.
+    pub algorithm: String,
+    /// The repeat index.
+    pub repeat: usize,
+    /// The 64-bit seed of the repeat's stream root.
+    pub seed: u64,
+    /// The config hash the result belongs to.
+    pub config_hash: String,
+    /// Training episodes.
+    pub train: Vec<EpisodeRecord>,
+    /// Test episodes.
+    pub test: Vec<EpisodeRecord>,
+    /// Bytes of learner state per agent at the end.
+    pub memory_bytes: Vec<usize>,
+}
+
+fn to_mpe(a: &Action) -> MpeAction {
+    match a {
+        Action::Discrete(i) => MpeAction::Discrete(*i),
+        Action::Continuous(v) => {
+            let mut out = [0.0; 5];
+            for (o, x) in out.iter_mut().zip(v.as_slice()) {
+                *o = *x;
+            }
+            MpeAction::Vector(out)
+        }
+    }
+}
+
+/// The one-step lookahead of item 1 F: a clone of the environment, the other agents held at
+/// their previous actions (no-op at an episode's first step).
+struct CloneLookahead<'a> {
+    env: &'a Env,
+    previous: &'a [MpeAction],
+}
+
+impl Lookahead for CloneLookahead<'_> {
+    fn peek(&mut self, agent: usize, action: &Action, next: &mut [f64]) -> Result<Peek, LookaheadError> {
+        let mut sim = self.env.clone();
+        let mut joint = self.previous.to_vec();
+        joint[agent] = to_mpe(action);
+        let out = sim.step(&joint).map_err(|e| LookaheadError::Step(e.to_string()))?;
+        next.copy_from_slice(&out.observations[agent]);
+        Ok(Peek { reward: out.rewards[agent], done: out.terminations[agent] })
+    }
+}
+
+/// Running means of optional per-step numbers.
+#[derive(Default, Clone, Copy)]
+struct Mean {
+    sum: f64,
+    n: u64,
+}
+
+impl Mean {
+    fn add(&mut self, v: Option<f64>) {
+        if let Some(x) = v {
+            self.sum += x;
+            self.n += 1;
+        }
+    }
+    fn get(self) -> Option<f64> {
+        (self.n > 0).then(|| self.sum / self.n as f64)
+    }
+}
+
+/// Run one episode: every agent acts on its local observation, one environment step per joint
+/// action, until any agent is done or the step cap is hit; the learner learns in `Mode::Train`.
+pub fn run_episode(
+    env: &mut Env,
+    learner: &mut dyn MultiAgentLearner,
+    mode: Mode,
+) -> Result<EpisodeRecord, (Option<makrl_core::LearnerError>, Option<makrl_mpe::MpeError>)> {
+    let n = env.num_agents();
+    let mut obs = env.reset(None).to_vec();
+    let mut previous = vec![MpeAction::Discrete(0); n];
+    let mut actions = vec![Action::Discrete(0); n];
+    let mut diag = vec![StepDiagnostics::default(); n];
+    let (mut returns, mut collisions, mut ties) = (vec![0.0; n], vec![0u64; n], vec![0u64; n]);
+    let (mut loss, mut td, mut sr) = (vec![Mean::default(); n], vec![Mean::default(); n], vec![Mean::default(); n]);
+    learner.begin_episode(mode);
+    let mut steps = 0;
+    loop {
+        {
+            let mut la = CloneLookahead { env, previous: &previous };
+            learner.act(&obs, mode, Some(&mut la), &mut actions).map_err(|e| (Some(e), None))?;
+        }
+        let joint: Vec<MpeAction> = actions.iter().map(to_mpe).collect();
+        let out = env.step(&joint).map_err(|e| (None, Some(e)))?;
+        let (next, rewards, terminals, over) =
+            (out.observations.to_vec(), out.rewards.to_vec(), out.terminations.to_vec(), out.episode_over);
+        steps += 1;
+        for i in 0..n {
+            returns[i] += rewards[i];
+            collisions[i] += u64::from(env.collisions()[i]);
+        }
+        if mode == Mode::Train {
+            diag.fill(StepDiagnostics::default());
+            let t = JointTransition {
+                observations: &obs,
+                actions: &actions,
+                rewards: &rewards,
+                next_observations: &next,
+                terminals: &terminals,
+                episode_end: over,
+            };
+            learner.learn(&t, &mut diag).map_err(|e| (Some(e), None))?;
+            for i in 0..n {
+                loss[i].add(diag[i].loss);
+                td[i].add(diag[i].td_sq_error);
+                sr[i].add(diag[i].sr_feature_sq_error);
+                ties[i] += u64::from(diag[i].action_tie == Some(true));
+            }
+        }
+        previous = joint;
+        obs = next;
+        if over {
+            break;
+        }
+    }
+    Ok(EpisodeRecord {
+        steps,
+        reward_per_step: returns.iter().map(|r| r / steps as f64).collect(),
+        returns,
+        loss: loss.iter().map(|m| m.get()).collect(),
+        td_sq_error: td.iter().map(|m| m.get()).collect(),
+        sr_feature_sq_error: sr.iter().map(|m| m.get()).collect(),
+        collisions,
+        ties,
+    })
+}
+
+/// One repeat of one algorithm on one scenario: training, then testing.
+pub fn run_repeat(
+    scenario: &crate::Scenario,
+    algorithm: &str,
+    repeat: usize,
+) -> Result<RepeatResult, crate::RunnerError> {
+    use makrl_core::SeedTree;
+    let file = &scenario.file;
+    let cfg = file.algorithms.get(algorithm).ok_or_else(|| crate::RunnerError::Config {
+        path: scenario.path.clone(),
+        line: None,
+        key: Some(format!("algorithms.{algorithm}")),
+        message: "no such algorithm".into(),
+    })?;
+    // every stream derives from (base seed, scenario, algorithm, repeat) only
+    let root = SeedTree::new(file.protocol.base_seed).child(&scenario.name).child(algorithm).index(repeat as u64);
+    let learner_err = |source| crate::RunnerError::Learner { algorithm: algorithm.to_string(), repeat, source };
+    let env_err = |source| crate::RunnerError::Env { algorithm: algorithm.to_string(), repeat, source };
+    let mut env = Env::new(file.environment.clone()).map_err(env_err)?;
+    let mut learner =
+        crate::build_learner(cfg.learner, cfg.preset, &env, root.child("learner")).map_err(learner_err)?;
+    env.reset(Some(root.child("environment").seed_u64()));
+    let run = |mode: Mode, episodes: usize, env: &mut Env, learner: &mut dyn MultiAgentLearner| {
+        (0..episodes)
+            .map(|_| {
+                run_episode(env, learner, mode).map_err(|(l, e)| match (l, e) {
+                    (Some(l), _) => learner_err(l),
+                    (None, Some(e)) => env_err(e),
+                    (None, None) => learner_err(makrl_core::LearnerError::Unsupported("unknown failure".into())),
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()
+    };
+    let train = run(Mode::Train, file.protocol.train_episodes, &mut env, learner.as_mut())?;
+    let test = run(Mode::Test, file.protocol.test_episodes, &mut env, learner.as_mut())?;
+    Ok(RepeatResult {
+        scenario: scenario.name.clone(),
+        algorithm: algorithm.to_string(),
+        repeat,
+        seed: root.seed_u64(),
+        config_hash: scenario.config_hash(algorithm),
+        train,
+        test,
+        memory_bytes: (0..env.num_agents()).map(|i| learner.memory_bytes(i)).collect(),
+    })
+}

@@ -1,0 +1,66 @@
+//! # makrl-runner
+//!
+//! Scenario files ([`Scenario`]) to experiments: the episode loop ([`run_repeat`]), Monte-Carlo
+//! repeats in parallel on rayon with results that are byte-identical for any thread count,
+//! one JSON file per finished repeat written atomically and skipped on a rerun when its config
+//! hash matches ([`run_experiment`]), and a summary table ([`summary_markdown`]).
+#![cfg_attr(not(test), warn(clippy::unwrap_used))]
+
+mod config;
+mod episode;
+mod experiment;
+mod learners;
+
+use std::path::PathBuf;
+
+pub use config::{AlgorithmConfig, LearnerKind, PresetName, Protocol, Scenario, ScenarioFile};
+pub use episode::{EpisodeRecord, RepeatResult, run_repeat};
+pub use experiment::{RunOptions, Summary, run_experiment, summarise, summary_markdown};
+pub use learners::build_learner;
+
+/// Everything that can go wrong in a run; each names the file or the algorithm concerned.
+#[derive(Debug, thiserror::Error)]
+pub enum RunnerError {
+    /// A scenario file is malformed or invalid.
+    #[error("{}{}: {}{message}", path.display(), line.map(|l| format!(":{l}")).unwrap_or_default(), key.as_ref().map(|k| format!("`{k}`: ")).unwrap_or_default())]
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// The line, when known.
+        line: Option<usize>,
+        /// The key, when known.
+        key: Option<String>,
+        /// What is wrong, with a hint.
+        message: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A learner failed during a run.
+    #[error("algorithm `{algorithm}`, repeat {repeat}: {source}")]
+    Learner {
+        /// The algorithm's name.
+        algorithm: String,
+        /// The repeat.
+        repeat: usize,
+        /// The cause.
+        #[source]
+        source: makrl_core::LearnerError,
+    },
+    /// The environment refused a step.
+    #[error("algorithm `{algorithm}`, repeat {repeat}: environment: {source}")]
+    Env {
+        /// The algorithm's name.
+        algorithm: String,
+        /// The repeat.
+        repeat: usize,
+        /// The cause.
+        #[source]
+        source: makrl_mpe::MpeError,
+    },
+}
