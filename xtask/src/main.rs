@@ -1,5 +1,6 @@
 //! Project automation: `cargo xtask <command>`.
 //!
+//! * `reproduce-tables [--quick] [--jobs N]`: the paper's four environments → `docs/results/`.
 //! * `bench [criterion args]`: every criterion benchmark of the workspace, in release mode.
 //! * `ci`: the checks of `.ci/run` (fmt, clippy, tests, benches in test mode, rustdoc).
 
@@ -12,15 +13,30 @@ fn cargo(args: &[&str]) -> Result<(), String> {
     if status.success() { Ok(()) } else { Err(format!("`cargo {}` failed ({status})", args.join(" "))) }
 }
 
+/// The paper's four environments (ambiguities.md item 36).
+const PAPER_CONFIGS: [&str; 4] = [
+    "configs/simple_cooperation.toml",
+    "configs/simple_competition.toml",
+    "configs/predator_prey_1v2.toml",
+    "configs/predator_prey_2v1.toml",
+];
+
 fn usage() -> &'static str {
     "usage: cargo xtask <command>\n\n\
      commands:\n  \
+     reproduce-tables [--quick] [--jobs N] [--out DIR] [--tables DIR]\n                    run the four paper environments and write docs/results/tables.md + .csv\n  \
      bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
      ci             fmt --check, clippy -D warnings, tests, benches in test mode, rustdoc"
 }
 
 fn run(args: &[String]) -> Result<(), String> {
     match args.first().map(String::as_str) {
+        Some("reproduce-tables") => {
+            let mut a = vec!["run", "--release", "--quiet", "-p", "makrl-runner", "--bin", "makrl", "--", "tables"];
+            a.extend(PAPER_CONFIGS);
+            a.extend(args[1..].iter().map(String::as_str));
+            cargo(&a)
+        }
         Some("bench") => {
             let mut a = vec!["bench", "--workspace", "--"];
             a.extend(args[1..].iter().map(String::as_str));

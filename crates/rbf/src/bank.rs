@@ -389,11 +389,18 @@ impl RbfBank {
     }
 
     /// Move centre n by `delta` (x̃ space).
-    pub(crate) fn shift_centre(&mut self, n: usize, delta: &[f64], step: f64) {
+    /// Returns false, and leaves μ_n unchanged, if the step is not finite (the paper mode's
+    /// inflated coefficient can overflow).
+    pub(crate) fn shift_centre(&mut self, n: usize, delta: &[f64], step: f64) -> bool {
         let d = self.d;
-        for (m, g) in self.mu[n * d..(n + 1) * d].iter_mut().zip(delta) {
+        let mu = &mut self.mu[n * d..(n + 1) * d];
+        if !mu.iter().zip(delta).all(|(m, g)| (*m - step * g).is_finite()) {
+            return false;
+        }
+        for (m, g) in mu.iter_mut().zip(delta) {
             *m -= step * g;
         }
+        true
     }
 
     /// The smallest diagonal entry of Σ_n − step·G.

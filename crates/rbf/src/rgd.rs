@@ -58,6 +58,8 @@ pub struct RgdReport {
     pub sigma_steps: usize,
     /// Σ steps rejected (paper mode) or fallen back to μ (principled) after the SPD guard.
     pub rejected_sigma_steps: usize,
+    /// μ steps rejected because they were not finite.
+    pub rejected_mu_steps: usize,
     /// Step halvings applied (principled).
     pub halvings: u32,
 }
@@ -143,8 +145,11 @@ pub fn rgd_step(
                             report.rejected_sigma_steps += 1;
                         }
                     } else {
-                        features.banks_mut()[bank].shift_centre(n, &v[..d], 2.0 * params.lr_mu * c);
-                        report.mu_steps += 1;
+                        if features.banks_mut()[bank].shift_centre(n, &v[..d], 2.0 * params.lr_mu * c) {
+                            report.mu_steps += 1;
+                        } else {
+                            report.rejected_mu_steps += 1;
+                        }
                     }
                 }
             }
@@ -176,8 +181,11 @@ pub fn rgd_step(
                         }
                     }
                     if !done {
-                        features.banks_mut()[bank].shift_centre(n, &g_mu[..d], params.lr_mu);
-                        report.mu_steps += 1;
+                        if features.banks_mut()[bank].shift_centre(n, &g_mu[..d], params.lr_mu) {
+                            report.mu_steps += 1;
+                        } else {
+                            report.rejected_mu_steps += 1;
+                        }
                     }
                 }
             }

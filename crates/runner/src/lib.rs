@@ -15,7 +15,7 @@ use std::path::PathBuf;
 
 pub use config::{AlgorithmConfig, LearnerKind, PresetName, Protocol, Scenario, ScenarioFile};
 pub use episode::{EpisodeRecord, RepeatResult, run_repeat};
-pub use experiment::{RunOptions, Summary, run_experiment, summarise, summary_markdown};
+pub use experiment::{PaperValues, RunOptions, Summary, paper_tables, run_experiment, summarise, summary_markdown};
 pub use learners::build_learner;
 
 /// Everything that can go wrong in a run; each names the file or the algorithm concerned.
