@@ -179,24 +179,33 @@ pub fn summary_markdown(scenario: &str, results: &[RepeatResult]) -> String {
 }
 
 /// The paper's Tables 1–3 (`configs/paper_values.toml`): table → environment → algorithm → value.
-pub type PaperValues = std::collections::BTreeMap<String, std::collections::BTreeMap<String, std::collections::BTreeMap<String, f64>>>;
+pub type PaperValues =
+    std::collections::BTreeMap<String, std::collections::BTreeMap<String, std::collections::BTreeMap<String, f64>>>;
+
+/// Which summary field a table shows.
+type Pick = fn(&Summary) -> (f64, f64);
 
 /// Tables 1–3 and a collisions table in the paper's layout (rows = environments, columns =
 /// algorithms), each cell `mean ± 95 % CI` over repeats with the paper's value beside it.
 pub fn paper_tables(envs: &[(String, Vec<RepeatResult>)], paper: &PaperValues) -> (String, String) {
-    let mut algorithms: Vec<String> = envs.iter().flat_map(|(_, r)| summarise(r).into_iter().map(|s| s.algorithm)).collect();
+    let mut algorithms: Vec<String> =
+        envs.iter().flat_map(|(_, r)| summarise(r).into_iter().map(|s| s.algorithm)).collect();
     algorithms.sort();
     algorithms.dedup();
     let mut md = String::from("# Tables 1–3: ours (mean ± 95 % CI over repeats) and the paper's (in brackets)\n\n");
     let mut csv = String::from("table,environment,algorithm,mean,ci95,paper\n");
-    let tables: [(&str, &str, fn(&Summary) -> (f64, f64)); 4] = [
+    let tables: [(&str, &str, Pick); 4] = [
         ("loss", "Table 1: loss (training; MAK-*: reward-prediction MSE, DNNs: TD / critic MSE)", |s| s.train_loss),
         ("reward", "Table 2: reward per step (test, including the −50 exit penalty)", |s| s.reward),
         ("steps", "Table 3: steps per episode (test)", |s| s.steps),
         ("collisions", "Collisions per episode (test)", |s| s.collisions),
     ];
     for (key, title, pick) in tables {
-        md.push_str(&format!("## {title}\n\n| environment | {} |\n|---|{}\n", algorithms.join(" | "), "---|".repeat(algorithms.len())));
+        md.push_str(&format!(
+            "## {title}\n\n| environment | {} |\n|---|{}\n",
+            algorithms.join(" | "),
+            "---|".repeat(algorithms.len())
+        ));
         for (env, results) in envs {
             let sums = summarise(results);
             md.push_str(&format!("| {env} |"));
@@ -210,7 +219,10 @@ pub fn paper_tables(envs: &[(String, Vec<RepeatResult>)], paper: &PaperValues) -
                 let paper_cell = theirs.map(|p| format!(" [{p}]")).unwrap_or_default();
                 md.push_str(&format!(" {cell}{paper_cell} |"));
                 if let Some((m, h)) = ours {
-                    csv.push_str(&format!("{key},{env},{a},{m},{h},{}\n", theirs.map(|p| p.to_string()).unwrap_or_default()));
+                    csv.push_str(&format!(
+                        "{key},{env},{a},{m},{h},{}\n",
+                        theirs.map(|p| p.to_string()).unwrap_or_default()
+                    ));
                 }
             }
             md.push('\n');

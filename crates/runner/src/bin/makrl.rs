@@ -61,7 +61,10 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Tables { scenarios, out, tables, paper, jobs, quick } => {
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            let paper_values: makrl_runner::PaperValues = match std::fs::read_to_string(&paper).map_err(|e| e.to_string()).and_then(|t| toml::from_str(&t).map_err(|e| e.to_string())) {
+            let paper_values: makrl_runner::PaperValues = match std::fs::read_to_string(&paper)
+                .map_err(|e| e.to_string())
+                .and_then(|t| toml::from_str(&t).map_err(|e| e.to_string()))
+            {
                 Ok(v) => v,
                 Err(e) => {
                     eprintln!("error: {}: {e}", paper.display());
@@ -81,7 +84,12 @@ fn main() -> ExitCode {
                 };
                 match run_experiment(&s, &RunOptions { out: out.clone(), jobs }) {
                     Ok((results, computed)) => {
-                        eprintln!("{}: {} repeats ({computed} computed) after {:.1} s", s.name, results.len(), start.elapsed().as_secs_f64());
+                        eprintln!(
+                            "{}: {} repeats ({computed} computed) after {:.1} s",
+                            s.name,
+                            results.len(),
+                            start.elapsed().as_secs_f64()
+                        );
                         envs.push((s.name.clone(), results));
                     }
                     Err(e) => {
@@ -95,13 +103,19 @@ fn main() -> ExitCode {
                 std::fs::create_dir_all(&tables).map_err(|e| format!("{}: {e}", tables.display()))?;
                 let path = tables.join(name);
                 let tmp = tables.join(format!("{name}.tmp"));
-                std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path)).map_err(|e| format!("{}: {e}", path.display()))
+                std::fs::write(&tmp, text)
+                    .and_then(|_| std::fs::rename(&tmp, &path))
+                    .map_err(|e| format!("{}: {e}", path.display()))
             };
             if let Err(e) = write("tables.md", &md).and_then(|_| write("tables.csv", &csv)) {
                 eprintln!("error: {e}");
                 return ExitCode::FAILURE;
             }
-            eprintln!("wrote {}/tables.md and tables.csv in {:.1} s with {jobs} jobs", tables.display(), start.elapsed().as_secs_f64());
+            eprintln!(
+                "wrote {}/tables.md and tables.csv in {:.1} s with {jobs} jobs",
+                tables.display(),
+                start.elapsed().as_secs_f64()
+            );
             ExitCode::SUCCESS
         }
         Command::Validate { scenario } => match Scenario::load(&scenario) {
