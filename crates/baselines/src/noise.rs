@@ -1,13 +1,6 @@
 //! Exploration noise for deterministic actors.
 
-use makrl_core::MakrlRng;
-use rand::RngExt;
-
-fn standard_normal(rng: &mut MakrlRng) -> f64 {
-    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
+use makrl_core::{MakrlRng, standard_normal};
 
 /// The noise process added to the actor's output in training.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -35,6 +35,24 @@ pub enum ActionRule {
 }
 
 impl ActionRule {
+    /// β_t of the UCB rule after `t` training steps (0 for the other rules).
+    pub fn ucb_beta(&self, t: u64) -> f64 {
+        match *self {
+            ActionRule::Ucb { beta, half_life } => beta / (1.0 + t as f64 / half_life),
+            _ => 0.0,
+        }
+    }
+
+    /// ε_t of the ε-greedy rule after `t` training steps (0 for the other rules).
+    pub fn epsilon(&self, t: u64) -> f64 {
+        match *self {
+            ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
+                (epsilon * decay.powf(t as f64)).max(min_epsilon)
+            }
+            _ => 0.0,
+        }
+    }
+
     /// Check the rule's parameters; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         match *self {

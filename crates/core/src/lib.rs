@@ -29,5 +29,5 @@ pub use action::{Action, ActionSpace, AgentSpec, ContinuousAction, MAX_CONTINUOU
 pub use error::{LearnerError, LookaheadError};
 pub use exploration::{ActionRule, argmax_with_tie};
 pub use learner::{ActContext, AgentLearner, Independent, Lookahead, Mode, MultiAgentLearner, Peek, StepDiagnostics};
-pub use seed::{MakrlRng, Purpose, SeedTree, stream_rng};
+pub use seed::{MakrlRng, Purpose, SeedTree, standard_normal, stream_rng};
 pub use transition::{AgentTransition, JointTransition};

@@ -98,6 +98,15 @@ impl SeedTree {
     }
 }
 
+/// A standard normal draw (Box–Muller) from any generator: every makrl crate that needs Gaussian
+/// noise uses this one, so a seed fixes the same numbers everywhere.
+pub fn standard_normal<R: rand::Rng + ?Sized>(rng: &mut R) -> f64 {
+    use rand::RngExt;
+    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
 /// The stream for (seed, repeat, agent, purpose): `seed → "repeat" r → "agent" a → purpose`.
 pub fn stream_rng(seed: u64, repeat: u64, agent: u64, purpose: Purpose) -> MakrlRng {
     SeedTree::new(seed).labelled("repeat", repeat).labelled("agent", agent).purpose(purpose).rng()

@@ -38,6 +38,17 @@ impl SparseFeature {
     }
 }
 
+/// ‖φ(s,a) − γ φ(s′,a′)‖² from the two non-zero blocks (`block_s` of action `a` and `block_n` of
+/// action `a_next`) in O(N_b): the score of the paper's action rule (Eq. 40 with h, Alg. 2 l.9
+/// with g; algorithms.md §6 — for a ≠ a′ the cross term vanishes).
+pub fn td_feature_sq_norm(block_s: &[f64], a: usize, block_n: &[f64], a_next: usize, gamma: f64) -> f64 {
+    if a == a_next {
+        block_s.iter().zip(block_n).map(|(x, y)| (x - gamma * y).powi(2)).sum()
+    } else {
+        block_s.iter().map(|v| v * v).sum::<f64>() + gamma * gamma * block_n.iter().map(|v| v * v).sum::<f64>()
+    }
+}
+
 /// One term of a loss gradient: the RBFs of the bank of `action`, evaluated at `x`, with
 /// weight `coef · θ_{action,n}` for RBF n, contribute 2·w·φ_n(x)·Σ_n⁻¹(x − μ_n) to ∂ℒ/∂μ_n and
 /// w·φ_n(x)·Σ_n⁻¹ddᵀΣ_n⁻¹ to ∂ℒ/∂Σ_n (algorithms.md §7).

@@ -23,5 +23,5 @@ mod rgd;
 
 pub use bank::{CovarianceKind, MAX_DIM, RbfBank, RbfError, cholesky};
 pub use config::{RbfConfig, WidthInit};
-pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature};
+pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature, td_feature_sq_norm};
 pub use rgd::{PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};

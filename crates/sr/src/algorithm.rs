@@ -2,12 +2,12 @@
 
 use makrl_core::{
     ActContext, Action, ActionRule, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode, Purpose, SeedTree,
-    StepDiagnostics, argmax_with_tie,
+    StepDiagnostics, argmax_with_tie, standard_normal,
 };
 use makrl_kalman::faer::{Mat, Side};
 use makrl_kalman::{DenseSrReference, Gaussian, MatrixNormal, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank, SrMergedBank};
-use makrl_rbf::{Features, rgd_step};
+use makrl_rbf::{Features, rgd_step, td_feature_sq_norm};
 use rand::RngExt;
 
 use crate::{M0, MakSrParams, SrError, SrTarget, Terminal, Theta0};
@@ -59,12 +59,6 @@ pub struct MakSr {
 
 fn num(agent: Option<usize>, e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
     LearnerError::numerical(agent, e)
-}
-
-fn standard_normal(rng: &mut MakrlRng) -> f64 {
-    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 impl MakSr {
@@ -275,17 +269,12 @@ impl MakSr {
                     let peek = la.peek(agent, &Action::Discrete(a), &mut self.next_obs)?;
                     let f = &self.features;
                     f.block_into(s, a, &mut self.block_s).map_err(|e| num(None, e))?;
-                    let norm_s: f64 = self.block_s.iter().map(|v| v * v).sum();
                     self.scores[a] = if cut_on_done && peek.done {
-                        norm_s
+                        self.block_s.iter().map(|v| v * v).sum()
                     } else {
                         let (a_star, _) =
                             f.greedy_into(&self.next_obs, &self.w, &mut self.block_n).map_err(|e| num(None, e))?;
-                        if a == a_star {
-                            self.block_s.iter().zip(&self.block_n).map(|(x, y)| (x - gamma * y).powi(2)).sum()
-                        } else {
-                            norm_s + gamma * gamma * self.block_n.iter().map(|v| v * v).sum::<f64>()
-                        }
+                        td_feature_sq_norm(&self.block_s, a, &self.block_n, a_star, gamma)
                     };
                 }
                 let (a, tie) = argmax_with_tie(&self.scores);
@@ -324,8 +313,8 @@ impl MakSr {
                 Ok(argmax_with_tie(&self.scores).0)
             }
             // item 1 P: Q̂ + β_t sqrt(Var[Q]) with the exact variance
-            ActionRule::Ucb { beta, half_life } => {
-                let beta_t = beta / (1.0 + self.train_steps as f64 / half_life);
+            ActionRule::Ucb { .. } => {
+                let beta_t = self.params.action_rule.ucb_beta(self.train_steps);
                 for a in 0..self.n_actions {
                     let var = self.q_variance(s, a)?;
                     let q: f64 = self.phi.iter().zip(&self.w).map(|(x, w)| x * w).sum();
@@ -352,8 +341,8 @@ impl MakSr {
                     (0..n).map(|j| m.col_as_slice(j).iter().zip(&theta).map(|(a, b)| a * b).sum()).collect();
                 self.greedy(s, &w)
             }
-            ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
-                let eps = (epsilon * decay.powf(self.train_steps as f64)).max(min_epsilon);
+            ActionRule::EpsilonGreedy { .. } => {
+                let eps = self.params.action_rule.epsilon(self.train_steps);
                 if self.rng.random::<f64>() < eps {
                     Ok(self.rng.random_range(0..self.n_actions))
                 } else {

@@ -2,12 +2,12 @@
 
 use makrl_core::{
     ActContext, Action, ActionRule, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode, Purpose, SeedTree,
-    StepDiagnostics, argmax_with_tie,
+    StepDiagnostics, argmax_with_tie, standard_normal,
 };
 use makrl_kalman::faer::Side;
 use makrl_kalman::{Gaussian, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank};
-use makrl_rbf::{Features, GradTerm, rgd_step};
+use makrl_rbf::{Features, GradTerm, rgd_step, td_feature_sq_norm};
 use rand::RngExt;
 
 use crate::{MakTdParams, TdError, TdLoss, Terminal, Theta0};
@@ -133,18 +133,12 @@ impl MakTd {
     fn paper_score(&mut self, s: &[f64], a: usize, cut: bool) -> Result<f64, LearnerError> {
         let f = &self.features;
         f.block_into(s, a, &mut self.block_s).map_err(|e| num(None, e))?;
-        let norm_s: f64 = self.block_s.iter().map(|v| v * v).sum();
         if cut {
-            return Ok(norm_s);
+            return Ok(self.block_s.iter().map(|v| v * v).sum());
         }
-        let (a_star, _) = f.greedy(&self.next_obs, self.theta.mean()).map_err(|e| num(None, e))?;
-        f.block_into(&self.next_obs, a_star, &mut self.block_n).map_err(|e| num(None, e))?;
-        let g = self.params.gamma;
-        Ok(if a == a_star {
-            self.block_s.iter().zip(&self.block_n).map(|(x, y)| (x - g * y).powi(2)).sum()
-        } else {
-            norm_s + g * g * self.block_n.iter().map(|v| v * v).sum::<f64>()
-        })
+        let (a_star, _) =
+            f.greedy_into(&self.next_obs, self.theta.mean(), &mut self.block_n).map_err(|e| num(None, e))?;
+        Ok(td_feature_sq_norm(&self.block_s, a, &self.block_n, a_star, self.params.gamma))
     }
 
     fn greedy(&self, s: &[f64], theta: &[f64]) -> Result<usize, LearnerError> {
@@ -190,8 +184,8 @@ impl MakTd {
                 Ok(argmax_with_tie(&self.scores).0)
             }
             // item 1 P: Q̂ + β_t σ_Q, σ²_Q = φᵀPφ
-            ActionRule::Ucb { beta, half_life } => {
-                let beta_t = beta / (1.0 + self.train_steps as f64 / half_life);
+            ActionRule::Ucb { .. } => {
+                let beta_t = self.params.action_rule.ucb_beta(self.train_steps);
                 let (theta, cov, scores) = (self.theta.mean(), self.theta.cov(), &mut self.scores);
                 self.features
                     .for_each_block(s, |a, block| {
@@ -218,8 +212,8 @@ impl MakTd {
                 }
                 self.greedy(s, &sample)
             }
-            ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
-                let eps = (epsilon * decay.powf(self.train_steps as f64)).max(min_epsilon);
+            ActionRule::EpsilonGreedy { .. } => {
+                let eps = self.params.action_rule.epsilon(self.train_steps);
                 if self.rng.random::<f64>() < eps {
                     Ok(self.rng.random_range(0..self.n_actions))
                 } else {
@@ -322,10 +316,4 @@ fn block_quadratic(p: &makrl_kalman::faer::Mat<f64>, off: usize, block: &[f64]) 
         }
     }
     acc
-}
-
-pub(crate) fn standard_normal(rng: &mut MakrlRng) -> f64 {
-    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
