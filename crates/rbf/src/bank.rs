@@ -303,14 +303,14 @@ impl RbfBank {
                     }
                 }
                 let tmp = &mut self.scratch[..d * d];
-                if !cholesky(s, d, tmp) {
+                if !cholesky(s, d, tmp) || !well_conditioned((0..d).map(|i| tmp[i * d + i])) {
                     return false;
                 }
                 c.copy_from_slice(tmp);
                 true
             }
             CovarianceKind::Diagonal => {
-                if s.iter().all(|v| *v > 0.0 && v.is_finite()) {
+                if s.iter().all(|v| *v > 0.0 && v.is_finite()) && well_conditioned(s.iter().map(|v| v.sqrt())) {
                     c.iter_mut().zip(s).for_each(|(ci, si)| *ci = si.sqrt());
                     true
                 } else {
@@ -350,17 +350,23 @@ impl RbfBank {
                     z[i] = v / l[i * d + i];
                 }
                 let q: f64 = z[..d].iter().map(|v| v * v).sum();
+                let phi = far_limit(q);
                 if let Some(out) = sinv_d {
-                    // backward substitution Lᵀ w = z, w = Σ⁻¹(x − μ)
-                    for i in (0..d).rev() {
-                        let mut v = z[i];
-                        for k in (i + 1)..d {
-                            v -= l[k * d + i] * out[k];
+                    if phi == 0.0 {
+                        // φ_n Σ⁻¹d → 0 as φ_n underflows; the solve itself may have overflowed
+                        out[..d].fill(0.0);
+                    } else {
+                        // backward substitution Lᵀ w = z, w = Σ⁻¹(x − μ)
+                        for i in (0..d).rev() {
+                            let mut v = z[i];
+                            for k in (i + 1)..d {
+                                v -= l[k * d + i] * out[k];
+                            }
+                            out[i] = v / l[i * d + i];
                         }
-                        out[i] = v / l[i * d + i];
                     }
                 }
-                (-0.5 * q).exp()
+                phi
             }
             CovarianceKind::Diagonal => {
                 let sd = &self.chol[n * d..(n + 1) * d];
@@ -369,12 +375,13 @@ impl RbfBank {
                     z[i] = (x[i] - mu[i]) / sd[i];
                     q += z[i] * z[i];
                 }
+                let phi = far_limit(q);
                 if let Some(out) = sinv_d {
                     for i in 0..d {
-                        out[i] = z[i] / sd[i];
+                        out[i] = if phi == 0.0 { 0.0 } else { z[i] / sd[i] };
                     }
                 }
-                (-0.5 * q).exp()
+                phi
             }
         }
     }
@@ -452,6 +459,21 @@ impl RbfBank {
         (self.mu.len() + self.sigma.len() + self.chol.len() + self.scale.len() + self.scratch.len())
             * std::mem::size_of::<f64>()
     }
+}
+
+/// exp(−q/2), with the limit 0 when the Mahalanobis norm q overflowed (a centre or a width driven
+/// to extreme values by the paper's inflated RGD step: the triangular solve then yields inf or
+/// NaN, whose true value is a huge q).
+#[inline]
+fn far_limit(q: f64) -> f64 {
+    if q.is_finite() { (-0.5 * q).exp() } else { 0.0 }
+}
+
+/// Whether a Cholesky diagonal (or the standard deviations) keeps Σ's condition number below
+/// about 1e12: a nearly singular Σ makes the triangular solves of φ_n overflow into NaN.
+fn well_conditioned(diag: impl Iterator<Item = f64>) -> bool {
+    let (lo, hi) = diag.fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    lo > 0.0 && hi.is_finite() && lo >= 1e-6 * hi
 }
 
 fn isotropic(d: usize, v: f64, kind: CovarianceKind) -> Vec<f64> {

@@ -332,3 +332,25 @@ fn data_initialisation_and_input_scaling() {
     assert_eq!(a, b);
     let _ = GradTerm { x: &[0.0], action: 0, coef: 0.0 };
 }
+
+/// A centre driven to an extreme value (as the paper's inflated RGD step can do) gives φ = 0 and
+/// a zero gradient, not NaN; a width step that would make Σ nearly singular is rejected.
+#[test]
+fn extreme_parameters_stay_finite() {
+    let mut bank = RbfBank::new(
+        vec![vec![0.0, 0.0, 0.0]],
+        vec![vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]],
+        CovarianceKind::Full,
+    )
+    .unwrap();
+    bank.set_centre(0, &[1e300, -1e300, 1e300]).unwrap();
+    let mut out = [f64::NAN];
+    bank.eval(&[0.5, 0.5, 0.5], &mut out);
+    assert_eq!(out[0], 0.0);
+    let f = Features::new(2, Sharing::Shared, vec![bank]).unwrap();
+    let g = f.reward_loss_gradient(&[0.5, 0.5, 0.5], 1, &[1.0, 2.0, 3.0, 4.0], 0.5).unwrap();
+    assert!(g.iter().all(|x| x.mu.iter().chain(&x.sigma).all(|v| *v == 0.0)));
+    let mut bank = RbfBank::new(vec![vec![0.0, 0.0]], vec![vec![1.0, 0.0, 0.0, 1.0]], CovarianceKind::Full).unwrap();
+    assert!(bank.set_covariance(0, &[1.0, 0.0, 0.0, 1e-14]).is_err(), "condition number 1e14 is refused");
+    assert!(bank.set_covariance(0, &[1.0, 0.0, 0.0, 1e-6]).is_ok());
+}
