@@ -1,82 +1,17 @@
 //! One MAK-TD learning step (act + learn) at the paper's sizes: L = 50, M = 8, d = 12.
 
-use std::hint::black_box;
+#[path = "../../../tests/common/learner_bench.rs"]
+mod learner_bench;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use makrl_core::{
-    ActContext, Action, ActionRule, AgentLearner, AgentTransition, Lookahead, LookaheadError, Mode, Peek, SeedTree,
-    StepDiagnostics,
-};
-use makrl_mpe::{Env, EnvConfig, GuidedVariant, MpeAction, Scenario};
+use makrl_core::SeedTree;
 use makrl_td::{MakTd, MakTdParams};
 
-/// Five-candidate lookahead on a cloned guided-tag 2v1 environment (the faithful rule's cost).
-struct CloneLookahead {
-    env: Env,
-}
-
-impl Lookahead for CloneLookahead {
-    fn peek(&mut self, agent: usize, a: &Action, next: &mut [f64]) -> Result<Peek, LookaheadError> {
-        let mut sim = self.env.clone();
-        let mut joint = [MpeAction::Discrete(0); 3];
-        joint[agent] = MpeAction::Discrete(a.discrete().unwrap_or(0));
-        let out = sim.step(&joint).map_err(|e| LookaheadError::Step(e.to_string()))?;
-        next.copy_from_slice(&out.observations[agent]);
-        Ok(Peek { reward: out.rewards[agent], done: out.terminations[agent] })
-    }
-}
-
-fn observations() -> (Env, Vec<Vec<f64>>) {
-    let mut env = Env::new(EnvConfig::legacy(Scenario::GuidedTag { variant: GuidedVariant::TwoVsOne })).expect("env");
-    env.reset(Some(0));
-    let mut obs = vec![env.observations()[0].clone()];
-    for k in 0..64usize {
-        let out =
-            env.step(&[MpeAction::Discrete(k % 5), MpeAction::Discrete(0), MpeAction::Discrete(0)]).expect("step");
-        obs.push(out.observations[0].clone());
-        if out.episode_over {
-            env.reset(None);
-        }
-    }
-    env.reset(Some(0));
-    (env, obs)
-}
-
 fn step(c: &mut Criterion) {
-    let (env, obs) = observations();
-    let mut group = c.benchmark_group("mak_td_step_L50_M8_d12");
-    for (name, rule) in [
-        ("ucb", ActionRule::Ucb { beta: 2.0, half_life: 5000.0 }),
-        ("epsilon_greedy", ActionRule::EpsilonGreedy { epsilon: 0.1, min_epsilon: 0.1, decay: 1.0 }),
-        ("paper_rule_with_5_env_clones", ActionRule::Paper),
-    ] {
-        let params = MakTdParams::principled().action_rule(rule).check().expect("params");
-        let mut learner = MakTd::new(params, 5, 12, SeedTree::new(1)).expect("learner");
-        let mut la = CloneLookahead { env: env.clone() };
-        let mut diag = StepDiagnostics::default();
-        let mut i = 0;
-        eprintln!("MAK-TD state: {} bytes", learner.memory_bytes());
-        group.bench_function(name, |b| {
-            b.iter(|| {
-                i = (i + 1) % (obs.len() - 1);
-                let lookahead: Option<&mut dyn Lookahead> =
-                    if rule == ActionRule::Paper { Some(&mut la) } else { None };
-                let a = learner.act(&obs[i], Mode::Train, ActContext { agent: 0, lookahead }).expect("act");
-                let t = AgentTransition {
-                    agent: 0,
-                    observation: &obs[i],
-                    action: a,
-                    reward: -0.1,
-                    next_observation: &obs[i + 1],
-                    terminal: false,
-                    episode_end: false,
-                };
-                learner.learn(&t, &mut diag).expect("learn");
-                black_box(diag.loss)
-            })
-        });
-    }
-    group.finish();
+    learner_bench::bench_step(c, "mak_td_step_L50_M8_d12", "MAK-TD", |rule| {
+        MakTd::new(MakTdParams::principled().action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
+            .expect("learner")
+    });
 }
 
 criterion_group!(benches, step);
