@@ -62,6 +62,76 @@ pub struct AlgorithmConfig {
     pub learner: LearnerKind,
     /// Its preset.
     pub preset: PresetName,
+    /// Single parameters changed from the preset (`[algorithms.<name>.overrides]`).
+    #[serde(default, skip_serializing_if = "Overrides::is_empty")]
+    pub overrides: Overrides,
+}
+
+/// Parameters an algorithm entry may change from its preset. Each applies to the learners named
+/// in its doc; setting one a learner does not have is a config error naming the key.
+/// Unset fields are not serialised, so adding an override changes the config hash and an
+/// entry without overrides keeps the hash it had before overrides existed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Overrides {
+    /// Discount γ in [0, 1) (every learner).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma: Option<f64>,
+    /// Process noise Q_θ = q·I (MAK-TD, MAK-SR).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_theta: Option<f64>,
+    /// Prior covariance P₀ = p₀·I (MAK-TD, MAK-SR).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub p0: Option<f64>,
+    /// The MMAE candidate measurement-noise variances (MAK-TD, MAK-SR).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub r_candidates: Option<Vec<f64>>,
+    /// RBFs per bank (MAK-TD, MAK-SR).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub n_rbf: Option<usize>,
+    /// RGD step size of the centres (MAK-TD, MAK-SR).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rgd_lr_mu: Option<f64>,
+    /// RGD step size of the widths (MAK-TD, MAK-SR).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rgd_lr_sigma: Option<f64>,
+    /// The training action rule (MAK-TD, MAK-SR), e.g. `{ rule = "epsilon-greedy", ... }`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub action_rule: Option<makrl_core::ActionRule>,
+    /// SR process noise Q_M = q_M·I (MAK-SR).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_m: Option<f64>,
+    /// SR measurement noise R_M = r_M·I (MAK-SR).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub r_m: Option<f64>,
+    /// Candidate r_M values of a merged SR bank (MAK-SR; item 25 P).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sr_bank: Option<Vec<f64>>,
+    /// Adam step size (DQN, MADDPG; DDPG: both actor and critic).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lr: Option<f64>,
+    /// Minibatch size (DQN, DDPG, MADDPG).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub batch_size: Option<usize>,
+    /// Replay capacity (DQN, DDPG, MADDPG).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay_capacity: Option<usize>,
+    /// One update every this many steps (DQN, DDPG, MADDPG).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub update_every: Option<usize>,
+    /// Soft target rate τ (DQN, DDPG, MADDPG).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tau: Option<f64>,
+    /// Hidden layer widths of every network (DQN, DDPG, MADDPG).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hidden: Option<Vec<usize>>,
+}
+
+impl Overrides {
+    /// True when nothing is overridden.
+    pub fn is_empty(&self) -> bool {
+        self == &Self::default()
+    }
 }
 
 /// A whole scenario file.
@@ -117,6 +187,8 @@ impl ScenarioFile {
                     ),
                 ));
             }
+            crate::learners::resolve_params(a)
+                .map_err(|(key, message)| (format!("algorithms.{name}.{key}"), message))?;
         }
         Ok(())
     }
@@ -139,7 +211,10 @@ impl Scenario {
         file.validate().map_err(|(key, message)| {
             let line = text.lines().position(|l| {
                 let last = key.rsplit('.').next().unwrap_or(&key);
-                l.trim_start().starts_with(last) || l.contains(&format!("[{key}]"))
+                l.trim_start().starts_with(last)
+                    || l.contains(&format!(" {last} ="))
+                    || l.contains(&format!("{{{last} ="))
+                    || l.contains(&format!("[{key}]"))
             });
             RunnerError::Config { path: path.to_path_buf(), line: line.map(|l| l + 1), key: Some(key), message }
         })?;

@@ -1,7 +1,7 @@
 //! The episode loop and its per-episode records.
 
 use makrl_core::{Action, JointTransition, Lookahead, LookaheadError, Mode, MultiAgentLearner, Peek, StepDiagnostics};
-use makrl_mpe::{Env, MpeAction};
+use makrl_mpe::{Env, MpeAction, WorldState};
 use serde::{Deserialize, Serialize};
 
 /// Per-episode, per-agent numbers (ambiguities.md item 39: each quantity separately).
@@ -98,13 +98,18 @@ impl Mean {
 
 /// Run one episode: every agent acts on its local observation, one environment step per joint
 /// action, until any agent is done or the step cap is hit; the learner learns in `Mode::Train`.
+/// With `frames`, the world state after the reset and after every step is appended to it.
 pub fn run_episode(
     env: &mut Env,
     learner: &mut dyn MultiAgentLearner,
     mode: Mode,
+    mut frames: Option<&mut Vec<WorldState>>,
 ) -> Result<EpisodeRecord, (Option<makrl_core::LearnerError>, Option<makrl_mpe::MpeError>)> {
     let n = env.num_agents();
     let mut obs = env.reset(None).to_vec();
+    if let Some(f) = frames.as_deref_mut() {
+        f.push(env.state().clone());
+    }
     let mut previous = vec![MpeAction::Discrete(0); n];
     let mut actions = vec![Action::Discrete(0); n];
     let mut diag = vec![StepDiagnostics::default(); n];
@@ -122,6 +127,9 @@ pub fn run_episode(
         let (next, rewards, terminals, over) =
             (out.observations.to_vec(), out.rewards.to_vec(), out.terminations.to_vec(), out.episode_over);
         steps += 1;
+        if let Some(f) = frames.as_deref_mut() {
+            f.push(env.state().clone());
+        }
         for i in 0..n {
             returns[i] += rewards[i];
             collisions[i] += u64::from(env.collisions()[i]);
@@ -168,36 +176,104 @@ pub fn run_repeat(
     algorithm: &str,
     repeat: usize,
 ) -> Result<RepeatResult, crate::RunnerError> {
+    run_repeat_observed(scenario, algorithm, repeat, &|_| {})
+}
+
+/// [`run_repeat`], calling `on_episode(k)` after each of its episodes (training episodes
+/// `0..train`, then test episodes), e.g. for a progress bar. The result does not depend on it.
+pub fn run_repeat_observed(
+    scenario: &crate::Scenario,
+    algorithm: &str,
+    repeat: usize,
+    on_episode: &(dyn Fn(usize) + Sync),
+) -> Result<RepeatResult, crate::RunnerError> {
+    drive(scenario, algorithm, repeat, on_episode, None).map(|(r, _)| r)
+}
+
+/// The SVG frames of episode `episode` of one repeat (training episodes count from 0, test
+/// episodes follow them), rendered with makrl-mpe's renderer. The repeat runs exactly as in
+/// [`run_repeat`] up to that episode, so the frames show what the results describe.
+pub fn render_episode(
+    scenario: &crate::Scenario,
+    algorithm: &str,
+    repeat: usize,
+    episode: usize,
+) -> Result<Vec<String>, crate::RunnerError> {
+    let p = &scenario.file.protocol;
+    let total = p.train_episodes + p.test_episodes;
+    if episode >= total {
+        return Err(crate::RunnerError::Argument {
+            argument: "--episode".into(),
+            message: format!(
+                "{episode} is past the last episode ({} training + {} test)",
+                p.train_episodes, p.test_episodes
+            ),
+        });
+    }
+    let (_, frames) = drive(scenario, algorithm, repeat, &|_| {}, Some(episode))?;
+    let env = Env::new(scenario.file.environment.clone()).map_err(|source| crate::RunnerError::Env {
+        algorithm: algorithm.to_string(),
+        repeat,
+        source,
+    })?;
+    let phase = if episode < p.train_episodes { "training" } else { "test" };
+    Ok((0..frames.len())
+        .map(|k| {
+            let caption =
+                format!("{} · {algorithm} · repeat {repeat} · {phase} episode {episode} · step {k}", scenario.name);
+            makrl_mpe::render::render_svg(env.world(), &frames[k], &frames[..k], Some(&caption), Default::default())
+        })
+        .collect())
+}
+
+/// The repeat's loop; with `record = Some(k)` it stops after episode k and returns its states.
+fn drive(
+    scenario: &crate::Scenario,
+    algorithm: &str,
+    repeat: usize,
+    on_episode: &(dyn Fn(usize) + Sync),
+    record: Option<usize>,
+) -> Result<(RepeatResult, Vec<WorldState>), crate::RunnerError> {
     use makrl_core::SeedTree;
     let file = &scenario.file;
     let cfg = file.algorithms.get(algorithm).ok_or_else(|| crate::RunnerError::Config {
         path: scenario.path.clone(),
         line: None,
         key: Some(format!("algorithms.{algorithm}")),
-        message: "no such algorithm".into(),
+        message: format!(
+            "no such algorithm (the file has: {})",
+            file.algorithms.keys().cloned().collect::<Vec<_>>().join(", ")
+        ),
     })?;
     // every stream derives from (base seed, scenario, algorithm, repeat) only
     let root = SeedTree::new(file.protocol.base_seed).child(&scenario.name).child(algorithm).index(repeat as u64);
     let learner_err = |source| crate::RunnerError::Learner { algorithm: algorithm.to_string(), repeat, source };
     let env_err = |source| crate::RunnerError::Env { algorithm: algorithm.to_string(), repeat, source };
     let mut env = Env::new(file.environment.clone()).map_err(env_err)?;
-    let mut learner =
-        crate::build_learner(cfg.learner, cfg.preset, &env, root.child("learner")).map_err(learner_err)?;
+    let mut learner = crate::build_learner(cfg, &env, root.child("learner")).map_err(learner_err)?;
     env.reset(Some(root.child("environment").seed_u64()));
-    let run = |mode: Mode, episodes: usize, env: &mut Env, learner: &mut dyn MultiAgentLearner| {
-        (0..episodes)
-            .map(|_| {
-                run_episode(env, learner, mode).map_err(|(l, e)| match (l, e) {
-                    (Some(l), _) => learner_err(l),
-                    (None, Some(e)) => env_err(e),
-                    (None, None) => learner_err(makrl_core::LearnerError::Unsupported("unknown failure".into())),
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()
-    };
-    let train = run(Mode::Train, file.protocol.train_episodes, &mut env, learner.as_mut())?;
-    let test = run(Mode::Test, file.protocol.test_episodes, &mut env, learner.as_mut())?;
-    Ok(RepeatResult {
+    let mut frames = Vec::new();
+    let (mut train, mut test) = (Vec::new(), Vec::new());
+    let p = &file.protocol;
+    for k in 0..p.train_episodes + p.test_episodes {
+        let mode = if k < p.train_episodes { Mode::Train } else { Mode::Test };
+        let watch = (record == Some(k)).then_some(&mut frames);
+        let rec = run_episode(&mut env, learner.as_mut(), mode, watch).map_err(|(l, e)| match (l, e) {
+            (Some(l), _) => learner_err(l),
+            (None, Some(e)) => env_err(e),
+            (None, None) => learner_err(makrl_core::LearnerError::Unsupported("unknown failure".into())),
+        })?;
+        if mode == Mode::Train {
+            train.push(rec)
+        } else {
+            test.push(rec)
+        }
+        on_episode(k);
+        if record == Some(k) {
+            break;
+        }
+    }
+    let result = RepeatResult {
         scenario: scenario.name.clone(),
         algorithm: algorithm.to_string(),
         repeat,
@@ -206,5 +282,6 @@ pub fn run_repeat(
         train,
         test,
         memory_bytes: (0..env.num_agents()).map(|i| learner.memory_bytes(i)).collect(),
-    })
+    };
+    Ok((result, frames))
 }

@@ -5,28 +5,83 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::{RepeatResult, RunnerError, Scenario, run_repeat};
+use crate::{RepeatResult, RunnerError, Scenario, run_repeat_observed};
+
+/// A deterministic slice of the work list for one job of a cluster array: shard `index` of
+/// `count` (1-based, as `--shard i/n` and Slurm's array ids) takes every `count`-th work item
+/// starting at item `index − 1`, so every shard gets a mix of algorithms.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// 1-based shard number.
+    pub index: usize,
+    /// Number of shards.
+    pub count: usize,
+}
+
+impl Shard {
+    /// Parse `i/n` with 1 ≤ i ≤ n.
+    pub fn parse(text: &str) -> Result<Self, RunnerError> {
+        let bad = |message: String| RunnerError::Argument { argument: "--shard".into(), message };
+        let (i, n) = text.split_once('/').ok_or_else(|| bad(format!("`{text}` is not of the form i/n (e.g. 1/4)")))?;
+        let parse = |v: &str, what: &str| {
+            v.trim().parse::<usize>().map_err(|_| bad(format!("{what} `{v}` in `{text}` is not a whole number")))
+        };
+        let (index, count) = (parse(i, "shard number")?, parse(n, "shard count")?);
+        if count == 0 || index == 0 || index > count {
+            return Err(bad(format!("`{text}`: the shard number must be between 1 and the shard count ({count})")));
+        }
+        Ok(Self { index, count })
+    }
+
+    /// Whether work item `k` belongs to this shard.
+    pub fn owns(self, k: usize) -> bool {
+        k % self.count == self.index - 1
+    }
+}
+
+/// Receives progress events of a run (a progress bar, log lines). Results never depend on it.
+pub trait Progress: Sync {
+    /// A repeat starts (`episodes` in total) or is found finished (`resumed`).
+    fn repeat_started(&self, scenario: &str, algorithm: &str, repeat: usize, episodes: usize, resumed: bool);
+    /// A repeat finished an episode (`done` so far).
+    fn episode_done(&self, scenario: &str, algorithm: &str, repeat: usize, done: usize);
+    /// A repeat finished.
+    fn repeat_finished(&self, scenario: &str, algorithm: &str, repeat: usize);
+}
 
 /// How to run an experiment.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RunOptions {
+#[derive(Clone)]
+pub struct RunOptions<'a> {
     /// Results go to `<out>/<scenario>/<algorithm>/repeat_<r>.json`.
     pub out: PathBuf,
     /// Worker threads (≥ 1); results do not depend on it.
     pub jobs: usize,
+    /// Run only this slice of the work list.
+    pub shard: Option<Shard>,
+    /// Where progress goes.
+    pub progress: Option<&'a dyn Progress>,
 }
 
-fn result_path(opts: &RunOptions, scenario: &Scenario, algorithm: &str, repeat: usize) -> PathBuf {
-    opts.out.join(&scenario.name).join(algorithm).join(format!("repeat_{repeat:03}.json"))
+impl RunOptions<'_> {
+    /// All work, `jobs` threads, no progress reports.
+    pub fn new(out: impl Into<PathBuf>, jobs: usize) -> Self {
+        Self { out: out.into(), jobs, shard: None, progress: None }
+    }
+}
+
+fn result_path(out: &Path, scenario: &str, algorithm: &str, repeat: usize) -> PathBuf {
+    out.join(scenario).join(algorithm).join(format!("repeat_{repeat:03}.json"))
 }
 
 /// Write `bytes` to `path` atomically: a temporary file in the same folder, then a rename.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunnerError> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunnerError> {
     let io = |source| RunnerError::Io { path: path.to_path_buf(), source };
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io)?;
     }
-    let tmp = path.with_extension("json.tmp");
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
     std::fs::write(&tmp, bytes).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)
 }
@@ -38,34 +93,61 @@ fn load_finished(path: &Path, hash: &str) -> Option<RepeatResult> {
     (r.config_hash == hash).then_some(r)
 }
 
-/// Run every (algorithm, repeat) of `scenario` that has no finished result with a matching
-/// config hash, `opts.jobs` at a time. Returns all results in (algorithm, repeat) order and how
-/// many were computed (the rest were resumed).
-pub fn run_experiment(scenario: &Scenario, opts: &RunOptions) -> Result<(Vec<RepeatResult>, usize), RunnerError> {
-    let work: Vec<(String, usize)> = scenario
+/// The (algorithm, repeat) work items of a scenario in their canonical order.
+pub fn work_list(scenario: &Scenario) -> Vec<(String, usize)> {
+    scenario
         .file
         .algorithms
         .keys()
         .flat_map(|a| (0..scenario.file.protocol.repeats).map(move |r| (a.clone(), r)))
+        .collect()
+}
+
+/// Run every (algorithm, repeat) of `scenario` (of `opts.shard`, if set) that has no finished
+/// result with a matching config hash, `opts.jobs` at a time. Returns the results of the run's
+/// work items in (algorithm, repeat) order and how many were computed (the rest were resumed).
+pub fn run_experiment(scenario: &Scenario, opts: &RunOptions) -> Result<(Vec<RepeatResult>, usize), RunnerError> {
+    let work: Vec<(String, usize)> = work_list(scenario)
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| opts.shard.is_none_or(|s| s.owns(*k)))
+        .map(|(_, w)| w)
         .collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))
         .build()
         .map_err(|e| RunnerError::Io { path: opts.out.clone(), source: std::io::Error::other(e.to_string()) })?;
+    let p = &scenario.file.protocol;
+    let episodes = p.train_episodes + p.test_episodes;
+    let name = scenario.name.as_str();
     let outcomes: Vec<Result<(RepeatResult, bool), RunnerError>> = pool.install(|| {
         work.par_iter()
             .map(|(algorithm, repeat)| {
-                let path = result_path(opts, scenario, algorithm, *repeat);
+                let path = result_path(&opts.out, name, algorithm, *repeat);
                 let hash = scenario.config_hash(algorithm);
                 if let Some(done) = load_finished(&path, &hash) {
+                    if let Some(pr) = opts.progress {
+                        pr.repeat_started(name, algorithm, *repeat, episodes, true);
+                    }
                     return Ok((done, false));
                 }
-                let result = run_repeat(scenario, algorithm, *repeat)?;
+                if let Some(pr) = opts.progress {
+                    pr.repeat_started(name, algorithm, *repeat, episodes, false);
+                }
+                let report = |k: usize| {
+                    if let Some(pr) = opts.progress {
+                        pr.episode_done(name, algorithm, *repeat, k + 1);
+                    }
+                };
+                let result = run_repeat_observed(scenario, algorithm, *repeat, &report)?;
                 let json = serde_json::to_vec_pretty(&result).map_err(|e| RunnerError::Io {
                     path: path.clone(),
                     source: std::io::Error::other(e.to_string()),
                 })?;
                 write_atomic(&path, &json)?;
+                if let Some(pr) = opts.progress {
+                    pr.repeat_finished(name, algorithm, *repeat);
+                }
                 Ok((result, true))
             })
             .collect()
@@ -78,6 +160,48 @@ pub fn run_experiment(scenario: &Scenario, opts: &RunOptions) -> Result<(Vec<Rep
         results.push(r);
     }
     Ok((results, computed))
+}
+
+/// Gather every repeat of `scenario` from the result folders `dirs` (e.g. the outputs of the
+/// shards of a cluster run), checking each against the scenario's config hash, and copy them
+/// into `out` (atomically) so that it holds what one unsharded run would have written.
+/// Every missing or stale repeat is listed in the error.
+pub fn collect_results(scenario: &Scenario, dirs: &[PathBuf], out: &Path) -> Result<Vec<RepeatResult>, RunnerError> {
+    let mut results = Vec::new();
+    let mut missing = Vec::new();
+    for (algorithm, repeat) in work_list(scenario) {
+        let hash = scenario.config_hash(&algorithm);
+        let found = dirs.iter().find_map(|d| {
+            let path = result_path(d, &scenario.name, &algorithm, repeat);
+            let bytes = std::fs::read(&path).ok()?;
+            let r: RepeatResult = serde_json::from_slice(&bytes).ok()?;
+            (r.config_hash == hash).then_some((r, bytes))
+        });
+        match found {
+            Some((r, bytes)) => {
+                let target = result_path(out, &scenario.name, &algorithm, repeat);
+                if std::fs::read(&target).ok().as_deref() != Some(&bytes[..]) {
+                    write_atomic(&target, &bytes)?;
+                }
+                results.push(r);
+            }
+            None => missing.push(format!("{algorithm} repeat {repeat}")),
+        }
+    }
+    if !missing.is_empty() {
+        return Err(RunnerError::Incomplete {
+            message: format!(
+                "{}: {} of {} repeats are missing or belong to another config in {}: {}{}",
+                scenario.path.display(),
+                missing.len(),
+                results.len() + missing.len(),
+                dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", "),
+                missing.iter().take(8).cloned().collect::<Vec<_>>().join(", "),
+                if missing.len() > 8 { ", …" } else { "" }
+            ),
+        });
+    }
+    Ok(results)
 }
 
 /// mean ± 95 % confidence half-width of a sample (Student t).

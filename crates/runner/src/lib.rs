@@ -9,13 +9,18 @@
 mod config;
 mod episode;
 mod experiment;
+mod figures;
 mod learners;
 
 use std::path::PathBuf;
 
-pub use config::{AlgorithmConfig, LearnerKind, PresetName, Protocol, Scenario, ScenarioFile};
-pub use episode::{EpisodeRecord, RepeatResult, run_repeat};
-pub use experiment::{PaperValues, RunOptions, Summary, paper_tables, run_experiment, summarise, summary_markdown};
+pub use config::{AlgorithmConfig, LearnerKind, Overrides, PresetName, Protocol, Scenario, ScenarioFile};
+pub use episode::{EpisodeRecord, RepeatResult, render_episode, run_repeat, run_repeat_observed};
+pub use experiment::{
+    PaperValues, Progress, RunOptions, Shard, Summary, collect_results, paper_tables, run_experiment, summarise,
+    summary_markdown, work_list, write_atomic,
+};
+pub use figures::write_figures;
 pub use learners::build_learner;
 
 /// Everything that can go wrong in a run; each names the file or the algorithm concerned.
@@ -31,6 +36,20 @@ pub enum RunnerError {
         /// The key, when known.
         key: Option<String>,
         /// What is wrong, with a hint.
+        message: String,
+    },
+    /// A command-line argument is invalid.
+    #[error("argument `{argument}`: {message}")]
+    Argument {
+        /// The argument.
+        argument: String,
+        /// What is wrong, with a hint.
+        message: String,
+    },
+    /// Results to aggregate are missing or belong to another config.
+    #[error("{message}")]
+    Incomplete {
+        /// Which repeats are missing, and where they were looked for.
         message: String,
     },
     /// Reading or writing a file failed.

@@ -43,8 +43,7 @@ fn the_paper_configs_are_valid() {
     }
 }
 
-fn tiny() -> Scenario {
-    let text = r#"
+const TINY: &str = r#"
 [environment]
 scenario = { name = "guided_tag", variant = "2v1" }
 core = "legacy"
@@ -70,7 +69,9 @@ preset = "paper-lineage"
 learner = "maddpg"
 preset = "paper-lineage"
 "#;
-    Scenario::parse(Path::new("tiny.toml"), text).unwrap()
+
+fn tiny() -> Scenario {
+    Scenario::parse(Path::new("tiny.toml"), TINY).unwrap()
 }
 
 fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
@@ -100,8 +101,8 @@ fn scratch(name: &str) -> PathBuf {
 fn results_are_byte_identical_for_any_number_of_jobs() {
     let s = tiny();
     let (a, b) = (scratch("jobs1"), scratch("jobs2"));
-    let (ra, ca) = run_experiment(&s, &RunOptions { out: a.clone(), jobs: 1 }).unwrap();
-    let (rb, cb) = run_experiment(&s, &RunOptions { out: b.clone(), jobs: 2 }).unwrap();
+    let (ra, ca) = run_experiment(&s, &RunOptions::new(a.clone(), 1)).unwrap();
+    let (rb, cb) = run_experiment(&s, &RunOptions::new(b.clone(), 2)).unwrap();
     assert_eq!((ca, cb), (9, 9));
     assert_eq!(ra, rb);
     let (fa, fb) = (files(&a), files(&b));
@@ -116,7 +117,7 @@ fn results_are_byte_identical_for_any_number_of_jobs() {
 fn a_rerun_resumes_finished_repeats_and_recomputes_changed_ones() {
     let mut s = tiny();
     let out = scratch("resume");
-    let opts = RunOptions { out: out.clone(), jobs: 2 };
+    let opts = RunOptions::new(out.clone(), 2);
     let (first, computed) = run_experiment(&s, &opts).unwrap();
     assert_eq!(computed, 9);
     // a killed run leaves at most a temporary file: remove one result as if it never finished
@@ -130,4 +131,122 @@ fn a_rerun_resumes_finished_repeats_and_recomputes_changed_ones() {
     let (_, computed) = run_experiment(&s, &opts).unwrap();
     assert_eq!(computed, 3);
     let _ = std::fs::remove_dir_all(out);
+}
+
+/// Two shards of `makrl tables` plus `makrl aggregate` give, byte for byte, the result files,
+/// tables and figures of one unsharded run.
+#[test]
+fn two_shards_and_aggregate_equal_one_unsharded_run() {
+    let root = scratch("shards");
+    std::fs::create_dir_all(&root).unwrap();
+    let scenario = root.join("tiny.toml");
+    std::fs::write(&scenario, TINY).unwrap();
+    let paper = workspace().join("configs/paper_values.toml");
+    let makrl = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_makrl")).args(args).output().unwrap();
+        assert!(out.status.success(), "makrl {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    };
+    let p = |d: &str| root.join(d).to_string_lossy().into_owned();
+    let (sc, pp) = (scenario.to_string_lossy().into_owned(), paper.to_string_lossy().into_owned());
+    makrl(&["tables", &sc, "--out", &p("whole"), "--tables", &p("whole_tables"), "--paper", &pp, "--jobs", "2"]);
+    for shard in ["1/2", "2/2"] {
+        let dir = p(&format!("shard{}", &shard[..1]));
+        makrl(&["tables", &sc, "--out", &dir, "--shard", shard, "--jobs", "1", "--tables", &p("unused")]);
+    }
+    assert!(!root.join("unused").exists(), "a shard must not write tables");
+    let (s1, s2) = (files(&root.join("shard1")), files(&root.join("shard2")));
+    assert_eq!((s1.len(), s2.len()), (5, 4), "9 work items split round-robin");
+    assert!(s1.iter().all(|f| !s2.iter().any(|g| g.0 == f.0)), "shards overlap");
+    makrl(&[
+        "aggregate",
+        &p("shard1"),
+        &p("shard2"),
+        "--scenario",
+        &sc,
+        "--out",
+        &p("merged"),
+        "--tables",
+        &p("merged_tables"),
+        "--paper",
+        &pp,
+    ]);
+    assert!(files(&root.join("whole")) == files(&root.join("merged")), "merged results differ");
+    let (t1, t2) = (files(&root.join("whole_tables")), files(&root.join("merged_tables")));
+    assert_eq!(t1.len(), 2 + 3 * 2, "tables.md, tables.csv and 3 figures as PNG + SVG");
+    assert!(t1 == t2, "tables or figures differ");
+    // an incomplete set of shards is refused, naming what is missing
+    let out = Command::new(env!("CARGO_BIN_EXE_makrl"))
+        .args([
+            "aggregate",
+            &p("shard1"),
+            "--scenario",
+            &sc,
+            "--out",
+            &p("partial"),
+            "--tables",
+            &p("pt"),
+            "--paper",
+            &pp,
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("4 of 9 repeats are missing"), "{stderr}");
+    assert!(!root.join("pt").exists());
+    let _ = std::fs::remove_dir_all(root);
+}
+
+#[test]
+fn bad_shard_arguments_are_rejected_with_exit_code_2() {
+    let sc = workspace().join("configs/simple_competition.toml");
+    for (shard, fragment) in
+        [("3/2", "between 1 and the shard count"), ("0/2", "between 1"), ("1-2", "i/n"), ("a/2", "not a whole number")]
+    {
+        let out = Command::new(env!("CARGO_BIN_EXE_makrl"))
+            .args(["run", &sc.to_string_lossy(), "--quick", "--shard", shard, "--out", "/nonexistent/never"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{shard}: {stderr}");
+        assert!(stderr.contains("`--shard`") && stderr.contains(fragment), "{shard}: {stderr}");
+        assert!(!stderr.contains("panicked"));
+    }
+}
+
+/// `makrl render` replays a repeat to the chosen episode: one frame per state (steps + 1), and
+/// the episode's length is the one the run recorded.
+#[test]
+fn render_writes_one_frame_per_state_of_the_recorded_episode() {
+    let s = tiny();
+    let result = makrl_runner::run_repeat(&s, "dqn", 1).unwrap();
+    for k in [0, 2, 4] {
+        let frames = makrl_runner::render_episode(&s, "dqn", 1, k).unwrap();
+        let steps = if k < 3 { result.train[k].steps } else { result.test[k - 3].steps };
+        assert_eq!(frames.len(), steps + 1, "episode {k}");
+        assert!(frames[0].starts_with("<svg") && frames[steps].contains(&format!("step {steps}")));
+    }
+    let err = makrl_runner::render_episode(&s, "dqn", 1, 5).unwrap_err().to_string();
+    assert!(err.contains("--episode") && err.contains("past the last episode"), "{err}");
+    let err = makrl_runner::render_episode(&s, "nope", 0, 0).unwrap_err().to_string();
+    assert!(err.contains("no such algorithm"), "{err}");
+}
+
+/// An override reaches the learner (fewer RBFs: a smaller state) and changes the config hash
+/// of that algorithm only.
+#[test]
+fn overrides_change_the_learner_and_its_config_hash() {
+    let base = tiny();
+    let with = Scenario::parse(
+        Path::new("tiny.toml"),
+        &TINY.replace("[algorithms.dqn]", "[algorithms.mak-td.overrides]\nn_rbf = 3\n\n[algorithms.dqn]"),
+    )
+    .unwrap();
+    assert_ne!(base.config_hash("mak-td"), with.config_hash("mak-td"));
+    assert_eq!(base.config_hash("dqn"), with.config_hash("dqn"));
+    let (a, b) =
+        (makrl_runner::run_repeat(&base, "mak-td", 0).unwrap(), makrl_runner::run_repeat(&with, "mak-td", 0).unwrap());
+    for (x, y) in a.memory_bytes.iter().zip(&b.memory_bytes) {
+        assert!(y < x, "{y} < {x}");
+    }
 }

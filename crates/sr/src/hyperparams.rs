@@ -156,6 +156,11 @@ macro_rules! setter {
 }
 
 impl MakSrBuilder {
+    /// The parameters as set so far (before `check()`).
+    pub fn current(&self) -> &MakSrParams {
+        &self.0
+    }
+
     setter! {
         /// Override γ.
         gamma: f64,

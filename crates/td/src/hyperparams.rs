@@ -127,6 +127,11 @@ macro_rules! setter {
 }
 
 impl MakTdBuilder {
+    /// The parameters as set so far (before `check()`).
+    pub fn current(&self) -> &MakTdParams {
+        &self.0
+    }
+
     setter! {
         /// Override γ.
         gamma: f64,
