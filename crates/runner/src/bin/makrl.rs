@@ -134,10 +134,13 @@ impl From<RunnerError> for Failure {
     }
 }
 
+/// The bars, by (scenario, algorithm).
+type Bars = Mutex<BTreeMap<(String, String), ProgressBar>>;
+
 /// Progress: one bar per algorithm with its ETA on a terminal, plain log lines otherwise.
 struct Reporter {
     start: Instant,
-    bars: Option<(MultiProgress, Mutex<BTreeMap<(String, String), ProgressBar>>)>,
+    bars: Option<(MultiProgress, Bars)>,
 }
 
 impl Reporter {
