@@ -250,3 +250,13 @@ fn overrides_change_the_learner_and_its_config_hash() {
         assert!(y < x, "{y} < {x}");
     }
 }
+
+/// The scenario-file example in README is a valid scenario file.
+#[test]
+fn the_readme_scenario_example_is_valid() {
+    let readme = std::fs::read_to_string(workspace().join("README.md")).unwrap();
+    let start = readme.find("```toml\n[environment]").expect("README has a scenario example") + "```toml\n".len();
+    let len = readme[start..].find("```").unwrap();
+    let s = Scenario::parse(Path::new("README.md"), &readme[start..start + len]).unwrap();
+    assert!(!s.file.algorithms["mak-td-wide"].overrides.is_empty());
+}
