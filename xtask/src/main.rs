@@ -1,6 +1,7 @@
 //! Project automation: `cargo xtask <command>`.
 //!
-//! * `reproduce-tables [--quick] [--jobs N]`: the paper's four environments → `docs/results/`.
+//! * `reproduce-tables [--quick] [--jobs N] [--shard i/n] ...`: the paper's four environments →
+//!   `docs/results/` (tables and figures); the arguments go to `makrl tables`.
 //! * `bench [criterion args]`: every criterion benchmark of the workspace, in release mode.
 //! * `ci`: the checks of `.ci/run` (fmt, clippy, tests, benches in test mode, rustdoc).
 
@@ -24,7 +25,7 @@ const PAPER_CONFIGS: [&str; 4] = [
 fn usage() -> &'static str {
     "usage: cargo xtask <command>\n\n\
      commands:\n  \
-     reproduce-tables [--quick] [--jobs N] [--out DIR] [--tables DIR]\n                    run the four paper environments and write docs/results/tables.md + .csv\n  \
+     reproduce-tables [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]\n                    run the four paper environments; write docs/results/tables.md, .csv, figures/\n  \
      bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
      ci             fmt --check, clippy -D warnings, tests, benches in test mode, rustdoc"
 }
