@@ -45,8 +45,8 @@ pub trait Progress: Sync {
     fn repeat_started(&self, scenario: &str, algorithm: &str, repeat: usize, episodes: usize, resumed: bool);
     /// A repeat finished an episode (`done` so far).
     fn episode_done(&self, scenario: &str, algorithm: &str, repeat: usize, done: usize);
-    /// A repeat finished.
-    fn repeat_finished(&self, scenario: &str, algorithm: &str, repeat: usize);
+    /// A repeat finished after `seconds` of wall time.
+    fn repeat_finished(&self, scenario: &str, algorithm: &str, repeat: usize, seconds: f64);
 }
 
 /// How to run an experiment.
@@ -139,6 +139,7 @@ pub fn run_experiment(scenario: &Scenario, opts: &RunOptions) -> Result<(Vec<Rep
                         pr.episode_done(name, algorithm, *repeat, k + 1);
                     }
                 };
+                let started = std::time::Instant::now();
                 let result = run_repeat_observed(scenario, algorithm, *repeat, &report)?;
                 let json = serde_json::to_vec_pretty(&result).map_err(|e| RunnerError::Io {
                     path: path.clone(),
@@ -146,7 +147,7 @@ pub fn run_experiment(scenario: &Scenario, opts: &RunOptions) -> Result<(Vec<Rep
                 })?;
                 write_atomic(&path, &json)?;
                 if let Some(pr) = opts.progress {
-                    pr.repeat_finished(name, algorithm, *repeat);
+                    pr.repeat_finished(name, algorithm, *repeat, started.elapsed().as_secs_f64());
                 }
                 Ok((result, true))
             })

@@ -213,9 +213,9 @@ impl Progress for Reporter {
         }
     }
 
-    fn repeat_finished(&self, scenario: &str, algorithm: &str, repeat: usize) {
+    fn repeat_finished(&self, scenario: &str, algorithm: &str, repeat: usize, seconds: f64) {
         if self.bars.is_none() {
-            self.log(&format!("{scenario}/{algorithm} repeat {repeat}: done"));
+            self.log(&format!("{scenario}/{algorithm} repeat {repeat}: done in {seconds:.1} s"));
         }
     }
 }
