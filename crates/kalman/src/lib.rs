@@ -32,6 +32,7 @@ mod error;
 mod gaussian;
 pub mod kernels;
 mod matrix_normal;
+mod packed;
 
 pub use dense_sr::{DenseSrReference, kron_gt_identity};
 pub use error::KalmanError;
@@ -40,6 +41,7 @@ pub use gaussian::{
     gaussian_log_likelihood,
 };
 pub use matrix_normal::{MatrixNormal, SrProjection, SrUpdate};
+pub use packed::PackedSym;
 
 /// Re-export of the faer version this crate is built on.
 pub use faer;

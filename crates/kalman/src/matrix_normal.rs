@@ -23,8 +23,8 @@
 use faer::Mat;
 
 use crate::gaussian::{ProcessNoise, check_noise, check_square, check_symmetric};
-use crate::kernels::{all_finite, dot, joseph_rank2, matvec, rank1_add, sym_rank1_sub};
-use crate::{CovarianceForm, KalmanError};
+use crate::kernels::{all_finite, dot, matvec, rank1_add};
+use crate::{CovarianceForm, KalmanError, PackedSym};
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
@@ -52,10 +52,11 @@ pub struct SrProjection {
 }
 
 /// Matrix-normal state MN(M, I_L, S) of an L×L successor matrix, i.e. vec(M) ~ N(vec M, S ⊗ I_L).
+/// S is stored packed (its lower triangle): exactly symmetric, half the memory.
 #[derive(Clone, Debug)]
 pub struct MatrixNormal {
     m: Mat<f64>,
-    s: Mat<f64>,
+    s: PackedSym,
     u: Vec<f64>,
     e: Vec<f64>,
     k: Vec<f64>,
@@ -68,19 +69,17 @@ impl MatrixNormal {
         check_square(&m0, l, "successor matrix M")?;
         check_square(&s0, l, "row covariance S")?;
         check_symmetric(&s0, "S")?;
-        Ok(Self { m: m0, s: s0, u: vec![0.0; l], e: vec![0.0; l], k: vec![0.0; l] })
+        Ok(Self { m: m0, s: PackedSym::from_lower(&s0), u: vec![0.0; l], e: vec![0.0; l], k: vec![0.0; l] })
     }
 
     /// M₀ = m_diag · I (0 for the paper's M̂₀ = 0, 1 for the SR prior M̂₀ = I) and S₀ = p₀ I
     /// (the paper's P_M,0 = p₀ I_{L²} = (p₀ I_L) ⊗ I_L).
     pub fn isotropic(l: usize, m_diag: f64, p0: f64) -> Self {
         let mut m = Mat::<f64>::zeros(l, l);
-        let mut s = Mat::<f64>::zeros(l, l);
         for i in 0..l {
             m[(i, i)] = m_diag;
-            s[(i, i)] = p0;
         }
-        Self { m, s, u: vec![0.0; l], e: vec![0.0; l], k: vec![0.0; l] }
+        Self { m, s: PackedSym::scaled_identity(l, p0), u: vec![0.0; l], e: vec![0.0; l], k: vec![0.0; l] }
     }
 
     /// L, the feature length.
@@ -93,8 +92,8 @@ impl MatrixNormal {
         &self.m
     }
 
-    /// The row covariance S (Cov(vec M) = S ⊗ I_L).
-    pub fn row_cov(&self) -> &Mat<f64> {
+    /// The row covariance S (Cov(vec M) = S ⊗ I_L), packed.
+    pub fn row_cov(&self) -> &PackedSym {
         &self.s
     }
 
@@ -108,11 +107,10 @@ impl MatrixNormal {
             let a2 = a * a;
             for j in 0..self.dim() {
                 self.m.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= a);
-                self.s.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= a2);
             }
+            self.s.scale(a2);
         }
-        q_s.add_to(&mut self.s);
-        Ok(())
+        self.s.add_noise(q_s)
     }
 
     fn check_vec(&self, v: &[f64], what: &'static str) -> Result<(), KalmanError> {
@@ -129,7 +127,7 @@ impl MatrixNormal {
     pub fn project(&mut self, g: &[f64], phi: &[f64]) -> Result<SrProjection, KalmanError> {
         self.check_vec(g, "TD feature g")?;
         self.check_vec(phi, "feature φ")?;
-        matvec(&self.s, g, &mut self.u);
+        self.s.matvec(g, &mut self.u);
         matvec(&self.m, g, &mut self.e);
         for (e, &p) in self.e.iter_mut().zip(phi) {
             *e = p - *e;
@@ -163,7 +161,7 @@ impl MatrixNormal {
             *k = mean_coeff * u;
         }
         rank1_add(&mut self.m, &self.e, &self.k);
-        sym_rank1_sub(&mut self.s, cov_coeff, &self.u);
+        self.s.rank1_sub(cov_coeff, &self.u);
         Ok(())
     }
 
@@ -187,8 +185,8 @@ impl MatrixNormal {
         }
         rank1_add(&mut self.m, &self.e, &self.k);
         match form {
-            CovarianceForm::Standard => sym_rank1_sub(&mut self.s, inv_s, &self.u),
-            CovarianceForm::Joseph => joseph_rank2(&mut self.s, &self.k, &self.u, s),
+            CovarianceForm::Standard => self.s.rank1_sub(inv_s, &self.u),
+            CovarianceForm::Joseph => self.s.joseph_rank2(&self.k, &self.u, s),
         }
         let l = self.dim() as f64;
         Ok(SrUpdate {
@@ -228,19 +226,14 @@ impl MatrixNormal {
                 quad += yj * dot(theta_cov.col_as_slice(j), scratch);
             }
         }
-        let mut phi_s_phi = 0.0;
-        for (j, &pj) in phi.iter().enumerate() {
-            if pj != 0.0 {
-                phi_s_phi += pj * dot(self.s.col_as_slice(j), phi);
-            }
-        }
+        let phi_s_phi = self.s.quadratic_form(phi);
         let trace: f64 = (0..theta_cov.nrows()).map(|i| theta_cov[(i, i)]).sum();
         quad + phi_s_phi * (dot(theta_mean, theta_mean) + trace)
     }
 
-    /// Bytes held by M, S and the scratch vectors.
+    /// Bytes held by M, the packed S and the scratch vectors.
     pub fn memory_bytes(&self) -> usize {
         let l = self.dim();
-        (2 * l * l + 3 * l) * std::mem::size_of::<f64>()
+        (l * l + 3 * l) * std::mem::size_of::<f64>() + self.s.memory_bytes()
     }
 }

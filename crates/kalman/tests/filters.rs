@@ -100,7 +100,7 @@ fn structured_sr_filter_equals_dense_over_50_steps() {
                 assert!((a - b).abs() < 1e-10);
             }
             worst_mean = worst_mean.max(max_abs_diff(structured.mean(), &dense.mean_matrix()));
-            worst_cov = worst_cov.max(max_abs_diff(&kron_identity(structured.row_cov()), dense.cov()));
+            worst_cov = worst_cov.max(max_abs_diff(&kron_identity(&structured.row_cov().to_mat()), dense.cov()));
         }
         assert!(worst_mean <= 1e-10, "{form:?}: mean differs by {worst_mean:e}");
         assert!(worst_cov <= 1e-10, "{form:?}: covariance differs by {worst_cov:e}");
@@ -328,5 +328,5 @@ fn structured_filter_bank_primitives_compose_to_an_update() {
     a.apply(1.0 / s, 1.0 / s).unwrap();
     b.update(&g, &phi, 0.7, CovarianceForm::Standard).unwrap();
     assert!(max_abs_diff(a.mean(), b.mean()) < 1e-14);
-    assert!(max_abs_diff(a.row_cov(), b.row_cov()) < 1e-14);
+    assert!(max_abs_diff(&a.row_cov().to_mat(), &b.row_cov().to_mat()) < 1e-14);
 }

@@ -65,7 +65,7 @@ proptest! {
             sr.update(&g, &phi, r, form).unwrap();
             sr.predict(1.0, &ProcessNoise::Isotropic(1e-9)).unwrap();
         }
-        check_cov(sr.row_cov())?;
+        check_cov(&sr.row_cov().to_mat())?;
         prop_assert!((0..l).all(|j| sr.mean().col_as_slice(j).iter().all(|v| v.is_finite())));
     }
 }

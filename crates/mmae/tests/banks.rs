@@ -181,7 +181,7 @@ fn merged_sr_projection_equals_partial_trace_and_stays_spd() {
             let d: Vec<f64> = vec_of(f.mean()).iter().zip(&mean).map(|(a, b)| a - b).collect();
             for x in 0..n {
                 for y in 0..n {
-                    let kron = if x % l == y % l { f.row_cov()[(x / l, y / l)] } else { 0.0 };
+                    let kron = if x % l == y % l { f.row_cov().get(x / l, y / l) } else { 0.0 };
                     cov[x * n + y] += wj * (kron + d[x] * d[y]);
                 }
             }
@@ -193,10 +193,10 @@ fn merged_sr_projection_equals_partial_trace_and_stays_spd() {
         for i in 0..l {
             for j in 0..l {
                 let x: f64 = (0..l).map(|p| cov[(i * l + p) * n + (j * l + p)]).sum::<f64>() / l as f64;
-                assert!((state.row_cov()[(i, j)] - x).abs() < 1e-12, "step {step}: partial trace ({i},{j})");
+                assert!((state.row_cov().get(i, j) - x).abs() < 1e-12, "step {step}: partial trace ({i},{j})");
             }
         }
-        assert!(state.row_cov().llt(makrl_kalman::faer::Side::Lower).is_ok(), "S′ lost positive definiteness");
+        assert!(state.row_cov().to_mat().llt(makrl_kalman::faer::Side::Lower).is_ok(), "S′ lost positive definiteness");
     }
 }
 

@@ -64,21 +64,41 @@ pub fn cholesky(a: &[f64], d: usize, l: &mut [f64]) -> bool {
     true
 }
 
+/// Offset of row i in a packed row-major lower triangle.
+#[inline]
+fn tri(i: usize) -> usize {
+    i * (i + 1) / 2
+}
+
 /// A bank of N_b Gaussian RBFs over ℝ^d.
-#[derive(Clone, Debug, PartialEq)]
+///
+/// Only the Cholesky factors are stored (Σ_n = L_n L_nᵀ): packed lower triangles with their
+/// reciprocal diagonals, so an evaluation never divides and a bank of 9 RBFs in 12 dimensions
+/// holds 6.5 KB instead of 21 KB. Restricted-gradient steps shrink Σ_n by rank-one terms and
+/// are applied to L_n by rank-one downdates in O(d²) (no refactorisation).
+#[derive(Clone, Debug)]
 pub struct RbfBank {
     d: usize,
     kind: CovarianceKind,
     /// centres, n_b × d row-major
     mu: Vec<f64>,
-    /// covariances: n_b × d × d row-major (full) or n_b × d (diagonal)
-    sigma: Vec<f64>,
-    /// Cholesky factors (full) or standard deviations (diagonal), same layout as `sigma`
+    /// Cholesky factors: n_b packed lower triangles of d(d+1)/2 (full), or n_b × d standard
+    /// deviations (diagonal)
     chol: Vec<f64>,
+    /// reciprocals of the factors' diagonals (n_b × d)
+    inv_diag: Vec<f64>,
     /// per-dimension input scale (item 19); empty means none
     scale: Vec<f64>,
-    /// scratch for a factorisation or a saved Σ_n (2 × d²), so updates never allocate
+    /// scratch for a factorisation (d²) and a saved factor (d(d+1)/2), so updates never allocate
     scratch: Vec<f64>,
+}
+
+/// Equal parameters and factors (the scratch does not count).
+impl PartialEq for RbfBank {
+    fn eq(&self, other: &Self) -> bool {
+        (self.d, self.kind, &self.mu, &self.chol, &self.inv_diag, &self.scale)
+            == (other.d, other.kind, &other.mu, &other.chol, &other.inv_diag, &other.scale)
+    }
 }
 
 impl RbfBank {
@@ -106,7 +126,6 @@ impl RbfBank {
             CovarianceKind::Diagonal => d,
         };
         let mut mu = Vec::with_capacity(n_b * d);
-        let mut sigma = Vec::with_capacity(n_b * per);
         for (c, s) in centres.iter().zip(&covariances) {
             if c.len() != d || s.len() != per {
                 return Err(RbfError::Shape {
@@ -115,15 +134,25 @@ impl RbfBank {
                 });
             }
             mu.extend_from_slice(c);
-            sigma.extend_from_slice(s);
         }
-        if !mu.iter().chain(&sigma).all(|v| v.is_finite()) {
+        if !mu.iter().chain(covariances.iter().flatten()).all(|v| v.is_finite()) {
             return Err(RbfError::NonFinite { what: "RBF parameter" });
         }
-        let mut bank =
-            Self { d, kind, mu, sigma, chol: vec![0.0; n_b * per], scale: Vec::new(), scratch: vec![0.0; 2 * d * d] };
-        for n in 0..n_b {
-            if !bank.refactor(n) {
+        let stored = match kind {
+            CovarianceKind::Full => tri(d),
+            CovarianceKind::Diagonal => d,
+        };
+        let mut bank = Self {
+            d,
+            kind,
+            mu,
+            chol: vec![0.0; n_b * stored],
+            inv_diag: vec![0.0; n_b * d],
+            scale: Vec::new(),
+            scratch: vec![0.0; d * d + tri(d)],
+        };
+        for (n, cov) in covariances.iter().enumerate() {
+            if !bank.factor_into(n, cov) {
                 return Err(RbfError::NotSpd { index: n });
             }
         }
@@ -244,9 +273,10 @@ impl RbfBank {
         self.kind
     }
 
-    fn per(&self) -> usize {
+    /// Entries of one stored factor.
+    fn stored(&self) -> usize {
         match self.kind {
-            CovarianceKind::Full => self.d * self.d,
+            CovarianceKind::Full => tri(self.d),
             CovarianceKind::Diagonal => self.d,
         }
     }
@@ -256,10 +286,40 @@ impl RbfBank {
         &self.mu[n * self.d..(n + 1) * self.d]
     }
 
-    /// Covariance Σ_n (row-major d×d, or its diagonal).
-    pub fn covariance(&self, n: usize) -> &[f64] {
-        let p = self.per();
-        &self.sigma[n * p..(n + 1) * p]
+    /// Covariance Σ_n = L_n L_nᵀ (row-major d×d, or its diagonal), computed from the stored
+    /// factor (allocates; for inspection).
+    pub fn covariance(&self, n: usize) -> Vec<f64> {
+        let d = self.d;
+        let l = &self.chol[n * self.stored()..(n + 1) * self.stored()];
+        match self.kind {
+            CovarianceKind::Diagonal => l.iter().map(|v| v * v).collect(),
+            CovarianceKind::Full => {
+                let mut out = vec![0.0; d * d];
+                for i in 0..d {
+                    for j in 0..=i {
+                        let v: f64 =
+                            l[tri(i)..tri(i) + j + 1].iter().zip(&l[tri(j)..tri(j) + j + 1]).map(|(a, b)| a * b).sum();
+                        out[i * d + j] = v;
+                        out[j * d + i] = v;
+                    }
+                }
+                out
+            }
+        }
+    }
+
+    /// The variances diag(Σ_n), written into `out[..d]` (the squared row norms of L_n).
+    fn variances(&self, n: usize, out: &mut [f64]) {
+        let d = self.d;
+        let l = &self.chol[n * self.stored()..(n + 1) * self.stored()];
+        match self.kind {
+            CovarianceKind::Diagonal => out[..d].iter_mut().zip(l).for_each(|(o, v)| *o = v * v),
+            CovarianceKind::Full => {
+                for (i, o) in out[..d].iter_mut().enumerate() {
+                    *o = l[tri(i)..tri(i) + i + 1].iter().map(|v| v * v).sum();
+                }
+            }
+        }
     }
 
     /// Set centre μ_n.
@@ -271,51 +331,57 @@ impl RbfBank {
         Ok(())
     }
 
-    /// Set covariance Σ_n (row-major d×d, or the diagonal); rejected unless SPD.
+    /// Set covariance Σ_n (row-major d×d, or the diagonal); rejected (Σ_n unchanged) unless
+    /// symmetric positive definite with a condition number below about 1e12.
     pub fn set_covariance(&mut self, n: usize, cov: &[f64]) -> Result<(), RbfError> {
-        let p = self.per();
+        let p = match self.kind {
+            CovarianceKind::Full => self.d * self.d,
+            CovarianceKind::Diagonal => self.d,
+        };
         if cov.len() != p {
             return Err(RbfError::Shape { what: "covariance", message: format!("need {p} values") });
         }
-        let old = self.sigma[n * p..(n + 1) * p].to_vec();
-        self.sigma[n * p..(n + 1) * p].copy_from_slice(cov);
-        if self.refactor(n) {
-            Ok(())
-        } else {
-            self.sigma[n * p..(n + 1) * p].copy_from_slice(&old);
-            self.refactor(n);
-            Err(RbfError::NotSpd { index: n })
+        if !cov.iter().all(|v| v.is_finite()) {
+            return Err(RbfError::NonFinite { what: "covariance" });
         }
+        if self.factor_into(n, cov) { Ok(()) } else { Err(RbfError::NotSpd { index: n }) }
     }
 
-    /// Recompute RBF n's factor; false (factor unchanged in meaning) if Σ_n is not SPD.
-    fn refactor(&mut self, n: usize) -> bool {
-        let p = self.per();
+    /// Factor `cov` into RBF n's slot; false (slot unchanged) unless it is SPD and well
+    /// conditioned.
+    fn factor_into(&mut self, n: usize, cov: &[f64]) -> bool {
         let d = self.d;
-        let (s, c) = (&self.sigma[n * p..(n + 1) * p], &mut self.chol[n * p..(n + 1) * p]);
+        let st = self.stored();
         match self.kind {
             CovarianceKind::Full => {
                 for i in 0..d {
                     for j in 0..i {
-                        if (s[i * d + j] - s[j * d + i]).abs() > 1e-12 * (1.0 + s[i * d + j].abs()) {
+                        if (cov[i * d + j] - cov[j * d + i]).abs() > 1e-12 * (1.0 + cov[i * d + j].abs()) {
                             return false;
                         }
                     }
                 }
                 let tmp = &mut self.scratch[..d * d];
-                if !cholesky(s, d, tmp) || !well_conditioned((0..d).map(|i| tmp[i * d + i])) {
+                if !cholesky(cov, d, tmp) || !well_conditioned((0..d).map(|i| tmp[i * d + i])) {
                     return false;
                 }
-                c.copy_from_slice(tmp);
+                let l = &mut self.chol[n * st..(n + 1) * st];
+                for i in 0..d {
+                    l[tri(i)..tri(i) + i + 1].copy_from_slice(&tmp[i * d..i * d + i + 1]);
+                    self.inv_diag[n * d + i] = 1.0 / tmp[i * d + i];
+                }
                 true
             }
             CovarianceKind::Diagonal => {
-                if s.iter().all(|v| *v > 0.0 && v.is_finite()) && well_conditioned(s.iter().map(|v| v.sqrt())) {
-                    c.iter_mut().zip(s).for_each(|(ci, si)| *ci = si.sqrt());
-                    true
-                } else {
-                    false
+                if !(cov.iter().all(|v| *v > 0.0) && well_conditioned(cov.iter().map(|v| v.sqrt()))) {
+                    return false;
                 }
+                for (i, v) in cov.iter().enumerate() {
+                    let sd = v.sqrt();
+                    self.chol[n * st + i] = sd;
+                    self.inv_diag[n * d + i] = 1.0 / sd;
+                }
+                true
             }
         }
     }
@@ -337,17 +403,19 @@ impl RbfBank {
     pub(crate) fn eval_one(&self, n: usize, x: &[f64], sinv_d: Option<&mut [f64]>) -> f64 {
         let d = self.d;
         let mu = &self.mu[n * d..(n + 1) * d];
+        let inv = &self.inv_diag[n * d..(n + 1) * d];
         let mut z = [0.0; MAX_DIM];
         match self.kind {
             CovarianceKind::Full => {
-                let l = &self.chol[n * d * d..(n + 1) * d * d];
+                let l = &self.chol[n * tri(d)..(n + 1) * tri(d)];
                 // forward substitution L z = (x − μ)
                 for i in 0..d {
+                    let row = &l[tri(i)..tri(i) + i];
                     let mut v = x[i] - mu[i];
-                    for k in 0..i {
-                        v -= l[i * d + k] * z[k];
+                    for (lk, zk) in row.iter().zip(&z[..i]) {
+                        v -= lk * zk;
                     }
-                    z[i] = v / l[i * d + i];
+                    z[i] = v * inv[i];
                 }
                 let q: f64 = z[..d].iter().map(|v| v * v).sum();
                 let phi = far_limit(q);
@@ -356,29 +424,29 @@ impl RbfBank {
                         // φ_n Σ⁻¹d → 0 as φ_n underflows; the solve itself may have overflowed
                         out[..d].fill(0.0);
                     } else {
-                        // backward substitution Lᵀ w = z, w = Σ⁻¹(x − μ)
+                        // backward substitution Lᵀ w = z, w = Σ⁻¹(x − μ), row by row of L
+                        out[..d].copy_from_slice(&z[..d]);
                         for i in (0..d).rev() {
-                            let mut v = z[i];
-                            for k in (i + 1)..d {
-                                v -= l[k * d + i] * out[k];
+                            out[i] *= inv[i];
+                            let wi = out[i];
+                            for (o, lk) in out[..i].iter_mut().zip(&l[tri(i)..tri(i) + i]) {
+                                *o -= lk * wi;
                             }
-                            out[i] = v / l[i * d + i];
                         }
                     }
                 }
                 phi
             }
             CovarianceKind::Diagonal => {
-                let sd = &self.chol[n * d..(n + 1) * d];
                 let mut q = 0.0;
                 for i in 0..d {
-                    z[i] = (x[i] - mu[i]) / sd[i];
+                    z[i] = (x[i] - mu[i]) * inv[i];
                     q += z[i] * z[i];
                 }
                 let phi = far_limit(q);
                 if let Some(out) = sinv_d {
                     for i in 0..d {
-                        out[i] = if phi == 0.0 { 0.0 } else { z[i] / sd[i] };
+                        out[i] = if phi == 0.0 { 0.0 } else { z[i] * inv[i] };
                     }
                 }
                 phi
@@ -410,53 +478,85 @@ impl RbfBank {
         true
     }
 
-    /// The smallest diagonal entry of Σ_n − step·G.
-    pub(crate) fn min_diagonal_after(&self, n: usize, grad: &[f64], step: f64) -> f64 {
+    /// Try Σ_n ← Σ_n − step · Σ_k w_k v_k v_kᵀ (w_k ≥ 0; `vs` holds the v_k, d each) by
+    /// rank-one downdates of L_n, O(d²) per term. Keeps Σ_n and returns false if a weight is
+    /// negative, if the result is not SPD or not well conditioned, or if a variance would fall
+    /// below `min_variance`. For a diagonal bank only the diagonal of the update is applied.
+    pub(crate) fn try_shrink(&mut self, n: usize, vs: &[f64], ws: &[f64], step: f64, min_variance: f64) -> bool {
         let d = self.d;
-        let s = self.covariance(n);
-        (0..d)
-            .map(|i| {
-                let sii = match self.kind {
-                    CovarianceKind::Full => s[i * d + i],
-                    CovarianceKind::Diagonal => s[i],
-                };
-                sii - step * grad[i * d + i]
-            })
-            .fold(f64::INFINITY, f64::min)
-    }
-
-    /// Try Σ_n ← Σ_n − step·G (G symmetric, row-major d×d; only its diagonal is used for a
-    /// diagonal bank). Keeps the old Σ_n and returns false if the result is not SPD.
-    pub(crate) fn try_sigma_step(&mut self, n: usize, grad: &[f64], step: f64) -> bool {
-        let p = self.per();
-        let d = self.d;
-        // keep the old Σ_n in the second half of the scratch (refactor uses the first half)
-        self.scratch[d * d..d * d + p].copy_from_slice(&self.sigma[n * p..(n + 1) * p]);
-        {
-            let s = &mut self.sigma[n * p..(n + 1) * p];
-            match self.kind {
-                CovarianceKind::Full => s.iter_mut().zip(grad).for_each(|(a, g)| *a -= step * g),
-                CovarianceKind::Diagonal => {
-                    for i in 0..d {
-                        s[i] -= step * grad[i * d + i];
+        let st = self.stored();
+        if !(step >= 0.0 && step.is_finite() && ws.iter().all(|w| *w >= 0.0 && w.is_finite())) {
+            return false;
+        }
+        self.scratch[..st].copy_from_slice(&self.chol[n * st..(n + 1) * st]);
+        let l = &mut self.chol[n * st..(n + 1) * st];
+        let ok = match self.kind {
+            CovarianceKind::Full => {
+                let mut ok = true;
+                'terms: for (v, w) in vs.chunks_exact(d).zip(ws) {
+                    let scale = (step * w).sqrt();
+                    let mut x = [0.0; MAX_DIM];
+                    x[..d].iter_mut().zip(v).for_each(|(xi, vi)| *xi = scale * vi);
+                    // L'L'ᵀ = LLᵀ − xxᵀ, one hyperbolic rotation per column
+                    for k in 0..d {
+                        let lkk = l[tri(k) + k];
+                        let r2 = (lkk - x[k]) * (lkk + x[k]);
+                        if !(r2 > 0.0 && r2.is_finite()) {
+                            ok = false;
+                            break 'terms;
+                        }
+                        let r = r2.sqrt();
+                        let inv_lkk = 1.0 / lkk;
+                        let (c, s, inv_c) = (r * inv_lkk, x[k] * inv_lkk, lkk / r);
+                        l[tri(k) + k] = r;
+                        for i in k + 1..d {
+                            let lik = (l[tri(i) + k] - s * x[i]) * inv_c;
+                            l[tri(i) + k] = lik;
+                            x[i] = c * x[i] - s * lik;
+                        }
                     }
                 }
+                ok && well_conditioned((0..d).map(|i| l[tri(i) + i]))
+                    && (0..d).all(|i| l[tri(i)..tri(i) + i + 1].iter().map(|v| v * v).sum::<f64>() >= min_variance)
             }
-        }
-        if self.refactor(n) {
-            true
+            CovarianceKind::Diagonal => {
+                let mut ok = true;
+                for i in 0..d {
+                    let shrink: f64 = vs.chunks_exact(d).zip(ws).map(|(v, w)| w * v[i] * v[i]).sum();
+                    let var = l[i] * l[i] - step * shrink;
+                    if !(var > 0.0 && var.is_finite() && var >= min_variance) {
+                        ok = false;
+                        break;
+                    }
+                    l[i] = var.sqrt();
+                }
+                ok && well_conditioned(l.iter().copied())
+            }
+        };
+        if ok {
+            for i in 0..d {
+                let diag = match self.kind {
+                    CovarianceKind::Full => l[tri(i) + i],
+                    CovarianceKind::Diagonal => l[i],
+                };
+                self.inv_diag[n * d + i] = 1.0 / diag;
+            }
         } else {
-            let (old, sigma) = (&self.scratch[d * d..d * d + p], &mut self.sigma[n * p..(n + 1) * p]);
-            sigma.copy_from_slice(old);
-            let ok = self.refactor(n);
-            debug_assert!(ok);
-            false
+            l.copy_from_slice(&self.scratch[..st]);
         }
+        ok
     }
 
-    /// Bytes held by the parameters and factors.
+    /// The smallest variance of Σ_n.
+    pub fn min_variance(&self, n: usize) -> f64 {
+        let mut v = [0.0; MAX_DIM];
+        self.variances(n, &mut v);
+        v[..self.d].iter().copied().fold(f64::INFINITY, f64::min)
+    }
+
+    /// Bytes held by the parameters, factors and scratch.
     pub fn memory_bytes(&self) -> usize {
-        (self.mu.len() + self.sigma.len() + self.chol.len() + self.scale.len() + self.scratch.len())
+        (self.mu.len() + self.chol.len() + self.inv_diag.len() + self.scale.len() + self.scratch.len())
             * std::mem::size_of::<f64>()
     }
 }
@@ -494,4 +594,95 @@ fn standard_normal<R: Rng>(rng: &mut R) -> f64 {
     let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
     let u2: f64 = rng.random();
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// A random SPD matrix A Aᵀ + I (row-major d×d).
+    fn spd(d: usize, rng: &mut rand_pcg::Pcg64Mcg) -> Vec<f64> {
+        let a: Vec<f64> = (0..d * d).map(|_| standard_normal(rng)).collect();
+        let mut s = vec![0.0; d * d];
+        for i in 0..d {
+            for j in 0..d {
+                s[i * d + j] =
+                    (0..d).map(|k| a[i * d + k] * a[j * d + k]).sum::<f64>() + if i == j { 1.0 } else { 0.0 };
+            }
+        }
+        s
+    }
+
+    /// The rank-one downdates of the factor give the covariance Σ − step·Σ c_k v_k v_kᵀ computed
+    /// densely (≤ 1e-12 relative), and a refused step leaves the factor bit for bit unchanged.
+    #[test]
+    fn downdated_factor_matches_the_dense_update() {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        let d = 12;
+        for trial in 0..200 {
+            let sigma = spd(d, &mut rng);
+            let mut bank = RbfBank::new(vec![vec![0.0; d]], vec![sigma.clone()], CovarianceKind::Full).unwrap();
+            let terms = 1 + trial % 3;
+            let vs: Vec<f64> = (0..terms * d).map(|_| 0.3 * standard_normal(&mut rng)).collect();
+            let cs: Vec<f64> = (0..terms).map(|_| rng.random::<f64>()).collect();
+            let step = 0.5 * rng.random::<f64>();
+            let mut dense = sigma.clone();
+            for (v, c) in vs.chunks_exact(d).zip(&cs) {
+                for i in 0..d {
+                    for j in 0..d {
+                        dense[i * d + j] -= step * c * v[i] * v[j];
+                    }
+                }
+            }
+            let spd_after = cholesky(&dense, d, &mut vec![0.0; d * d]);
+            let before = bank.clone();
+            let ok = bank.try_shrink(0, &vs, &cs, step, 0.0);
+            assert_eq!(ok, spd_after, "trial {trial}");
+            if ok {
+                let got = bank.covariance(0);
+                let scale = dense.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let err = got.iter().zip(&dense).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                assert!(err <= 1e-12 * scale, "trial {trial}: {err:e}");
+                // the evaluation uses the new factor: φ at a point matches exp(−½ dᵀΣ'⁻¹d)
+                let x: Vec<f64> = (0..d).map(|_| 0.5 * standard_normal(&mut rng)).collect();
+                let mut w = vec![0.0; d];
+                let phi = bank.eval_one(0, &x, Some(&mut w));
+                let mut l = vec![0.0; d * d];
+                assert!(cholesky(&dense, d, &mut l));
+                let mut z = vec![0.0; d];
+                for i in 0..d {
+                    z[i] = (x[i] - (0..i).map(|k| l[i * d + k] * z[k]).sum::<f64>()) / l[i * d + i];
+                }
+                let want = (-0.5 * z.iter().map(|v| v * v).sum::<f64>()).exp();
+                assert!((phi - want).abs() <= 1e-12 * want.max(1e-300), "trial {trial}");
+                // and Σ'w = x
+                for i in 0..d {
+                    let back: f64 = (0..d).map(|j| dense[i * d + j] * w[j]).sum();
+                    assert!((back - x[i]).abs() <= 1e-9 * (1.0 + x[i].abs()), "trial {trial}");
+                }
+            } else {
+                assert_eq!(bank, before, "trial {trial}: a refused step must not change the bank");
+            }
+        }
+    }
+
+    #[test]
+    fn shrink_refuses_negative_weights_and_variances_below_the_floor() {
+        let d = 3;
+        let mut bank =
+            RbfBank::new(vec![vec![0.0; d]], vec![isotropic(d, 1.0, CovarianceKind::Full)], CovarianceKind::Full)
+                .unwrap();
+        let before = bank.clone();
+        assert!(!bank.try_shrink(0, &[1.0, 0.0, 0.0], &[-1.0], 0.1, 0.0));
+        // 1 − 0.5 = 0.5 < 0.6: refused; ≥ 0.4: accepted
+        assert!(!bank.try_shrink(0, &[1.0, 0.0, 0.0], &[1.0], 0.5, 0.6));
+        assert_eq!(bank, before);
+        assert!(bank.try_shrink(0, &[1.0, 0.0, 0.0], &[1.0], 0.5, 0.4));
+        assert!((bank.min_variance(0) - 0.5).abs() < 1e-15);
+        let mut diag = RbfBank::new(vec![vec![0.0; d]], vec![vec![1.0; d]], CovarianceKind::Diagonal).unwrap();
+        assert!(diag.try_shrink(0, &[1.0, 1.0, 0.0], &[1.0], 0.75, 0.0));
+        let c = diag.covariance(0);
+        assert!((c[0] - 0.25).abs() < 1e-15 && (c[1] - 0.25).abs() < 1e-15 && c[2] == 1.0);
+    }
 }

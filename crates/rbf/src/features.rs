@@ -81,8 +81,23 @@ pub struct Features {
     n_actions: usize,
     sharing: Sharing,
     banks: Vec<RbfBank>,
-    /// d×d scratch for restricted-gradient steps
-    pub(crate) scratch: Vec<f64>,
+    /// scratch for restricted-gradient steps, so a step never allocates after the first
+    pub(crate) scratch: RgdScratch,
+}
+
+/// The per-term pieces of one RBF's gradient: the vectors v_k = Σ_n⁻¹(x̃_k − μ_n) (d each)
+/// and the weights c_k = coef_k θ_n φ_n(x̃_k); the covariance gradient is Σ_k c_k v_k v_kᵀ.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct RgdScratch {
+    pub(crate) vs: Vec<f64>,
+    pub(crate) cs: Vec<f64>,
+}
+
+/// Scratch never distinguishes two feature maps.
+impl PartialEq for RgdScratch {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl Features {
@@ -105,8 +120,7 @@ impl Features {
         if banks.iter().any(|b| b.len() != nb || b.dim() != d) {
             return Err(RbfError::Shape { what: "banks", message: "every bank needs the same N_b and d".into() });
         }
-        let d = banks[0].dim();
-        Ok(Self { n_actions, sharing, banks, scratch: vec![0.0; d * d] })
+        Ok(Self { n_actions, sharing, banks, scratch: RgdScratch::default() })
     }
 
     /// Number of actions D.
@@ -290,25 +304,24 @@ impl Features {
         Ok((e, terms))
     }
 
-    /// Accumulate the gradient of RBF `n` of bank `bank` over `terms` into (g_mu, g_sigma),
-    /// returning Σ_t w_t φ_n(x_t) for each term (the per-term shrink coefficients).
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn rbf_gradient(
+    /// The gradient of RBF `n` of bank `bank` over `terms`: the centre part into `g_mu`, and
+    /// the covariance part Σ_k c_k v_k v_kᵀ as its factors (`scratch.vs`, `scratch.cs`), where
+    /// c_k = coef_k θ_n φ_n(x̃_k) are the per-term shrink coefficients.
+    pub(crate) fn rbf_gradient_terms(
         &self,
         bank: usize,
         n: usize,
         terms: &[GradTerm<'_>],
         theta: &[f64],
         g_mu: &mut [f64],
-        g_sigma: &mut [f64],
-        coefs: &mut Vec<f64>,
+        scratch: &mut RgdScratch,
     ) {
         let b = &self.banks[bank];
         let d = b.dim();
         let bl = self.block_len();
         g_mu[..d].fill(0.0);
-        g_sigma[..d * d].fill(0.0);
-        coefs.clear();
+        scratch.vs.clear();
+        scratch.cs.clear();
         for t in terms {
             if self.bank_of(t.action) != bank {
                 continue;
@@ -319,9 +332,30 @@ impl Features {
             let mut v = [0.0; MAX_DIM];
             let phi = b.eval_one(n, &x[..d], Some(&mut v[..d]));
             let c = w * phi;
-            coefs.push(c);
             for i in 0..d {
                 g_mu[i] += 2.0 * c * v[i];
+            }
+            scratch.cs.push(c);
+            scratch.vs.extend_from_slice(&v[..d]);
+        }
+    }
+
+    /// The dense form of [`Self::rbf_gradient_terms`]: g_Σ = Σ_k c_k v_k v_kᵀ (row-major d×d).
+    fn rbf_gradient(
+        &self,
+        bank: usize,
+        n: usize,
+        terms: &[GradTerm<'_>],
+        theta: &[f64],
+        g_mu: &mut [f64],
+        g_sigma: &mut [f64],
+    ) {
+        let d = self.banks[bank].dim();
+        let mut scratch = RgdScratch::default();
+        self.rbf_gradient_terms(bank, n, terms, theta, g_mu, &mut scratch);
+        g_sigma[..d * d].fill(0.0);
+        for (v, c) in scratch.vs.chunks_exact(d).zip(&scratch.cs) {
+            for i in 0..d {
                 for j in 0..d {
                     g_sigma[i * d + j] += c * v[i] * v[j];
                 }
@@ -333,12 +367,11 @@ impl Features {
     pub fn gradient(&self, terms: &[GradTerm<'_>], theta: &[f64]) -> Vec<RbfGradient> {
         let d = self.obs_dim();
         let mut out = Vec::new();
-        let mut coefs = Vec::new();
         for bank in 0..self.banks.len() {
             for n in 0..self.n_rbf() {
                 let mut mu = vec![0.0; d];
                 let mut sigma = vec![0.0; d * d];
-                self.rbf_gradient(bank, n, terms, theta, &mut mu, &mut sigma, &mut coefs);
+                self.rbf_gradient(bank, n, terms, theta, &mut mu, &mut sigma);
                 out.push(RbfGradient { bank, rbf: n, mu, sigma });
             }
         }

@@ -106,11 +106,8 @@ pub fn rgd_step(
     let d = features.obs_dim();
     let nb = features.n_rbf();
     let mut g_mu = [0.0; MAX_DIM];
-    // the d×d gradient buffer lives in the feature map, so a step never allocates
-    let mut g_sigma_buf = std::mem::take(&mut features.scratch);
-    g_sigma_buf.resize(d * d, 0.0);
-    let g_sigma = &mut g_sigma_buf[..];
-    let mut coefs = Vec::new();
+    // the gradient factors live in the feature map, so a step never allocates after the first
+    let mut scratch = std::mem::take(&mut features.scratch);
     // banks touched by the terms (one when shared), in ascending order, without allocating
     let n_banks = features.banks().len();
     let touched = |b: usize| terms.iter().any(|t| features.bank_of(t.action) == b);
@@ -134,22 +131,16 @@ pub fn rgd_step(
                     let mut v = [0.0; MAX_DIM];
                     b.eval_one(n, &x[..d], Some(&mut v[..d]));
                     if sigma_phase {
-                        for i in 0..d {
-                            for j in 0..d {
-                                g_sigma[i * d + j] = v[i] * v[j];
-                            }
-                        }
-                        if features.banks_mut()[bank].try_sigma_step(n, g_sigma, 2.0 * params.lr_sigma * c) {
+                        // Σ ← Σ − 2λ_Σ c · vvᵀ: a rank-one downdate of the factor
+                        if features.banks_mut()[bank].try_shrink(n, &v[..d], &[1.0], 2.0 * params.lr_sigma * c, 0.0) {
                             report.sigma_steps += 1;
                         } else {
                             report.rejected_sigma_steps += 1;
                         }
+                    } else if features.banks_mut()[bank].shift_centre(n, &v[..d], 2.0 * params.lr_mu * c) {
+                        report.mu_steps += 1;
                     } else {
-                        if features.banks_mut()[bank].shift_centre(n, &v[..d], 2.0 * params.lr_mu * c) {
-                            report.mu_steps += 1;
-                        } else {
-                            report.rejected_mu_steps += 1;
-                        }
+                        report.rejected_mu_steps += 1;
                     }
                 }
             }
@@ -157,18 +148,17 @@ pub fn rgd_step(
         RgdMode::Principled { max_halvings, min_variance } => {
             for &bank in banks.as_slice() {
                 for n in 0..nb {
-                    features.rbf_gradient(bank, n, terms, theta, &mut g_mu, g_sigma, &mut coefs);
-                    if coefs.iter().all(|c| *c == 0.0) {
+                    features.rbf_gradient_terms(bank, n, terms, theta, &mut g_mu, &mut scratch);
+                    if scratch.cs.iter().all(|c| *c == 0.0) {
                         continue;
                     }
-                    let shrinks = coefs.iter().all(|c| *c >= 0.0);
+                    // every c_k ≥ 0: Σ − step·Σ c_k v_k v_kᵀ only shrinks (item 13 P)
+                    let shrinks = scratch.cs.iter().all(|c| *c >= 0.0);
                     let mut done = false;
                     if shrinks {
                         let mut step = params.lr_sigma;
                         for h in 0..=max_halvings {
-                            if features.banks()[bank].min_diagonal_after(n, g_sigma, step) >= min_variance
-                                && features.banks_mut()[bank].try_sigma_step(n, g_sigma, step)
-                            {
+                            if features.banks_mut()[bank].try_shrink(n, &scratch.vs, &scratch.cs, step, min_variance) {
                                 report.sigma_steps += 1;
                                 report.halvings += h;
                                 done = true;
@@ -191,6 +181,6 @@ pub fn rgd_step(
             }
         }
     }
-    features.scratch = g_sigma_buf;
+    features.scratch = scratch;
     report
 }

@@ -7,7 +7,7 @@ use makrl_core::{
 use makrl_kalman::faer::{Mat, Side};
 use makrl_kalman::{DenseSrReference, Gaussian, MatrixNormal, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank, SrMergedBank};
-use makrl_rbf::{Features, rgd_step, td_feature_sq_norm};
+use makrl_rbf::{Features, GradTerm, rgd_step, td_feature_sq_norm};
 use rand::RngExt;
 
 use crate::{M0, MakSrParams, SrError, SrTarget, Terminal, Theta0};
@@ -299,14 +299,7 @@ impl MakSr {
                         }
                     }
                     self.scores[a] = match &self.sr {
-                        SrFilter::Structured(f) => {
-                            let cov = f.row_cov();
-                            let g = &self.g;
-                            (0..g.len())
-                                .filter(|&j| g[j] != 0.0)
-                                .map(|j| g[j] * cov.col_as_slice(j).iter().zip(g).map(|(x, y)| x * y).sum::<f64>())
-                                .sum()
-                        }
+                        SrFilter::Structured(f) => f.row_cov().quadratic_form(&self.g),
                         SrFilter::Dense(_) => self.g.iter().map(|x| x * x).sum(),
                     };
                 }
@@ -383,12 +376,16 @@ impl AgentLearner for MakSr {
         let gamma = self.params.gamma;
         let l = self.w.len() as f64;
 
-        // Alg. 2 l.11: φ(s,a); the a-priori predictions for the diagnostics
+        // Alg. 2 l.11: φ(s,a) (its block kept for g below); the a-priori predictions for the
+        // diagnostics; the greedy next action and its block φ(s', a*)
+        let bl = self.block_s.len();
         self.features.dense_into(s, a, &mut self.phi).map_err(|e| num(agent, e))?;
+        self.block_s.copy_from_slice(&self.phi[a * bl..(a + 1) * bl]);
         let r_pred: f64 = self.phi.iter().zip(self.theta.mean()).map(|(x, t)| x * t).sum();
         let q_sa: f64 = self.phi.iter().zip(&self.w).map(|(x, w)| x * w).sum();
-        let a_greedy = self.greedy(s_next, &self.w)?;
-        let q_next = if cut { 0.0 } else { self.q_value(s_next, a_greedy)? };
+        let (a_greedy, q_greedy) =
+            self.features.greedy_into(s_next, &self.w, &mut self.block_n).map_err(|e| num(agent, e))?;
+        let q_next = if cut { 0.0 } else { q_greedy };
 
         // Alg. 2 l.12: reward weights by MMAE on r = φ(s,a)ᵀθ + v
         self.theta.predict_identity(&ProcessNoise::Isotropic(self.params.q_theta)).map_err(|e| num(agent, e))?;
@@ -396,20 +393,36 @@ impl AgentLearner for MakSr {
 
         // Alg. 2 l.13: the SR filter on φ = M g + n (Eq. 11, Kronecker, SSpace)
         let mut sr_err = None;
+        // g = φ(s,a) − γ φ(s', a*) from the two blocks in hand (φ(s,a) when cut)
+        let greedy_target = |this: &mut Self| {
+            this.phi.fill(0.0);
+            this.phi[a * bl..(a + 1) * bl].copy_from_slice(&this.block_s);
+            this.g.copy_from_slice(&this.phi);
+            if !cut {
+                for (x, b) in this.g[a_greedy * bl..(a_greedy + 1) * bl].iter_mut().zip(&this.block_n) {
+                    *x -= gamma * b;
+                }
+            }
+        };
         match self.params.sr_target {
             SrTarget::Greedy => {
-                self.td_feature(s, a, s_next, a_greedy, cut)?;
+                greedy_target(self);
                 sr_err = Some(self.sr_update()?);
             }
             SrTarget::NextActionTaken => {
-                // the previous step's update, now that its next action a is known (item 8 F)
+                // the previous step's update, now that its next action a is known (item 8 F):
+                // g = φ(s⁻, a⁻) − γ φ(s, a), φ(s, a) from this step's block
                 if let Some((s_prev, a_prev)) = self.pending.take() {
-                    self.td_feature(&s_prev, a_prev, s, a, false)?;
+                    self.features.dense_into(&s_prev, a_prev, &mut self.phi).map_err(|e| num(agent, e))?;
+                    self.g.copy_from_slice(&self.phi);
+                    for (x, b) in self.g[a * bl..(a + 1) * bl].iter_mut().zip(&self.block_s) {
+                        *x -= gamma * b;
+                    }
                     sr_err = Some(self.sr_update()?);
                 }
                 if t.episode_end || cut {
                     // no next action will come: bootstrap with the greedy one (or cut)
-                    self.td_feature(s, a, s_next, a_greedy, cut)?;
+                    greedy_target(self);
                     sr_err = Some(self.sr_update()?);
                 } else {
                     self.pending = Some((s.to_vec(), a));
@@ -419,8 +432,10 @@ impl AgentLearner for MakSr {
         self.refresh_w();
 
         // Alg. 2 l.14: RGD on the reward loss Eq. 30
+        // (φ(s,a) is the block in hand: the features have not changed since it was evaluated)
         let theta = self.theta.mean();
-        let (e, terms) = self.features.reward_loss_terms(s, a, theta, r).map_err(|e| num(agent, e))?;
+        let e = self.block_s.iter().zip(&theta[a * bl..(a + 1) * bl]).map(|(x, t)| x * t).sum::<f64>() - r;
+        let terms = [GradTerm { x: s, action: a, coef: e }];
         rgd_step(&mut self.features, &terms, theta, e + r, e, &self.params.rgd);
         self.train_steps += 1;
 
