@@ -145,3 +145,51 @@ pub fn guided_2v1() -> EnvConfig {
     c.max_cycles = Some(100);
     c
 }
+
+/// Greedy test returns on `simple` (100 test episodes) after `train` training episodes, one per
+/// seed, for learners built by `make(env, seed)`.
+pub fn simple_test_returns<L: MultiAgentLearner>(
+    seeds: &[u64],
+    train: usize,
+    make: impl Fn(&Env, u64) -> L,
+) -> Vec<f64> {
+    let config = EnvConfig::mpe2(Scenario::Simple);
+    seeds
+        .iter()
+        .map(|&seed| {
+            let mut env = Env::new(config.clone()).unwrap();
+            let mut learner = make(&env, seed);
+            run_episodes(&mut env, &mut learner, Mode::Train, train, seed * 10_000, false);
+            mean_per_agent(&run_episodes(&mut env, &mut learner, Mode::Test, 100, TEST_SEED0, false))[0]
+        })
+        .collect()
+}
+
+/// Guided tag 2v1 with both teams learning for `train` episodes; then each team's greedy policy
+/// against uniform random opponents, minus a uniform random policy in its place (100 test
+/// episodes, all else equal). Returns per seed (predator gain, mean prey gain), and calls
+/// `check(learner)` after training.
+pub fn guided_2v1_gains<L: MultiAgentLearner>(
+    seeds: &[u64],
+    train: usize,
+    make: impl Fn(&Env, u64) -> L,
+    check: impl Fn(&L),
+) -> Vec<(f64, f64)> {
+    let config = guided_2v1();
+    seeds
+        .iter()
+        .map(|&seed| {
+            let mut env = Env::new(config.clone()).unwrap();
+            let mut l = make(&env, seed);
+            run_episodes(&mut env, &mut l, Mode::Train, train, seed * 10_000, false);
+            check(&l);
+            let mut test = |random: [bool; 3]| {
+                mean_per_agent(&run_mixed(&mut env, &mut l, Mode::Test, 100, TEST_SEED0, false, &random))
+            };
+            let all_random = test([true, true, true]);
+            let predator = test([false, true, true])[0];
+            let prey = test([true, false, false]);
+            (predator - all_random[0], (prey[1] + prey[2] - all_random[1] - all_random[2]) / 2.0)
+        })
+        .collect()
+}

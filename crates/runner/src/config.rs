@@ -240,14 +240,18 @@ impl Scenario {
         self
     }
 
-    /// A stable hash of everything that determines an algorithm's results (the environment,
-    /// the protocol and the algorithm entry), so that a changed config recomputes.
+    /// A stable hash of everything that determines an algorithm's results: the environment,
+    /// the protocol, the algorithm entry and the learner parameters it resolves to (so that a
+    /// changed preset recomputes too, not only a changed file).
     pub fn config_hash(&self, algorithm: &str) -> String {
+        let entry = self.file.algorithms.get(algorithm);
+        let resolved = entry.map(|a| format!("{:?}", crate::learners::resolve_params(a)));
         let key = serde_json::json!({
             "environment": self.file.environment,
             "protocol": self.file.protocol,
-            "algorithm": self.file.algorithms.get(algorithm),
+            "algorithm": entry,
             "name": algorithm,
+            "parameters": resolved,
         })
         .to_string();
         let h =

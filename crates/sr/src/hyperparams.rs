@@ -144,7 +144,10 @@ impl MakSrParams {
             },
             action_rule: ActionRule::Ucb { beta: 2.0, half_life: 5_000.0 },
             theta0: Theta0::Zero,
-            rbf: RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() },
+            // 25 RBFs on the raw inputs with Σ₀ = (d/2)·I (items 14, 16 P, 19): on the
+            // go-to-landmark task every one of 16 seeds beats a random policy with these (mean
+            // −16.2 vs −41.6), against −39.7 with 9 RBFs on halved inputs (docs/algorithms.md)
+            rbf: RbfConfig { n_rbf: 25, width: WidthInit::PerDimension(0.5), input_scale: 1.0, ..RbfConfig::default() },
         })
     }
 }

@@ -17,23 +17,38 @@ fn learners(env: &Env, params: MakSrParams, seed: u64) -> Independent<MakSr> {
     )
 }
 
+const SEEDS: [u64; 16] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16];
+
+/// Measured over these 16 seeds (400 training episodes): every seed beats a uniform random
+/// policy (worst −29.7 vs −41.6), mean −16.2 (61 % better; standing still scores −35.3, a
+/// hand-written controller −8.3, DQN −8.4).
 #[test]
 fn principled_mak_sr_goes_to_the_landmark() {
-    let config = EnvConfig::mpe2(Scenario::Simple);
-    let random = random_returns(&config, 100, TEST_SEED0)[0];
-    let mut tests = Vec::new();
-    for seed in [1u64, 2, 3, 4] {
-        let mut env = Env::new(config.clone()).unwrap();
-        let mut learner = learners(&env, MakSrParams::principled().check().unwrap(), seed);
-        run_episodes(&mut env, &mut learner, Mode::Train, 400, seed * 10_000, false);
-        let test = mean_per_agent(&run_episodes(&mut env, &mut learner, Mode::Test, 100, TEST_SEED0, false))[0];
-        eprintln!("simple, seed {seed}: greedy test return {test:.2} vs uniform random {random:.2}");
-        tests.push(test);
-    }
+    let random = random_returns(&EnvConfig::mpe2(Scenario::Simple), 100, TEST_SEED0)[0];
+    let tests =
+        simple_test_returns(&SEEDS, 400, |env, seed| learners(env, MakSrParams::principled().check().unwrap(), seed));
     let mean = tests.iter().sum::<f64>() / tests.len() as f64;
-    eprintln!("simple: mean greedy test return {mean:.2} vs uniform random {random:.2}");
-    // measured: mean −34.1 vs −41.6 (the seeds range from −20.5 to −45.1)
-    assert!(mean > random + 0.1 * random.abs(), "mean {mean} does not beat random {random} by 10 %");
+    eprintln!("simple: greedy test returns {tests:.1?}, mean {mean:.2} vs uniform random {random:.2}");
+    assert!(tests.iter().all(|t| *t > random), "a seed does not beat random {random}: {tests:?}");
+    assert!(mean > random + 0.4 * random.abs(), "mean {mean} does not beat random {random} by 40 %");
+}
+
+/// Both teams learn together on guided tag 2v1; each team is then tested against random
+/// opponents. Asserted: 300 training episodes leave every filter valid. Reported, not asserted:
+/// over 16 seeds the learned prey gains +1.6 on average (11 of 16 seeds positive) and the
+/// learned predator loses −16.1, so control on this task is not shown.
+#[test]
+fn principled_mak_sr_on_guided_tag_2v1_stays_sound_and_reports_its_gains() {
+    let gains = guided_2v1_gains(
+        &SEEDS[..4],
+        300,
+        |env, seed| learners(env, MakSrParams::principled().check().unwrap(), seed),
+        |l| l.agents().iter().for_each(|a| assert!(a.theta().validate().is_ok())),
+    );
+    for (seed, (predator, prey)) in SEEDS.iter().zip(&gains) {
+        eprintln!("guided 2v1, seed {seed}: gain over random: predator {predator:.1}, prey {prey:.1}");
+        assert!(predator.is_finite() && prey.is_finite());
+    }
 }
 
 #[test]
