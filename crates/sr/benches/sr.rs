@@ -11,7 +11,7 @@ use makrl_sr::{MakSr, MakSrParams};
 fn step(c: &mut Criterion) {
     learner_bench::bench_step(c, "mak_sr_step_L50_M8_d12", "MAK-SR", |rule| {
         let principled = MakSrParams::principled();
-        let rbf = makrl_rbf::RbfConfig { n_rbf: 9, ..principled.current().rbf.clone() };
+        let rbf = makrl_rbf::RbfConfig { n_rbf: 9, ..principled.current().rbf };
         MakSr::new(principled.rbf(rbf).action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
             .expect("learner")
     });
