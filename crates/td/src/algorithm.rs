@@ -33,6 +33,11 @@ pub struct MakTd {
     block_n: Vec<f64>,
     next_obs: Vec<f64>,
     scores: Vec<f64>,
+    /// φ(s, ·) of the last training decision (every action's block), reused by `learn` while
+    /// the features have not changed since
+    act_obs: Vec<f64>,
+    act_blocks: Vec<f64>,
+    act_valid: bool,
 }
 
 fn num(agent: Option<usize>, e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
@@ -79,6 +84,9 @@ impl MakTd {
             block_n: vec![0.0; block],
             next_obs: vec![0.0; obs_dim],
             scores: vec![0.0; n_actions],
+            act_obs: vec![0.0; obs_dim],
+            act_blocks: vec![0.0; n_actions * block],
+            act_valid: false,
         })
     }
 
@@ -145,6 +153,36 @@ impl MakTd {
         Ok(self.features.greedy(s, theta).map_err(|e| num(None, e))?.0)
     }
 
+    /// Evaluate every action's block at `s` into the decision cache.
+    fn cache_blocks(&mut self, s: &[f64]) -> Result<(), LearnerError> {
+        let blocks = &mut self.act_blocks;
+        self.features
+            .for_each_block(s, |a, block| blocks[a * block.len()..(a + 1) * block.len()].copy_from_slice(block))
+            .map_err(|e| num(None, e))?;
+        self.act_obs.copy_from_slice(s);
+        self.act_valid = true;
+        Ok(())
+    }
+
+    /// argmax_a φ(s,a)ᵀθ̂ (lowest index on ties) through the decision cache.
+    fn greedy_cached(&mut self, s: &[f64]) -> Result<usize, LearnerError> {
+        self.cache_blocks(s)?;
+        let bl = self.block_s.len();
+        let theta = self.theta.mean();
+        let mut best = (0, f64::NEG_INFINITY);
+        for a in 0..self.n_actions {
+            let q: f64 = self.act_blocks[a * bl..(a + 1) * bl]
+                .iter()
+                .zip(&theta[a * bl..(a + 1) * bl])
+                .map(|(x, t)| x * t)
+                .sum();
+            if a == 0 || q > best.1 {
+                best = (a, q);
+            }
+        }
+        Ok(best.0)
+    }
+
     fn explore(&mut self, s: &[f64], ctx: ActContext<'_>) -> Result<usize, LearnerError> {
         let agent = ctx.agent;
         let cut_on_done = self.params.terminal == Terminal::Cut;
@@ -186,14 +224,14 @@ impl MakTd {
             // item 1 P: Q̂ + β_t σ_Q, σ²_Q = φᵀPφ
             ActionRule::Ucb { .. } => {
                 let beta_t = self.params.action_rule.ucb_beta(self.train_steps);
-                let (theta, cov, scores) = (self.theta.mean(), self.theta.cov(), &mut self.scores);
-                self.features
-                    .for_each_block(s, |a, block| {
-                        let off = a * block.len();
-                        let q: f64 = block.iter().zip(&theta[off..off + block.len()]).map(|(x, t)| x * t).sum();
-                        scores[a] = q + beta_t * block_quadratic(cov, off, block).max(0.0).sqrt();
-                    })
-                    .map_err(|e| num(None, e))?;
+                self.cache_blocks(s)?;
+                let bl = self.block_s.len();
+                let (theta, cov) = (self.theta.mean(), self.theta.cov());
+                for (a, block) in self.act_blocks.chunks_exact(bl).enumerate() {
+                    let off = a * bl;
+                    let q: f64 = block.iter().zip(&theta[off..off + bl]).map(|(x, t)| x * t).sum();
+                    self.scores[a] = q + beta_t * block_quadratic(cov, off, block).max(0.0).sqrt();
+                }
                 Ok(argmax_with_tie(&self.scores).0)
             }
             // item 1 P: θ̃ ~ N(θ̂, P), greedy under θ̃
@@ -217,7 +255,7 @@ impl MakTd {
                 if self.rng.random::<f64>() < eps {
                     Ok(self.rng.random_range(0..self.n_actions))
                 } else {
-                    self.greedy(s, self.theta.mean())
+                    self.greedy_cached(s)
                 }
             }
         }
@@ -251,7 +289,12 @@ impl AgentLearner for MakTd {
         let bl = self.block_s.len();
         // Alg. 1 l.9: φ(s,a) (Eq. 28n–30n); a* greedy at s' under θ̂_{k|k−1} (item 6)
         let f = &self.features;
-        f.block_into(s, a, &mut self.block_s).map_err(|e| num(agent, e))?;
+        if self.act_valid && self.act_obs == s {
+            // the decision at s evaluated these features, and they have not changed since
+            self.block_s.copy_from_slice(&self.act_blocks[a * bl..(a + 1) * bl]);
+        } else {
+            f.block_into(s, a, &mut self.block_s).map_err(|e| num(agent, e))?;
+        }
         let (a_star, _) = f.greedy_into(s_next, self.theta.mean(), &mut self.block_n).map_err(|e| num(agent, e))?;
         // Alg. 1 l.10, Eq. 12n: h = φ(s,a) − γ φ(s', a*)
         self.h.fill(0.0);
@@ -283,6 +326,7 @@ impl AgentLearner for MakTd {
         };
         let used = if terms[1].coef == 0.0 { 1 } else { 2 };
         rgd_step(&mut self.features, &terms[..used], theta, q, e, &self.params.rgd);
+        self.act_valid = false;
         self.train_steps += 1;
 
         let reward_err = (q_prior - r).powi(2);
@@ -302,6 +346,7 @@ impl AgentLearner for MakTd {
         self.features.memory_bytes()
             + (l * l + l) * 8
             + (3 * l + 2 * self.block_s.len() + self.next_obs.len() + self.scores.len()) * 8
+            + (self.act_obs.len() + self.act_blocks.len()) * 8
             + self.bank.candidates().len() * 4 * 8
     }
 }
