@@ -46,17 +46,25 @@ pub struct RepeatResult {
     pub memory_bytes: Vec<usize>,
 }
 
-fn to_mpe(a: &Action) -> MpeAction {
+/// A learner's action as an MPE action. Continuous actors output [−1, 1]⁵ (tanh); the legacy
+/// core takes those values as they are, mpe2's modern core takes [0, 1]⁵, so there each
+/// component is mapped affinely, x ↦ (x + 1)/2, and clamped.
+fn to_mpe(a: &Action, unit_box: bool) -> MpeAction {
     match a {
         Action::Discrete(i) => MpeAction::Discrete(*i),
         Action::Continuous(v) => {
             let mut out = [0.0; 5];
             for (o, x) in out.iter_mut().zip(v.as_slice()) {
-                *o = *x;
+                *o = if unit_box { (0.5 * (x + 1.0)).clamp(0.0, 1.0) } else { *x };
             }
             MpeAction::Vector(out)
         }
     }
+}
+
+/// Whether the environment's continuous actions live in [0, 1] (mpe2's core).
+fn unit_box(env: &Env) -> bool {
+    env.config().core == makrl_mpe::Core::Modern
 }
 
 /// The one-step lookahead of item 1 F: a clone of the environment, the other agents held at
@@ -70,7 +78,7 @@ impl Lookahead for CloneLookahead<'_> {
     fn peek(&mut self, agent: usize, action: &Action, next: &mut [f64]) -> Result<Peek, LookaheadError> {
         let mut sim = self.env.clone();
         let mut joint = self.previous.to_vec();
-        joint[agent] = to_mpe(action);
+        joint[agent] = to_mpe(action, unit_box(self.env));
         let out = sim.step(&joint).map_err(|e| LookaheadError::Step(e.to_string()))?;
         next.copy_from_slice(&out.observations[agent]);
         Ok(Peek { reward: out.rewards[agent], done: out.terminations[agent] })
@@ -122,7 +130,7 @@ pub fn run_episode(
             let mut la = CloneLookahead { env, previous: &previous };
             learner.act(&obs, mode, Some(&mut la), &mut actions).map_err(|e| (Some(e), None))?;
         }
-        let joint: Vec<MpeAction> = actions.iter().map(to_mpe).collect();
+        let joint: Vec<MpeAction> = actions.iter().map(|a| to_mpe(a, unit_box(env))).collect();
         let out = env.step(&joint).map_err(|e| (None, Some(e)))?;
         let (next, rewards, terminals, over) =
             (out.observations.to_vec(), out.rewards.to_vec(), out.terminations.to_vec(), out.episode_over);

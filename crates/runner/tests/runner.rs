@@ -35,12 +35,37 @@ fn malformed_scenario_files_are_rejected_with_a_clear_message() {
 
 #[test]
 fn the_paper_configs_are_valid() {
-    for name in
-        ["simple_cooperation", "simple_competition", "predator_prey_1v2", "predator_prey_2v1", "mpe2_simple_spread"]
-    {
+    for name in ["simple_cooperation", "simple_competition", "predator_prey_1v2", "predator_prey_2v1"] {
         let s = Scenario::load(&workspace().join(format!("configs/{name}.toml"))).unwrap();
-        assert!(s.file.algorithms.len() >= 3, "{name}");
+        assert_eq!(s.file.protocol.train_episodes, 1000, "{name}");
+        assert_eq!(s.file.protocol.repeats, 10, "{name}");
+        assert_eq!(s.file.algorithms.len(), 7, "{name}: the five of the tables + two principled rows");
     }
+}
+
+/// Every other file in configs/ (the standard mpe2 scenarios) is valid and runs in its quick
+/// form: every algorithm and repeat produces finite per-step rewards.
+#[test]
+fn the_mpe2_configs_run_in_their_quick_form() {
+    let mut checked = 0;
+    for entry in std::fs::read_dir(workspace().join("configs")).unwrap() {
+        let path = entry.unwrap().path();
+        let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
+        if !stem.starts_with("mpe2_") {
+            continue;
+        }
+        let s = Scenario::load(&path).unwrap().quick();
+        let out = scratch(&stem);
+        let (results, computed) = run_experiment(&s, &RunOptions::new(out.clone(), 2)).unwrap();
+        assert_eq!(computed, 2 * s.file.algorithms.len(), "{stem}");
+        for r in &results {
+            assert_eq!(r.test.len(), 5);
+            assert!(r.test.iter().all(|e| e.reward_per_step.iter().all(|x| x.is_finite())), "{stem}/{}", r.algorithm);
+        }
+        let _ = std::fs::remove_dir_all(out);
+        checked += 1;
+    }
+    assert!(checked >= 5, "{checked} mpe2 configs");
 }
 
 const TINY: &str = r#"
