@@ -101,66 +101,64 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
         }
     }
     let lineage = cfg.preset == PresetName::PaperLineage;
-    Ok(match cfg.learner {
-        LearnerKind::MakTd => {
-            let mut b =
-                if cfg.preset == PresetName::Faithful { MakTdParams::faithful() } else { MakTdParams::principled() };
-            let cur = b.current().clone();
+    // the overrides every Kalman learner shares, on its builder `b` with current values `cur`
+    macro_rules! kalman_overrides {
+        ($b:ident) => {{
+            let cur = $b.current().clone();
             let (mut rbf, mut rgd) = (cur.rbf, cur.rgd);
             rbf.n_rbf = o.n_rbf.unwrap_or(rbf.n_rbf);
             rgd.lr_mu = o.rgd_lr_mu.unwrap_or(rgd.lr_mu);
             rgd.lr_sigma = o.rgd_lr_sigma.unwrap_or(rgd.lr_sigma);
-            b = b
+            let b = $b
                 .gamma(o.gamma.unwrap_or(cur.gamma))
                 .q_theta(o.q_theta.unwrap_or(cur.q_theta))
                 .p0(o.p0.unwrap_or(cur.p0))
-                .r_candidates(o.r_candidates.clone().unwrap_or(cur.r_candidates))
+                .r_candidates(o.r_candidates.clone().unwrap_or(cur.r_candidates.clone()))
                 .action_rule(o.action_rule.unwrap_or(cur.action_rule))
                 .rbf(rbf)
                 .rgd(rgd);
+            (b, cur)
+        }};
+    }
+    // the overrides every replay-based network learner shares
+    macro_rules! replay_overrides {
+        ($p:ident) => {
+            $p.gamma = o.gamma.unwrap_or($p.gamma);
+            $p.batch_size = o.batch_size.unwrap_or($p.batch_size);
+            $p.replay_capacity = o.replay_capacity.unwrap_or($p.replay_capacity);
+            $p.update_every = o.update_every.unwrap_or($p.update_every);
+            $p.tau = o.tau.unwrap_or($p.tau);
+        };
+    }
+    Ok(match cfg.learner {
+        LearnerKind::MakTd => {
+            let b =
+                if cfg.preset == PresetName::Faithful { MakTdParams::faithful() } else { MakTdParams::principled() };
+            let (b, _) = kalman_overrides!(b);
             LearnerParams::Td(b.check().map_err(td_error)?)
         }
         LearnerKind::MakSr => {
-            let mut b =
+            let b =
                 if cfg.preset == PresetName::Faithful { MakSrParams::faithful() } else { MakSrParams::principled() };
-            let cur = b.current().clone();
-            let (mut rbf, mut rgd) = (cur.rbf, cur.rgd);
-            rbf.n_rbf = o.n_rbf.unwrap_or(rbf.n_rbf);
-            rgd.lr_mu = o.rgd_lr_mu.unwrap_or(rgd.lr_mu);
-            rgd.lr_sigma = o.rgd_lr_sigma.unwrap_or(rgd.lr_sigma);
-            b = b
-                .gamma(o.gamma.unwrap_or(cur.gamma))
-                .q_theta(o.q_theta.unwrap_or(cur.q_theta))
-                .p0(o.p0.unwrap_or(cur.p0))
-                .r_candidates(o.r_candidates.clone().unwrap_or(cur.r_candidates))
-                .action_rule(o.action_rule.unwrap_or(cur.action_rule))
+            let (b, cur) = kalman_overrides!(b);
+            let b = b
                 .q_m(o.q_m.unwrap_or(cur.q_m))
                 .r_m(o.r_m.unwrap_or(cur.r_m))
-                .sr_bank(o.sr_bank.clone().or(cur.sr_bank))
-                .rbf(rbf)
-                .rgd(rgd);
+                .sr_bank(o.sr_bank.clone().or(cur.sr_bank));
             LearnerParams::Sr(b.check().map_err(sr_error)?)
         }
         LearnerKind::Dqn => {
             let mut p = if lineage { DqnParams::paper_lineage() } else { DqnParams::openai_maddpg() };
-            p.gamma = o.gamma.unwrap_or(p.gamma);
+            replay_overrides!(p);
             p.lr = o.lr.unwrap_or(p.lr);
-            p.batch_size = o.batch_size.unwrap_or(p.batch_size);
-            p.replay_capacity = o.replay_capacity.unwrap_or(p.replay_capacity);
-            p.update_every = o.update_every.unwrap_or(p.update_every);
-            p.tau = o.tau.unwrap_or(p.tau);
             p.hidden = o.hidden.clone().unwrap_or(p.hidden);
             LearnerParams::Dqn(p.check().map_err(baseline_error)?)
         }
         LearnerKind::Ddpg => {
             let mut p = if lineage { DdpgParams::paper_lineage() } else { DdpgParams::openai_maddpg() };
-            p.gamma = o.gamma.unwrap_or(p.gamma);
+            replay_overrides!(p);
             p.actor_lr = o.lr.unwrap_or(p.actor_lr);
             p.critic_lr = o.lr.unwrap_or(p.critic_lr);
-            p.batch_size = o.batch_size.unwrap_or(p.batch_size);
-            p.replay_capacity = o.replay_capacity.unwrap_or(p.replay_capacity);
-            p.update_every = o.update_every.unwrap_or(p.update_every);
-            p.tau = o.tau.unwrap_or(p.tau);
             if let Some(h) = &o.hidden {
                 p.actor_hidden = h.clone();
                 p.critic_hidden = h.clone();
@@ -169,12 +167,8 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
         }
         LearnerKind::Maddpg => {
             let mut p = if lineage { MaddpgParams::paper_lineage() } else { MaddpgParams::openai_maddpg() };
-            p.gamma = o.gamma.unwrap_or(p.gamma);
+            replay_overrides!(p);
             p.lr = o.lr.unwrap_or(p.lr);
-            p.batch_size = o.batch_size.unwrap_or(p.batch_size);
-            p.replay_capacity = o.replay_capacity.unwrap_or(p.replay_capacity);
-            p.update_every = o.update_every.unwrap_or(p.update_every);
-            p.tau = o.tau.unwrap_or(p.tau);
             if let Some(h) = &o.hidden {
                 p.actor_hidden = h.clone();
                 p.critic_hidden = h.clone();
