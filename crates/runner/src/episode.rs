@@ -23,6 +23,10 @@ pub struct EpisodeRecord {
     pub collisions: Vec<u64>,
     /// Per agent: ties of the paper's action rule in this episode.
     pub ties: Vec<u64>,
+    /// Per agent: the MMAE weights over the R candidates at the episode's end (MAK-*; training
+    /// episodes only).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mmae_weights: Vec<Option<Vec<f64>>>,
 }
 
 /// Everything one repeat of one algorithm produced.
@@ -166,7 +170,13 @@ pub fn run_episode(
             break;
         }
     }
+    let mmae_weights = if mode == Mode::Train && (0..n).any(|i| learner.mmae_weights(i).is_some()) {
+        (0..n).map(|i| learner.mmae_weights(i).map(<[f64]>::to_vec)).collect()
+    } else {
+        Vec::new()
+    };
     Ok(EpisodeRecord {
+        mmae_weights,
         steps,
         reward_per_step: returns.iter().map(|r| r / steps as f64).collect(),
         returns,

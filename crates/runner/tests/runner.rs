@@ -285,3 +285,21 @@ fn the_readme_scenario_example_is_valid() {
     let s = Scenario::parse(Path::new("README.md"), &readme[start..start + len]).unwrap();
     assert!(!s.file.algorithms["mak-td-wide"].overrides.is_empty());
 }
+
+/// Each training episode records every Kalman agent's MMAE weights over the 8 R candidates (a
+/// distribution); the DNN baselines have none, and test episodes record none.
+#[test]
+fn episodes_record_the_mmae_weights_of_the_kalman_learners() {
+    let s = tiny();
+    let td = makrl_runner::run_repeat(&s, "mak-td", 0).unwrap();
+    for e in &td.train {
+        assert_eq!(e.mmae_weights.len(), 3);
+        for w in e.mmae_weights.iter().map(|w| w.as_ref().unwrap()) {
+            assert_eq!(w.len(), 8);
+            assert!(w.iter().all(|x| *x >= 0.0) && (w.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{w:?}");
+        }
+    }
+    assert!(td.test.iter().all(|e| e.mmae_weights.is_empty()));
+    let dqn = makrl_runner::run_repeat(&s, "dqn", 0).unwrap();
+    assert!(dqn.train.iter().all(|e| e.mmae_weights.is_empty()));
+}
