@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::{RepeatResult, RunnerError, Scenario, run_repeat_observed};
+use crate::{LearnerKind, RepeatResult, RunnerError, Scenario, run_repeat_observed};
 
 /// A deterministic slice of the work list for one job of a cluster array: shard `index` of
 /// `count` (1-based, as `--shard i/n` and Slurm's array ids) takes every `count`-th work item
@@ -107,22 +107,53 @@ pub fn work_list(scenario: &Scenario) -> Vec<(String, usize)> {
 /// result with a matching config hash, `opts.jobs` at a time. Returns the results of the run's
 /// work items in (algorithm, repeat) order and how many were computed (the rest were resumed).
 pub fn run_experiment(scenario: &Scenario, opts: &RunOptions) -> Result<(Vec<RepeatResult>, usize), RunnerError> {
-    let work: Vec<(String, usize)> = work_list(scenario)
-        .into_iter()
-        .enumerate()
-        .filter(|(k, _)| opts.shard.is_none_or(|s| s.owns(*k)))
-        .map(|(_, w)| w)
-        .collect();
+    let mut out = run_experiments(std::slice::from_ref(scenario), opts)?;
+    Ok(out.pop().unwrap_or_default())
+}
+
+/// The expected cost rank of a learner: the replay-based networks train on every step and
+/// dominate a run, so they start first and the cores do not idle behind one late repeat.
+fn cost_rank(kind: LearnerKind) -> u8 {
+    match kind {
+        LearnerKind::Dqn => 0,
+        LearnerKind::Maddpg => 1,
+        LearnerKind::Ddpg => 2,
+        LearnerKind::MakSr => 3,
+        LearnerKind::MakTd => 4,
+    }
+}
+
+/// [`run_experiment`] for several scenarios in one pool: all their work items are scheduled
+/// together, the expensive learners first (results do not depend on the order). Returns, per
+/// scenario, its results in (algorithm, repeat) order and how many were computed.
+pub fn run_experiments(
+    scenarios: &[Scenario],
+    opts: &RunOptions,
+) -> Result<Vec<(Vec<RepeatResult>, usize)>, RunnerError> {
+    // (scenario index, position in its canonical list, algorithm, repeat)
+    let mut work: Vec<(usize, usize, String, usize)> = Vec::new();
+    for (si, scenario) in scenarios.iter().enumerate() {
+        for (k, (algorithm, repeat)) in work_list(scenario).into_iter().enumerate() {
+            if opts.shard.is_none_or(|s| s.owns(k)) {
+                work.push((si, k, algorithm, repeat));
+            }
+        }
+    }
+    let rank = |w: &(usize, usize, String, usize)| {
+        scenarios[w.0].file.algorithms.get(&w.2).map_or(u8::MAX, |a| cost_rank(a.learner))
+    };
+    work.sort_by_key(|w| (rank(w), w.0, w.1));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))
         .build()
         .map_err(|e| RunnerError::Io { path: opts.out.clone(), source: std::io::Error::other(e.to_string()) })?;
-    let p = &scenario.file.protocol;
-    let episodes = p.train_episodes + p.test_episodes;
-    let name = scenario.name.as_str();
     let outcomes: Vec<Result<(RepeatResult, bool), RunnerError>> = pool.install(|| {
         work.par_iter()
-            .map(|(algorithm, repeat)| {
+            .map(|(si, _, algorithm, repeat)| {
+                let scenario = &scenarios[*si];
+                let p = &scenario.file.protocol;
+                let episodes = p.train_episodes + p.test_episodes;
+                let name = scenario.name.as_str();
                 let path = result_path(&opts.out, name, algorithm, *repeat);
                 let hash = scenario.config_hash(algorithm);
                 if let Some(done) = load_finished(&path, &hash) {
@@ -153,14 +184,22 @@ pub fn run_experiment(scenario: &Scenario, opts: &RunOptions) -> Result<(Vec<Rep
             })
             .collect()
     });
-    let mut results = Vec::with_capacity(outcomes.len());
-    let mut computed = 0;
-    for o in outcomes {
+    // back to each scenario's canonical (algorithm, repeat) order
+    let mut placed: Vec<Vec<(usize, RepeatResult)>> = vec![Vec::new(); scenarios.len()];
+    let mut computed = vec![0usize; scenarios.len()];
+    for ((si, k, _, _), o) in work.iter().zip(outcomes) {
         let (r, fresh) = o?;
-        computed += usize::from(fresh);
-        results.push(r);
+        computed[*si] += usize::from(fresh);
+        placed[*si].push((*k, r));
     }
-    Ok((results, computed))
+    Ok(placed
+        .into_iter()
+        .zip(computed)
+        .map(|(mut v, c)| {
+            v.sort_by_key(|(k, _)| *k);
+            (v.into_iter().map(|(_, r)| r).collect(), c)
+        })
+        .collect())
 }
 
 /// Gather every repeat of `scenario` from the result folders `dirs` (e.g. the outputs of the

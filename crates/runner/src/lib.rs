@@ -17,8 +17,8 @@ use std::path::PathBuf;
 pub use config::{AlgorithmConfig, LearnerKind, Overrides, PresetName, Protocol, Scenario, ScenarioFile};
 pub use episode::{EpisodeRecord, RepeatResult, render_episode, run_repeat, run_repeat_observed};
 pub use experiment::{
-    PaperValues, Progress, RunOptions, Shard, Summary, collect_results, paper_tables, run_experiment, summarise,
-    summary_markdown, work_list, write_atomic,
+    PaperValues, Progress, RunOptions, Shard, Summary, collect_results, paper_tables, run_experiment, run_experiments,
+    summarise, summary_markdown, work_list, write_atomic,
 };
 pub use figures::write_figures;
 pub use learners::build_learner;

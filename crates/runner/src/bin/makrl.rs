@@ -13,7 +13,7 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use makrl_runner::{
     PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results, paper_tables,
-    run_experiment, summary_markdown, work_list, write_atomic, write_figures,
+    run_experiment, run_experiments, summary_markdown, work_list, write_atomic, write_figures,
 };
 
 #[derive(Parser)]
@@ -285,8 +285,8 @@ fn execute(command: Command) -> Result<(), Failure> {
             for s in &loaded {
                 reporter.plan(s, opts.shard);
             }
-            for s in &loaded {
-                let (results, computed) = run_experiment(s, &opts)?;
+            // one pool for every file, so the cores stay busy across environments
+            for (s, (results, computed)) in loaded.iter().zip(run_experiments(&loaded, &opts)?) {
                 reporter.log(&format!("{}: {} repeats ({computed} computed)", s.name, results.len()));
                 envs.push((s.name.clone(), results));
             }
