@@ -89,6 +89,12 @@ pub struct Overrides {
     /// RBFs per bank (MAK-TD, MAK-SR).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub n_rbf: Option<usize>,
+    /// Input scale x̃ = scale · x before the RBFs (MAK-TD, MAK-SR; item 19).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub input_scale: Option<f64>,
+    /// Initial RBF width: Σ₀ = rbf_width · d · I in the scaled inputs (MAK-TD, MAK-SR; item 16).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rbf_width: Option<f64>,
     /// RGD step size of the centres (MAK-TD, MAK-SR).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rgd_lr_mu: Option<f64>,

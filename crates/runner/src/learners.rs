@@ -35,12 +35,14 @@ fn set_fields(o: &Overrides) -> Vec<(&'static str, &'static [LearnerKind])> {
     const SR: &[LearnerKind] = &[MakSr];
     const DNN: &[LearnerKind] = &[Dqn, Ddpg, Maddpg];
     const ALL: &[LearnerKind] = &[MakTd, MakSr, Dqn, Ddpg, Maddpg];
-    let fields: [(&str, bool, &[LearnerKind]); 17] = [
+    let fields: [(&str, bool, &[LearnerKind]); 19] = [
         ("gamma", o.gamma.is_some(), ALL),
         ("q_theta", o.q_theta.is_some(), KALMAN),
         ("p0", o.p0.is_some(), KALMAN),
         ("r_candidates", o.r_candidates.is_some(), KALMAN),
         ("n_rbf", o.n_rbf.is_some(), KALMAN),
+        ("input_scale", o.input_scale.is_some(), KALMAN),
+        ("rbf_width", o.rbf_width.is_some(), KALMAN),
         ("rgd_lr_mu", o.rgd_lr_mu.is_some(), KALMAN),
         ("rgd_lr_sigma", o.rgd_lr_sigma.is_some(), KALMAN),
         ("action_rule", o.action_rule.is_some(), KALMAN),
@@ -64,6 +66,7 @@ fn override_key(field: &str) -> String {
         "rgd.lr_sigma" => "rgd_lr_sigma",
         "actor_lr" | "critic_lr" => "lr",
         "actor_hidden" | "critic_hidden" => "hidden",
+        "width" => "rbf_width",
         other => other,
     };
     format!("overrides.{key}")
@@ -107,6 +110,10 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
             let cur = $b.current().clone();
             let (mut rbf, mut rgd) = (cur.rbf, cur.rgd);
             rbf.n_rbf = o.n_rbf.unwrap_or(rbf.n_rbf);
+            rbf.input_scale = o.input_scale.unwrap_or(rbf.input_scale);
+            if let Some(w) = o.rbf_width {
+                rbf.width = makrl_rbf::WidthInit::PerDimension(w);
+            }
             rgd.lr_mu = o.rgd_lr_mu.unwrap_or(rgd.lr_mu);
             rgd.lr_sigma = o.rgd_lr_sigma.unwrap_or(rgd.lr_sigma);
             let b = $b

@@ -274,6 +274,19 @@ fn overrides_change_the_learner_and_its_config_hash() {
     for (x, y) in a.memory_bytes.iter().zip(&b.memory_bytes) {
         assert!(y < x, "{y} < {x}");
     }
+    // the feature-map overrides reach the learner too: same sizes, different runs
+    let widths = Scenario::parse(
+        Path::new("tiny.toml"),
+        &TINY.replace(
+            "[algorithms.dqn]",
+            "[algorithms.mak-td.overrides]\ninput_scale = 1.0\nrbf_width = 0.1\n\n[algorithms.dqn]",
+        ),
+    )
+    .unwrap();
+    assert_ne!(base.config_hash("mak-td"), widths.config_hash("mak-td"));
+    let c = makrl_runner::run_repeat(&widths, "mak-td", 0).unwrap();
+    assert_eq!(a.memory_bytes, c.memory_bytes);
+    assert_ne!(a.train, c.train);
 }
 
 /// The scenario-file example in README is a valid scenario file.
