@@ -14,6 +14,53 @@ pub enum WidthInit {
     PerDimension(f64),
 }
 
+/// Where the RBFs sit and how wide they start (ambiguities.md item 16).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Layout {
+    /// `n_rbf` centres ~ N(0, I) clipped to `centre_range`, Σ from `width` (the paper's layout,
+    /// item 16 F).
+    Random,
+    /// An additive grid, an extension beyond the paper: the observation is cut into
+    /// consecutive groups of `group` components (MPE observations are stacks of 2-D vectors:
+    /// velocity, position, relative positions), and each group gets a `per_axis`^`group` grid of
+    /// centres over [−range, range]^group (after the input scale) with standard deviation
+    /// `width` × the grid spacing on the group's components and a flat variance
+    /// ([`FLAT_VARIANCE_FACTOR`] · range²) on every other component, so each RBF depends on its
+    /// group only (to within 10⁻⁵ inside the range). The value becomes a sum of 2-D terms per
+    /// action, which can resolve the arena boundary and contact, where a few wide Gaussians in
+    /// 10–12 dimensions cannot. `n_rbf`, `centre_range` and `width` are not used.
+    AdditiveGrid {
+        /// Components per group (2 for MPE).
+        group: usize,
+        /// Centres per axis, at least 2.
+        per_axis: usize,
+        /// Half-width of the grid in (scaled) observation units.
+        range: f64,
+        /// Standard deviation in units of the grid spacing.
+        width: f64,
+    },
+}
+
+/// The flat variance of an additive-grid RBF off its group, in units of range².
+pub const FLAT_VARIANCE_FACTOR: f64 = 1e6;
+
+/// Most RBFs an additive grid may have per bank (the dense filters are O(L²)).
+pub const MAX_GRID_RBFS: usize = 1024;
+
+impl Layout {
+    /// The number of RBFs this layout puts on a `obs_dim`-dimensional observation (`n_rbf` for
+    /// the random layout).
+    pub fn count(&self, n_rbf: usize, obs_dim: usize) -> usize {
+        match *self {
+            Layout::Random => n_rbf,
+            Layout::AdditiveGrid { group, per_axis, .. } => (0..obs_dim)
+                .step_by(group.max(1))
+                .map(|start| per_axis.saturating_pow((obs_dim - start).min(group.max(1)) as u32))
+                .fold(0usize, usize::saturating_add),
+        }
+    }
+}
+
 /// Settings of a state-action RBF feature map.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RbfConfig {
@@ -29,6 +76,8 @@ pub struct RbfConfig {
     pub width: WidthInit,
     /// Multiply every observation component by this before the RBFs (item 19); 1 = raw.
     pub input_scale: f64,
+    /// Random centres (the paper) or an additive grid.
+    pub layout: Layout,
 }
 
 impl Default for RbfConfig {
@@ -41,6 +90,7 @@ impl Default for RbfConfig {
             centre_range: (-1.0, 1.0),
             width: WidthInit::Fixed(1.0),
             input_scale: 1.0,
+            layout: Layout::Random,
         }
     }
 }
@@ -67,7 +117,27 @@ impl RbfConfig {
                 message: format!("{} must be positive", self.input_scale),
             });
         }
+        if let Layout::AdditiveGrid { group, per_axis, range, width } = self.layout {
+            let bad = |message: String| Err(RbfError::Shape { what: "layout", message });
+            if group == 0 {
+                return bad("an additive grid needs at least one component per group".into());
+            }
+            if per_axis < 2 {
+                return bad(format!("an additive grid needs at least 2 centres per axis, got {per_axis}"));
+            }
+            if !(range.is_finite() && range > 0.0) {
+                return bad(format!("grid range {range} must be positive"));
+            }
+            if !(width.is_finite() && width > 0.0) {
+                return bad(format!("grid width {width} must be positive"));
+            }
+        }
         Ok(())
+    }
+
+    /// The number of RBFs per bank on a `obs_dim`-dimensional observation.
+    pub fn rbf_count(&self, obs_dim: usize) -> usize {
+        self.layout.count(self.n_rbf, obs_dim)
     }
 
     /// The feature map for `n_actions` actions over `obs_dim`-dimensional observations.
@@ -81,12 +151,67 @@ impl RbfConfig {
             Sharing::Shared => 1,
             Sharing::PerAction => n_actions,
         };
+        let count = self.rbf_count(obs_dim);
+        if count > MAX_GRID_RBFS {
+            return Err(RbfError::Shape {
+                what: "layout",
+                message: format!("the grid has {count} RBFs on {obs_dim} components, more than {MAX_GRID_RBFS}"),
+            });
+        }
         let banks = (0..banks)
             .map(|_| {
-                let b = RbfBank::random(self.n_rbf, obs_dim, self.centre_range, sigma0_sq, self.kind, rng)?;
+                let b = match self.layout {
+                    Layout::Random => {
+                        RbfBank::random(self.n_rbf, obs_dim, self.centre_range, sigma0_sq, self.kind, rng)?
+                    }
+                    Layout::AdditiveGrid { group, per_axis, range, width } => {
+                        additive_grid(obs_dim, group, per_axis, range, width, self.kind)?
+                    }
+                };
                 if self.input_scale == 1.0 { Ok(b) } else { b.with_input_scale(vec![self.input_scale; obs_dim]) }
             })
             .collect::<Result<Vec<_>, _>>()?;
         Features::new(n_actions, self.sharing, banks)
     }
+}
+
+/// The bank of [`Layout::AdditiveGrid`] (deterministic: no random draws).
+fn additive_grid(
+    d: usize,
+    group: usize,
+    per_axis: usize,
+    range: f64,
+    width: f64,
+    kind: CovarianceKind,
+) -> Result<RbfBank, RbfError> {
+    let spacing = 2.0 * range / (per_axis - 1) as f64;
+    let (on, flat) = ((width * spacing).powi(2), FLAT_VARIANCE_FACTOR * range * range);
+    let mut centres = Vec::new();
+    let mut covariances = Vec::new();
+    for start in (0..d).step_by(group) {
+        let dims = start..(start + group).min(d);
+        let cells = per_axis.pow(dims.len() as u32);
+        for cell in 0..cells {
+            let mut centre = vec![0.0; d];
+            let mut variance = vec![flat; d];
+            let mut rest = cell;
+            for i in dims.clone() {
+                centre[i] = -range + spacing * (rest % per_axis) as f64;
+                variance[i] = on;
+                rest /= per_axis;
+            }
+            centres.push(centre);
+            covariances.push(match kind {
+                CovarianceKind::Diagonal => variance,
+                CovarianceKind::Full => {
+                    let mut full = vec![0.0; d * d];
+                    for (i, v) in variance.iter().enumerate() {
+                        full[i * d + i] = *v;
+                    }
+                    full
+                }
+            });
+        }
+    }
+    RbfBank::new(centres, covariances, kind)
 }

@@ -222,10 +222,10 @@ impl Features {
     }
 
     /// Call `f(a, block)` with the block `[1, φ(s)…]` of every action in order; a shared bank
-    /// is evaluated once. Allocation-free for N_b ≤ 64.
+    /// is evaluated once. Allocation-free for N_b < 256.
     pub fn for_each_block(&self, s: &[f64], mut f: impl FnMut(usize, &[f64])) -> Result<(), RbfError> {
         let bl = self.block_len();
-        let mut stack = [0.0; MAX_DIM + 1];
+        let mut stack = [0.0; 256];
         let mut heap = Vec::new();
         let block: &mut [f64] = if bl <= stack.len() {
             &mut stack[..bl]

@@ -5,6 +5,9 @@
 //! * [`RbfBank`]: N_b Gaussian RBFs φ_n(s) = exp(−½ (s−μ_n)ᵀ Σ_n⁻¹ (s−μ_n)) over a
 //!   d-dimensional observation (paper Eq. 29), full SPD covariances through a Cholesky factor
 //!   or a diagonal option, optional per-dimension input scaling (ambiguities.md item 19);
+//! * [`RbfConfig`]: random centres (the paper) or an additive grid of 2-D RBFs
+//!   ([`Layout::AdditiveGrid`], an extension that lets the learners resolve the arena boundary
+//!   and contact in MPE);
 //! * [`Features`]: the state-action layout of Eq. 30n with a bias per action block,
 //!   L = D·(N_b + 1) (paper: 5 × 10 = 50), blocks in action-index order (items 17, 18), with
 //!   RBF parameters shared across actions (default) or per action (item 14), and block-sparse
@@ -22,6 +25,6 @@ mod features;
 mod rgd;
 
 pub use bank::{CovarianceKind, MAX_DIM, RbfBank, RbfError, cholesky};
-pub use config::{RbfConfig, WidthInit};
+pub use config::{FLAT_VARIANCE_FACTOR, Layout, MAX_GRID_RBFS, RbfConfig, WidthInit};
 pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature, td_feature_sq_norm};
 pub use rgd::{PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};

@@ -76,6 +76,23 @@ impl MakSr {
         backend: SrBackend,
     ) -> Result<Self, SrError> {
         let features = params.rbf.build(n_actions, obs_dim, &mut seed.purpose(Purpose::Init).rng())?;
+        Self::with_features_and_backend(params, features, seed, backend)
+    }
+
+    /// A learner on a feature map built elsewhere (e.g. centres from data, item 16 P);
+    /// `params.rbf` is then ignored.
+    pub fn with_features(params: MakSrParams, features: Features, seed: SeedTree) -> Result<Self, SrError> {
+        Self::with_features_and_backend(params, features, seed, SrBackend::Structured)
+    }
+
+    /// As [`MakSr::with_features`] with the choice of SR filter.
+    pub fn with_features_and_backend(
+        params: MakSrParams,
+        features: Features,
+        seed: SeedTree,
+        backend: SrBackend,
+    ) -> Result<Self, SrError> {
+        let (n_actions, obs_dim) = (features.n_actions(), features.obs_dim());
         let l = features.len();
         // Alg. 2 l.2: θ₀, P_θ,0, m₀, P_M,0
         let mut theta = Gaussian::isotropic(l, params.p0);
