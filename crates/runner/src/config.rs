@@ -95,6 +95,11 @@ pub struct Overrides {
     /// Initial RBF width: Σ₀ = rbf_width · d · I in the scaled inputs (MAK-TD, MAK-SR; item 16).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rbf_width: Option<f64>,
+    /// RBFs on an additive grid instead of random centres (MAK-TD, MAK-SR):
+    /// `{ per_axis = 4, range = 1.5, width = 1.0, group = 2 }` (`makrl_rbf::Layout::AdditiveGrid`;
+    /// `width` defaults to 1, `group` to 2). Not together with `n_rbf` or `rbf_width`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rbf_grid: Option<GridOverride>,
     /// RGD step size of the centres (MAK-TD, MAK-SR).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rgd_lr_mu: Option<f64>,
@@ -131,6 +136,30 @@ pub struct Overrides {
     /// Hidden layer widths of every network (DQN, DDPG, MADDPG).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hidden: Option<Vec<usize>>,
+}
+
+/// The `rbf_grid` override: an additive grid of 2-D RBFs (see `makrl_rbf::Layout`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridOverride {
+    /// Centres per axis.
+    pub per_axis: usize,
+    /// Half-width of the grid in (scaled) observation units.
+    pub range: f64,
+    /// Standard deviation in grid spacings.
+    #[serde(default = "one")]
+    pub width: f64,
+    /// Observation components per group.
+    #[serde(default = "two")]
+    pub group: usize,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn two() -> usize {
+    2
 }
 
 impl Overrides {

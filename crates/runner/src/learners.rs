@@ -35,7 +35,7 @@ fn set_fields(o: &Overrides) -> Vec<(&'static str, &'static [LearnerKind])> {
     const SR: &[LearnerKind] = &[MakSr];
     const DNN: &[LearnerKind] = &[Dqn, Ddpg, Maddpg];
     const ALL: &[LearnerKind] = &[MakTd, MakSr, Dqn, Ddpg, Maddpg];
-    let fields: [(&str, bool, &[LearnerKind]); 19] = [
+    let fields: [(&str, bool, &[LearnerKind]); 20] = [
         ("gamma", o.gamma.is_some(), ALL),
         ("q_theta", o.q_theta.is_some(), KALMAN),
         ("p0", o.p0.is_some(), KALMAN),
@@ -43,6 +43,7 @@ fn set_fields(o: &Overrides) -> Vec<(&'static str, &'static [LearnerKind])> {
         ("n_rbf", o.n_rbf.is_some(), KALMAN),
         ("input_scale", o.input_scale.is_some(), KALMAN),
         ("rbf_width", o.rbf_width.is_some(), KALMAN),
+        ("rbf_grid", o.rbf_grid.is_some(), KALMAN),
         ("rgd_lr_mu", o.rgd_lr_mu.is_some(), KALMAN),
         ("rgd_lr_sigma", o.rgd_lr_sigma.is_some(), KALMAN),
         ("action_rule", o.action_rule.is_some(), KALMAN),
@@ -67,6 +68,7 @@ fn override_key(field: &str) -> String {
         "actor_lr" | "critic_lr" => "lr",
         "actor_hidden" | "critic_hidden" => "hidden",
         "width" => "rbf_width",
+        "layout" => "rbf_grid",
         other => other,
     };
     format!("overrides.{key}")
@@ -103,6 +105,16 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
             return Err(not_for(key, cfg.learner));
         }
     }
+    if o.rbf_grid.is_some() {
+        for (key, set) in [("n_rbf", o.n_rbf.is_some()), ("rbf_width", o.rbf_width.is_some())] {
+            if set {
+                return Err((
+                    format!("overrides.{key}"),
+                    format!("`{key}` does not apply to grid features (`rbf_grid` sets their number and width)"),
+                ));
+            }
+        }
+    }
     let lineage = cfg.preset == PresetName::PaperLineage;
     // the overrides every Kalman learner shares, on its builder `b` with current values `cur`
     macro_rules! kalman_overrides {
@@ -113,6 +125,14 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
             rbf.input_scale = o.input_scale.unwrap_or(rbf.input_scale);
             if let Some(w) = o.rbf_width {
                 rbf.width = makrl_rbf::WidthInit::PerDimension(w);
+            }
+            if let Some(g) = o.rbf_grid {
+                rbf.layout = makrl_rbf::Layout::AdditiveGrid {
+                    group: g.group,
+                    per_axis: g.per_axis,
+                    range: g.range,
+                    width: g.width,
+                };
             }
             rgd.lr_mu = o.rgd_lr_mu.unwrap_or(rgd.lr_mu);
             rgd.lr_sigma = o.rgd_lr_sigma.unwrap_or(rgd.lr_sigma);

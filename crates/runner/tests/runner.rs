@@ -287,6 +287,20 @@ fn overrides_change_the_learner_and_its_config_hash() {
     let c = makrl_runner::run_repeat(&widths, "mak-td", 0).unwrap();
     assert_eq!(a.memory_bytes, c.memory_bytes);
     assert_ne!(a.train, c.train);
+    // a 3×3 grid per pair of components: 9 · d/2 RBFs per block instead of 9, a larger state
+    let grid = Scenario::parse(
+        Path::new("tiny.toml"),
+        &TINY.replace(
+            "[algorithms.dqn]",
+            "[algorithms.mak-td.overrides]\nrbf_grid = { per_axis = 3, range = 1.5 }\n\n[algorithms.dqn]",
+        ),
+    )
+    .unwrap();
+    assert_ne!(base.config_hash("mak-td"), grid.config_hash("mak-td"));
+    let g = makrl_runner::run_repeat(&grid, "mak-td", 0).unwrap();
+    for (x, y) in a.memory_bytes.iter().zip(&g.memory_bytes) {
+        assert!(y > x, "{y} > {x}");
+    }
 }
 
 /// The scenario-file example in README is a valid scenario file.

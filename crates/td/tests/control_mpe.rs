@@ -5,6 +5,7 @@ mod mpe_loop;
 
 use makrl_core::{Independent, Mode, SeedTree};
 use makrl_mpe::{Env, EnvConfig, Scenario};
+use makrl_rbf::{Layout, RbfConfig};
 use makrl_td::{MakTd, MakTdParams};
 use mpe_loop::*;
 
@@ -31,12 +32,47 @@ fn principled_mak_td_goes_to_the_landmark() {
     assert!(mean > random + 0.15 * random.abs(), "mean {mean} does not beat random {random} by 15 %");
 }
 
-/// Both teams learn together on guided tag 2v1; each team is then tested against random
-/// opponents. What is asserted is that 300 training episodes leave every filter valid; the
-/// gains are reported, not asserted: over 16 seeds they are not significant (measured: predator
-/// −3.4 on average, 7 of 16 seeds positive; prey −1.5), so control on this task is not shown.
+/// The principled preset with one override — RBFs on an additive grid (4 × 4 per pair of
+/// components over [−0.75, 0.75]² of the halved inputs, `Layout::AdditiveGrid`) — on guided tag
+/// 2v1: both teams learn together for 300 episodes, then each team's greedy policy plays 100
+/// test episodes against uniform random opponents, and is compared with a uniform random policy
+/// in its place (all else equal). Measured over these 16 seeds: the predator gains +9.75 per
+/// episode on average (13 of 16 seeds positive; a random predator scores +3.8), the prey +4.62
+/// each (14 of 16; a random prey scores −27.8). The paper's 9 random RBFs gain nothing here
+/// (predator −3.4, prey −1.5 over 16 seeds): they cannot resolve the arena's edge or contact.
 #[test]
-fn principled_mak_td_on_guided_tag_2v1_stays_sound_and_reports_its_gains() {
+fn principled_mak_td_with_grid_features_beats_random_on_guided_tag_2v1() {
+    let gains = guided_2v1_gains(
+        &SEEDS,
+        300,
+        |env, seed| {
+            let b = MakTdParams::principled();
+            let rbf = RbfConfig {
+                layout: Layout::AdditiveGrid { group: 2, per_axis: 4, range: 0.75, width: 1.0 },
+                ..b.current().rbf
+            };
+            learners(env, b.rbf(rbf).check().unwrap(), seed)
+        },
+        |l| l.agents().iter().for_each(|a| assert!(a.theta().validate().is_ok())),
+    );
+    let n = gains.len() as f64;
+    let predator = gains.iter().map(|g| g.0).sum::<f64>() / n;
+    let prey = gains.iter().map(|g| g.1).sum::<f64>() / n;
+    let positive = |f: fn(&(f64, f64)) -> f64| gains.iter().filter(|g| f(g) > 0.0).count();
+    let (pred_pos, prey_pos) = (positive(|g| g.0), positive(|g| g.1));
+    eprintln!(
+        "guided 2v1 with grid features: gain over random: predator {predator:.2} ({pred_pos}/16 seeds \
+         positive), prey {prey:.2} ({prey_pos}/16); per seed {gains:.1?}"
+    );
+    assert!(predator > 5.0 && pred_pos >= 11, "predator gain {predator}, {pred_pos} seeds positive");
+    assert!(prey > 2.5 && prey_pos >= 11, "prey gain {prey}, {prey_pos} seeds positive");
+}
+
+/// With the paper's 9 random RBFs (the preset as it is) the same protocol shows no gain; what
+/// is asserted is that 300 training episodes leave every filter valid, and the gains are
+/// printed (measured over 16 seeds: predator −3.4 on average, prey −1.5).
+#[test]
+fn principled_mak_td_on_guided_tag_2v1_stays_sound_with_random_rbfs() {
     let gains = guided_2v1_gains(
         &SEEDS[..4],
         300,
