@@ -36,7 +36,8 @@ fn principled_mak_sr_goes_to_the_landmark() {
 /// Both teams learn together on guided tag 2v1; each team is then tested against random
 /// opponents. Asserted: 300 training episodes leave every filter valid. Reported, not asserted:
 /// over 16 seeds the learned prey gains +1.6 on average (11 of 16 seeds positive) and the
-/// learned predator loses −16.1, so control on this task is not shown.
+/// learned predator loses −16.1, so control on this task is not shown (with the additive-grid
+/// features that make MAK-TD learn this task, the predator still loses: −22.1, 0 of 16 seeds).
 #[test]
 fn principled_mak_sr_on_guided_tag_2v1_stays_sound_and_reports_its_gains() {
     let gains = guided_2v1_gains(
