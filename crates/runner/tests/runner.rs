@@ -99,6 +99,12 @@ fn tiny() -> Scenario {
     Scenario::parse(Path::new("tiny.toml"), TINY).unwrap()
 }
 
+/// The tiny scenario with `lines` as the overrides of its `mak-td` entry.
+fn tiny_with_td_overrides(lines: &str) -> Scenario {
+    let table = format!("[algorithms.mak-td.overrides]\n{lines}\n\n[algorithms.dqn]");
+    Scenario::parse(Path::new("tiny.toml"), &TINY.replace("[algorithms.dqn]", &table)).unwrap()
+}
+
 fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut out = Vec::new();
     let mut stack = vec![dir.to_path_buf()];
@@ -262,11 +268,7 @@ fn render_writes_one_frame_per_state_of_the_recorded_episode() {
 #[test]
 fn overrides_change_the_learner_and_its_config_hash() {
     let base = tiny();
-    let with = Scenario::parse(
-        Path::new("tiny.toml"),
-        &TINY.replace("[algorithms.dqn]", "[algorithms.mak-td.overrides]\nn_rbf = 3\n\n[algorithms.dqn]"),
-    )
-    .unwrap();
+    let with = tiny_with_td_overrides("n_rbf = 3");
     assert_ne!(base.config_hash("mak-td"), with.config_hash("mak-td"));
     assert_eq!(base.config_hash("dqn"), with.config_hash("dqn"));
     let (a, b) =
@@ -275,27 +277,13 @@ fn overrides_change_the_learner_and_its_config_hash() {
         assert!(y < x, "{y} < {x}");
     }
     // the feature-map overrides reach the learner too: same sizes, different runs
-    let widths = Scenario::parse(
-        Path::new("tiny.toml"),
-        &TINY.replace(
-            "[algorithms.dqn]",
-            "[algorithms.mak-td.overrides]\ninput_scale = 1.0\nrbf_width = 0.1\n\n[algorithms.dqn]",
-        ),
-    )
-    .unwrap();
+    let widths = tiny_with_td_overrides("input_scale = 1.0\nrbf_width = 0.1");
     assert_ne!(base.config_hash("mak-td"), widths.config_hash("mak-td"));
     let c = makrl_runner::run_repeat(&widths, "mak-td", 0).unwrap();
     assert_eq!(a.memory_bytes, c.memory_bytes);
     assert_ne!(a.train, c.train);
     // a 3×3 grid per pair of components: 9 · d/2 RBFs per block instead of 9, a larger state
-    let grid = Scenario::parse(
-        Path::new("tiny.toml"),
-        &TINY.replace(
-            "[algorithms.dqn]",
-            "[algorithms.mak-td.overrides]\nrbf_grid = { per_axis = 3, range = 1.5 }\n\n[algorithms.dqn]",
-        ),
-    )
-    .unwrap();
+    let grid = tiny_with_td_overrides("rbf_grid = { per_axis = 3, range = 1.5 }");
     assert_ne!(base.config_hash("mak-td"), grid.config_hash("mak-td"));
     let g = makrl_runner::run_repeat(&grid, "mak-td", 0).unwrap();
     for (x, y) in a.memory_bytes.iter().zip(&g.memory_bytes) {
