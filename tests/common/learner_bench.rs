@@ -42,15 +42,25 @@ fn observations() -> (Env, Vec<Vec<f64>>) {
     (env, obs)
 }
 
-/// Benchmark `group/<rule>` for learners built by `make(rule)` (12-d observations, 5 actions).
-pub fn bench_step<L: AgentLearner>(c: &mut Criterion, group: &str, label: &str, make: impl Fn(ActionRule) -> L) {
+/// The three rules benchmarked: UCB, ε-greedy and the paper rule (with 5 env clones).
+pub const ALL_RULES: [(&str, ActionRule); 3] = [
+    ("ucb", ActionRule::Ucb { beta: 2.0, half_life: 5000.0 }),
+    ("epsilon_greedy", ActionRule::EpsilonGreedy { epsilon: 0.1, min_epsilon: 0.1, decay: 1.0 }),
+    ("paper_rule_with_5_env_clones", ActionRule::Paper),
+];
+
+/// Benchmark `group/<rule>` for each of `rules`, with learners built by `make(rule)` (12-d
+/// observations, 5 actions).
+pub fn bench_step<L: AgentLearner>(
+    c: &mut Criterion,
+    group: &str,
+    label: &str,
+    rules: &[(&str, ActionRule)],
+    make: impl Fn(ActionRule) -> L,
+) {
     let (env, obs) = observations();
     let mut g = c.benchmark_group(group);
-    for (name, rule) in [
-        ("ucb", ActionRule::Ucb { beta: 2.0, half_life: 5000.0 }),
-        ("epsilon_greedy", ActionRule::EpsilonGreedy { epsilon: 0.1, min_epsilon: 0.1, decay: 1.0 }),
-        ("paper_rule_with_5_env_clones", ActionRule::Paper),
-    ] {
+    for &(name, rule) in rules {
         let mut learner = make(rule);
         let mut la = CloneLookahead { env: env.clone() };
         let mut diag = StepDiagnostics::default();

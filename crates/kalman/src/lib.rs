@@ -10,6 +10,8 @@
 //! * [`MatrixNormal`]: the exact Kronecker-structured filter for MAK-SR's successor matrix
 //!   (paper Eq. Kronecker / SSpace, algorithms.md §1): Cov(vec M) = S ⊗ I_L, so one step is
 //!   O(L²) instead of the O(L⁴)–O(L⁶) dense filter over vec(M);
+//! * [`InstrumentalRls`]: recursive instrumental-variable least squares, the TD fixed point
+//!   (recursive LSTD) as an alternative to the Kalman update's Bellman-residual solution;
 //! * [`DenseSrReference`]: that dense filter, H = gᵀ ⊗ I, for tests and benchmarks only.
 //!
 //! Hot paths write into buffers sized when the filter is built, so a step never allocates.
@@ -30,6 +32,7 @@
 mod dense_sr;
 mod error;
 mod gaussian;
+mod instrumental;
 pub mod kernels;
 mod matrix_normal;
 mod packed;
@@ -40,6 +43,7 @@ pub use gaussian::{
     CovarianceForm, Gaussian, ProcessNoise, ScalarProjection, ScalarUpdate, Transition, VectorUpdate,
     gaussian_log_likelihood,
 };
+pub use instrumental::{InstrumentalRls, IvUpdate};
 pub use matrix_normal::{MatrixNormal, SrProjection, SrUpdate};
 pub use packed::PackedSym;
 

@@ -86,7 +86,8 @@ pub struct Overrides {
     /// The MMAE candidate measurement-noise variances (MAK-TD, MAK-SR).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub r_candidates: Option<Vec<f64>>,
-    /// RBFs per bank (MAK-TD, MAK-SR).
+    /// RBFs per bank (MAK-TD, MAK-SR); with this or `rbf_width` the centres are random, also
+    /// for a preset whose layout is a grid (the principled MAK-TD).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub n_rbf: Option<usize>,
     /// Input scale x̃ = scale · x before the RBFs (MAK-TD, MAK-SR; item 19).
@@ -109,6 +110,10 @@ pub struct Overrides {
     /// The training action rule (MAK-TD, MAK-SR), e.g. `{ rule = "epsilon-greedy", ... }`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub action_rule: Option<makrl_core::ActionRule>,
+    /// How MAK-TD estimates θ: `{ kind = "kalman" }` (Alg. 1, MMAE over the R candidates) or
+    /// `{ kind = "instrumental", r = 100.0 }` (the TD fixed point; `makrl_td::Estimator`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<EstimatorOverride>,
     /// SR process noise Q_M = q_M·I (MAK-SR).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub q_m: Option<f64>,
@@ -136,6 +141,19 @@ pub struct Overrides {
     /// Hidden layer widths of every network (DQN, DDPG, MADDPG).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hidden: Option<Vec<usize>>,
+}
+
+/// The `estimator` override of MAK-TD.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum EstimatorOverride {
+    /// The Kalman update with MMAE over R (Alg. 1).
+    Kalman,
+    /// Recursive instrumental-variable least squares with noise `r`.
+    Instrumental {
+        /// Measurement noise.
+        r: f64,
+    },
 }
 
 /// The `rbf_grid` override: an additive grid of 2-D RBFs (see `makrl_rbf::Layout`).

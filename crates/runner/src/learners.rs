@@ -6,6 +6,7 @@ use makrl_mpe::Env;
 use makrl_sr::{MakSr, MakSrParams, SrError};
 use makrl_td::{MakTd, MakTdParams, TdError};
 
+use crate::config::EstimatorOverride;
 use crate::{AlgorithmConfig, LearnerKind, Overrides, PresetName};
 
 /// The validated parameters of one algorithm entry.
@@ -35,7 +36,8 @@ fn set_fields(o: &Overrides) -> Vec<(&'static str, &'static [LearnerKind])> {
     const SR: &[LearnerKind] = &[MakSr];
     const DNN: &[LearnerKind] = &[Dqn, Ddpg, Maddpg];
     const ALL: &[LearnerKind] = &[MakTd, MakSr, Dqn, Ddpg, Maddpg];
-    let fields: [(&str, bool, &[LearnerKind]); 20] = [
+    const TD: &[LearnerKind] = &[MakTd];
+    let fields: [(&str, bool, &[LearnerKind]); 21] = [
         ("gamma", o.gamma.is_some(), ALL),
         ("q_theta", o.q_theta.is_some(), KALMAN),
         ("p0", o.p0.is_some(), KALMAN),
@@ -47,6 +49,7 @@ fn set_fields(o: &Overrides) -> Vec<(&'static str, &'static [LearnerKind])> {
         ("rgd_lr_mu", o.rgd_lr_mu.is_some(), KALMAN),
         ("rgd_lr_sigma", o.rgd_lr_sigma.is_some(), KALMAN),
         ("action_rule", o.action_rule.is_some(), KALMAN),
+        ("estimator", o.estimator.is_some(), TD),
         ("q_m", o.q_m.is_some(), SR),
         ("r_m", o.r_m.is_some(), SR),
         ("sr_bank", o.sr_bank.is_some(), SR),
@@ -122,6 +125,10 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
             let cur = $b.current().clone();
             let (mut rbf, mut rgd) = (cur.rbf, cur.rgd);
             rbf.n_rbf = o.n_rbf.unwrap_or(rbf.n_rbf);
+            if o.n_rbf.is_some() || o.rbf_width.is_some() {
+                // a count or a width of random RBFs: random centres, whatever the preset's layout
+                rbf.layout = makrl_rbf::Layout::Random;
+            }
             rbf.input_scale = o.input_scale.unwrap_or(rbf.input_scale);
             if let Some(w) = o.rbf_width {
                 rbf.width = makrl_rbf::WidthInit::PerDimension(w);
@@ -161,8 +168,13 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
         LearnerKind::MakTd => {
             let b =
                 if cfg.preset == PresetName::Faithful { MakTdParams::faithful() } else { MakTdParams::principled() };
-            let (b, _) = kalman_overrides!(b);
-            LearnerParams::Td(b.check().map_err(td_error)?)
+            let (b, cur) = kalman_overrides!(b);
+            let estimator = match o.estimator {
+                None => cur.estimator,
+                Some(EstimatorOverride::Kalman) => makrl_td::Estimator::Kalman,
+                Some(EstimatorOverride::Instrumental { r }) => makrl_td::Estimator::Instrumental { r },
+            };
+            LearnerParams::Td(b.estimator(estimator).check().map_err(td_error)?)
         }
         LearnerKind::MakSr => {
             let b =

@@ -14,7 +14,10 @@ mod learners;
 
 use std::path::PathBuf;
 
-pub use config::{AlgorithmConfig, LearnerKind, Overrides, PresetName, Protocol, Scenario, ScenarioFile};
+pub use config::{
+    AlgorithmConfig, EstimatorOverride, GridOverride, LearnerKind, Overrides, PresetName, Protocol, Scenario,
+    ScenarioFile,
+};
 pub use episode::{EpisodeRecord, RepeatResult, render_episode, run_repeat, run_repeat_observed};
 pub use experiment::{
     PaperValues, Progress, RunOptions, Shard, Summary, collect_results, paper_tables, run_experiment, run_experiments,

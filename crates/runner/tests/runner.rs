@@ -289,6 +289,13 @@ fn overrides_change_the_learner_and_its_config_hash() {
     for (x, y) in a.memory_bytes.iter().zip(&g.memory_bytes) {
         assert!(y > x, "{y} > {x}");
     }
+    // the instrumental estimator has no MMAE bank: no weights are recorded
+    let iv = tiny_with_td_overrides("estimator = { kind = \"instrumental\", r = 100.0 }");
+    assert_ne!(base.config_hash("mak-td"), iv.config_hash("mak-td"));
+    let v = makrl_runner::run_repeat(&iv, "mak-td", 0).unwrap();
+    assert!(a.train.iter().all(|e| !e.mmae_weights.is_empty()));
+    assert!(v.train.iter().all(|e| e.mmae_weights.is_empty()));
+    assert_ne!(a.train, v.train);
 }
 
 /// The scenario-file example in README is a valid scenario file.

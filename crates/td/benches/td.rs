@@ -1,28 +1,44 @@
 //! One MAK-TD learning step (act + learn) at the paper's sizes: L = 50, M = 8, d = 12, and
-//! with the additive-grid features of the guided-tag test (L = 485).
+//! at the principled preset's own size (additive grid, L = 485).
 
 #[path = "../../../tests/common/learner_bench.rs"]
 mod learner_bench;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use makrl_core::SeedTree;
-use makrl_rbf::{Layout, RbfConfig};
-use makrl_td::{MakTd, MakTdParams};
+use makrl_rbf::{RbfConfig, WidthInit};
+use makrl_td::{Estimator, MakTd, MakTdParams};
 
 fn step(c: &mut Criterion) {
-    learner_bench::bench_step(c, "mak_td_step_L50_M8_d12", "MAK-TD", |rule| {
-        MakTd::new(MakTdParams::principled().action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
-            .expect("learner")
+    // the paper's size: the Kalman estimator on 9 random RBFs (the previous principled preset)
+    learner_bench::bench_step(c, "mak_td_step_L50_M8_d12", "MAK-TD", &learner_bench::ALL_RULES, |rule| {
+        let rbf = RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() };
+        let params = MakTdParams::principled().estimator(Estimator::Kalman).rbf(rbf).action_rule(rule);
+        MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
     });
-    // the additive grid of the guided-tag 2v1 test: 6 pairs × 16 RBFs, L = 5 · 97 = 485
-    learner_bench::bench_step(c, "mak_td_grid_step_L485_M8_d12", "MAK-TD (grid)", |rule| {
-        let b = MakTdParams::principled().action_rule(rule);
-        let rbf = RbfConfig {
-            layout: Layout::AdditiveGrid { group: 2, per_axis: 4, range: 0.75, width: 1.0 },
-            ..b.current().rbf
-        };
-        MakTd::new(b.rbf(rbf).check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
-    });
+    // the principled preset itself: instrumental estimator on the additive grid, L = 5 · 97 = 485
+    // (no UCB: the instrumental estimate has no posterior covariance)
+    learner_bench::bench_step(
+        c,
+        "mak_td_principled_step_L485_M8_d12",
+        "MAK-TD (preset)",
+        &learner_bench::ALL_RULES[1..],
+        |rule| {
+            MakTd::new(MakTdParams::principled().action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
+                .expect("learner")
+        },
+    );
+    // the same features with the Kalman estimator
+    learner_bench::bench_step(
+        c,
+        "mak_td_grid_kalman_step_L485_M8_d12",
+        "MAK-TD (grid, Kalman)",
+        &learner_bench::ALL_RULES,
+        |rule| {
+            let params = MakTdParams::principled().estimator(Estimator::Kalman).action_rule(rule);
+            MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
 }
 
 criterion_group!(benches, step);

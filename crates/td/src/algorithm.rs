@@ -5,12 +5,62 @@ use makrl_core::{
     StepDiagnostics, argmax_with_tie, standard_normal,
 };
 use makrl_kalman::faer::Side;
-use makrl_kalman::{Gaussian, ProcessNoise};
+use makrl_kalman::{Gaussian, InstrumentalRls, KalmanError, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank};
 use makrl_rbf::{Features, GradTerm, rgd_step, td_feature_sq_norm};
 use rand::RngExt;
 
-use crate::{MakTdParams, TdError, TdLoss, Terminal, Theta0};
+use crate::{Estimator, MakTdParams, TdError, TdLoss, Terminal, Theta0};
+
+/// θ̂ and how it is estimated (see [`Estimator`]).
+#[derive(Clone, Debug)]
+pub enum ThetaEstimate {
+    /// The Kalman posterior N(θ̂, P_θ) (Alg. 1).
+    Kalman(Gaussian),
+    /// The recursive instrumental-variable (LSTD) estimate; no posterior covariance.
+    Instrumental(InstrumentalRls),
+}
+
+impl ThetaEstimate {
+    /// θ̂.
+    pub fn mean(&self) -> &[f64] {
+        match self {
+            Self::Kalman(g) => g.mean(),
+            Self::Instrumental(iv) => iv.mean(),
+        }
+    }
+
+    fn mean_mut(&mut self) -> &mut [f64] {
+        match self {
+            Self::Kalman(g) => g.mean_mut(),
+            Self::Instrumental(iv) => iv.mean_mut(),
+        }
+    }
+
+    /// The posterior N(θ̂, P_θ), when the estimator has one.
+    pub fn gaussian(&self) -> Option<&Gaussian> {
+        match self {
+            Self::Kalman(g) => Some(g),
+            Self::Instrumental(_) => None,
+        }
+    }
+
+    /// Every entry finite (and, for the Kalman posterior, P symmetric).
+    pub fn validate(&self) -> Result<(), KalmanError> {
+        match self {
+            Self::Kalman(g) => g.validate(),
+            Self::Instrumental(iv) => iv.validate(),
+        }
+    }
+
+    fn memory_bytes(&self) -> usize {
+        match self {
+            // mean, P and the update's two scratch vectors
+            Self::Kalman(g) => (g.dim() * g.dim() + 3 * g.dim()) * 8,
+            Self::Instrumental(iv) => iv.memory_bytes(),
+        }
+    }
+}
 
 /// One agent's MAK-TD learner.
 #[derive(Clone, Debug)]
@@ -19,7 +69,7 @@ pub struct MakTd {
     n_actions: usize,
     features: Features,
     /// θ and P_θ (Alg. 1 l.2).
-    theta: Gaussian,
+    theta: ThetaEstimate,
     /// The bank over R (Alg. 1 l.13–20).
     bank: ScalarBank,
     rng: MakrlRng,
@@ -29,6 +79,8 @@ pub struct MakTd {
     last_tie: Option<bool>,
     // scratch, sized once
     h: Vec<f64>,
+    /// the instrument φ(s,a), dense (instrumental estimator only)
+    z: Vec<f64>,
     block_s: Vec<f64>,
     block_n: Vec<f64>,
     next_obs: Vec<f64>,
@@ -58,7 +110,10 @@ impl MakTd {
         let (n_actions, obs_dim) = (features.n_actions(), features.obs_dim());
         let l = features.len();
         // Alg. 1 l.2: θ₀, P_θ,0 = p₀ I
-        let mut theta = Gaussian::isotropic(l, params.p0);
+        let mut theta = match params.estimator {
+            Estimator::Kalman => ThetaEstimate::Kalman(Gaussian::isotropic(l, params.p0)),
+            Estimator::Instrumental { .. } => ThetaEstimate::Instrumental(InstrumentalRls::isotropic(l, params.p0)),
+        };
         if params.theta0 == Theta0::SampleFromPrior {
             let mut r = seed.child("theta0").rng();
             let sd = params.p0.sqrt();
@@ -67,6 +122,7 @@ impl MakTd {
             }
         }
         let bank = ScalarBank::new(params.r_candidates.clone(), params.weight_rule, Implementation::Collapsed)?;
+        let z_len = if matches!(params.estimator, Estimator::Instrumental { .. }) { l } else { 0 };
         let block = features.block_len();
         Ok(Self {
             rng: seed.purpose(Purpose::Exploration).rng(),
@@ -80,6 +136,7 @@ impl MakTd {
             ties: 0,
             last_tie: None,
             h: vec![0.0; l],
+            z: vec![0.0; z_len],
             block_s: vec![0.0; block],
             block_n: vec![0.0; block],
             next_obs: vec![0.0; obs_dim],
@@ -95,8 +152,8 @@ impl MakTd {
         &self.params
     }
 
-    /// θ̂ and P_θ.
-    pub fn theta(&self) -> &Gaussian {
+    /// θ̂ (and P_θ for the Kalman estimator).
+    pub fn theta(&self) -> &ThetaEstimate {
         &self.theta
     }
 
@@ -147,6 +204,13 @@ impl MakTd {
         let (a_star, _) =
             f.greedy_into(&self.next_obs, self.theta.mean(), &mut self.block_n).map_err(|e| num(None, e))?;
         Ok(td_feature_sq_norm(&self.block_s, a, &self.block_n, a_star, self.params.gamma))
+    }
+
+    /// N(θ̂, P_θ) for the rules that need it (`check()` refuses them without one).
+    fn posterior(&self) -> Result<&Gaussian, LearnerError> {
+        self.theta.gaussian().ok_or_else(|| {
+            LearnerError::Unsupported("this action rule needs the Kalman estimator's posterior covariance".into())
+        })
     }
 
     fn greedy(&self, s: &[f64], theta: &[f64]) -> Result<usize, LearnerError> {
@@ -217,7 +281,7 @@ impl MakTd {
                         }
                         None => self.features.dense_into(s, a, &mut self.h).map_err(|e| num(None, e))?,
                     }
-                    self.scores[a] = self.theta.quadratic_form(&self.h).map_err(|e| num(None, e))?;
+                    self.scores[a] = self.posterior()?.quadratic_form(&self.h).map_err(|e| num(None, e))?;
                 }
                 Ok(argmax_with_tie(&self.scores).0)
             }
@@ -226,7 +290,10 @@ impl MakTd {
                 let beta_t = self.params.action_rule.ucb_beta(self.train_steps);
                 self.cache_blocks(s)?;
                 let bl = self.block_s.len();
-                let (theta, cov) = (self.theta.mean(), self.theta.cov());
+                let posterior = self.theta.gaussian().ok_or_else(|| {
+                    LearnerError::Unsupported("UCB needs the Kalman estimator's posterior covariance".into())
+                })?;
+                let (theta, cov) = (posterior.mean(), posterior.cov());
                 for (a, block) in self.act_blocks.chunks_exact(bl).enumerate() {
                     let off = a * bl;
                     let q: f64 = block.iter().zip(&theta[off..off + bl]).map(|(x, t)| x * t).sum();
@@ -236,7 +303,7 @@ impl MakTd {
             }
             // item 1 P: θ̃ ~ N(θ̂, P), greedy under θ̃
             ActionRule::Thompson => {
-                let llt = self.theta.cov().llt(Side::Lower).map_err(|_| {
+                let llt = self.posterior()?.cov().llt(Side::Lower).map_err(|_| {
                     num(Some(agent), makrl_kalman::KalmanError::NotPositiveDefinite { what: "P_θ (Thompson draw)" })
                 })?;
                 let l = llt.L();
@@ -308,9 +375,23 @@ impl AgentLearner for MakTd {
         let q_prior = q_sa(self.theta.mean(), &self.block_s, a);
         let td_prior = r - (q_prior - gamma * q_sa(self.theta.mean(), &self.block_n, a_star));
         // Alg. 1 l.11–12: θ⁻ = F θ, P⁻ = F P Fᵀ + Q with F = I
-        self.theta.predict_identity(&ProcessNoise::Isotropic(self.params.q_theta)).map_err(|e| num(agent, e))?;
-        // Alg. 1 l.13–20 (Eq. 18–28): the bank over R, merged exactly in one rank-one update
-        self.bank.update(&mut self.theta, &self.h, r).map_err(|e| num(agent, e))?;
+        match &mut self.theta {
+            ThetaEstimate::Kalman(g) => {
+                g.predict_identity(&ProcessNoise::Isotropic(self.params.q_theta)).map_err(|e| num(agent, e))?;
+                // Alg. 1 l.13–20 (Eq. 18–28): the bank over R, merged exactly in one rank-one update
+                self.bank.update(g, &self.h, r).map_err(|e| num(agent, e))?;
+            }
+            ThetaEstimate::Instrumental(iv) => {
+                // the TD fixed point instead of the Bellman residual: φ(s,a) as instrument
+                let Estimator::Instrumental { r: noise } = self.params.estimator else {
+                    return Err(LearnerError::Unsupported("θ estimate and estimator disagree".into()));
+                };
+                iv.predict_identity(self.params.q_theta).map_err(|e| num(agent, e))?;
+                self.z.fill(0.0);
+                self.z[a * bl..(a + 1) * bl].copy_from_slice(&self.block_s);
+                iv.update(&self.z, &self.h, r, noise).map_err(|e| num(agent, e))?;
+            }
+        }
         // Alg. 1 l.21–27 (Eq. 30–38): restricted gradient step on the RBFs
         let theta = self.theta.mean();
         let q = q_sa(theta, &self.block_s, a);
@@ -338,14 +419,14 @@ impl AgentLearner for MakTd {
     }
 
     fn mmae_weights(&self) -> Option<&[f64]> {
-        Some(self.bank.weights())
+        // the instrumental estimator uses one fixed r, no bank
+        self.theta.gaussian().map(|_| self.bank.weights())
     }
 
     fn memory_bytes(&self) -> usize {
-        let l = self.h.len();
         self.features.memory_bytes()
-            + (l * l + l) * 8
-            + (3 * l + 2 * self.block_s.len() + self.next_obs.len() + self.scores.len()) * 8
+            + self.theta.memory_bytes()
+            + (self.h.len() + self.z.len() + 2 * self.block_s.len() + self.next_obs.len() + self.scores.len()) * 8
             + (self.act_obs.len() + self.act_blocks.len()) * 8
             + self.bank.candidates().len() * 4 * 8
     }

@@ -3,7 +3,7 @@
 use makrl_core::ActionRule;
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
-use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
+use makrl_rbf::{Layout, PaperCoefficient, RbfConfig, RgdMode, RgdParams};
 
 use crate::TdError;
 
@@ -14,6 +14,23 @@ pub enum Terminal {
     Bootstrap,
     /// h = φ(s,a) when the agent's own done is set (item 7 P).
     Cut,
+}
+
+/// How θ is estimated from the TD measurement r = hᵀθ + v.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Estimator {
+    /// The Kalman update with h as the regressor and MMAE over the R candidates (Alg. 1
+    /// l.11–20, Eq. 18–28). It minimises the Bellman residual ‖r − hᵀθ‖², which with
+    /// approximate features is not the TD solution (docs/algorithms.md).
+    Kalman,
+    /// Recursive instrumental-variable least squares with instrument φ(s,a) and one fixed
+    /// noise `r` (recursive LSTD; [`makrl_kalman::InstrumentalRls`]): the TD fixed point. An
+    /// extension beyond the paper; it has no posterior covariance, so the UCB, Thompson and
+    /// information-gain rules are not available with it.
+    Instrumental {
+        /// The measurement noise, which sets the step size (rewards of ±100 want ≈ 100).
+        r: f64,
+    },
 }
 
 /// The loss RGD descends (ambiguities.md item 9).
@@ -46,6 +63,8 @@ pub struct MakTdParams {
     pub q_theta: f64,
     /// Prior covariance P₀ = p₀·I (paper 10).
     pub p0: f64,
+    /// How θ is estimated (the paper: Kalman).
+    pub estimator: Estimator,
     /// Candidate measurement-noise variances R_j (paper: 8 values; item 24).
     pub r_candidates: Vec<f64>,
     /// MMAE weight rule (items 20, 21).
@@ -77,6 +96,7 @@ impl MakTdParams {
             gamma: 0.95,
             q_theta: 1e-7,
             p0: 10.0,
+            estimator: Estimator::Kalman,
             r_candidates: PAPER_R_CANDIDATES.to_vec(),
             weight_rule: WeightRule::PaperEq25,
             covariance_form: CovarianceForm::Joseph,
@@ -93,12 +113,18 @@ impl MakTdParams {
         })
     }
 
-    /// Every principled (P) choice of ambiguities.md.
+    /// Every principled (P) choice of ambiguities.md, plus two extensions beyond the paper
+    /// without which no setting we measured learned both control tasks (docs/algorithms.md):
+    /// the TD fixed point instead of the Bellman residual ([`Estimator::Instrumental`], r = 100)
+    /// and RBFs on an additive grid of the observation's 2-D vectors. The instrumental estimate
+    /// has no posterior covariance, so exploration is ε-greedy (ε = 0.1); the Kalman estimator
+    /// with UCB is one override away (`estimator`, `action_rule`).
     pub fn principled() -> MakTdBuilder {
         MakTdBuilder(MakTdParams {
             gamma: 0.95,
             q_theta: 1e-4,
             p0: 10.0,
+            estimator: Estimator::Instrumental { r: 100.0 },
             r_candidates: PAPER_R_CANDIDATES.to_vec(),
             weight_rule: WeightRule::principled(),
             covariance_form: CovarianceForm::Joseph,
@@ -111,11 +137,14 @@ impl MakTdParams {
                 lr_mu: 1e-5,
                 lr_sigma: 1e-5,
             },
-            action_rule: ActionRule::Ucb { beta: 2.0, half_life: 5_000.0 },
+            action_rule: ActionRule::EpsilonGreedy { epsilon: 0.1, min_epsilon: 0.1, decay: 1.0 },
             theta0: Theta0::Zero,
-            // inputs halved to about unit range (item 19 P) and Σ₀ = (d/2)·I, so that φ_n does
-            // not vanish in 10–12 dimensions (item 16 P)
-            rbf: RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() },
+            // a 4 × 4 grid of 2-D Gaussians (σ = one spacing) on each 2-D vector of the raw
+            // observation over [−1.5, 1.5]² (items 16, 19): 96 RBFs on 12 components
+            rbf: RbfConfig {
+                layout: Layout::AdditiveGrid { group: 2, per_axis: 4, range: 1.5, width: 1.0 },
+                ..RbfConfig::default()
+            },
         })
     }
 }
@@ -139,6 +168,8 @@ impl MakTdBuilder {
         q_theta: f64,
         /// Override P₀ = p₀·I.
         p0: f64,
+        /// Override the estimator.
+        estimator: Estimator,
         /// Override the candidate R set.
         r_candidates: Vec<f64>,
         /// Override the weight rule.
@@ -184,6 +215,20 @@ impl MakTdBuilder {
             }
         }
         p.action_rule.validate().map_err(|m| TdError::Param { field: "action_rule", message: m })?;
+        if let Estimator::Instrumental { r } = p.estimator {
+            if !(r.is_finite() && r > 0.0) {
+                return err("estimator", format!("instrumental noise r = {r} must be positive"));
+            }
+            if matches!(p.action_rule, ActionRule::Ucb { .. } | ActionRule::Thompson | ActionRule::InfoGain) {
+                return err(
+                    "action_rule",
+                    format!(
+                        "{:?} needs a posterior covariance, which the instrumental estimator does not have",
+                        p.action_rule
+                    ),
+                );
+            }
+        }
         p.rbf.validate()?;
         Ok(p)
     }

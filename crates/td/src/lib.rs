@@ -21,6 +21,6 @@ mod algorithm;
 mod errors;
 mod hyperparams;
 
-pub use algorithm::MakTd;
+pub use algorithm::{MakTd, ThetaEstimate};
 pub use errors::TdError;
-pub use hyperparams::{MakTdBuilder, MakTdParams, TdLoss, Terminal, Theta0};
+pub use hyperparams::{Estimator, MakTdBuilder, MakTdParams, TdLoss, Terminal, Theta0};

@@ -3,10 +3,11 @@
 #[path = "../../../tests/common/mpe_loop.rs"]
 mod mpe_loop;
 
+use makrl_core::ActionRule;
 use makrl_core::{Independent, Mode, SeedTree};
 use makrl_mpe::{Env, EnvConfig, Scenario};
-use makrl_rbf::{Layout, RbfConfig};
-use makrl_td::{MakTd, MakTdParams};
+use makrl_rbf::{RbfConfig, WidthInit};
+use makrl_td::{Estimator, MakTd, MakTdParams};
 use mpe_loop::*;
 
 fn learners(env: &Env, params: MakTdParams, seed: u64) -> Independent<MakTd> {
@@ -20,8 +21,10 @@ fn learners(env: &Env, params: MakTdParams, seed: u64) -> Independent<MakTd> {
 
 const SEEDS: [u64; 16] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16];
 
-/// Measured over these 16 seeds (400 training episodes): mean −31.8 vs −41.6 for a uniform
-/// random policy (23 % better; standing still scores −35.3, a hand-written controller −8.3).
+/// Measured over these 16 seeds (400 training episodes): every seed beats a uniform random
+/// policy (worst −27.2 vs −41.6), mean −20.26 (51 % better; standing still scores −35.3, a
+/// hand-written controller −8.3). The previous preset (Kalman estimator, UCB, 9 random RBFs)
+/// averaged −31.8 here.
 #[test]
 fn principled_mak_td_goes_to_the_landmark() {
     let random = random_returns(&EnvConfig::mpe2(Scenario::Simple), 100, TEST_SEED0)[0];
@@ -29,30 +32,21 @@ fn principled_mak_td_goes_to_the_landmark() {
         simple_test_returns(&SEEDS, 400, |env, seed| learners(env, MakTdParams::principled().check().unwrap(), seed));
     let mean = tests.iter().sum::<f64>() / tests.len() as f64;
     eprintln!("simple: greedy test returns {tests:.1?}, mean {mean:.2} vs uniform random {random:.2}");
-    assert!(mean > random + 0.15 * random.abs(), "mean {mean} does not beat random {random} by 15 %");
+    assert!(tests.iter().all(|t| *t > random), "a seed does not beat random {random}: {tests:?}");
+    assert!(mean > random + 0.4 * random.abs(), "mean {mean} does not beat random {random} by 40 %");
 }
 
-/// The principled preset with one override — RBFs on an additive grid (4 × 4 per pair of
-/// components over [−0.75, 0.75]² of the halved inputs, `Layout::AdditiveGrid`) — on guided tag
-/// 2v1: both teams learn together for 300 episodes, then each team's greedy policy plays 100
-/// test episodes against uniform random opponents, and is compared with a uniform random policy
-/// in its place (all else equal). Measured over these 16 seeds: the predator gains +9.75 per
-/// episode on average (13 of 16 seeds positive; a random predator scores +3.8), the prey +4.62
-/// each (14 of 16; a random prey scores −27.8). The paper's 9 random RBFs gain nothing here
-/// (predator −3.4, prey −1.5 over 16 seeds): they cannot resolve the arena's edge or contact.
+/// The principled preset on guided tag 2v1: both teams learn together for 300 episodes, then
+/// each team's greedy policy plays 100 test episodes against uniform random opponents and is
+/// compared with a uniform random policy in its place (all else equal). Measured over these 16
+/// seeds: the predator gains +37.5 per episode on average (15 of 16 seeds positive; a random
+/// predator scores +3.8), the prey +8.98 each (14 of 16; a random prey scores −27.8).
 #[test]
-fn principled_mak_td_with_grid_features_beats_random_on_guided_tag_2v1() {
+fn principled_mak_td_beats_random_on_guided_tag_2v1() {
     let gains = guided_2v1_gains(
         &SEEDS,
         300,
-        |env, seed| {
-            let b = MakTdParams::principled();
-            let rbf = RbfConfig {
-                layout: Layout::AdditiveGrid { group: 2, per_axis: 4, range: 0.75, width: 1.0 },
-                ..b.current().rbf
-            };
-            learners(env, b.rbf(rbf).check().unwrap(), seed)
-        },
+        |env, seed| learners(env, MakTdParams::principled().check().unwrap(), seed),
         |l| l.agents().iter().for_each(|a| assert!(a.theta().validate().is_ok())),
     );
     let n = gains.len() as f64;
@@ -61,23 +55,32 @@ fn principled_mak_td_with_grid_features_beats_random_on_guided_tag_2v1() {
     let positive = |f: fn(&(f64, f64)) -> f64| gains.iter().filter(|g| f(g) > 0.0).count();
     let (pred_pos, prey_pos) = (positive(|g| g.0), positive(|g| g.1));
     eprintln!(
-        "guided 2v1 with grid features: gain over random: predator {predator:.2} ({pred_pos}/16 seeds \
-         positive), prey {prey:.2} ({prey_pos}/16); per seed {gains:.1?}"
+        "guided 2v1: gain over random: predator {predator:.2} ({pred_pos}/16 seeds positive), prey {prey:.2} \
+         ({prey_pos}/16); per seed {gains:.1?}"
     );
-    assert!(predator > 5.0 && pred_pos >= 11, "predator gain {predator}, {pred_pos} seeds positive");
-    assert!(prey > 2.5 && prey_pos >= 11, "prey gain {prey}, {prey_pos} seeds positive");
+    assert!(predator > 20.0 && pred_pos >= 13, "predator gain {predator}, {pred_pos} seeds positive");
+    assert!(prey > 5.0 && prey_pos >= 12, "prey gain {prey}, {prey_pos} seeds positive");
 }
 
-/// With the paper's 9 random RBFs (the preset as it is) the same protocol shows no gain; what
-/// is asserted is that 300 training episodes leave every filter valid, and the gains are
-/// printed (measured over 16 seeds: predator −3.4 on average, prey −1.5).
+/// The previous principled preset — the Kalman estimator (Bellman residual) with UCB on 9
+/// random RBFs — on the same protocol shows no gain; what is asserted is that 300 training
+/// episodes leave every filter valid, and the gains are printed (measured over 16 seeds:
+/// predator −3.4 on average, prey −1.5).
 #[test]
-fn principled_mak_td_on_guided_tag_2v1_stays_sound_with_random_rbfs() {
+fn kalman_mak_td_on_guided_tag_2v1_stays_sound_with_random_rbfs() {
+    let kalman = || {
+        MakTdParams::principled()
+            .estimator(Estimator::Kalman)
+            .action_rule(ActionRule::Ucb { beta: 2.0, half_life: 5_000.0 })
+            .rbf(RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() })
+            .check()
+            .unwrap()
+    };
     let gains = guided_2v1_gains(
         &SEEDS[..4],
         300,
-        |env, seed| learners(env, MakTdParams::principled().check().unwrap(), seed),
-        |l| l.agents().iter().for_each(|a| assert!(a.theta().validate().is_ok())),
+        |env, seed| learners(env, kalman(), seed),
+        |l| l.agents().iter().for_each(|a| assert!(a.theta().gaussian().is_some_and(|g| g.validate().is_ok()))),
     );
     for (seed, (predator, prey)) in SEEDS.iter().zip(&gains) {
         eprintln!("guided 2v1, seed {seed}: gain over random: predator {predator:.1}, prey {prey:.1}");

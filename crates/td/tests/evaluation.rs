@@ -11,7 +11,7 @@
 
 use makrl_core::{ActContext, Action, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
 use makrl_rbf::{RbfConfig, WidthInit};
-use makrl_td::{MakTd, MakTdParams};
+use makrl_td::{Estimator, MakTd, MakTdParams};
 use rand::{RngExt, SeedableRng};
 
 fn run(params: MakTdParams, steps: usize, seed: u64) -> (f64, MakTd) {
@@ -57,14 +57,21 @@ fn eval_params() -> makrl_td::MakTdBuilder {
         .action_rule(makrl_core::ActionRule::EpsilonGreedy { epsilon: 0.0, min_epsilon: 0.0, decay: 1.0 })
 }
 
+/// Both estimators: the Kalman one (Bellman residual, exact here since s' is deterministic) and
+/// the instrumental one (the TD fixed point; here, with s' = s, the least-squares fit of V as
+/// well), the latter with r = 0.1 for rewards of about 1 (the preset's r = 100 is sized for
+/// MPE's ±100; with r = 1 the prior P₀ still pulls after 2·10⁴ steps: RMS 0.67 on seed 3).
+/// Measured: Kalman 0.29–0.43, instrumental 0.29–0.41.
 #[test]
 fn mak_td_converges_to_the_true_value_function() {
-    for seed in [1, 2, 3] {
-        let (rms, learner) = run(eval_params().check().unwrap(), 20_000, seed);
-        // tolerance: 0.5 on values spanning 0..40
-        eprintln!("seed {seed}: RMS value error {rms:.4}");
-        assert!(rms < 0.5, "seed {seed}: RMS value error {rms}");
-        assert!(learner.theta().validate().is_ok());
+    for (name, estimator) in [("kalman", Estimator::Kalman), ("instrumental", Estimator::Instrumental { r: 0.1 })] {
+        for seed in [1, 2, 3] {
+            let (rms, learner) = run(eval_params().estimator(estimator).check().unwrap(), 20_000, seed);
+            // tolerance: 0.5 on values spanning 0..40
+            eprintln!("{name}, seed {seed}: RMS value error {rms:.4}");
+            assert!(rms < 0.5, "{name}, seed {seed}: RMS value error {rms}");
+            assert!(learner.theta().validate().is_ok());
+        }
     }
 }
 
