@@ -5,19 +5,9 @@ use faer::Mat;
 use crate::KalmanError;
 use crate::gaussian::check_noise;
 
-/// Recursive instrumental-variable estimation of θ in y = hᵀθ + v with instrument z:
-///
-/// θ ← θ + P z (y − hᵀθ) / (r + hᵀPz),   P ← P − P z hᵀP / (r + hᵀPz)   (+ q I between steps).
-///
-/// With q = 0, after N steps θ solves (P₀⁻¹ + Σ z hᵀ/r) θ = P₀⁻¹θ₀ + Σ z y/r exactly — with
-/// z = φ(s,a) and h = φ(s,a) − γφ(s′,a*) that is recursive LSTD (Bradtke & Barto 1996), whose
-/// fixed point is the TD solution. The Kalman update with h as regressor (z = h, P symmetric)
-/// instead minimises the Bellman residual, which is biased towards flat values when the
-/// features cannot represent the value exactly (docs/algorithms.md). P is not a covariance
-/// (it is not symmetric), so this estimator offers no posterior uncertainty.
+/// The gain recursion both instrumental estimators share: P, and the scratch one step needs.
 #[derive(Clone, Debug)]
-pub struct InstrumentalRls {
-    mean: Vec<f64>,
+struct IvGain {
     p: Mat<f64>,
     // scratch, sized once: P z, Pᵀh, and the non-zero indices of z and h
     pz: Vec<f64>,
@@ -26,56 +16,32 @@ pub struct InstrumentalRls {
     nz_h: Vec<usize>,
 }
 
-/// What one [`InstrumentalRls::update`] did.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct IvUpdate {
-    /// y − hᵀθ before the update.
-    pub innovation: f64,
-    /// r + hᵀPz, the denominator of the gain.
-    pub denominator: f64,
-}
-
-impl InstrumentalRls {
-    /// θ = 0, P = p₀ I of dimension `n`.
-    pub fn isotropic(n: usize, p0: f64) -> Self {
+impl IvGain {
+    fn isotropic(n: usize, p0: f64) -> Self {
         let mut p = Mat::<f64>::zeros(n, n);
         for i in 0..n {
             p[(i, i)] = p0;
         }
-        Self {
-            mean: vec![0.0; n],
-            p,
-            pz: vec![0.0; n],
-            pth: vec![0.0; n],
-            nz_z: Vec::with_capacity(n),
-            nz_h: Vec::with_capacity(n),
+        Self { p, pz: vec![0.0; n], pth: vec![0.0; n], nz_z: Vec::with_capacity(n), nz_h: Vec::with_capacity(n) }
+    }
+
+    fn dim(&self) -> usize {
+        self.pz.len()
+    }
+
+    /// P ← a² P + q I.
+    fn predict(&mut self, a: f64, q: f64) -> Result<(), KalmanError> {
+        if !a.is_finite() {
+            return Err(KalmanError::NonFinite { what: "transition scale a" });
         }
-    }
-
-    /// Dimension.
-    pub fn dim(&self) -> usize {
-        self.mean.len()
-    }
-
-    /// θ̂.
-    pub fn mean(&self) -> &[f64] {
-        &self.mean
-    }
-
-    /// θ̂, mutably (e.g. to set θ₀).
-    pub fn mean_mut(&mut self) -> &mut [f64] {
-        &mut self.mean
-    }
-
-    /// The gain matrix P (not symmetric in general).
-    pub fn gain_matrix(&self) -> &Mat<f64> {
-        &self.p
-    }
-
-    /// P ← P + q I (forgetting, the analogue of F = I, Q = q I).
-    pub fn predict_identity(&mut self, q: f64) -> Result<(), KalmanError> {
         if !(q.is_finite() && q >= 0.0) {
             return Err(KalmanError::NegativeNoise { what: "q", value: q });
+        }
+        if a != 1.0 {
+            let a2 = a * a;
+            for j in 0..self.dim() {
+                self.p.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= a2);
+            }
         }
         for i in 0..self.dim() {
             self.p[(i, i)] += q;
@@ -83,10 +49,9 @@ impl InstrumentalRls {
         Ok(())
     }
 
-    /// One update with instrument `z`, regressor `h`, measurement `y` and noise `r`. The zero
-    /// entries of z and h are skipped, so a block-sparse pair costs O(L · nnz) plus the O(L²)
-    /// rank-one correction. On error (sizes, non-finite input, r + hᵀPz ≤ 0) nothing changes.
-    pub fn update(&mut self, z: &[f64], h: &[f64], y: f64, r: f64) -> Result<IvUpdate, KalmanError> {
+    /// Check z and h, compute P z and Pᵀh (skipping the zero entries of z and h) and return
+    /// r + hᵀPz. Changes nothing but the scratch.
+    fn prepare(&mut self, z: &[f64], h: &[f64], r: f64) -> Result<f64, KalmanError> {
         let n = self.dim();
         for (what, v) in [("instrument z", z), ("regressor h", h)] {
             if v.len() != n {
@@ -95,9 +60,6 @@ impl InstrumentalRls {
             if !v.iter().all(|x| x.is_finite()) {
                 return Err(KalmanError::NonFinite { what });
             }
-        }
-        if !y.is_finite() {
-            return Err(KalmanError::NonFinite { what: "measurement y" });
         }
         check_noise(r)?;
         self.nz_z.clear();
@@ -121,13 +83,18 @@ impl InstrumentalRls {
         if !(denominator > 0.0 && denominator.is_finite()) {
             return Err(KalmanError::NonPositiveInnovationVariance { s: denominator });
         }
-        let innovation = y - self.nz_h.iter().map(|&i| h[i] * self.mean[i]).sum::<f64>();
-        let step = innovation / denominator;
-        for (m, k) in self.mean.iter_mut().zip(&self.pz) {
-            *m += k * step;
-        }
+        Ok(denominator)
+    }
+
+    /// hᵀx over the non-zero entries of the prepared h.
+    fn h_dot(&self, h: &[f64], x: &[f64]) -> f64 {
+        self.nz_h.iter().map(|&i| h[i] * x[i]).sum()
+    }
+
+    /// P ← P − P z hᵀP / denominator, with the prepared P z and Pᵀh.
+    fn commit(&mut self, denominator: f64) {
         let inv = 1.0 / denominator;
-        for j in 0..n {
+        for j in 0..self.dim() {
             let c = self.pth[j] * inv;
             if c != 0.0 {
                 for (pij, u) in self.p.col_as_slice_mut(j).iter_mut().zip(&self.pz) {
@@ -135,6 +102,92 @@ impl InstrumentalRls {
                 }
             }
         }
+    }
+
+    fn validate(&self) -> Result<(), KalmanError> {
+        if (0..self.dim()).all(|j| self.p.col_as_slice(j).iter().all(|x| x.is_finite())) {
+            Ok(())
+        } else {
+            Err(KalmanError::NonFinite { what: "gain matrix P" })
+        }
+    }
+
+    fn memory_bytes(&self) -> usize {
+        let n = self.dim();
+        (n * n + 2 * n) * 8 + 2 * n * std::mem::size_of::<usize>()
+    }
+}
+
+/// Recursive instrumental-variable estimation of θ in y = hᵀθ + v with instrument z:
+///
+/// θ ← θ + P z (y − hᵀθ) / (r + hᵀPz),   P ← P − P z hᵀP / (r + hᵀPz)   (+ q I between steps).
+///
+/// With q = 0, after N steps θ solves (P₀⁻¹ + Σ z hᵀ/r) θ = P₀⁻¹θ₀ + Σ z y/r exactly — with
+/// z = φ(s,a) and h = φ(s,a) − γφ(s′,a*) that is recursive LSTD (Bradtke & Barto 1996), whose
+/// fixed point is the TD solution. The Kalman update with h as regressor (z = h, P symmetric)
+/// instead minimises the Bellman residual, which is biased towards flat values when the
+/// features cannot represent the value exactly (docs/algorithms.md). P is not a covariance
+/// (it is not symmetric), so this estimator offers no posterior uncertainty.
+#[derive(Clone, Debug)]
+pub struct InstrumentalRls {
+    mean: Vec<f64>,
+    gain: IvGain,
+}
+
+/// What one [`InstrumentalRls::update`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IvUpdate {
+    /// y − hᵀθ before the update.
+    pub innovation: f64,
+    /// r + hᵀPz, the denominator of the gain.
+    pub denominator: f64,
+}
+
+impl InstrumentalRls {
+    /// θ = 0, P = p₀ I of dimension `n`.
+    pub fn isotropic(n: usize, p0: f64) -> Self {
+        Self { mean: vec![0.0; n], gain: IvGain::isotropic(n, p0) }
+    }
+
+    /// Dimension.
+    pub fn dim(&self) -> usize {
+        self.mean.len()
+    }
+
+    /// θ̂.
+    pub fn mean(&self) -> &[f64] {
+        &self.mean
+    }
+
+    /// θ̂, mutably (e.g. to set θ₀).
+    pub fn mean_mut(&mut self) -> &mut [f64] {
+        &mut self.mean
+    }
+
+    /// The gain matrix P (not symmetric in general).
+    pub fn gain_matrix(&self) -> &Mat<f64> {
+        &self.gain.p
+    }
+
+    /// P ← P + q I (forgetting, the analogue of F = I, Q = q I).
+    pub fn predict_identity(&mut self, q: f64) -> Result<(), KalmanError> {
+        self.gain.predict(1.0, q)
+    }
+
+    /// One update with instrument `z`, regressor `h`, measurement `y` and noise `r`. The zero
+    /// entries of z and h are skipped, so a block-sparse pair costs O(L · nnz) plus the O(L²)
+    /// rank-one correction. On error (sizes, non-finite input, r + hᵀPz ≤ 0) nothing changes.
+    pub fn update(&mut self, z: &[f64], h: &[f64], y: f64, r: f64) -> Result<IvUpdate, KalmanError> {
+        if !y.is_finite() {
+            return Err(KalmanError::NonFinite { what: "measurement y" });
+        }
+        let denominator = self.gain.prepare(z, h, r)?;
+        let innovation = y - self.gain.h_dot(h, &self.mean);
+        let step = innovation / denominator;
+        for (m, k) in self.mean.iter_mut().zip(&self.gain.pz) {
+            *m += k * step;
+        }
+        self.gain.commit(denominator);
         Ok(IvUpdate { innovation, denominator })
     }
 
@@ -143,18 +196,131 @@ impl InstrumentalRls {
         if !self.mean.iter().all(|x| x.is_finite()) {
             return Err(KalmanError::NonFinite { what: "mean" });
         }
-        for j in 0..self.dim() {
-            if !self.p.col_as_slice(j).iter().all(|x| x.is_finite()) {
-                return Err(KalmanError::NonFinite { what: "gain matrix P" });
+        self.gain.validate()
+    }
+
+    /// Bytes held (θ̂, P and the scratch).
+    pub fn memory_bytes(&self) -> usize {
+        self.dim() * 8 + self.gain.memory_bytes()
+    }
+}
+
+/// Recursive instrumental-variable estimation of the successor matrix M in φ = M g + n, with
+/// g = φ(s,a) − γφ(s′,a′) and instrument z = φ(s,a): every row of M is an [`InstrumentalRls`]
+/// with the same regressor and instrument, so the rows share one gain matrix P and a step is
+///
+/// e = φ − M g,   M ← M + e (P z)ᵀ / (r + gᵀPz),   P ← P − P z gᵀP / (r + gᵀPz),
+///
+/// O(L²) like the Kalman [`crate::MatrixNormal`]. With q = 0, Mᵀ solves
+/// (P₀⁻¹ + Σ z gᵀ/r) Mᵀ = P₀⁻¹M₀ᵀ + Σ z φᵀ/r. So for any reward weights θ, w = Mᵀθ (with
+/// M₀ = 0) is exactly the LSTD solution for the fitted rewards φᵀθ: the successor-feature
+/// decomposition of recursive LSTD (docs/algorithms.md). M is a point estimate: P is not a
+/// covariance.
+#[derive(Clone, Debug)]
+pub struct InstrumentalSr {
+    m: Mat<f64>,
+    gain: IvGain,
+    // scratch: e = φ − M g and the gain column P z / (r + gᵀPz)
+    e: Vec<f64>,
+    k: Vec<f64>,
+}
+
+/// What one [`InstrumentalSr::update`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IvSrUpdate {
+    /// ‖φ − M g‖² before the update.
+    pub innovation_sq_norm: f64,
+    /// r + gᵀPz, the denominator of the gain.
+    pub denominator: f64,
+}
+
+impl InstrumentalSr {
+    /// M = m_diag · I and P = p₀ I, both L×L.
+    pub fn isotropic(l: usize, m_diag: f64, p0: f64) -> Self {
+        let mut m = Mat::<f64>::zeros(l, l);
+        for i in 0..l {
+            m[(i, i)] = m_diag;
+        }
+        Self { m, gain: IvGain::isotropic(l, p0), e: vec![0.0; l], k: vec![0.0; l] }
+    }
+
+    /// L.
+    pub fn dim(&self) -> usize {
+        self.e.len()
+    }
+
+    /// M̂.
+    pub fn mean(&self) -> &Mat<f64> {
+        &self.m
+    }
+
+    /// The shared gain matrix P (not symmetric in general).
+    pub fn gain_matrix(&self) -> &Mat<f64> {
+        &self.gain.p
+    }
+
+    /// M ← a M, P ← a² P + q I (the SR transition and forgetting of the Kalman filter's predict).
+    pub fn predict(&mut self, a: f64, q: f64) -> Result<(), KalmanError> {
+        self.gain.predict(a, q)?;
+        if a != 1.0 {
+            for j in 0..self.dim() {
+                self.m.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= a);
             }
         }
         Ok(())
     }
 
-    /// Bytes held (θ̂, P and the scratch).
+    /// One update with instrument `z`, regressor `g`, target `phi` and noise `r`; zero entries
+    /// of z and g are skipped. On error (sizes, non-finite input, r + gᵀPz ≤ 0) nothing changes.
+    pub fn update(&mut self, z: &[f64], g: &[f64], phi: &[f64], r: f64) -> Result<IvSrUpdate, KalmanError> {
+        let l = self.dim();
+        if phi.len() != l {
+            return Err(KalmanError::Dimension { what: "feature φ", expected: l, got: phi.len() });
+        }
+        if !phi.iter().all(|x| x.is_finite()) {
+            return Err(KalmanError::NonFinite { what: "feature φ" });
+        }
+        let denominator = self.gain.prepare(z, g, r)?;
+        // e = φ − M g from the columns of the non-zero g entries
+        self.e.copy_from_slice(phi);
+        for &j in &self.gain.nz_h {
+            let (col, gj) = (self.m.col_as_slice(j), g[j]);
+            for (e, c) in self.e.iter_mut().zip(col) {
+                *e -= c * gj;
+            }
+        }
+        let innovation_sq_norm: f64 = self.e.iter().map(|x| x * x).sum();
+        if !innovation_sq_norm.is_finite() {
+            return Err(KalmanError::NonFinite { what: "SR innovation φ − M g" });
+        }
+        let inv = 1.0 / denominator;
+        for (k, p) in self.k.iter_mut().zip(&self.gain.pz) {
+            *k = p * inv;
+        }
+        crate::kernels::rank1_add(&mut self.m, &self.e, &self.k);
+        self.gain.commit(denominator);
+        Ok(IvSrUpdate { innovation_sq_norm, denominator })
+    }
+
+    /// w = M̂ᵀθ into `out` (Q(s,a) = θᵀM̂φ(s,a) = wᵀφ(s,a)).
+    pub fn transpose_times(&self, theta: &[f64], out: &mut [f64]) {
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = crate::kernels::dot(self.m.col_as_slice(j), theta);
+        }
+    }
+
+    /// Every entry of M̂ and P finite.
+    pub fn validate(&self) -> Result<(), KalmanError> {
+        if !crate::kernels::mat_all_finite(&self.m) {
+            return Err(KalmanError::NonFinite { what: "successor matrix M" });
+        }
+        self.gain.validate()
+    }
+
+    /// Bytes held (M̂, P and the scratch).
     pub fn memory_bytes(&self) -> usize {
-        let n = self.dim();
-        (n * n + 3 * n) * 8 + 2 * n * std::mem::size_of::<usize>()
+        let l = self.dim();
+        (l * l + 2 * l) * 8 + self.gain.memory_bytes()
     }
 }
 
@@ -226,6 +392,99 @@ mod tests {
                 assert!((v - if i == j { 1.0 } else { 0.0 }).abs() < 1e-9, "(A P)[{i},{j}] = {v}");
             }
         }
+    }
+
+    /// A block-sparse LSTD-like pair (z = φ(s,a), g = φ(s,a) − γφ(s′,a′)) over `block`-sized blocks.
+    fn lstd_pair(rng: &mut rand_pcg::Pcg64, n: usize, block: usize, gamma: f64) -> (Vec<f64>, Vec<f64>) {
+        let (act, act_next) = (rng.random_range(0..n / block), rng.random_range(0..n / block));
+        let mut z = vec![0.0; n];
+        let mut g = vec![0.0; n];
+        for k in 0..block {
+            z[act * block + k] = rng.random_range(-1.0..1.0);
+            g[act * block + k] += z[act * block + k];
+            g[act_next * block + k] -= gamma * rng.random_range(-1.0..1.0);
+        }
+        (z, g)
+    }
+
+    /// With q = 0, after N updates Mᵀ solves (P₀⁻¹ + Σ z gᵀ/r) Mᵀ = P₀⁻¹M₀ᵀ + Σ z φᵀ/r,
+    /// column by column, here with M₀ = I and φ = z (the SR case).
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn sr_recursion_equals_the_batch_instrumental_solution() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let (n, block, p0, r, gamma) = (12, 4, 10.0, 2.0, 0.9);
+        let mut iv = InstrumentalSr::isotropic(n, 1.0, p0);
+        let mut a: Vec<Vec<f64>> =
+            (0..n).map(|i| (0..n).map(|j| if i == j { 1.0 / p0 } else { 0.0 }).collect()).collect();
+        // right-hand sides: column c of P₀⁻¹M₀ᵀ + Σ z φᵀ/r
+        let mut rhs: Vec<Vec<f64>> =
+            (0..n).map(|c| (0..n).map(|i| if i == c { 1.0 / p0 } else { 0.0 }).collect()).collect();
+        for _ in 0..200 {
+            let (z, g) = lstd_pair(&mut rng, n, block, gamma);
+            iv.update(&z, &g, &z, r).unwrap();
+            for i in 0..n {
+                for j in 0..n {
+                    a[i][j] += z[i] * g[j] / r;
+                }
+                for c in 0..n {
+                    rhs[c][i] += z[i] * z[c] / r;
+                }
+            }
+        }
+        for c in 0..n {
+            // column c of Mᵀ is row c of M
+            let want = solve(a.clone(), rhs[c].clone());
+            for (i, w) in want.iter().enumerate() {
+                let got = iv.mean()[(c, i)];
+                assert!((got - w).abs() < 1e-9 * (1.0 + w.abs()), "M[{c},{i}] = {got} vs {w}");
+            }
+        }
+    }
+
+    /// The successor-feature decomposition of LSTD: for any θ, M₀ = 0 and the same (z, g, r, q)
+    /// stream, Mᵀθ equals the instrumental estimate on the fitted rewards y = φᵀθ, step by step,
+    /// with forgetting (q > 0) too.
+    #[test]
+    fn sr_times_theta_is_lstd_on_fitted_rewards() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(8);
+        let (n, block, p0, r, q, gamma) = (15, 5, 10.0, 3.0, 1e-3, 0.95);
+        let theta: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let mut sr = InstrumentalSr::isotropic(n, 0.0, p0);
+        let mut td = InstrumentalRls::isotropic(n, p0);
+        let mut w = vec![0.0; n];
+        for _ in 0..300 {
+            let (z, g) = lstd_pair(&mut rng, n, block, gamma);
+            sr.predict(1.0, q).unwrap();
+            td.predict_identity(q).unwrap();
+            sr.update(&z, &g, &z, r).unwrap();
+            let fitted: f64 = z.iter().zip(&theta).map(|(a, b)| a * b).sum();
+            td.update(&z, &g, fitted, r).unwrap();
+        }
+        sr.transpose_times(&theta, &mut w);
+        for (got, want) in w.iter().zip(td.mean()) {
+            assert!((got - want).abs() < 1e-9 * (1.0 + want.abs()), "{got} vs {want}");
+        }
+        assert!(td.mean().iter().any(|x| x.abs() > 0.1), "a non-trivial solution");
+    }
+
+    #[test]
+    fn sr_bad_input_is_a_typed_error_and_changes_nothing() {
+        let mut iv = InstrumentalSr::isotropic(3, 1.0, 1.0);
+        let before = (iv.mean().clone(), iv.gain_matrix().clone());
+        let z = [1.0, 0.0, 0.0];
+        assert!(matches!(iv.update(&z, &z, &[1.0], 1.0), Err(KalmanError::Dimension { what: "feature φ", .. })));
+        assert!(matches!(iv.update(&z, &[0.0, f64::NAN, 0.0], &z, 1.0), Err(KalmanError::NonFinite { .. })));
+        assert!(matches!(
+            iv.update(&z, &[-1.0, 0.0, 0.0], &z, 0.5),
+            Err(KalmanError::NonPositiveInnovationVariance { .. })
+        ));
+        assert!(iv.predict(f64::INFINITY, 0.0).is_err());
+        assert!(iv.predict(1.0, -1.0).is_err());
+        assert_eq!((iv.mean().clone(), iv.gain_matrix().clone()), before);
+        iv.predict(0.5, 0.0).unwrap();
+        assert_eq!(iv.mean()[(0, 0)], 0.5);
+        assert_eq!(iv.gain_matrix()[(0, 0)], 0.25);
     }
 
     #[test]

@@ -43,7 +43,7 @@ pub use gaussian::{
     CovarianceForm, Gaussian, ProcessNoise, ScalarProjection, ScalarUpdate, Transition, VectorUpdate,
     gaussian_log_likelihood,
 };
-pub use instrumental::{InstrumentalRls, IvUpdate};
+pub use instrumental::{InstrumentalRls, InstrumentalSr, IvSrUpdate, IvUpdate};
 pub use matrix_normal::{MatrixNormal, SrProjection, SrUpdate};
 pub use packed::PackedSym;
 

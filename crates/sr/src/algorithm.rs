@@ -5,14 +5,15 @@ use makrl_core::{
     StepDiagnostics, argmax_with_tie, standard_normal,
 };
 use makrl_kalman::faer::{Mat, Side};
-use makrl_kalman::{DenseSrReference, Gaussian, MatrixNormal, ProcessNoise};
+use makrl_kalman::{DenseSrReference, Gaussian, InstrumentalSr, MatrixNormal, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank, SrMergedBank};
 use makrl_rbf::{Features, GradTerm, rgd_step, td_feature_sq_norm};
 use rand::RngExt;
 
-use crate::{M0, MakSrParams, SrError, SrTarget, Terminal, Theta0};
+use crate::{M0, MakSrParams, SrError, SrEstimator, SrTarget, Terminal, Theta0};
 
-/// Which filter holds M: the exact structured one, or the dense reference (tests only).
+/// Which Kalman filter holds M: the exact structured one, or the dense reference (tests only).
+/// The instrumental estimator ([`SrEstimator::Instrumental`]) has one form and needs `Structured`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum SrBackend {
     /// The Kronecker-structured filter, O(L²) per step (algorithms.md §1).
@@ -25,6 +26,7 @@ pub enum SrBackend {
 enum SrFilter {
     Structured(MatrixNormal),
     Dense(Box<DenseSrReference>),
+    Instrumental(InstrumentalSr),
 }
 
 /// One agent's MAK-SR learner.
@@ -55,6 +57,11 @@ pub struct MakSr {
     next_obs: Vec<f64>,
     scores: Vec<f64>,
     scratch: Vec<f64>,
+}
+
+/// UCB and info-gain asked of the instrumental SR estimator (`check()` refuses the pair).
+fn no_covariance() -> LearnerError {
+    LearnerError::Unsupported("this action rule needs the Kalman SR filter's covariance".into())
 }
 
 fn num(agent: Option<usize>, e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
@@ -107,9 +114,21 @@ impl MakSr {
             M0::Zero => 0.0,
             M0::Identity => 1.0,
         };
-        let sr = match backend {
-            SrBackend::Structured => SrFilter::Structured(MatrixNormal::isotropic(l, m_diag, params.p_m0)),
-            SrBackend::Dense => {
+        let sr = match (backend, params.estimator) {
+            (SrBackend::Structured, SrEstimator::Instrumental { .. }) => {
+                SrFilter::Instrumental(InstrumentalSr::isotropic(l, m_diag, params.p_m0))
+            }
+            (SrBackend::Dense, SrEstimator::Instrumental { .. }) => {
+                return Err(SrError::Param {
+                    field: "estimator",
+                    message: "the dense reference backend is a Kalman filter; the instrumental estimator has one form"
+                        .into(),
+                });
+            }
+            (SrBackend::Structured, SrEstimator::Kalman) => {
+                SrFilter::Structured(MatrixNormal::isotropic(l, m_diag, params.p_m0))
+            }
+            (SrBackend::Dense, SrEstimator::Kalman) => {
                 if params.sr_bank.is_some() {
                     return Err(SrError::Param {
                         field: "sr_bank",
@@ -174,6 +193,7 @@ impl MakSr {
         match &self.sr {
             SrFilter::Structured(f) => f.mean().clone(),
             SrFilter::Dense(f) => f.mean_matrix(),
+            SrFilter::Instrumental(f) => f.mean().clone(),
         }
     }
 
@@ -213,6 +233,7 @@ impl MakSr {
                     *wj = m.col_as_slice(j).iter().zip(theta).map(|(a, b)| a * b).sum();
                 }
             }
+            SrFilter::Instrumental(f) => f.transpose_times(theta, &mut self.w),
         }
     }
 
@@ -221,7 +242,7 @@ impl MakSr {
     }
 
     /// One SR filter step on φ = M g + n with φ(s,a) in `self.phi` and g in `self.g`
-    /// (Alg. 2 l.13). Returns ‖φ − M⁻g‖².
+    /// (Alg. 2 l.13; φ(s,a) is also the instrument of the instrumental estimator). Returns ‖φ − M⁻g‖².
     fn sr_update(&mut self) -> Result<f64, LearnerError> {
         let (p, phi, g) = (&self.params, &self.phi, &self.g);
         match &mut self.sr {
@@ -240,6 +261,13 @@ impl MakSr {
                 f.predict(p.sr_transition, &q).map_err(|e| num(None, e))?;
                 let up = f.update(g, phi, p.r_m, p.covariance_form).map_err(|e| num(None, e))?;
                 Ok(up.innovation.iter().map(|x| x * x).sum())
+            }
+            SrFilter::Instrumental(f) => {
+                let SrEstimator::Instrumental { r } = p.estimator else {
+                    return Err(LearnerError::Unsupported("SR filter and estimator disagree".into()));
+                };
+                f.predict(p.sr_transition, p.q_m).map_err(|e| num(None, e))?;
+                Ok(f.update(phi, g, phi, r).map_err(|e| num(None, e))?.innovation_sq_norm)
             }
         }
     }
@@ -267,6 +295,7 @@ impl MakSr {
         Ok(match &self.sr {
             SrFilter::Structured(f) => f.q_variance(self.theta.mean(), self.theta.cov(), &self.phi, &mut self.scratch),
             SrFilter::Dense(_) => self.theta.quadratic_form(&self.phi).map_err(|e| num(None, e))?,
+            SrFilter::Instrumental(_) => return Err(no_covariance()),
         })
     }
 
@@ -318,6 +347,7 @@ impl MakSr {
                     self.scores[a] = match &self.sr {
                         SrFilter::Structured(f) => f.row_cov().quadratic_form(&self.g),
                         SrFilter::Dense(_) => self.g.iter().map(|x| x * x).sum(),
+                        SrFilter::Instrumental(_) => return Err(no_covariance()),
                     };
                 }
                 Ok(argmax_with_tie(&self.scores).0)
@@ -474,6 +504,7 @@ impl AgentLearner for MakSr {
         let sr = match &self.sr {
             SrFilter::Structured(f) => f.memory_bytes(),
             SrFilter::Dense(_) => (l * l) * (l * l) * 8 + l * l * 8,
+            SrFilter::Instrumental(f) => f.memory_bytes(),
         };
         self.features.memory_bytes() + (l * l + l) * 8 + sr + 7 * l * 8
     }

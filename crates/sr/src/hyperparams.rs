@@ -26,6 +26,24 @@ pub enum SrTarget {
     Greedy,
 }
 
+/// How the successor matrix M is estimated from φ = M g + n.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SrEstimator {
+    /// The Kronecker-structured Kalman filter (Alg. 2 l.13, Eq. 11, Kronecker, SSpace) with
+    /// `r_m` or the `sr_bank`. It treats g as an exact regressor, so it minimises the residual
+    /// Σ‖φ − M g‖², which with approximate features is not the SR's TD solution (docs/algorithms.md).
+    Kalman,
+    /// Recursive instrumental-variable least squares with instrument φ(s,a) and one fixed noise
+    /// `r` ([`makrl_kalman::InstrumentalSr`]): the SR's TD fixed point, so w = Mᵀθ is recursive
+    /// LSTD on the fitted rewards φᵀθ. An extension beyond the paper; M has no posterior
+    /// covariance, so the UCB and information-gain rules are not available with it (Thompson
+    /// draws θ only and is).
+    Instrumental {
+        /// The measurement noise; with P_M,0 it sets the ridge P_M,0⁻¹ r on Σ φ gᵀ.
+        r: f64,
+    },
+}
+
 /// Initial successor matrix (ambiguities.md item 26).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum M0 {
@@ -59,6 +77,8 @@ pub struct MakSrParams {
     pub weight_rule: WeightRule,
     /// Covariance form of both filters.
     pub covariance_form: CovarianceForm,
+    /// How M is estimated (the paper: [`SrEstimator::Kalman`]).
+    pub estimator: SrEstimator,
     /// SR transition M ← a·M (item 30: 1; AKF-SR 0.9).
     pub sr_transition: f64,
     /// Q_M = q_M·I ⊗ I (item 26: 1e−2).
@@ -100,6 +120,7 @@ impl MakSrParams {
             r_candidates: PAPER_R_CANDIDATES.to_vec(),
             weight_rule: WeightRule::PaperEq25,
             covariance_form: CovarianceForm::Joseph,
+            estimator: SrEstimator::Kalman,
             sr_transition: 1.0,
             q_m: 1e-2,
             r_m: 1.0,
@@ -128,6 +149,7 @@ impl MakSrParams {
             r_candidates: PAPER_R_CANDIDATES.to_vec(),
             weight_rule: WeightRule::principled(),
             covariance_form: CovarianceForm::Joseph,
+            estimator: SrEstimator::Kalman,
             sr_transition: 1.0,
             q_m: 1e-4,
             r_m: 1.0,
@@ -177,6 +199,8 @@ impl MakSrBuilder {
         weight_rule: WeightRule,
         /// Override the covariance form.
         covariance_form: CovarianceForm,
+        /// Override the SR estimator.
+        estimator: SrEstimator,
         /// Override the SR transition a.
         sr_transition: f64,
         /// Override Q_M.
@@ -239,6 +263,21 @@ impl MakSrBuilder {
             }
         }
         p.action_rule.validate().map_err(|m| SrError::Param { field: "action_rule", message: m })?;
+        if let SrEstimator::Instrumental { r } = p.estimator {
+            if !(r.is_finite() && r > 0.0) {
+                return err("estimator", format!("the instrumental noise r = {r} must be positive"));
+            }
+            if p.sr_bank.is_some() {
+                return err("sr_bank", "the instrumental SR estimator uses one fixed r: set no r_M bank".into());
+            }
+            if matches!(p.action_rule, ActionRule::Ucb { .. } | ActionRule::InfoGain) {
+                return err(
+                    "action_rule",
+                    "UCB and info-gain need the Kalman SR filter's covariance; the instrumental estimator has none"
+                        .into(),
+                );
+            }
+        }
         p.rbf.validate()?;
         Ok(p)
     }

@@ -21,4 +21,4 @@ mod hyperparams;
 
 pub use algorithm::{MakSr, SrBackend};
 pub use errors::SrError;
-pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrTarget, Terminal, Theta0};
+pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrEstimator, SrTarget, Terminal, Theta0};
