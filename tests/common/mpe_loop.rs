@@ -146,23 +146,43 @@ pub fn guided_2v1() -> EnvConfig {
     c
 }
 
+/// `run(seed)` for every seed, spread over the machine's threads; results in seed order and
+/// independent of the thread count (each seed's run is self-contained).
+pub fn per_seed<T: Send>(seeds: &[u64], run: impl Fn(u64) -> T + Sync) -> Vec<T> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(seeds.len().max(1));
+    let mut out: Vec<Option<T>> = (0..seeds.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                let run = &run;
+                scope.spawn(move || {
+                    seeds.iter().enumerate().skip(t).step_by(threads).map(|(i, &s)| (i, run(s))).collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for h in handles {
+            for (i, v) in h.join().expect("a seed's run panicked") {
+                out[i] = Some(v);
+            }
+        }
+    });
+    out.into_iter().map(|v| v.expect("every seed ran")).collect()
+}
+
 /// Greedy test returns on `simple` (100 test episodes) after `train` training episodes, one per
 /// seed, for learners built by `make(env, seed)`.
 pub fn simple_test_returns<L: MultiAgentLearner>(
     seeds: &[u64],
     train: usize,
-    make: impl Fn(&Env, u64) -> L,
+    make: impl Fn(&Env, u64) -> L + Sync,
 ) -> Vec<f64> {
     let config = EnvConfig::mpe2(Scenario::Simple);
-    seeds
-        .iter()
-        .map(|&seed| {
-            let mut env = Env::new(config.clone()).unwrap();
-            let mut learner = make(&env, seed);
-            run_episodes(&mut env, &mut learner, Mode::Train, train, seed * 10_000, false);
-            mean_per_agent(&run_episodes(&mut env, &mut learner, Mode::Test, 100, TEST_SEED0, false))[0]
-        })
-        .collect()
+    per_seed(seeds, |seed| {
+        let mut env = Env::new(config.clone()).unwrap();
+        let mut learner = make(&env, seed);
+        run_episodes(&mut env, &mut learner, Mode::Train, train, seed * 10_000, false);
+        mean_per_agent(&run_episodes(&mut env, &mut learner, Mode::Test, 100, TEST_SEED0, false))[0]
+    })
 }
 
 /// Guided tag 2v1 with both teams learning for `train` episodes; then each team's greedy policy
@@ -172,24 +192,21 @@ pub fn simple_test_returns<L: MultiAgentLearner>(
 pub fn guided_2v1_gains<L: MultiAgentLearner>(
     seeds: &[u64],
     train: usize,
-    make: impl Fn(&Env, u64) -> L,
-    check: impl Fn(&L),
+    make: impl Fn(&Env, u64) -> L + Sync,
+    check: impl Fn(&L) + Sync,
 ) -> Vec<(f64, f64)> {
     let config = guided_2v1();
-    seeds
-        .iter()
-        .map(|&seed| {
-            let mut env = Env::new(config.clone()).unwrap();
-            let mut l = make(&env, seed);
-            run_episodes(&mut env, &mut l, Mode::Train, train, seed * 10_000, false);
-            check(&l);
-            let mut test = |random: [bool; 3]| {
-                mean_per_agent(&run_mixed(&mut env, &mut l, Mode::Test, 100, TEST_SEED0, false, &random))
-            };
-            let all_random = test([true, true, true]);
-            let predator = test([false, true, true])[0];
-            let prey = test([true, false, false]);
-            (predator - all_random[0], (prey[1] + prey[2] - all_random[1] - all_random[2]) / 2.0)
-        })
-        .collect()
+    per_seed(seeds, |seed| {
+        let mut env = Env::new(config.clone()).unwrap();
+        let mut l = make(&env, seed);
+        run_episodes(&mut env, &mut l, Mode::Train, train, seed * 10_000, false);
+        check(&l);
+        let mut test = |random: [bool; 3]| {
+            mean_per_agent(&run_mixed(&mut env, &mut l, Mode::Test, 100, TEST_SEED0, false, &random))
+        };
+        let all_random = test([true, true, true]);
+        let predator = test([false, true, true])[0];
+        let prey = test([true, false, false]);
+        (predator - all_random[0], (prey[1] + prey[2] - all_random[1] - all_random[2]) / 2.0)
+    })
 }

@@ -197,6 +197,18 @@ impl MakSr {
         }
     }
 
+    /// θ̂, P_θ and M̂ (and the gain matrix of the instrumental estimator) are finite, and P_θ is
+    /// symmetric with a non-negative diagonal.
+    pub fn validate(&self) -> Result<(), LearnerError> {
+        self.theta.validate().map_err(|e| num(None, e))?;
+        let finite = match &self.sr {
+            SrFilter::Structured(f) => makrl_kalman::kernels::mat_all_finite(f.mean()),
+            SrFilter::Dense(f) => makrl_kalman::kernels::mat_all_finite(&f.mean_matrix()),
+            SrFilter::Instrumental(f) => return f.validate().map_err(|e| num(None, e)),
+        };
+        if finite { Ok(()) } else { Err(LearnerError::NonFinite { agent: None, what: "successor matrix M".into() }) }
+    }
+
     /// (training decisions, ties of the paper rule among them) (item 2 F).
     pub fn tie_count(&self) -> (u64, u64) {
         (self.decisions, self.ties)

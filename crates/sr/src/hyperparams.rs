@@ -3,7 +3,7 @@
 use makrl_core::ActionRule;
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
-use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
+use makrl_rbf::{CovarianceKind, Layout, PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 
 use crate::SrError;
 
@@ -140,8 +140,60 @@ impl MakSrParams {
         })
     }
 
-    /// Every principled (P) choice of ambiguities.md.
+    /// Every principled (P) choice of ambiguities.md, plus three extensions beyond the paper
+    /// without which no setting we measured learned both control tasks (docs/algorithms.md):
+    /// the SR's TD fixed point instead of the residual solution ([`SrEstimator::Instrumental`],
+    /// r = 100), a reward filter with one fixed noise variance instead of the MMAE bank, and
+    /// RBFs on an additive grid of the observation's 2-D vectors. Exploration is ε-greedy
+    /// (ε = 0.1); Thompson sampling on θ is one override away (`action_rule`).
     pub fn principled() -> MakSrBuilder {
+        MakSrBuilder(MakSrParams {
+            gamma: 0.95,
+            // a stationary reward model: r(s,a) is a fixed function of the local observation
+            q_theta: 0.0,
+            p0: 10.0,
+            // One r_θ = 1 (ridge r_θ/P_θ,0 = 0.1). The bank over the paper's candidates re-weights
+            // every sample by the r its likelihood favours at that step, so the surprising
+            // samples (a catch, an exit) enter with the largest r and the least weight: on
+            // guided tag the predator's reward model then misses the catches (docs/algorithms.md).
+            r_candidates: vec![1.0],
+            weight_rule: WeightRule::principled(),
+            covariance_form: CovarianceForm::Joseph,
+            // w = Mᵀθ is then recursive LSTD on the fitted rewards φᵀθ (makrl_kalman::InstrumentalSr)
+            estimator: SrEstimator::Instrumental { r: 100.0 },
+            sr_transition: 1.0,
+            q_m: 1e-4,
+            r_m: 1.0,
+            p_m0: 10.0,
+            // M̂₀ = 0 (item 26 F), for which the LSTD correspondence is exact
+            m0: M0::Zero,
+            sr_bank: None,
+            sr_target: SrTarget::Greedy,
+            terminal: Terminal::Cut,
+            rgd: RgdParams {
+                mode: RgdMode::Principled { max_halvings: 4, min_variance: 0.05 },
+                lr_mu: 1e-5,
+                lr_sigma: 1e-5,
+            },
+            action_rule: ActionRule::EpsilonGreedy { epsilon: 0.1, min_epsilon: 0.1, decay: 1.0 },
+            theta0: Theta0::Zero,
+            // a 4 × 4 grid of 2-D Gaussians (σ = one spacing) on each 2-D vector of the raw
+            // observation over [−1.5, 1.5]² (items 16, 19), as MAK-TD's preset, with diagonal
+            // covariances: the grid is axis-aligned, and RGD on full covariances cost the
+            // 2v1 predator (+14.0 against +53.3 over 16 seeds; docs/algorithms.md)
+            rbf: RbfConfig {
+                layout: Layout::AdditiveGrid { group: 2, per_axis: 4, range: 1.5, width: 1.0 },
+                kind: CovarianceKind::Diagonal,
+                ..RbfConfig::default()
+            },
+        })
+    }
+
+    /// The previous principled preset: every P choice with the paper's Kalman SR filter (a bank
+    /// over r_M, M̂₀ = I), the MMAE bank on θ, UCB with the exact Var[Q], and 25 random RBFs
+    /// on the raw inputs. It learns go-to-landmark (−16.2 against random −41.6, 16 seeds) but
+    /// its guided-tag predator does worse than a random one (docs/algorithms.md).
+    pub fn principled_kalman() -> MakSrBuilder {
         MakSrBuilder(MakSrParams {
             gamma: 0.95,
             q_theta: 1e-4,
@@ -154,7 +206,7 @@ impl MakSrParams {
             q_m: 1e-4,
             r_m: 1.0,
             p_m0: 10.0,
-            // the γ = 0 SR as the prior mean (item 26 P option; better in every control run measured)
+            // the γ = 0 SR as the prior mean (item 26 P option; better in every Kalman run measured)
             m0: M0::Identity,
             sr_bank: Some(vec![0.01, 0.1, 1.0, 10.0]),
             sr_target: SrTarget::Greedy,

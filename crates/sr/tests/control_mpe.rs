@@ -1,4 +1,4 @@
-//! MAK-SR in MPE: single-agent go-to-landmark (`simple`) and the faithful preset on guided tag 2v1.
+//! MAK-SR learns to act in MPE: single-agent go-to-landmark (`simple`) and guided tag 2v1.
 
 #[path = "../../../tests/common/mpe_loop.rs"]
 mod mpe_loop;
@@ -19,32 +19,67 @@ fn learners(env: &Env, params: MakSrParams, seed: u64) -> Independent<MakSr> {
 
 const SEEDS: [u64; 16] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16];
 
-/// Measured over these 16 seeds (400 training episodes): every seed beats a uniform random
-/// policy (worst −29.7 vs −41.6), mean −16.2 (61 % better; standing still scores −35.3, a
-/// hand-written controller −8.3, DQN −8.4).
-#[test]
-fn principled_mak_sr_goes_to_the_landmark() {
+/// Every seed beats random and the mean beats it by ≥ 40 %.
+fn assert_goes_to_the_landmark(params: MakSrParams) {
     let random = random_returns(&EnvConfig::mpe2(Scenario::Simple), 100, TEST_SEED0)[0];
-    let tests =
-        simple_test_returns(&SEEDS, 400, |env, seed| learners(env, MakSrParams::principled().check().unwrap(), seed));
+    let tests = simple_test_returns(&SEEDS, 400, |env, seed| learners(env, params.clone(), seed));
     let mean = tests.iter().sum::<f64>() / tests.len() as f64;
     eprintln!("simple: greedy test returns {tests:.1?}, mean {mean:.2} vs uniform random {random:.2}");
     assert!(tests.iter().all(|t| *t > random), "a seed does not beat random {random}: {tests:?}");
     assert!(mean > random + 0.4 * random.abs(), "mean {mean} does not beat random {random} by 40 %");
 }
 
-/// Both teams learn together on guided tag 2v1; each team is then tested against random
-/// opponents. Asserted: 300 training episodes leave every filter valid. Reported, not asserted:
-/// over 16 seeds the learned prey gains +1.6 on average (11 of 16 seeds positive) and the
-/// learned predator loses −16.1, so control on this task is not shown (with the additive-grid
-/// features that make MAK-TD learn this task, the predator still loses: −22.1, 0 of 16 seeds).
+/// Measured over these 16 seeds (400 training episodes): every seed beats a uniform random
+/// policy (worst −25.9 vs −41.6), mean −19.61 (53 % better; standing still scores −35.3, a
+/// hand-written controller −8.3, DQN −8.4).
 #[test]
-fn principled_mak_sr_on_guided_tag_2v1_stays_sound_and_reports_its_gains() {
+fn principled_mak_sr_goes_to_the_landmark() {
+    assert_goes_to_the_landmark(MakSrParams::principled().check().unwrap());
+}
+
+/// The previous principled preset (Kalman SR filter, UCB, 25 random RBFs) learns this task too:
+/// every seed beats random (worst −29.7), mean −16.2.
+#[test]
+fn principled_kalman_mak_sr_goes_to_the_landmark() {
+    assert_goes_to_the_landmark(MakSrParams::principled_kalman().check().unwrap());
+}
+
+/// The principled preset on guided tag 2v1: both teams learn together for 300 episodes, then
+/// each team's greedy policy plays 100 test episodes against uniform random opponents and is
+/// compared with a uniform random policy in its place (all else equal). Measured over these 16
+/// seeds: the predator gains +53.3 per episode on average (16 of 16 seeds positive; a random
+/// predator scores +3.8), the prey +6.62 each (14 of 16; a random prey scores −27.8).
+#[test]
+fn principled_mak_sr_beats_random_on_guided_tag_2v1() {
+    let gains = guided_2v1_gains(
+        &SEEDS,
+        300,
+        |env, seed| learners(env, MakSrParams::principled().check().unwrap(), seed),
+        |l| l.agents().iter().for_each(|a| assert!(a.validate().is_ok())),
+    );
+    let n = gains.len() as f64;
+    let predator = gains.iter().map(|g| g.0).sum::<f64>() / n;
+    let prey = gains.iter().map(|g| g.1).sum::<f64>() / n;
+    let positive = |f: fn(&(f64, f64)) -> f64| gains.iter().filter(|g| f(g) > 0.0).count();
+    let (pred_pos, prey_pos) = (positive(|g| g.0), positive(|g| g.1));
+    eprintln!(
+        "guided 2v1: gain over random: predator {predator:.2} ({pred_pos}/16 seeds positive), prey {prey:.2} \
+         ({prey_pos}/16); per seed {gains:.1?}"
+    );
+    assert!(predator > 30.0 && pred_pos >= 14, "predator gain {predator}, {pred_pos} seeds positive");
+    assert!(prey > 3.0 && prey_pos >= 12, "prey gain {prey}, {prey_pos} seeds positive");
+}
+
+/// The previous principled preset (Kalman SR filter, MMAE bank on θ, UCB, 25 random RBFs) on the
+/// same protocol: its predator does worse than a random one. Asserted: 300 training episodes
+/// leave every filter valid. Reported (measured over 16 seeds): predator −16.1, prey +1.6.
+#[test]
+fn principled_kalman_mak_sr_on_guided_tag_2v1_stays_sound() {
     let gains = guided_2v1_gains(
         &SEEDS[..4],
         300,
-        |env, seed| learners(env, MakSrParams::principled().check().unwrap(), seed),
-        |l| l.agents().iter().for_each(|a| assert!(a.theta().validate().is_ok())),
+        |env, seed| learners(env, MakSrParams::principled_kalman().check().unwrap(), seed),
+        |l| l.agents().iter().for_each(|a| assert!(a.validate().is_ok())),
     );
     for (seed, (predator, prey)) in SEEDS.iter().zip(&gains) {
         eprintln!("guided 2v1, seed {seed}: gain over random: predator {predator:.1}, prey {prey:.1}");
@@ -62,7 +97,7 @@ fn faithful_mak_sr_runs_the_paper_protocol() {
     assert_eq!(returns.len(), 30);
     let (mut decisions, mut ties) = (0, 0);
     for agent in learner.agents() {
-        assert!(agent.theta().validate().is_ok());
+        assert!(agent.validate().is_ok());
         let (d, t) = agent.tie_count();
         decisions += d;
         ties += t;
