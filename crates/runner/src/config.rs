@@ -110,8 +110,10 @@ pub struct Overrides {
     /// The training action rule (MAK-TD, MAK-SR), e.g. `{ rule = "epsilon-greedy", ... }`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub action_rule: Option<makrl_core::ActionRule>,
-    /// How MAK-TD estimates θ: `{ kind = "kalman" }` (Alg. 1, MMAE over the R candidates) or
-    /// `{ kind = "instrumental", r = 100.0 }` (the TD fixed point; `makrl_td::Estimator`).
+    /// How MAK-TD estimates θ, or MAK-SR the successor matrix M: `{ kind = "kalman" }` (the
+    /// paper's filters: Alg. 1 with MMAE over the R candidates; Alg. 2 l.13 with `r_m` or
+    /// `sr_bank`) or `{ kind = "instrumental", r = 100.0 }` (the TD fixed point;
+    /// `makrl_td::Estimator`, `makrl_sr::SrEstimator`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub estimator: Option<EstimatorOverride>,
     /// SR process noise Q_M = q_M·I (MAK-SR).
@@ -143,7 +145,7 @@ pub struct Overrides {
     pub hidden: Option<Vec<usize>>,
 }
 
-/// The `estimator` override of MAK-TD.
+/// The `estimator` override of MAK-TD and MAK-SR.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum EstimatorOverride {

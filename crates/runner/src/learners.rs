@@ -49,7 +49,7 @@ fn set_fields(o: &Overrides) -> Vec<(&'static str, &'static [LearnerKind])> {
         ("rgd_lr_mu", o.rgd_lr_mu.is_some(), KALMAN),
         ("rgd_lr_sigma", o.rgd_lr_sigma.is_some(), KALMAN),
         ("action_rule", o.action_rule.is_some(), KALMAN),
-        ("estimator", o.estimator.is_some(), TD),
+        ("estimator", o.estimator.is_some(), KALMAN),
         ("q_m", o.q_m.is_some(), SR),
         ("r_m", o.r_m.is_some(), SR),
         ("sr_bank", o.sr_bank.is_some(), SR),
@@ -180,7 +180,13 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
             let b =
                 if cfg.preset == PresetName::Faithful { MakSrParams::faithful() } else { MakSrParams::principled() };
             let (b, cur) = kalman_overrides!(b);
+            let estimator = match o.estimator {
+                None => cur.estimator,
+                Some(EstimatorOverride::Kalman) => makrl_sr::SrEstimator::Kalman,
+                Some(EstimatorOverride::Instrumental { r }) => makrl_sr::SrEstimator::Instrumental { r },
+            };
             let b = b
+                .estimator(estimator)
                 .q_m(o.q_m.unwrap_or(cur.q_m))
                 .r_m(o.r_m.unwrap_or(cur.r_m))
                 .sr_bank(o.sr_bank.clone().or(cur.sr_bank));

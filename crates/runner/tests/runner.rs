@@ -298,6 +298,33 @@ fn overrides_change_the_learner_and_its_config_hash() {
     assert_ne!(a.train, v.train);
 }
 
+/// MAK-SR's `estimator` override: the principled preset's instrumental SR estimator against the
+/// paper's Kalman filter (single r_M) on the same scenario.
+#[test]
+fn the_sr_estimator_override_switches_the_successor_filter() {
+    let sr = |lines: &str| {
+        let table =
+            format!("[algorithms.mak-sr]\nlearner = \"mak-sr\"\npreset = \"principled\"\n{lines}\n\n[algorithms.dqn]");
+        Scenario::parse(Path::new("tiny.toml"), &TINY.replace("[algorithms.dqn]", &table)).unwrap()
+    };
+    let iv = sr("");
+    let kalman = sr("overrides = { estimator = { kind = \"kalman\" } }");
+    assert_ne!(iv.config_hash("mak-sr"), kalman.config_hash("mak-sr"));
+    let a = makrl_runner::run_repeat(&iv, "mak-sr", 0).unwrap();
+    let b = makrl_runner::run_repeat(&kalman, "mak-sr", 0).unwrap();
+    assert_ne!(a.train, b.train);
+    // the instrumental filter holds M and a full gain matrix P; the Kalman filter M and a packed S
+    for (x, y) in a.memory_bytes.iter().zip(&b.memory_bytes) {
+        assert!(x > y, "{x} > {y}");
+    }
+    // the principled reward filter is a bank of one: its weight is 1
+    for e in &a.train {
+        for w in e.mmae_weights.iter().map(|w| w.as_ref().unwrap()) {
+            assert_eq!(w.as_slice(), &[1.0]);
+        }
+    }
+}
+
 /// The scenario-file example in README is a valid scenario file.
 #[test]
 fn the_readme_scenario_example_is_valid() {

@@ -2,8 +2,9 @@
 //! structured SR filter against the dense one inside the learner, and parameter checks.
 
 use makrl_core::{ActContext, Action, ActionRule, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
+use makrl_kalman::InstrumentalRls;
 use makrl_rbf::{RbfConfig, RgdMode, RgdParams, WidthInit};
-use makrl_sr::{MakSr, MakSrParams, SrBackend, SrTarget};
+use makrl_sr::{MakSr, MakSrParams, SrBackend, SrEstimator, SrTarget};
 use rand::{RngExt, SeedableRng};
 
 /// One action, s' = s, r = s + 1; a new start state every 10 steps on average (episode end).
@@ -39,10 +40,10 @@ fn rms_error(learner: &MakSr) -> f64 {
         .sqrt()
 }
 
-/// The principled preset with fixed features (λ = 0 isolates the filters; RGD is tested in
+/// A principled preset with fixed features (λ = 0 isolates the filters; RGD is tested in
 /// makrl-rbf), no exploration (one action) and slow process noise for a stationary task.
-fn eval_params() -> makrl_sr::MakSrBuilder {
-    MakSrParams::principled()
+fn eval_params(preset: makrl_sr::MakSrBuilder) -> makrl_sr::MakSrBuilder {
+    preset
         .q_theta(1e-6)
         .q_m(1e-6)
         .rgd(RgdParams { mode: RgdMode::Principled { max_halvings: 4, min_variance: 0.05 }, lr_mu: 0.0, lr_sigma: 0.0 })
@@ -50,25 +51,94 @@ fn eval_params() -> makrl_sr::MakSrBuilder {
         .action_rule(ActionRule::EpsilonGreedy { epsilon: 0.0, min_epsilon: 0.0, decay: 1.0 })
 }
 
+/// Both SR estimators: the Kalman filter (the `principled_kalman` preset) and the instrumental
+/// one (the `principled` preset, with r = 0.1 so that the prior's pull is gone by 2·10⁴ steps,
+/// as in makrl-td's evaluation test).
 #[test]
 fn mak_sr_converges_to_the_true_value_function() {
-    for target in [SrTarget::Greedy, SrTarget::NextActionTaken] {
-        for seed in [1, 2, 3] {
-            let mut learner =
-                MakSr::new(eval_params().sr_target(target).check().unwrap(), 1, 1, SeedTree::new(seed)).unwrap();
-            run(&mut learner, 20_000, seed);
-            let rms = rms_error(&learner);
-            eprintln!("{target:?}, seed {seed}: RMS value error {rms:.4}");
-            // tolerance: 0.5 on values spanning 0..40
-            assert!(rms < 0.5, "{target:?}, seed {seed}: RMS value error {rms}");
+    let presets = [
+        ("kalman", eval_params(MakSrParams::principled_kalman())),
+        ("instrumental", eval_params(MakSrParams::principled()).estimator(SrEstimator::Instrumental { r: 0.1 })),
+    ];
+    for (name, preset) in presets {
+        for target in [SrTarget::Greedy, SrTarget::NextActionTaken] {
+            for seed in [1, 2, 3] {
+                let params = preset.clone().sr_target(target).check().unwrap();
+                let mut learner = MakSr::new(params, 1, 1, SeedTree::new(seed)).unwrap();
+                run(&mut learner, 20_000, seed);
+                let rms = rms_error(&learner);
+                eprintln!("{name}, {target:?}, seed {seed}: RMS value error {rms:.4}");
+                // tolerance: 0.5 on values spanning 0..40
+                assert!(rms < 0.5, "{name}, {target:?}, seed {seed}: RMS value error {rms}");
+            }
         }
     }
+}
+
+/// Inside the learner, the instrumental estimator's Q is recursive LSTD on the fitted rewards:
+/// replaying the same (φ(s,a), φ(s′,a′)) stream into a plain [`InstrumentalRls`] with targets
+/// φᵀθ̂ (θ̂ the learner's final reward weights) and the same forgetting gives the learner's
+/// values, to round-off (M̂₀ = 0; the algebra is unit-tested in makrl-kalman).
+#[test]
+fn instrumental_mak_sr_is_lstd_on_its_fitted_rewards() {
+    let (r, q_m, p_m0, gamma) = (0.5, 1e-4, 10.0, 0.9);
+    let params = eval_params(MakSrParams::principled())
+        .estimator(SrEstimator::Instrumental { r })
+        .q_m(q_m)
+        .p_m0(p_m0)
+        .gamma(gamma)
+        .check()
+        .unwrap();
+    assert_eq!(params.m0, makrl_sr::M0::Zero);
+    let mut learner = MakSr::new(params, 1, 1, SeedTree::new(4)).unwrap();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+    let mut diag = StepDiagnostics::default();
+    let l = learner.features().len();
+    let mut stream = Vec::new();
+    let mut s = vec![rng.random_range(-1.0..1.0)];
+    for _ in 0..3_000 {
+        let a = learner.act(&s, Mode::Train, ActContext { agent: 0, lookahead: None }).unwrap();
+        let next = vec![(0.8 * s[0] + rng.random_range(-0.3..0.3)).clamp(-1.0, 1.0)];
+        let t = AgentTransition {
+            agent: 0,
+            observation: &s,
+            action: a,
+            reward: s[0] + 1.0,
+            next_observation: &next,
+            terminal: false,
+            episode_end: false,
+        };
+        learner.learn(&t, &mut diag).unwrap();
+        let (mut phi, mut phi_next) = (vec![0.0; l], vec![0.0; l]);
+        learner.features().dense_into(&s, 0, &mut phi).unwrap();
+        learner.features().dense_into(&next, 0, &mut phi_next).unwrap();
+        stream.push((phi, phi_next));
+        s = next;
+    }
+    let theta = learner.theta().mean().to_vec();
+    let mut lstd = InstrumentalRls::isotropic(l, p_m0);
+    for (phi, phi_next) in &stream {
+        let g: Vec<f64> = phi.iter().zip(phi_next).map(|(x, y)| x - gamma * y).collect();
+        let fitted: f64 = phi.iter().zip(&theta).map(|(x, t)| x * t).sum();
+        lstd.predict_identity(q_m).unwrap();
+        lstd.update(phi, &g, fitted, r).unwrap();
+    }
+    let mut worst = 0.0f64;
+    for i in 0..=20 {
+        let x = [-1.0 + 0.1 * i as f64];
+        let mut phi = vec![0.0; l];
+        learner.features().dense_into(&x, 0, &mut phi).unwrap();
+        let want: f64 = phi.iter().zip(lstd.mean()).map(|(a, b)| a * b).sum();
+        let got = learner.q_value(&x, 0).unwrap();
+        worst = worst.max((got - want).abs() / (1.0 + want.abs()));
+    }
+    assert!(worst < 1e-9, "learner Q and LSTD on fitted rewards differ by {worst:e} (relative)");
 }
 
 /// Structured SR = dense SR inside the learner (L = 2 × 3 = 6, so vec(M) has 36 entries).
 #[test]
 fn structured_sr_equals_dense_sr_inside_the_learner() {
-    let params = MakSrParams::principled()
+    let params = MakSrParams::principled_kalman()
         .sr_bank(None)
         .rbf(RbfConfig { n_rbf: 2, ..RbfConfig::default() })
         .action_rule(ActionRule::EpsilonGreedy { epsilon: 0.3, min_epsilon: 0.3, decay: 1.0 })
@@ -113,6 +183,19 @@ fn structured_sr_equals_dense_sr_inside_the_learner() {
 fn presets_validate_and_bad_parameters_are_named() {
     assert!(MakSrParams::faithful().check().is_ok());
     assert!(MakSrParams::principled().check().is_ok());
+    assert!(MakSrParams::principled_kalman().check().is_ok());
+    let err = MakSrParams::principled().sr_bank(Some(vec![1.0])).check().unwrap_err();
+    assert!(err.to_string().contains("`sr_bank`"), "{err}");
+    let err = MakSrParams::principled().estimator(SrEstimator::Instrumental { r: 0.0 }).check().unwrap_err();
+    assert!(err.to_string().contains("`estimator`"), "{err}");
+    for rule in [ActionRule::Ucb { beta: 1.0, half_life: 10.0 }, ActionRule::InfoGain] {
+        let err = MakSrParams::principled().action_rule(rule).check().unwrap_err();
+        assert!(err.to_string().contains("`action_rule`"), "{err}");
+    }
+    assert!(MakSrParams::principled().action_rule(ActionRule::Thompson).check().is_ok());
+    let iv = MakSrParams::principled().check().unwrap();
+    let err = MakSr::with_backend(iv, 2, 2, SeedTree::new(1), SrBackend::Dense).unwrap_err();
+    assert!(err.to_string().contains("`estimator`"), "{err}");
     let err = MakSrParams::principled().r_m(-1.0).check().unwrap_err();
     assert!(err.to_string().contains("`r_m`"), "{err}");
     let err = MakSrParams::principled().sr_bank(Some(vec![])).check().unwrap_err();
