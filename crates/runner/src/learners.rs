@@ -36,7 +36,6 @@ fn set_fields(o: &Overrides) -> Vec<(&'static str, &'static [LearnerKind])> {
     const SR: &[LearnerKind] = &[MakSr];
     const DNN: &[LearnerKind] = &[Dqn, Ddpg, Maddpg];
     const ALL: &[LearnerKind] = &[MakTd, MakSr, Dqn, Ddpg, Maddpg];
-    const TD: &[LearnerKind] = &[MakTd];
     let fields: [(&str, bool, &[LearnerKind]); 21] = [
         ("gamma", o.gamma.is_some(), ALL),
         ("q_theta", o.q_theta.is_some(), KALMAN),

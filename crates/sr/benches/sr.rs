@@ -1,5 +1,6 @@
 //! One MAK-SR learning step (act + learn) at the paper's sizes, L = 50 (9 RBFs), M = 8, d = 12,
-//! and at the principled preset's own size (25 RBFs: L = 130).
+//! with the Kalman SR filter; at the previous principled preset's size (25 RBFs: L = 130); and
+//! at the principled preset's own size (instrumental SR filter on the additive grid, L = 485).
 
 #[path = "../../../tests/common/learner_bench.rs"]
 mod learner_bench;
@@ -9,17 +10,29 @@ use makrl_core::SeedTree;
 use makrl_sr::{MakSr, MakSrParams};
 
 fn step(c: &mut Criterion) {
+    // the paper's size: the Kalman SR filter (with its r_M bank) on 9 random RBFs
     learner_bench::bench_step(c, "mak_sr_step_L50_M8_d12", "MAK-SR", &learner_bench::ALL_RULES, |rule| {
-        let principled = MakSrParams::principled();
-        let rbf = makrl_rbf::RbfConfig { n_rbf: 9, ..principled.current().rbf };
-        MakSr::new(principled.rbf(rbf).action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
+        let kalman = MakSrParams::principled_kalman();
+        let rbf = makrl_rbf::RbfConfig { n_rbf: 9, ..kalman.current().rbf };
+        MakSr::new(kalman.rbf(rbf).action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
             .expect("learner")
     });
     learner_bench::bench_step(
         c,
-        "mak_sr_step_principled_L130_M8_d12",
-        "MAK-SR (25 RBFs)",
+        "mak_sr_kalman_step_L130_M8_d12",
+        "MAK-SR (Kalman, 25 RBFs)",
         &learner_bench::ALL_RULES,
+        |rule| {
+            let params = MakSrParams::principled_kalman().action_rule(rule);
+            MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
+    // the preset itself; no UCB: the instrumental SR estimate has no posterior covariance
+    learner_bench::bench_step(
+        c,
+        "mak_sr_principled_step_L485_M8_d12",
+        "MAK-SR (preset)",
+        &learner_bench::ALL_RULES[1..],
         |rule| {
             MakSr::new(MakSrParams::principled().action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
                 .expect("learner")

@@ -7,11 +7,14 @@
 //! * the successor matrix M with m(s,a) = M φ(s,a) (Eq. linear_SR) estimated by the exact
 //!   Kronecker-structured Kalman filter on φ = M g + n, g = φ(s,a) − γ φ(s',a')
 //!   (Eq. 11, Kronecker, SSpace; algorithms.md §1; Alg. 2 l.13), optionally with a bank over
-//!   r_M (item 25 P);
+//!   r_M (item 25 P) — or, beyond the paper, by recursive instrumental variables
+//!   ([`SrEstimator::Instrumental`], the SR's TD fixed point: w = Mᵀθ is then recursive LSTD on
+//!   the fitted rewards φᵀθ);
 //! * Q(s,a) = θᵀ M φ(s,a) (Eq. Q_estimation);
 //! * a restricted-gradient step on the RBFs on the reward loss Eq. 30 (Alg. 2 l.14).
 //!
-//! Presets [`MakSrParams::faithful`] and [`MakSrParams::principled`], overridable through
+//! Presets [`MakSrParams::faithful`], [`MakSrParams::principled`] (the instrumental estimator)
+//! and [`MakSrParams::principled_kalman`] (the Kalman SR filter with UCB), overridable through
 //! [`MakSrBuilder`].
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
