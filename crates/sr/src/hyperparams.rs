@@ -190,7 +190,7 @@ impl MakSrParams {
     }
 
     /// The previous principled preset: every P choice with the paper's Kalman SR filter (a bank
-    /// over r_M, M̂₀ = I), the MMAE bank on θ, UCB with the exact Var[Q], and 25 random RBFs
+    /// over r_M, M̂₀ = I), the MMAE bank on θ, UCB with the exact Var(Q), and 25 random RBFs
     /// on the raw inputs. It learns go-to-landmark (−16.2 against random −41.6, 16 seeds) but
     /// its guided-tag predator does worse than a random one (docs/algorithms.md).
     pub fn principled_kalman() -> MakSrBuilder {
