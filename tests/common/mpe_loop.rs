@@ -210,3 +210,20 @@ pub fn guided_2v1_gains<L: MultiAgentLearner>(
         (predator - all_random[0], (prey[1] + prey[2] - all_random[1] - all_random[2]) / 2.0)
     })
 }
+
+/// Per-seed 2v1 gains summarised and printed: (predator mean, seeds with a positive predator
+/// gain, prey mean, seeds with a positive prey gain).
+pub fn gain_summary(gains: &[(f64, f64)]) -> (f64, usize, f64, usize) {
+    let n = gains.len() as f64;
+    let predator = gains.iter().map(|g| g.0).sum::<f64>() / n;
+    let prey = gains.iter().map(|g| g.1).sum::<f64>() / n;
+    let pred_pos = gains.iter().filter(|g| g.0 > 0.0).count();
+    let prey_pos = gains.iter().filter(|g| g.1 > 0.0).count();
+    eprintln!(
+        "guided 2v1: gain over random: predator {predator:.2} ({pred_pos}/{} seeds positive), prey {prey:.2} \
+         ({prey_pos}/{}); per seed {gains:.1?}",
+        gains.len(),
+        gains.len()
+    );
+    (predator, pred_pos, prey, prey_pos)
+}

@@ -35,6 +35,11 @@ pub enum ActionRule {
 }
 
 impl ActionRule {
+    /// ε-greedy with a constant ε.
+    pub fn constant_epsilon(epsilon: f64) -> Self {
+        ActionRule::EpsilonGreedy { epsilon, min_epsilon: epsilon, decay: 1.0 }
+    }
+
     /// β_t of the UCB rule after `t` training steps (0 for the other rules).
     pub fn ucb_beta(&self, t: u64) -> f64 {
         match *self {

@@ -49,6 +49,14 @@ pub struct RgdParams {
     pub lr_sigma: f64,
 }
 
+impl RgdParams {
+    /// The principled rule (exact gradient, Cholesky guard with 4 step halvings, axis-variance
+    /// floor 0.05; items 11–13 P) with step size `lr` for both centres and widths.
+    pub fn principled(lr: f64) -> Self {
+        Self { mode: RgdMode::Principled { max_halvings: 4, min_variance: 0.05 }, lr_mu: lr, lr_sigma: lr }
+    }
+}
+
 /// What one RGD step did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RgdReport {

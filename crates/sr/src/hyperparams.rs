@@ -170,12 +170,8 @@ impl MakSrParams {
             sr_bank: None,
             sr_target: SrTarget::Greedy,
             terminal: Terminal::Cut,
-            rgd: RgdParams {
-                mode: RgdMode::Principled { max_halvings: 4, min_variance: 0.05 },
-                lr_mu: 1e-5,
-                lr_sigma: 1e-5,
-            },
-            action_rule: ActionRule::EpsilonGreedy { epsilon: 0.1, min_epsilon: 0.1, decay: 1.0 },
+            rgd: RgdParams::principled(1e-5),
+            action_rule: ActionRule::constant_epsilon(0.1),
             theta0: Theta0::Zero,
             // a 4 × 4 grid of 2-D Gaussians (σ = one spacing) on each 2-D vector of the raw
             // observation over [−1.5, 1.5]² (items 16, 19), as MAK-TD's preset, with diagonal
@@ -211,11 +207,7 @@ impl MakSrParams {
             sr_bank: Some(vec![0.01, 0.1, 1.0, 10.0]),
             sr_target: SrTarget::Greedy,
             terminal: Terminal::Cut,
-            rgd: RgdParams {
-                mode: RgdMode::Principled { max_halvings: 4, min_variance: 0.05 },
-                lr_mu: 1e-5,
-                lr_sigma: 1e-5,
-            },
+            rgd: RgdParams::principled(1e-5),
             action_rule: ActionRule::Ucb { beta: 2.0, half_life: 5_000.0 },
             theta0: Theta0::Zero,
             // 25 RBFs on the raw inputs with Σ₀ = (d/2)·I (items 14, 16 P, 19): on the

@@ -132,12 +132,8 @@ impl MakTdParams {
             loss: TdLoss::TdSemiGradient,
             // Small rates: the exact gradient carries θ (values of tens in MPE); larger rates
             // degraded every control run we measured (docs/algorithms.md).
-            rgd: RgdParams {
-                mode: RgdMode::Principled { max_halvings: 4, min_variance: 0.05 },
-                lr_mu: 1e-5,
-                lr_sigma: 1e-5,
-            },
-            action_rule: ActionRule::EpsilonGreedy { epsilon: 0.1, min_epsilon: 0.1, decay: 1.0 },
+            rgd: RgdParams::principled(1e-5),
+            action_rule: ActionRule::constant_epsilon(0.1),
             theta0: Theta0::Zero,
             // a 4 × 4 grid of 2-D Gaussians (σ = one spacing) on each 2-D vector of the raw
             // observation over [−1.5, 1.5]² (items 16, 19): 96 RBFs on 12 components

@@ -49,15 +49,7 @@ fn principled_mak_td_beats_random_on_guided_tag_2v1() {
         |env, seed| learners(env, MakTdParams::principled().check().unwrap(), seed),
         |l| l.agents().iter().for_each(|a| assert!(a.theta().validate().is_ok())),
     );
-    let n = gains.len() as f64;
-    let predator = gains.iter().map(|g| g.0).sum::<f64>() / n;
-    let prey = gains.iter().map(|g| g.1).sum::<f64>() / n;
-    let positive = |f: fn(&(f64, f64)) -> f64| gains.iter().filter(|g| f(g) > 0.0).count();
-    let (pred_pos, prey_pos) = (positive(|g| g.0), positive(|g| g.1));
-    eprintln!(
-        "guided 2v1: gain over random: predator {predator:.2} ({pred_pos}/16 seeds positive), prey {prey:.2} \
-         ({prey_pos}/16); per seed {gains:.1?}"
-    );
+    let (predator, pred_pos, prey, prey_pos) = gain_summary(&gains);
     assert!(predator > 20.0 && pred_pos >= 13, "predator gain {predator}, {pred_pos} seeds positive");
     assert!(prey > 5.0 && prey_pos >= 12, "prey gain {prey}, {prey_pos} seeds positive");
 }
