@@ -27,6 +27,18 @@ fn step(c: &mut Criterion) {
             MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
         },
     );
+    // the instrumental SR filter at the paper's size (9 random RBFs, L = 50); no UCB
+    learner_bench::bench_step(
+        c,
+        "mak_sr_instrumental_step_L50_M8_d12",
+        "MAK-SR (instrumental, 9 RBFs)",
+        &learner_bench::ALL_RULES[1..],
+        |rule| {
+            let rbf = makrl_rbf::RbfConfig { n_rbf: 9, ..MakSrParams::principled_kalman().current().rbf };
+            let params = MakSrParams::principled().rbf(rbf).action_rule(rule);
+            MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
     // the preset itself; no UCB: the instrumental SR estimate has no posterior covariance
     learner_bench::bench_step(
         c,
