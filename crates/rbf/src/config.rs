@@ -96,6 +96,17 @@ impl Default for RbfConfig {
 }
 
 impl RbfConfig {
+    /// An additive grid of `per_axis` × `per_axis` 2-D Gaussians (σ = one grid spacing) on each
+    /// consecutive pair of observation components over [−range, range]², with diagonal
+    /// covariances (the grid is axis-aligned) on raw inputs: the principled presets' features.
+    pub fn additive_grid(per_axis: usize, range: f64) -> Self {
+        Self {
+            layout: Layout::AdditiveGrid { group: 2, per_axis, range, width: 1.0 },
+            kind: CovarianceKind::Diagonal,
+            ..Self::default()
+        }
+    }
+
     /// Check the settings.
     pub fn validate(&self) -> Result<(), RbfError> {
         if self.n_rbf == 0 {

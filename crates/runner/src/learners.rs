@@ -125,8 +125,10 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
             let (mut rbf, mut rgd) = (cur.rbf, cur.rgd);
             rbf.n_rbf = o.n_rbf.unwrap_or(rbf.n_rbf);
             if o.n_rbf.is_some() || o.rbf_width.is_some() {
-                // a count or a width of random RBFs: random centres, whatever the preset's layout
+                // a count or a width of random RBFs: the paper's random centres with full
+                // covariances, whatever the preset's layout
                 rbf.layout = makrl_rbf::Layout::Random;
+                rbf.kind = makrl_rbf::CovarianceKind::Full;
             }
             rbf.input_scale = o.input_scale.unwrap_or(rbf.input_scale);
             if let Some(w) = o.rbf_width {

@@ -3,7 +3,7 @@
 use makrl_core::ActionRule;
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
-use makrl_rbf::{CovarianceKind, Layout, PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
+use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 
 use crate::SrError;
 
@@ -177,11 +177,7 @@ impl MakSrParams {
             // observation over [−1.5, 1.5]² (items 16, 19), as MAK-TD's preset, with diagonal
             // covariances: the grid is axis-aligned, and RGD on full covariances cost the
             // 2v1 predator (+14.0 against +53.3 over 16 seeds; docs/algorithms.md)
-            rbf: RbfConfig {
-                layout: Layout::AdditiveGrid { group: 2, per_axis: 4, range: 1.5, width: 1.0 },
-                kind: CovarianceKind::Diagonal,
-                ..RbfConfig::default()
-            },
+            rbf: RbfConfig::additive_grid(4, 1.5),
         })
     }
 

@@ -3,7 +3,7 @@
 use makrl_core::ActionRule;
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
-use makrl_rbf::{Layout, PaperCoefficient, RbfConfig, RgdMode, RgdParams};
+use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams};
 
 use crate::TdError;
 
@@ -136,11 +136,9 @@ impl MakTdParams {
             action_rule: ActionRule::constant_epsilon(0.1),
             theta0: Theta0::Zero,
             // a 4 × 4 grid of 2-D Gaussians (σ = one spacing) on each 2-D vector of the raw
-            // observation over [−1.5, 1.5]² (items 16, 19): 96 RBFs on 12 components
-            rbf: RbfConfig {
-                layout: Layout::AdditiveGrid { group: 2, per_axis: 4, range: 1.5, width: 1.0 },
-                ..RbfConfig::default()
-            },
+            // observation over [−1.5, 1.5]² (items 16, 19): 96 RBFs on 12 components, with
+            // diagonal covariances (full ones: 2v1 predator +37.5 against +49.4, 16 seeds)
+            rbf: RbfConfig::additive_grid(4, 1.5),
         })
     }
 }

@@ -22,9 +22,9 @@ fn learners(env: &Env, params: MakTdParams, seed: u64) -> Independent<MakTd> {
 const SEEDS: [u64; 16] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16];
 
 /// Measured over these 16 seeds (400 training episodes): every seed beats a uniform random
-/// policy (worst −27.2 vs −41.6), mean −20.26 (51 % better; standing still scores −35.3, a
+/// policy (worst −25.9 vs −41.6), mean −19.75 (52 % better; standing still scores −35.3, a
 /// hand-written controller −8.3). The previous preset (Kalman estimator, UCB, 9 random RBFs)
-/// averaged −31.8 here.
+/// averaged −31.8 here; the grid with full covariances −20.26.
 #[test]
 fn principled_mak_td_goes_to_the_landmark() {
     let random = random_returns(&EnvConfig::mpe2(Scenario::Simple), 100, TEST_SEED0)[0];
@@ -39,8 +39,9 @@ fn principled_mak_td_goes_to_the_landmark() {
 /// The principled preset on guided tag 2v1: both teams learn together for 300 episodes, then
 /// each team's greedy policy plays 100 test episodes against uniform random opponents and is
 /// compared with a uniform random policy in its place (all else equal). Measured over these 16
-/// seeds: the predator gains +37.5 per episode on average (15 of 16 seeds positive; a random
-/// predator scores +3.8), the prey +8.98 each (14 of 16; a random prey scores −27.8).
+/// seeds: the predator gains +49.4 per episode on average (16 of 16 seeds positive; a random
+/// predator scores +3.8), the prey +8.47 each (14 of 16; a random prey scores −27.8). With
+/// full-covariance grid RBFs: +37.5 (15 of 16) and +8.98 (14 of 16).
 #[test]
 fn principled_mak_td_beats_random_on_guided_tag_2v1() {
     let gains = guided_2v1_gains(
@@ -50,7 +51,7 @@ fn principled_mak_td_beats_random_on_guided_tag_2v1() {
         |l| l.agents().iter().for_each(|a| assert!(a.theta().validate().is_ok())),
     );
     let (predator, pred_pos, prey, prey_pos) = gain_summary(&gains);
-    assert!(predator > 20.0 && pred_pos >= 13, "predator gain {predator}, {pred_pos} seeds positive");
+    assert!(predator > 30.0 && pred_pos >= 14, "predator gain {predator}, {pred_pos} seeds positive");
     assert!(prey > 5.0 && prey_pos >= 12, "prey gain {prey}, {prey_pos} seeds positive");
 }
 
