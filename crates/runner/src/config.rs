@@ -48,6 +48,9 @@ pub enum PresetName {
     Faithful,
     /// Every principled choice (MAK-TD, MAK-SR).
     Principled,
+    /// The principled choices with the paper's Kalman filters and UCB on their posterior
+    /// (MAK-TD, MAK-SR: `principled_kalman()`).
+    PrincipledKalman,
     /// The paper's baseline code lineage (DQN, DDPG, MADDPG).
     PaperLineage,
     /// The MADDPG paper's defaults (DQN, DDPG, MADDPG).
@@ -229,7 +232,7 @@ impl ScenarioFile {
         for (name, a) in &self.algorithms {
             let ok = match a.learner {
                 LearnerKind::MakTd | LearnerKind::MakSr => {
-                    matches!(a.preset, PresetName::Faithful | PresetName::Principled)
+                    matches!(a.preset, PresetName::Faithful | PresetName::Principled | PresetName::PrincipledKalman)
                 }
                 _ => matches!(a.preset, PresetName::PaperLineage | PresetName::OpenaiMaddpg),
             };
@@ -237,7 +240,7 @@ impl ScenarioFile {
                 return Err((
                     format!("algorithms.{name}.preset"),
                     format!(
-                        "{:?} has no preset {:?} (MAK-* take faithful / principled; DQN, DDPG, MADDPG take paper-lineage / openai-maddpg)",
+                        "{:?} has no preset {:?} (MAK-* take faithful / principled / principled-kalman; DQN, DDPG, MADDPG take paper-lineage / openai-maddpg)",
                         a.learner, a.preset
                     ),
                 ));

@@ -167,8 +167,11 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
     }
     Ok(match cfg.learner {
         LearnerKind::MakTd => {
-            let b =
-                if cfg.preset == PresetName::Faithful { MakTdParams::faithful() } else { MakTdParams::principled() };
+            let b = match cfg.preset {
+                PresetName::Faithful => MakTdParams::faithful(),
+                PresetName::PrincipledKalman => MakTdParams::principled_kalman(),
+                _ => MakTdParams::principled(),
+            };
             let (b, cur) = kalman_overrides!(b);
             let estimator = match o.estimator {
                 None => cur.estimator,
@@ -178,8 +181,11 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
             LearnerParams::Td(b.estimator(estimator).check().map_err(td_error)?)
         }
         LearnerKind::MakSr => {
-            let b =
-                if cfg.preset == PresetName::Faithful { MakSrParams::faithful() } else { MakSrParams::principled() };
+            let b = match cfg.preset {
+                PresetName::Faithful => MakSrParams::faithful(),
+                PresetName::PrincipledKalman => MakSrParams::principled_kalman(),
+                _ => MakSrParams::principled(),
+            };
             let (b, cur) = kalman_overrides!(b);
             let estimator = match o.estimator {
                 None => cur.estimator,

@@ -325,6 +325,34 @@ fn the_sr_estimator_override_switches_the_successor_filter() {
     }
 }
 
+/// `preset = "principled-kalman"` gives each MAK learner its `principled_kalman()` parameters:
+/// the learners' state sizes match ones built from those presets directly (guided tag 2v1:
+/// observations of 12, 10 and 10 components, 5 actions), and differ from `principled`.
+#[test]
+fn the_principled_kalman_preset_resolves_to_the_kalman_learners() {
+    use makrl_core::AgentLearner;
+    let entry = |learner: &str, preset: &str| {
+        let table =
+            format!("[algorithms.{learner}-x]\nlearner = \"{learner}\"\npreset = \"{preset}\"\n\n[algorithms.dqn]");
+        Scenario::parse(Path::new("tiny.toml"), &TINY.replace("[algorithms.dqn]", &table)).unwrap()
+    };
+    let dims = [12, 10, 10];
+    let seed = makrl_core::SeedTree::new(0);
+    let td = makrl_td::MakTdParams::principled_kalman().check().unwrap();
+    let sr = makrl_sr::MakSrParams::principled_kalman().check().unwrap();
+    let want_td: Vec<usize> =
+        dims.iter().map(|&d| makrl_td::MakTd::new(td.clone(), 5, d, seed.clone()).unwrap().memory_bytes()).collect();
+    let want_sr: Vec<usize> =
+        dims.iter().map(|&d| makrl_sr::MakSr::new(sr.clone(), 5, d, seed.clone()).unwrap().memory_bytes()).collect();
+    for (learner, want) in [("mak-td", want_td), ("mak-sr", want_sr)] {
+        let name = format!("{learner}-x");
+        let kalman = makrl_runner::run_repeat(&entry(learner, "principled-kalman"), &name, 0).unwrap();
+        let principled = makrl_runner::run_repeat(&entry(learner, "principled"), &name, 0).unwrap();
+        assert_eq!(kalman.memory_bytes, want, "{learner}");
+        assert_ne!(principled.memory_bytes, want, "{learner}");
+    }
+}
+
 /// The scenario-file example in README is a valid scenario file.
 #[test]
 fn the_readme_scenario_example_is_valid() {

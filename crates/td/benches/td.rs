@@ -6,14 +6,12 @@ mod learner_bench;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use makrl_core::SeedTree;
-use makrl_rbf::{RbfConfig, WidthInit};
 use makrl_td::{Estimator, MakTd, MakTdParams};
 
 fn step(c: &mut Criterion) {
     // the paper's size: the Kalman estimator on 9 random RBFs (the previous principled preset)
     learner_bench::bench_step(c, "mak_td_step_L50_M8_d12", "MAK-TD", &learner_bench::ALL_RULES, |rule| {
-        let rbf = RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() };
-        let params = MakTdParams::principled().estimator(Estimator::Kalman).rbf(rbf).action_rule(rule);
+        let params = MakTdParams::principled_kalman().action_rule(rule);
         MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
     });
     // the principled preset itself: instrumental estimator on the additive grid, L = 5 · 97 = 485

@@ -3,7 +3,7 @@
 use makrl_core::ActionRule;
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
-use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams};
+use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 
 use crate::TdError;
 
@@ -140,6 +140,19 @@ impl MakTdParams {
             // diagonal covariances (full ones: 2v1 predator +37.5 against +49.4, 16 seeds)
             rbf: RbfConfig::additive_grid(4, 1.5),
         })
+    }
+}
+
+impl MakTdParams {
+    /// The previous principled preset: every P choice with the paper's Kalman estimator (MMAE
+    /// over the R candidates), UCB on its posterior (β₀ = 2, halved after 5000 steps) and 9
+    /// random RBFs with Σ₀ = (d/2)·I on halved inputs (L = 50 at d = 12). It learns neither
+    /// control task well (docs/algorithms.md) but keeps the paper's uncertainty-driven learner.
+    pub fn principled_kalman() -> MakTdBuilder {
+        Self::principled()
+            .estimator(Estimator::Kalman)
+            .action_rule(ActionRule::Ucb { beta: 2.0, half_life: 5_000.0 })
+            .rbf(RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() })
     }
 }
 

@@ -3,11 +3,9 @@
 #[path = "../../../tests/common/mpe_loop.rs"]
 mod mpe_loop;
 
-use makrl_core::ActionRule;
 use makrl_core::{Independent, Mode, SeedTree};
 use makrl_mpe::{Env, EnvConfig, Scenario};
-use makrl_rbf::{RbfConfig, WidthInit};
-use makrl_td::{Estimator, MakTd, MakTdParams};
+use makrl_td::{MakTd, MakTdParams};
 use mpe_loop::*;
 
 fn learners(env: &Env, params: MakTdParams, seed: u64) -> Independent<MakTd> {
@@ -61,14 +59,7 @@ fn principled_mak_td_beats_random_on_guided_tag_2v1() {
 /// predator −3.4 on average, prey −1.5).
 #[test]
 fn kalman_mak_td_on_guided_tag_2v1_stays_sound_with_random_rbfs() {
-    let kalman = || {
-        MakTdParams::principled()
-            .estimator(Estimator::Kalman)
-            .action_rule(ActionRule::Ucb { beta: 2.0, half_life: 5_000.0 })
-            .rbf(RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() })
-            .check()
-            .unwrap()
-    };
+    let kalman = || MakTdParams::principled_kalman().check().unwrap();
     let gains = guided_2v1_gains(
         &SEEDS[..4],
         300,
