@@ -341,9 +341,9 @@ fn the_principled_kalman_preset_resolves_to_the_kalman_learners() {
     let td = makrl_td::MakTdParams::principled_kalman().check().unwrap();
     let sr = makrl_sr::MakSrParams::principled_kalman().check().unwrap();
     let want_td: Vec<usize> =
-        dims.iter().map(|&d| makrl_td::MakTd::new(td.clone(), 5, d, seed.clone()).unwrap().memory_bytes()).collect();
+        dims.iter().map(|&d| makrl_td::MakTd::new(td.clone(), 5, d, seed).unwrap().memory_bytes()).collect();
     let want_sr: Vec<usize> =
-        dims.iter().map(|&d| makrl_sr::MakSr::new(sr.clone(), 5, d, seed.clone()).unwrap().memory_bytes()).collect();
+        dims.iter().map(|&d| makrl_sr::MakSr::new(sr.clone(), 5, d, seed).unwrap().memory_bytes()).collect();
     for (learner, want) in [("mak-td", want_td), ("mak-sr", want_sr)] {
         let name = format!("{learner}-x");
         let kalman = makrl_runner::run_repeat(&entry(learner, "principled-kalman"), &name, 0).unwrap();
