@@ -149,10 +149,10 @@ impl MakSrParams {
     pub fn principled() -> MakSrBuilder {
         MakSrBuilder(MakSrParams {
             gamma: 0.95,
-            // a stationary reward model: r(s,a) is a fixed function of the local observation
+            // item 23: a stationary reward model, r(s,a) is a fixed function of the local observation
             q_theta: 0.0,
             p0: 10.0,
-            // One r_θ = 1 (ridge r_θ/P_θ,0 = 0.1). The bank over the paper's candidates re-weights
+            // Items 20–24: one r_θ = 1 (ridge r_θ/P_θ,0 = 0.1). The bank over the paper's candidates re-weights
             // every sample by the r its likelihood favours at that step, so the surprising
             // samples (a catch, an exit) enter with the largest r and the least weight: on
             // guided tag the predator's reward model then misses the catches (docs/algorithms.md).
