@@ -364,14 +364,7 @@ mod tests {
             (0..n).map(|i| (0..n).map(|j| if i == j { 1.0 / p0 } else { 0.0 }).collect()).collect();
         let mut b = vec![0.0; n];
         for _ in 0..200 {
-            let (act, act_next) = (rng.random_range(0..3), rng.random_range(0..3));
-            let mut z = vec![0.0; n];
-            let mut h = vec![0.0; n];
-            for k in 0..block {
-                z[act * block + k] = rng.random_range(-1.0..1.0);
-                h[act * block + k] += z[act * block + k];
-                h[act_next * block + k] -= gamma * rng.random_range(-1.0..1.0);
-            }
+            let (z, h) = lstd_pair(&mut rng, n, block, gamma);
             let y = rng.random_range(-3.0..3.0);
             iv.update(&z, &h, y, r).unwrap();
             for i in 0..n {
