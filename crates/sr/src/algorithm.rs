@@ -26,7 +26,8 @@ pub enum SrBackend {
 enum SrFilter {
     Structured(MatrixNormal),
     Dense(Box<DenseSrReference>),
-    Instrumental(InstrumentalSr),
+    /// the filter and its fixed noise r
+    Instrumental(InstrumentalSr, f64),
 }
 
 /// One agent's MAK-SR learner.
@@ -115,8 +116,8 @@ impl MakSr {
             M0::Identity => 1.0,
         };
         let sr = match (backend, params.estimator) {
-            (SrBackend::Structured, SrEstimator::Instrumental { .. }) => {
-                SrFilter::Instrumental(InstrumentalSr::isotropic(l, m_diag, params.p_m0))
+            (SrBackend::Structured, SrEstimator::Instrumental { r }) => {
+                SrFilter::Instrumental(InstrumentalSr::isotropic(l, m_diag, params.p_m0), r)
             }
             (SrBackend::Dense, SrEstimator::Instrumental { .. }) => {
                 return Err(SrError::Param {
@@ -193,7 +194,7 @@ impl MakSr {
         match &self.sr {
             SrFilter::Structured(f) => f.mean().clone(),
             SrFilter::Dense(f) => f.mean_matrix(),
-            SrFilter::Instrumental(f) => f.mean().clone(),
+            SrFilter::Instrumental(f, _) => f.mean().clone(),
         }
     }
 
@@ -204,7 +205,7 @@ impl MakSr {
         let finite = match &self.sr {
             SrFilter::Structured(f) => makrl_kalman::kernels::mat_all_finite(f.mean()),
             SrFilter::Dense(f) => makrl_kalman::kernels::mat_all_finite(&f.mean_matrix()),
-            SrFilter::Instrumental(f) => return f.validate().map_err(|e| num(None, e)),
+            SrFilter::Instrumental(f, _) => return f.validate().map_err(|e| num(None, e)),
         };
         if finite { Ok(()) } else { Err(LearnerError::NonFinite { agent: None, what: "successor matrix M".into() }) }
     }
@@ -245,7 +246,7 @@ impl MakSr {
                     *wj = m.col_as_slice(j).iter().zip(theta).map(|(a, b)| a * b).sum();
                 }
             }
-            SrFilter::Instrumental(f) => f.transpose_times(theta, &mut self.w),
+            SrFilter::Instrumental(f, _) => f.transpose_times(theta, &mut self.w),
         }
     }
 
@@ -274,12 +275,9 @@ impl MakSr {
                 let up = f.update(g, phi, p.r_m, p.covariance_form).map_err(|e| num(None, e))?;
                 Ok(up.innovation.iter().map(|x| x * x).sum())
             }
-            SrFilter::Instrumental(f) => {
-                let SrEstimator::Instrumental { r } = p.estimator else {
-                    return Err(LearnerError::Unsupported("SR filter and estimator disagree".into()));
-                };
+            SrFilter::Instrumental(f, r) => {
                 f.predict(p.sr_transition, p.q_m).map_err(|e| num(None, e))?;
-                Ok(f.update(phi, g, phi, r).map_err(|e| num(None, e))?.innovation_sq_norm)
+                Ok(f.update(phi, g, phi, *r).map_err(|e| num(None, e))?.innovation_sq_norm)
             }
         }
     }
@@ -307,7 +305,7 @@ impl MakSr {
         Ok(match &self.sr {
             SrFilter::Structured(f) => f.q_variance(self.theta.mean(), self.theta.cov(), &self.phi, &mut self.scratch),
             SrFilter::Dense(_) => self.theta.quadratic_form(&self.phi).map_err(|e| num(None, e))?,
-            SrFilter::Instrumental(_) => return Err(no_covariance()),
+            SrFilter::Instrumental(..) => return Err(no_covariance()),
         })
     }
 
@@ -359,7 +357,7 @@ impl MakSr {
                     self.scores[a] = match &self.sr {
                         SrFilter::Structured(f) => f.row_cov().quadratic_form(&self.g),
                         SrFilter::Dense(_) => self.g.iter().map(|x| x * x).sum(),
-                        SrFilter::Instrumental(_) => return Err(no_covariance()),
+                        SrFilter::Instrumental(..) => return Err(no_covariance()),
                     };
                 }
                 Ok(argmax_with_tie(&self.scores).0)
@@ -516,7 +514,7 @@ impl AgentLearner for MakSr {
         let sr = match &self.sr {
             SrFilter::Structured(f) => f.memory_bytes(),
             SrFilter::Dense(_) => (l * l) * (l * l) * 8 + l * l * 8,
-            SrFilter::Instrumental(f) => f.memory_bytes(),
+            SrFilter::Instrumental(f, _) => f.memory_bytes(),
         };
         self.features.memory_bytes() + (l * l + l) * 8 + sr + 7 * l * 8
     }
