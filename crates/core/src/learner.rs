@@ -47,10 +47,13 @@ pub struct ActContext<'a> {
 /// A field a learner does not define stays `None`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StepDiagnostics {
-    /// The loss this learner reports for Table 1: reward-prediction squared error for MAK-*,
-    /// TD / critic MSE for the DNN baselines.
+    /// The loss this learner reports for Table 1: the paper's Eq. 30 loss (φ(s,a)ᵀθ − r)² for
+    /// MAK-* (for MAK-TD, whose θ weighs Q, that is (Q(s,a) − r)²), TD / critic MSE for the
+    /// DNN baselines.
     pub loss: Option<f64>,
-    /// Squared reward-prediction error (φᵀθ − r)².
+    /// Squared error of the learner's own model of the reward, before the step's update:
+    /// (φ(s,a)ᵀθ − r)² for MAK-SR (θ weighs the reward), (hᵀθ − r)² with
+    /// h = φ(s,a) − γφ(s',a*) for MAK-TD (θ weighs Q, so its reward model is the TD one).
     pub reward_prediction_sq_error: Option<f64>,
     /// Squared TD error (r − hᵀθ)² or the DNN TD / critic MSE.
     pub td_sq_error: Option<f64>,
@@ -60,6 +63,25 @@ pub struct StepDiagnostics {
     pub actor_loss: Option<f64>,
     /// Whether the last action choice was a tie of the paper's rule (ambiguities.md item 2 F).
     pub action_tie: Option<bool>,
+}
+
+/// How many of a feature-based learner's basis functions were in use during an episode.
+///
+/// A basis function (an RBF of a MAK-TD or MAK-SR bank) counts as *alive* when its value
+/// exceeded [`FeatureUsage::ALIVE_THRESHOLD`] at one or more states the episode visited; a dead
+/// basis function contributes nothing to any value estimate, so a learner whose basis functions
+/// have all died acts on its bias terms alone.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FeatureUsage {
+    /// Basis functions alive in the episode.
+    pub alive: usize,
+    /// Basis functions in all.
+    pub total: usize,
+}
+
+impl FeatureUsage {
+    /// The value above which a basis function counts as alive.
+    pub const ALIVE_THRESHOLD: f64 = 1e-12;
 }
 
 /// One agent's independent learner (MAK-TD, MAK-SR, DQN, DDPG).
@@ -81,6 +103,12 @@ pub trait AgentLearner {
 
     /// The current weights of a multiple-model bank, if the learner has one.
     fn mmae_weights(&self) -> Option<&[f64]> {
+        None
+    }
+
+    /// Basis functions alive since the last [`begin_episode`](Self::begin_episode), for a
+    /// learner on a fixed-size basis (see [`FeatureUsage`]).
+    fn feature_usage(&self) -> Option<FeatureUsage> {
         None
     }
 
@@ -119,6 +147,11 @@ pub trait MultiAgentLearner {
 
     /// Agent `agent`'s multiple-model weights, if any.
     fn mmae_weights(&self, _agent: usize) -> Option<&[f64]> {
+        None
+    }
+
+    /// Agent `agent`'s basis functions alive since the episode began, if it has a basis.
+    fn feature_usage(&self, _agent: usize) -> Option<FeatureUsage> {
         None
     }
 
@@ -215,6 +248,10 @@ impl<L: AgentLearner> MultiAgentLearner for Independent<L> {
 
     fn mmae_weights(&self, agent: usize) -> Option<&[f64]> {
         self.agents.get(agent).and_then(|l| l.mmae_weights())
+    }
+
+    fn feature_usage(&self, agent: usize) -> Option<FeatureUsage> {
+        self.agents.get(agent).and_then(|l| l.feature_usage())
     }
 
     fn memory_bytes(&self, agent: usize) -> usize {

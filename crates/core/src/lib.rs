@@ -28,6 +28,8 @@ mod transition;
 pub use action::{Action, ActionSpace, AgentSpec, ContinuousAction, MAX_CONTINUOUS_DIM};
 pub use error::{LearnerError, LookaheadError};
 pub use exploration::{ActionRule, argmax_with_tie};
-pub use learner::{ActContext, AgentLearner, Independent, Lookahead, Mode, MultiAgentLearner, Peek, StepDiagnostics};
+pub use learner::{
+    ActContext, AgentLearner, FeatureUsage, Independent, Lookahead, Mode, MultiAgentLearner, Peek, StepDiagnostics,
+};
 pub use seed::{MakrlRng, Purpose, SeedTree, standard_normal, stream_rng};
 pub use transition::{AgentTransition, JointTransition};

@@ -16,15 +16,18 @@
 //!   full gradient ([`Features::reward_loss_gradient`], [`Features::td_loss_gradient`]);
 //! * restricted gradient descent ([`rgd_step`]) in the paper's literal reading
 //!   ([`RgdMode::Paper`], items 11 F, 12 F, 13 F) and the principled one
-//!   ([`RgdMode::Principled`], items 11 P, 12 P, 13 P).
+//!   ([`RgdMode::Principled`], items 11 P, 12 P, 13 P);
+//! * [`AliveTracker`]: which RBFs were non-negligible at the states an episode visited.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 mod bank;
 mod config;
 mod features;
 mod rgd;
+mod usage;
 
 pub use bank::{CovarianceKind, MAX_DIM, RbfBank, RbfError, cholesky};
 pub use config::{FLAT_VARIANCE_FACTOR, Layout, MAX_GRID_RBFS, RbfConfig, WidthInit};
 pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature, td_feature_sq_norm};
 pub use rgd::{PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};
+pub use usage::AliveTracker;

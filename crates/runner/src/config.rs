@@ -22,6 +22,26 @@ pub struct Protocol {
     /// The base seed every random stream derives from.
     #[serde(default)]
     pub base_seed: u64,
+    /// Greedy evaluation every this many training episodes: with `Some(K)`, every repeat also
+    /// records the greedy return before training, after K, 2K, … training episodes and at the
+    /// end of training (a learning curve). The evaluation episodes run on an environment of
+    /// their own with its own seed stream, never learn, and leave the training run unchanged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eval_every: Option<usize>,
+    /// Greedy episodes per evaluation point (each point replays the same starting states).
+    #[serde(default = "default_eval_episodes", skip_serializing_if = "is_default_eval_episodes")]
+    pub eval_episodes: usize,
+}
+
+/// Greedy episodes per evaluation point unless the file says otherwise.
+pub const DEFAULT_EVAL_EPISODES: usize = 10;
+
+fn default_eval_episodes() -> usize {
+    DEFAULT_EVAL_EPISODES
+}
+
+fn is_default_eval_episodes(n: &usize) -> bool {
+    *n == DEFAULT_EVAL_EPISODES
 }
 
 /// Which learner an algorithm entry runs.
@@ -38,6 +58,9 @@ pub enum LearnerKind {
     Ddpg,
     /// MADDPG (crates/baselines).
     Maddpg,
+    /// A fixed reference policy that never learns (`preset` names it: random, still,
+    /// nearest-wall); the anchors of score normalisation and of the results report.
+    Reference,
 }
 
 /// A named parameter set of a learner.
@@ -55,6 +78,13 @@ pub enum PresetName {
     PaperLineage,
     /// The MADDPG paper's defaults (DQN, DDPG, MADDPG).
     OpenaiMaddpg,
+    /// Uniformly random discrete actions (reference).
+    Random,
+    /// The no-op action at every step (reference).
+    Still,
+    /// Straight towards the nearest arena wall (reference; scenarios whose observation starts
+    /// with the agent's velocity and position: simple_spread, simple_tag, guided_tag).
+    NearestWall,
 }
 
 /// One `[algorithms.<name>]` table.
@@ -146,6 +176,10 @@ pub struct Overrides {
     /// Hidden layer widths of every network (DQN, DDPG, MADDPG).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hidden: Option<Vec<usize>>,
+    /// Learning starts once the replay memory holds this many transitions (DQN, DDPG,
+    /// MADDPG): the warm-up, to be scaled to the budget of a short run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub learning_starts: Option<usize>,
 }
 
 /// The `estimator` override of MAK-TD and MAK-SR.
@@ -213,6 +247,8 @@ pub struct Scenario {
     pub name: String,
     /// The content.
     pub file: ScenarioFile,
+    /// Whether this is the `--quick` smoke form of the file ([`Scenario::quick`]).
+    pub quick: bool,
 }
 
 impl ScenarioFile {
@@ -226,6 +262,12 @@ impl ScenarioFile {
         if p.train_episodes == 0 && p.test_episodes == 0 {
             return Err(("protocol".into(), "train_episodes and test_episodes are both 0: nothing to run".into()));
         }
+        if p.eval_every == Some(0) {
+            return Err(("protocol.eval_every".into(), "must be at least 1 (omit it for no learning curve)".into()));
+        }
+        if p.eval_every.is_some() && p.eval_episodes == 0 {
+            return Err(("protocol.eval_episodes".into(), "must be at least 1 when eval_every is set".into()));
+        }
         if self.algorithms.is_empty() {
             return Err(("algorithms".into(), "no algorithm is listed (add an [algorithms.<name>] table)".into()));
         }
@@ -234,15 +276,24 @@ impl ScenarioFile {
                 LearnerKind::MakTd | LearnerKind::MakSr => {
                     matches!(a.preset, PresetName::Faithful | PresetName::Principled | PresetName::PrincipledKalman)
                 }
+                LearnerKind::Reference => {
+                    matches!(a.preset, PresetName::Random | PresetName::Still | PresetName::NearestWall)
+                }
                 _ => matches!(a.preset, PresetName::PaperLineage | PresetName::OpenaiMaddpg),
             };
             if !ok {
                 return Err((
                     format!("algorithms.{name}.preset"),
                     format!(
-                        "{:?} has no preset {:?} (MAK-* take faithful / principled / principled-kalman; DQN, DDPG, MADDPG take paper-lineage / openai-maddpg)",
+                        "{:?} has no preset {:?} (MAK-* take faithful / principled / principled-kalman; DQN, DDPG, MADDPG take paper-lineage / openai-maddpg; reference takes random / still / nearest-wall)",
                         a.learner, a.preset
                     ),
+                ));
+            }
+            if a.preset == PresetName::NearestWall && !crate::reference::observes_position(&self.environment.scenario) {
+                return Err((
+                    format!("algorithms.{name}.preset"),
+                    "nearest-wall reads the agent's position from its observation, which only simple_spread, simple_tag and guided_tag observations start with (after the velocity)".into(),
                 ));
             }
             crate::learners::resolve_params(a)
@@ -277,7 +328,7 @@ impl Scenario {
             RunnerError::Config { path: path.to_path_buf(), line: line.map(|l| l + 1), key: Some(key), message }
         })?;
         let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
-        Ok(Self { path: path.to_path_buf(), name, file })
+        Ok(Self { path: path.to_path_buf(), name, file, quick: false })
     }
 
     /// Read and parse a scenario file.
@@ -288,12 +339,19 @@ impl Scenario {
     }
 
     /// A quick variant for smoke runs: at most 5 training and 5 test episodes, 2 repeats, and a
-    /// 50-step cap.
+    /// 50-step cap; a learning curve, if the file asks for one, every 2 episodes with 2 greedy
+    /// episodes a point. Its results are marked as a smoke run's, and are never written over a
+    /// full run's.
     pub fn quick(mut self) -> Self {
+        self.quick = true;
         let p = &mut self.file.protocol;
         p.train_episodes = p.train_episodes.min(5);
         p.test_episodes = p.test_episodes.min(5);
         p.repeats = p.repeats.min(2);
+        if let Some(k) = p.eval_every.as_mut() {
+            *k = (*k).min(2);
+            p.eval_episodes = p.eval_episodes.min(2);
+        }
         self.file.environment.max_cycles = Some(self.file.environment.max_cycles.unwrap_or(50).min(50));
         self
     }

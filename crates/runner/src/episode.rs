@@ -27,6 +27,34 @@ pub struct EpisodeRecord {
     /// episodes only).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub mmae_weights: Vec<Option<Vec<f64>>>,
+    /// Per agent: mean squared reward-prediction error (φ(s,a)ᵀθ − r)², θ before the step's
+    /// update (MAK-TD, MAK-SR; training episodes).
+    #[serde(default, skip_serializing_if = "all_none")]
+    pub reward_prediction_sq_error: Vec<Option<f64>>,
+    /// Per agent: `[alive, total]` RBFs, alive meaning above 1e-12 at one or more states the
+    /// episode visited (MAK-TD, MAK-SR; `makrl_core::FeatureUsage`).
+    #[serde(default, skip_serializing_if = "all_none")]
+    pub features_alive: Vec<Option<[usize; 2]>>,
+}
+
+fn all_none<T>(xs: &[Option<T>]) -> bool {
+    xs.iter().all(Option::is_none)
+}
+
+/// The greedy performance of a repeat's learner at one point of its training (a point of a
+/// learning curve): the mean over `Protocol::eval_episodes` test-mode episodes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalPoint {
+    /// Training episodes finished before this point.
+    pub train_episodes: usize,
+    /// Training environment steps taken before this point.
+    pub env_steps: u64,
+    /// Per agent: mean return of the greedy episodes.
+    pub returns: Vec<f64>,
+    /// Per agent: mean per-step reward of the greedy episodes.
+    pub reward_per_step: Vec<f64>,
+    /// Mean steps of the greedy episodes.
+    pub steps: f64,
 }
 
 /// Everything one repeat of one algorithm produced.
@@ -48,6 +76,16 @@ pub struct RepeatResult {
     pub test: Vec<EpisodeRecord>,
     /// Bytes of learner state per agent at the end.
     pub memory_bytes: Vec<usize>,
+    /// The learning curve: greedy evaluations before, during and after training (empty
+    /// unless the protocol sets `eval_every`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub evaluations: Vec<EvalPoint>,
+    /// Per agent: whether the agent is an adversary (a team of its own where teams compete).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub adversary: Vec<bool>,
+    /// Whether this is a `--quick` smoke run's result (never written over a full run's).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub quick: bool,
 }
 
 /// A learner's action as an MPE action. Continuous actors output [−1, 1]⁵ (tanh); the legacy
@@ -127,6 +165,7 @@ pub fn run_episode(
     let mut diag = vec![StepDiagnostics::default(); n];
     let (mut returns, mut collisions, mut ties) = (vec![0.0; n], vec![0u64; n], vec![0u64; n]);
     let (mut loss, mut td, mut sr) = (vec![Mean::default(); n], vec![Mean::default(); n], vec![Mean::default(); n]);
+    let mut reward_prediction = vec![Mean::default(); n];
     learner.begin_episode(mode);
     let mut steps = 0;
     loop {
@@ -161,6 +200,7 @@ pub fn run_episode(
                 loss[i].add(diag[i].loss);
                 td[i].add(diag[i].td_sq_error);
                 sr[i].add(diag[i].sr_feature_sq_error);
+                reward_prediction[i].add(diag[i].reward_prediction_sq_error);
                 ties[i] += u64::from(diag[i].action_tie == Some(true));
             }
         }
@@ -177,6 +217,8 @@ pub fn run_episode(
     };
     Ok(EpisodeRecord {
         mmae_weights,
+        reward_prediction_sq_error: reward_prediction.iter().map(|m| m.get()).collect(),
+        features_alive: (0..n).map(|i| learner.feature_usage(i).map(|u| [u.alive, u.total])).collect(),
         steps,
         reward_per_step: returns.iter().map(|r| r / steps as f64).collect(),
         returns,
@@ -273,16 +315,49 @@ fn drive(
     let mut frames = Vec::new();
     let (mut train, mut test) = (Vec::new(), Vec::new());
     let p = &file.protocol;
+    // the learning curve's greedy episodes: an environment and a seed stream of their own,
+    // the same starting states at every point
+    let mut evaluations = Vec::new();
+    let eval_seed = root.child("evaluation").seed_u64();
+    let mut eval_env = match (p.eval_every, record) {
+        (Some(_), None) => Some(Env::new(file.environment.clone()).map_err(env_err)?),
+        _ => None,
+    };
+    let mut env_steps = 0u64;
+    let mut evaluate = |learner: &mut dyn MultiAgentLearner, done: usize, env_steps: u64| {
+        let Some(eval_env) = eval_env.as_mut() else { return Ok(()) };
+        let due = p.eval_every.is_some_and(|k| done % k == 0) || done == p.train_episodes;
+        if !due {
+            return Ok(());
+        }
+        eval_env.reset(Some(eval_seed));
+        let n = eval_env.num_agents();
+        let (mut returns, mut per_step, mut steps) = (vec![0.0; n], vec![0.0; n], 0.0);
+        for _ in 0..p.eval_episodes {
+            let rec = run_episode(eval_env, learner, Mode::Test, None)?;
+            for i in 0..n {
+                returns[i] += rec.returns[i] / p.eval_episodes as f64;
+                per_step[i] += rec.reward_per_step[i] / p.eval_episodes as f64;
+            }
+            steps += rec.steps as f64 / p.eval_episodes as f64;
+        }
+        evaluations.push(EvalPoint { train_episodes: done, env_steps, returns, reward_per_step: per_step, steps });
+        Ok(())
+    };
+    let failure = |(l, e): (Option<makrl_core::LearnerError>, Option<makrl_mpe::MpeError>)| match (l, e) {
+        (Some(l), _) => learner_err(l),
+        (None, Some(e)) => env_err(e),
+        (None, None) => learner_err(makrl_core::LearnerError::Unsupported("unknown failure".into())),
+    };
+    evaluate(learner.as_mut(), 0, 0).map_err(failure)?;
     for k in 0..p.train_episodes + p.test_episodes {
         let mode = if k < p.train_episodes { Mode::Train } else { Mode::Test };
         let watch = (record == Some(k)).then_some(&mut frames);
-        let rec = run_episode(&mut env, learner.as_mut(), mode, watch).map_err(|(l, e)| match (l, e) {
-            (Some(l), _) => learner_err(l),
-            (None, Some(e)) => env_err(e),
-            (None, None) => learner_err(makrl_core::LearnerError::Unsupported("unknown failure".into())),
-        })?;
+        let rec = run_episode(&mut env, learner.as_mut(), mode, watch).map_err(failure)?;
         if mode == Mode::Train {
-            train.push(rec)
+            env_steps += rec.steps as u64;
+            train.push(rec);
+            evaluate(learner.as_mut(), k + 1, env_steps).map_err(failure)?;
         } else {
             test.push(rec)
         }
@@ -300,6 +375,9 @@ fn drive(
         train,
         test,
         memory_bytes: (0..env.num_agents()).map(|i| learner.memory_bytes(i)).collect(),
+        evaluations,
+        adversary: (0..env.num_agents()).map(|i| env.is_adversary(i)).collect(),
+        quick: scenario.quick,
     };
     Ok((result, frames))
 }

@@ -93,6 +93,20 @@ fn load_finished(path: &Path, hash: &str) -> Option<RepeatResult> {
     (r.config_hash == hash).then_some(r)
 }
 
+/// Whether `path` holds a result of a full (not `--quick`) run, whatever its config.
+fn holds_full_result(path: &Path) -> bool {
+    #[derive(serde::Deserialize)]
+    struct Marker {
+        #[serde(default)]
+        quick: bool,
+        config_hash: String,
+    }
+    std::fs::read(path)
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<Marker>(&bytes).ok())
+        .is_some_and(|m| !m.quick && !m.config_hash.is_empty())
+}
+
 /// The (algorithm, repeat) work items of a scenario in their canonical order.
 pub fn work_list(scenario: &Scenario) -> Vec<(String, usize)> {
     scenario
@@ -120,6 +134,7 @@ fn cost_rank(kind: LearnerKind) -> u8 {
         LearnerKind::Ddpg => 2,
         LearnerKind::MakSr => 3,
         LearnerKind::MakTd => 4,
+        LearnerKind::Reference => 5,
     }
 }
 
@@ -143,6 +158,19 @@ pub fn run_experiments(
         scenarios[w.0].file.algorithms.get(&w.2).map_or(u8::MAX, |a| cost_rank(a.learner))
     };
     work.sort_by_key(|w| (rank(w), w.0, w.1));
+    // a smoke run never writes over a full run's result: checked before any work starts
+    for (si, _, algorithm, repeat) in &work {
+        let path = result_path(&opts.out, &scenarios[*si].name, algorithm, *repeat);
+        if scenarios[*si].quick && holds_full_result(&path) {
+            return Err(RunnerError::Argument {
+                argument: "--out".into(),
+                message: format!(
+                    "{} holds a full run's result; a --quick smoke run never writes over one (give it another --out)",
+                    path.display()
+                ),
+            });
+        }
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))
         .build()

@@ -17,6 +17,7 @@ pub(crate) enum LearnerParams {
     Dqn(DqnParams),
     Ddpg(DdpgParams),
     Maddpg(MaddpgParams),
+    Reference(crate::reference::ReferencePolicy),
 }
 
 /// A config problem: (key below `algorithms.<name>`, message).
@@ -36,7 +37,7 @@ fn set_fields(o: &Overrides) -> Vec<(&'static str, &'static [LearnerKind])> {
     const SR: &[LearnerKind] = &[MakSr];
     const DNN: &[LearnerKind] = &[Dqn, Ddpg, Maddpg];
     const ALL: &[LearnerKind] = &[MakTd, MakSr, Dqn, Ddpg, Maddpg];
-    let fields: [(&str, bool, &[LearnerKind]); 21] = [
+    let fields: [(&str, bool, &[LearnerKind]); 22] = [
         ("gamma", o.gamma.is_some(), ALL),
         ("q_theta", o.q_theta.is_some(), KALMAN),
         ("p0", o.p0.is_some(), KALMAN),
@@ -58,6 +59,7 @@ fn set_fields(o: &Overrides) -> Vec<(&'static str, &'static [LearnerKind])> {
         ("update_every", o.update_every.is_some(), DNN),
         ("tau", o.tau.is_some(), DNN),
         ("hidden", o.hidden.is_some(), DNN),
+        ("learning_starts", o.learning_starts.is_some(), DNN),
     ];
     fields.into_iter().filter(|f| f.1).map(|(k, _, l)| (k, l)).collect()
 }
@@ -163,9 +165,15 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
             $p.replay_capacity = o.replay_capacity.unwrap_or($p.replay_capacity);
             $p.update_every = o.update_every.unwrap_or($p.update_every);
             $p.tau = o.tau.unwrap_or($p.tau);
+            $p.learning_starts = o.learning_starts.unwrap_or($p.learning_starts);
         };
     }
     Ok(match cfg.learner {
+        LearnerKind::Reference => LearnerParams::Reference(match cfg.preset {
+            PresetName::Still => crate::reference::ReferencePolicy::Still,
+            PresetName::NearestWall => crate::reference::ReferencePolicy::NearestWall,
+            _ => crate::reference::ReferencePolicy::Random,
+        }),
         LearnerKind::MakTd => {
             let b = match cfg.preset {
                 PresetName::Faithful => MakTdParams::faithful(),
@@ -230,6 +238,18 @@ pub(crate) fn resolve_params(cfg: &AlgorithmConfig) -> Result<LearnerParams, Key
     })
 }
 
+/// The transitions a replay learner (DQN, DDPG, MADDPG) collects before its first update,
+/// its preset and overrides applied; `None` for the other learners (which update from the
+/// first step) and for an entry that does not resolve.
+pub fn replay_warm_up(cfg: &AlgorithmConfig) -> Option<usize> {
+    match resolve_params(cfg).ok()? {
+        LearnerParams::Dqn(p) => Some(p.learning_starts.max(p.batch_size)),
+        LearnerParams::Ddpg(p) => Some(p.learning_starts.max(p.batch_size)),
+        LearnerParams::Maddpg(p) => Some(p.learning_starts.max(p.batch_size)),
+        _ => None,
+    }
+}
+
 fn param_error(e: impl std::fmt::Display) -> LearnerError {
     LearnerError::Unsupported(e.to_string())
 }
@@ -275,5 +295,6 @@ pub fn build_learner(
             Box::new(Independent::new(agents))
         }
         LearnerParams::Maddpg(p) => Box::new(Maddpg::new(p, &dims, 5, &bounds, seed)?),
+        LearnerParams::Reference(policy) => Box::new(crate::reference::Reference::new(policy, env, seed)),
     })
 }

@@ -6,11 +6,14 @@
 //! hash matches ([`run_experiment`]), and a summary table ([`summary_markdown`]).
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
+mod analysis;
 mod config;
 mod episode;
 mod experiment;
 mod figures;
 mod learners;
+mod pages;
+pub(crate) mod reference;
 
 use std::path::PathBuf;
 
@@ -18,13 +21,15 @@ pub use config::{
     AlgorithmConfig, EstimatorOverride, GridOverride, LearnerKind, Overrides, PresetName, Protocol, Scenario,
     ScenarioFile,
 };
-pub use episode::{EpisodeRecord, RepeatResult, render_episode, run_repeat, run_repeat_observed};
+pub use episode::{EpisodeRecord, EvalPoint, RepeatResult, render_episode, run_repeat, run_repeat_observed};
 pub use experiment::{
     PaperValues, Progress, RunOptions, Shard, Summary, collect_results, paper_tables, run_experiment, run_experiments,
     summarise, summary_markdown, work_list, write_atomic,
 };
-pub use figures::write_figures;
-pub use learners::build_learner;
+pub use figures::{write_figures, write_learning_curves};
+pub use learners::{build_learner, replay_warm_up};
+pub use pages::{paper_report, suite_page};
+pub use reference::ReferencePolicy;
 
 /// Everything that can go wrong in a run; each names the file or the algorithm concerned.
 #[derive(Debug, thiserror::Error)]

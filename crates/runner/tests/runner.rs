@@ -39,7 +39,12 @@ fn the_paper_configs_are_valid() {
         let s = Scenario::load(&workspace().join(format!("configs/{name}.toml"))).unwrap();
         assert_eq!(s.file.protocol.train_episodes, 1000, "{name}");
         assert_eq!(s.file.protocol.repeats, 10, "{name}");
-        assert_eq!(s.file.algorithms.len(), 7, "{name}: the five of the tables + two principled rows");
+        assert_eq!(
+            s.file.algorithms.len(),
+            10,
+            "{name}: the five of the tables + two principled rows + three reference policies"
+        );
+        assert_eq!(s.file.protocol.eval_every, Some(100), "{name}: a learning curve");
     }
 }
 

@@ -1,13 +1,13 @@
 //! The MAK-SR learner, written to be read beside Algorithm 2.
 
 use makrl_core::{
-    ActContext, Action, ActionRule, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode, Purpose, SeedTree,
-    StepDiagnostics, argmax_with_tie, standard_normal,
+    ActContext, Action, ActionRule, AgentLearner, AgentTransition, FeatureUsage, LearnerError, MakrlRng, Mode, Purpose,
+    SeedTree, StepDiagnostics, argmax_with_tie, standard_normal,
 };
 use makrl_kalman::faer::{Mat, Side};
 use makrl_kalman::{DenseSrReference, Gaussian, InstrumentalSr, MatrixNormal, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank, SrMergedBank};
-use makrl_rbf::{Features, GradTerm, rgd_step, td_feature_sq_norm};
+use makrl_rbf::{AliveTracker, Features, GradTerm, rgd_step, td_feature_sq_norm};
 use rand::RngExt;
 
 use crate::{M0, MakSrParams, SrError, SrEstimator, SrTarget, Terminal, Theta0};
@@ -58,6 +58,8 @@ pub struct MakSr {
     next_obs: Vec<f64>,
     scores: Vec<f64>,
     scratch: Vec<f64>,
+    /// which RBFs were alive at the states visited since the episode began (diagnostics)
+    alive: AliveTracker,
 }
 
 /// UCB and info-gain asked of the instrumental SR estimator (`check()` refuses the pair).
@@ -149,6 +151,7 @@ impl MakSr {
         let block = features.block_len();
         let mut learner = Self {
             rng: seed.purpose(Purpose::Exploration).rng(),
+            alive: AliveTracker::new(&features, FeatureUsage::ALIVE_THRESHOLD),
             params,
             n_actions,
             features,
@@ -407,7 +410,11 @@ impl AgentLearner for MakSr {
     fn act(&mut self, observation: &[f64], mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError> {
         let a = match mode {
             // greedy test policy argmax θᵀMφ (item 5)
-            Mode::Test => self.greedy(observation, &self.w)?,
+            Mode::Test => {
+                // diagnostics: test episodes do not learn, so the visit is recorded here
+                self.alive.visit(&self.features, observation).map_err(|e| num(None, e))?;
+                self.greedy(observation, &self.w)?
+            }
             Mode::Train => self.explore(observation, ctx)?,
         };
         Ok(Action::Discrete(a))
@@ -415,6 +422,7 @@ impl AgentLearner for MakSr {
 
     fn begin_episode(&mut self, _mode: Mode) {
         self.pending = None;
+        self.alive.reset();
     }
 
     fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
@@ -433,6 +441,11 @@ impl AgentLearner for MakSr {
         let gamma = self.params.gamma;
         let l = self.w.len() as f64;
 
+        // diagnostics: the RBFs alive at the visited states, before this step moves them
+        self.alive.visit(&self.features, s).map_err(|e| num(agent, e))?;
+        if t.episode_end {
+            self.alive.visit(&self.features, s_next).map_err(|e| num(agent, e))?;
+        }
         // Alg. 2 l.11: φ(s,a) (its block kept for g below); the a-priori predictions for the
         // diagnostics; the greedy next action and its block φ(s', a*)
         let bl = self.block_s.len();
@@ -503,6 +516,11 @@ impl AgentLearner for MakSr {
         diag.td_sq_error = Some((r + if cut { 0.0 } else { gamma * q_next } - q_sa).powi(2));
         diag.action_tie = self.last_tie.take();
         Ok(())
+    }
+
+    fn feature_usage(&self) -> Option<FeatureUsage> {
+        let (alive, total) = self.alive.usage();
+        Some(FeatureUsage { alive, total })
     }
 
     fn mmae_weights(&self) -> Option<&[f64]> {

@@ -1,13 +1,13 @@
 //! The MAK-TD learner, written to be read beside Algorithm 1.
 
 use makrl_core::{
-    ActContext, Action, ActionRule, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode, Purpose, SeedTree,
-    StepDiagnostics, argmax_with_tie, standard_normal,
+    ActContext, Action, ActionRule, AgentLearner, AgentTransition, FeatureUsage, LearnerError, MakrlRng, Mode, Purpose,
+    SeedTree, StepDiagnostics, argmax_with_tie, standard_normal,
 };
 use makrl_kalman::faer::Side;
 use makrl_kalman::{Gaussian, InstrumentalRls, KalmanError, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank};
-use makrl_rbf::{Features, GradTerm, rgd_step, td_feature_sq_norm};
+use makrl_rbf::{AliveTracker, Features, GradTerm, rgd_step, td_feature_sq_norm};
 use rand::RngExt;
 
 use crate::{Estimator, MakTdParams, TdError, TdLoss, Terminal, Theta0};
@@ -90,6 +90,8 @@ pub struct MakTd {
     act_obs: Vec<f64>,
     act_blocks: Vec<f64>,
     act_valid: bool,
+    /// which RBFs were alive at the states visited since the episode began (diagnostics)
+    alive: AliveTracker,
 }
 
 fn num(agent: Option<usize>, e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
@@ -126,6 +128,7 @@ impl MakTd {
         let block = features.block_len();
         Ok(Self {
             rng: seed.purpose(Purpose::Exploration).rng(),
+            alive: AliveTracker::new(&features, FeatureUsage::ALIVE_THRESHOLD),
             params,
             n_actions,
             features,
@@ -333,10 +336,18 @@ impl AgentLearner for MakTd {
     fn act(&mut self, observation: &[f64], mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError> {
         let a = match mode {
             // Alg. 1 testing phase: a = argmax_a φ(s,a)ᵀθ
-            Mode::Test => self.greedy(observation, self.theta.mean())?,
+            Mode::Test => {
+                // diagnostics: test episodes do not learn, so the visit is recorded here
+                self.alive.visit(&self.features, observation).map_err(|e| num(None, e))?;
+                self.greedy(observation, self.theta.mean())?
+            }
             Mode::Train => self.explore(observation, ctx)?,
         };
         Ok(Action::Discrete(a))
+    }
+
+    fn begin_episode(&mut self, _mode: Mode) {
+        self.alive.reset();
     }
 
     fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
@@ -353,6 +364,11 @@ impl AgentLearner for MakTd {
         }
         let cut = t.terminal && self.params.terminal == Terminal::Cut;
         let gamma = if cut { 0.0 } else { self.params.gamma };
+        // diagnostics: the RBFs alive at the visited states, before this step moves them
+        self.alive.visit(&self.features, s).map_err(|e| num(agent, e))?;
+        if t.episode_end {
+            self.alive.visit(&self.features, s_next).map_err(|e| num(agent, e))?;
+        }
         let bl = self.block_s.len();
         // Alg. 1 l.9: φ(s,a) (Eq. 28n–30n); a* greedy at s' under θ̂_{k|k−1} (item 6)
         let f = &self.features;
@@ -410,12 +426,19 @@ impl AgentLearner for MakTd {
         self.act_valid = false;
         self.train_steps += 1;
 
-        let reward_err = (q_prior - r).powi(2);
-        diag.reward_prediction_sq_error = Some(reward_err);
+        // θ weighs Q here, so the model's reward prediction is hᵀθ = Q(s,a) − γQ(s',a*): its
+        // error is the TD error. The paper's loss (Eq. 30, Table 1) is (Q(s,a) − r)², which
+        // grows as Q converges towards returns; both are reported, under their own names.
+        diag.reward_prediction_sq_error = Some(td_prior * td_prior);
         diag.td_sq_error = Some(td_prior * td_prior);
-        diag.loss = Some(reward_err);
+        diag.loss = Some((q_prior - r).powi(2));
         diag.action_tie = self.last_tie.take();
         Ok(())
+    }
+
+    fn feature_usage(&self) -> Option<FeatureUsage> {
+        let (alive, total) = self.alive.usage();
+        Some(FeatureUsage { alive, total })
     }
 
     fn mmae_weights(&self) -> Option<&[f64]> {

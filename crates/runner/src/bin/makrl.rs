@@ -12,8 +12,9 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use makrl_runner::{
-    PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results, paper_tables,
-    run_experiment, run_experiments, summary_markdown, work_list, write_atomic, write_figures,
+    PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results, paper_report,
+    paper_tables, run_experiment, run_experiments, suite_page, summary_markdown, work_list, write_atomic,
+    write_figures, write_learning_curves,
 };
 
 #[derive(Parser)]
@@ -26,13 +27,15 @@ struct Cli {
 /// Options shared by the commands that run experiments.
 #[derive(Args)]
 struct RunArgs {
-    /// Output folder for the per-repeat results.
-    #[arg(long, default_value = "results")]
-    out: PathBuf,
+    /// Output folder for the per-repeat results (default: `results`, with `--quick`
+    /// `target/quick/results`).
+    #[arg(long)]
+    out: Option<PathBuf>,
     /// Worker threads (default: all cores); results do not depend on it.
     #[arg(long)]
     jobs: Option<usize>,
-    /// A smoke run: at most 5 + 5 episodes, 2 repeats, a 50-step cap.
+    /// A smoke run: at most 5 + 5 episodes, 2 repeats, a 50-step cap. Its outputs go under
+    /// `target/quick/` unless told otherwise, and never over a full run's.
     #[arg(long)]
     quick: bool,
     /// Run only shard i of n (1-based, e.g. `--shard $SLURM_ARRAY_TASK_ID/8`); merge the shards'
@@ -44,9 +47,10 @@ struct RunArgs {
 /// Where tables and figures go.
 #[derive(Args)]
 struct TableArgs {
-    /// Where the tables go (`<dir>/tables.md`, `<dir>/tables.csv`, figures in `<dir>/figures/`).
-    #[arg(long, default_value = "docs/results")]
-    tables: PathBuf,
+    /// Where the tables, the report and the figures go (`<dir>/tables.md`, `tables.csv`,
+    /// `report.md`, `figures/`; default: `docs/results`, with `--quick` `target/quick/tables`).
+    #[arg(long)]
+    tables: Option<PathBuf>,
     /// The paper's values.
     #[arg(long, default_value = "configs/paper_values.toml")]
     paper: PathBuf,
@@ -74,20 +78,35 @@ enum Command {
         #[command(flatten)]
         tables: TableArgs,
     },
+    /// Run the benchmark suite's files (one per task, `configs/suite/`) and write the suite
+    /// page (`<tables>/suite.md`: IQM with bootstrap intervals per task and across tasks,
+    /// optimality gap, probability of improvement, performance profiles, sample-efficiency
+    /// curves). With `--shard`, only run the slice.
+    Suite {
+        /// The suite's scenario files (one per task).
+        scenarios: Vec<PathBuf>,
+        #[command(flatten)]
+        run: RunArgs,
+        #[command(flatten)]
+        tables: TableArgs,
+    },
     /// Merge the result folders of sharded runs into `--out` and write the tables and figures,
-    /// exactly as one unsharded `tables` run would.
+    /// exactly as one unsharded `tables` (or, with `--suite`, `suite`) run would.
     Aggregate {
         /// The shards' result folders.
         dirs: Vec<PathBuf>,
         /// The scenario files that were run (in table order).
         #[arg(long = "scenario", required = true)]
         scenarios: Vec<PathBuf>,
-        /// The merged result folder.
-        #[arg(long, default_value = "results")]
-        out: PathBuf,
+        /// The merged result folder (default: `results`, with `--quick` `target/quick/results`).
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Aggregate the `--quick` form of the scenarios.
         #[arg(long)]
         quick: bool,
+        /// The scenarios are a benchmark suite: write the suite page instead of the paper's tables.
+        #[arg(long)]
+        suite: bool,
         #[command(flatten)]
         tables: TableArgs,
     },
@@ -231,22 +250,95 @@ fn options<'a>(run: &RunArgs, progress: &'a Reporter) -> Result<RunOptions<'a>, 
         return Err(RunnerError::Argument { argument: "--jobs".into(), message: "must be at least 1".into() }.into());
     }
     let shard = run.shard.as_deref().map(Shard::parse).transpose()?;
-    Ok(RunOptions { out: run.out.clone(), jobs, shard, progress: Some(progress) })
+    Ok(RunOptions { out: results_dir(run.out.as_ref(), run.quick), jobs, shard, progress: Some(progress) })
 }
 
-/// Tables (markdown, CSV) and figures of `envs` under `args.tables`.
-fn write_outputs(envs: &[(String, Vec<RepeatResult>)], args: &TableArgs, reporter: &Reporter) -> Result<(), Failure> {
-    let text = std::fs::read_to_string(&args.paper)
-        .map_err(|e| Failure { code: 2, message: format!("{}: {e}", args.paper.display()) })?;
-    let paper: PaperValues =
-        toml::from_str(&text).map_err(|e| Failure { code: 2, message: format!("{}: {e}", args.paper.display()) })?;
-    let (md, csv) = paper_tables(envs, &paper);
-    write_atomic(&args.tables.join("tables.md"), md.as_bytes())?;
-    write_atomic(&args.tables.join("tables.csv"), csv.as_bytes())?;
-    reporter.log(&format!("wrote {0}/tables.md and {0}/tables.csv", args.tables.display()));
+/// Where results go: as given, else `results` (a smoke run: `target/quick/results`).
+fn results_dir(given: Option<&PathBuf>, quick: bool) -> PathBuf {
+    given.cloned().unwrap_or_else(|| PathBuf::from(if quick { "target/quick/results" } else { "results" }))
+}
+
+/// Where tables, reports and figures go: as given, else `docs/results` (a smoke run:
+/// `target/quick/tables`).
+fn tables_dir(given: Option<&PathBuf>, quick: bool) -> PathBuf {
+    given.cloned().unwrap_or_else(|| PathBuf::from(if quick { "target/quick/tables" } else { "docs/results" }))
+}
+
+/// The first line of every page a smoke run writes; a smoke run only writes over such pages.
+const QUICK_MARK: &str = "<!-- makrl --quick smoke run: not a result -->";
+
+/// Refuse to let a smoke run write `page` over a full run's page.
+fn guard_page(page: &Path, quick: bool) -> Result<(), Failure> {
+    if !quick {
+        return Ok(());
+    }
+    match std::fs::read_to_string(page) {
+        Ok(text) if !text.starts_with(QUICK_MARK) => Err(Failure {
+            code: 2,
+            message: format!(
+                "{} holds a full run's output; a --quick smoke run never writes over one (give it another --tables)",
+                page.display()
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// What a run's pages are: the paper's tables and report, or a benchmark suite's page.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Pages {
+    Paper,
+    Suite,
+}
+
+/// The pages (tables, report or suite page), and their figures, of `envs` under the tables folder.
+fn write_outputs(
+    envs: &[(String, Vec<RepeatResult>)],
+    scenarios: &[Scenario],
+    args: &TableArgs,
+    quick: bool,
+    pages: Pages,
+    reporter: &Reporter,
+) -> Result<(), Failure> {
+    let dir = tables_dir(args.tables.as_ref(), quick);
+    let mark = |text: String| if quick { format!("{QUICK_MARK}\n{text}") } else { text };
+    let files: Vec<(PathBuf, String)> = match pages {
+        Pages::Paper => {
+            let text = std::fs::read_to_string(&args.paper)
+                .map_err(|e| Failure { code: 2, message: format!("{}: {e}", args.paper.display()) })?;
+            let paper: PaperValues = toml::from_str(&text)
+                .map_err(|e| Failure { code: 2, message: format!("{}: {e}", args.paper.display()) })?;
+            let (md, csv) = paper_tables(envs, &paper);
+            let report = paper_report(envs, scenarios, &paper);
+            vec![
+                (dir.join("tables.md"), mark(md)),
+                (dir.join("tables.csv"), csv),
+                (dir.join("report.md"), mark(report)),
+            ]
+        }
+        Pages::Suite => vec![(dir.join("suite.md"), mark(suite_page(envs, scenarios)?))],
+    };
+    // every page is checked before any is written
+    for (path, _) in &files {
+        if path.extension().is_some_and(|e| e == "md") {
+            guard_page(path, quick)?;
+        }
+    }
+    if quick && pages == Pages::Paper {
+        guard_page(&dir.join("tables.md"), quick)?;
+    }
+    for (path, text) in &files {
+        write_atomic(path, text.as_bytes())?;
+        reporter.log(&format!("wrote {}", path.display()));
+    }
     if !args.no_figures {
-        let files = write_figures(envs, &args.tables.join("figures"))?;
-        reporter.log(&format!("wrote {} figure files (PNG + SVG) to {}/figures/", files.len(), args.tables.display()));
+        let figures = dir.join(if pages == Pages::Suite { "suite-figures" } else { "figures" });
+        let mut written = Vec::new();
+        if pages == Pages::Paper {
+            written.extend(write_figures(envs, &figures)?);
+        }
+        written.extend(write_learning_curves(envs, &figures)?);
+        reporter.log(&format!("wrote {} figure files (PNG + SVG) to {}", written.len(), figures.display()));
     }
     Ok(())
 }
@@ -275,38 +367,12 @@ fn execute(command: Command) -> Result<(), Failure> {
                 results.len(),
                 results.len() - computed,
                 opts.jobs,
-                run.out.display()
+                opts.out.display()
             ));
         }
-        Command::Tables { scenarios, run, tables } => {
-            let loaded = scenarios.iter().map(|p| load(p, run.quick)).collect::<Result<Vec<_>, _>>()?;
-            let opts = options(&run, &reporter)?;
-            let mut envs = Vec::new();
-            for s in &loaded {
-                reporter.plan(s, opts.shard);
-            }
-            // one pool for every file, so the cores stay busy across environments
-            for (s, (results, computed)) in loaded.iter().zip(run_experiments(&loaded, &opts)?) {
-                reporter.log(&format!("{}: {} repeats ({computed} computed)", s.name, results.len()));
-                envs.push((s.name.clone(), results));
-            }
-            reporter.finish();
-            match opts.shard {
-                Some(sh) => reporter.log(&format!(
-                    "shard {}/{} done in {}; merge all shards with `makrl aggregate`",
-                    sh.index,
-                    sh.count,
-                    run.out.display()
-                )),
-                None => write_outputs(&envs, &tables, &reporter)?,
-            }
-            reporter.log(&format!(
-                "finished in {:.1} s with {} jobs",
-                reporter.start.elapsed().as_secs_f64(),
-                opts.jobs
-            ));
-        }
-        Command::Aggregate { dirs, scenarios, out, quick, tables } => {
+        Command::Tables { scenarios, run, tables } => run_files(&scenarios, &run, &tables, Pages::Paper, &reporter)?,
+        Command::Suite { scenarios, run, tables } => run_files(&scenarios, &run, &tables, Pages::Suite, &reporter)?,
+        Command::Aggregate { dirs, scenarios, out, quick, suite, tables } => {
             if dirs.is_empty() {
                 return Err(RunnerError::Argument {
                     argument: "<dirs>".into(),
@@ -314,13 +380,16 @@ fn execute(command: Command) -> Result<(), Failure> {
                 }
                 .into());
             }
+            let out = results_dir(out.as_ref(), quick);
             let mut envs = Vec::new();
+            let mut loaded = Vec::new();
             for path in &scenarios {
                 let s = load(path, quick)?;
                 envs.push((s.name.clone(), collect_results(&s, &dirs, &out)?));
+                loaded.push(s);
             }
             reporter.log(&format!("merged {} folders into {}", dirs.len(), out.display()));
-            write_outputs(&envs, &tables, &reporter)?;
+            write_outputs(&envs, &loaded, &tables, quick, if suite { Pages::Suite } else { Pages::Paper }, &reporter)?;
         }
         Command::Render { scenario, episode, algorithm, repeat, out, quick } => {
             let s = load(&scenario, quick)?;
@@ -335,6 +404,46 @@ fn execute(command: Command) -> Result<(), Failure> {
             reporter.log(&format!("wrote {} SVG frames of episode {episode} to {}", frames.len(), out.display()));
         }
     }
+    Ok(())
+}
+
+/// `tables` and `suite`: run every file in one pool, then write the pages (not for a shard).
+fn run_files(
+    scenarios: &[PathBuf],
+    run: &RunArgs,
+    tables: &TableArgs,
+    pages: Pages,
+    reporter: &Reporter,
+) -> Result<(), Failure> {
+    let loaded = scenarios.iter().map(|p| load(p, run.quick)).collect::<Result<Vec<_>, _>>()?;
+    let opts = options(run, reporter)?;
+    if opts.shard.is_none() {
+        // a smoke run refuses a full run's pages before any work starts
+        let dir = tables_dir(tables.tables.as_ref(), run.quick);
+        for page in ["tables.md", "report.md", "suite.md"] {
+            guard_page(&dir.join(page), run.quick)?;
+        }
+    }
+    let mut envs = Vec::new();
+    for s in &loaded {
+        reporter.plan(s, opts.shard);
+    }
+    // one pool for every file, so the cores stay busy across environments
+    for (s, (results, computed)) in loaded.iter().zip(run_experiments(&loaded, &opts)?) {
+        reporter.log(&format!("{}: {} repeats ({computed} computed)", s.name, results.len()));
+        envs.push((s.name.clone(), results));
+    }
+    reporter.finish();
+    match opts.shard {
+        Some(sh) => reporter.log(&format!(
+            "shard {}/{} done in {}; merge all shards with `makrl aggregate`",
+            sh.index,
+            sh.count,
+            opts.out.display()
+        )),
+        None => write_outputs(&envs, &loaded, tables, run.quick, pages, reporter)?,
+    }
+    reporter.log(&format!("finished in {:.1} s with {} jobs", reporter.start.elapsed().as_secs_f64(), opts.jobs));
     Ok(())
 }
 

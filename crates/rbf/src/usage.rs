@@ -1,0 +1,100 @@
+//! Which RBFs are in use: a unit is *alive* in a stretch of experience when its value exceeded
+//! a threshold at one or more of the states visited. A dead RBF adds nothing to any value, so
+//! counting the living ones tells whether a feature map has degenerated to its bias terms
+//! (e.g. centres carried far outside the observed range by large gradient steps).
+
+use crate::{Features, RbfError};
+
+/// The alive flags of every RBF of a feature map (bank-major: bank b's unit n is at
+/// `b · N_b + n`), accumulated over the states passed to [`AliveTracker::visit`] since the last
+/// [`AliveTracker::reset`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AliveTracker {
+    threshold: f64,
+    alive: Vec<bool>,
+}
+
+impl AliveTracker {
+    /// A tracker for `features`: a unit counts as alive when φ_n(s) > `threshold` at a visited s.
+    pub fn new(features: &Features, threshold: f64) -> Self {
+        Self { threshold, alive: vec![false; features.banks().len() * features.n_rbf()] }
+    }
+
+    /// Forget every visit.
+    pub fn reset(&mut self) {
+        self.alive.fill(false);
+    }
+
+    /// Record the visited state `s`: every bank is evaluated there (a shared bank once).
+    /// Allocation-free for N_b < 256.
+    pub fn visit(&mut self, features: &Features, s: &[f64]) -> Result<(), RbfError> {
+        let nb = features.n_rbf();
+        if self.alive.len() != features.banks().len() * nb {
+            return Err(RbfError::Shape {
+                what: "alive tracker",
+                message: format!(
+                    "built for {} units, the features have {}",
+                    self.alive.len(),
+                    features.banks().len() * nb
+                ),
+            });
+        }
+        let threshold = self.threshold;
+        let alive = &mut self.alive;
+        features.for_each_block(s, |a, block| {
+            let bank = features.bank_of(a);
+            for (flag, phi) in alive[bank * nb..(bank + 1) * nb].iter_mut().zip(&block[1..]) {
+                *flag |= *phi > threshold;
+            }
+        })
+    }
+
+    /// (alive, total) units since the last reset.
+    pub fn usage(&self) -> (usize, usize) {
+        (self.alive.iter().filter(|a| **a).count(), self.alive.len())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{CovarianceKind, RbfBank, Sharing};
+
+    fn features(sharing: Sharing, banks: usize) -> Features {
+        let bank =
+            || RbfBank::new(vec![vec![0.0], vec![5.0], vec![-40.0]], vec![vec![1.0]; 3], CovarianceKind::Full).unwrap();
+        Features::new(banks, sharing, (0..if sharing == Sharing::Shared { 1 } else { banks }).map(|_| bank()).collect())
+            .unwrap()
+    }
+
+    #[test]
+    fn a_unit_is_alive_once_it_exceeds_the_threshold_at_a_visited_state() {
+        let f = features(Sharing::Shared, 2);
+        let mut t = AliveTracker::new(&f, 1e-12);
+        assert_eq!(t.usage(), (0, 3));
+        // at s = 0: φ = (1, e^{−12.5} ≈ 3.7e−6, e^{−800} = 0)
+        t.visit(&f, &[0.0]).unwrap();
+        assert_eq!(t.usage(), (2, 3));
+        // exp(−½·7.4²) ≈ 1.3e−12 > 1e−12 for the unit at 5 seen from 12.4, the unit at −40 still dead
+        t.visit(&f, &[12.4]).unwrap();
+        assert_eq!(t.usage(), (2, 3));
+        t.visit(&f, &[-39.0]).unwrap();
+        assert_eq!(t.usage(), (3, 3));
+        t.reset();
+        assert_eq!(t.usage(), (0, 3));
+        // far from every centre: exp(−½·100²) underflows for all three
+        t.visit(&f, &[100.0]).unwrap();
+        assert_eq!(t.usage(), (0, 3));
+    }
+
+    #[test]
+    fn per_action_banks_are_counted_separately() {
+        let mut f = features(Sharing::PerAction, 2);
+        f.banks_mut()[1].set_centre(0, &[1000.0]).unwrap();
+        let mut t = AliveTracker::new(&f, 1e-12);
+        t.visit(&f, &[0.0]).unwrap();
+        // bank 0: units at 0 and 5 alive; bank 1: only the unit at 5
+        assert_eq!(t.usage(), (3, 6));
+        assert!(t.visit(&features(Sharing::Shared, 2), &[0.0]).is_err());
+    }
+}
