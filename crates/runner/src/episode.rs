@@ -29,16 +29,12 @@ pub struct EpisodeRecord {
     pub mmae_weights: Vec<Option<Vec<f64>>>,
     /// Per agent: mean squared reward-prediction error (φ(s,a)ᵀθ − r)², θ before the step's
     /// update (MAK-TD, MAK-SR; training episodes).
-    #[serde(default, skip_serializing_if = "all_none")]
+    #[serde(default)]
     pub reward_prediction_sq_error: Vec<Option<f64>>,
     /// Per agent: `[alive, total]` RBFs, alive meaning above 1e-12 at one or more states the
     /// episode visited (MAK-TD, MAK-SR; `makrl_core::FeatureUsage`).
-    #[serde(default, skip_serializing_if = "all_none")]
+    #[serde(default)]
     pub features_alive: Vec<Option<[usize; 2]>>,
-}
-
-fn all_none<T>(xs: &[Option<T>]) -> bool {
-    xs.iter().all(Option::is_none)
 }
 
 /// The greedy performance of a repeat's learner at one point of its training (a point of a

@@ -208,7 +208,7 @@ fn two_shards_and_aggregate_equal_one_unsharded_run() {
     ]);
     assert!(files(&root.join("whole")) == files(&root.join("merged")), "merged results differ");
     let (t1, t2) = (files(&root.join("whole_tables")), files(&root.join("merged_tables")));
-    assert_eq!(t1.len(), 2 + 3 * 2, "tables.md, tables.csv and 3 figures as PNG + SVG");
+    assert_eq!(t1.len(), 3 + 3 * 2, "tables.md, tables.csv, report.md and 3 figures as PNG + SVG");
     assert!(t1 == t2, "tables or figures differ");
     // an incomplete set of shards is refused, naming what is missing
     let out = Command::new(env!("CARGO_BIN_EXE_makrl"))
