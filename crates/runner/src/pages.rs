@@ -100,7 +100,7 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
             let _ = writeln!(md, "The paper has no values for this environment.\n");
         }
         md.push_str(
-            "| algorithm | reward per step, IQM [95 % CI] | paper | return per agent, IQM [95 % CI] | steps per episode, IQM | paper | RBFs alive, 1st → last training episode | tie rate (training) | Eq. 30 loss | reward-model MSE | TD MSE |\n\
+            "| algorithm | reward per step, IQM [95 % CI] | paper | return per agent, IQM [95 % CI] | steps per episode, IQM | paper | RBFs alive, 1st → last training episode | tie rate (training) | Table 1 loss | reward-model MSE | TD MSE |\n\
              |---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         let mut measured: BTreeMap<String, (Option<f64>, Option<f64>, Option<f64>, Option<f64>, Option<f64>)> =
@@ -146,11 +146,14 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
             );
         }
         md.push('\n');
+        md.push_str(&learning_curve_table(env, &names, results));
+        md.push_str(&alive_by_team(&names, &kinds, results));
         md.push_str(&findings(env, &names, &kinds, &measured, paper_reward));
     }
+    md.push_str(FAITHFUL_RGD);
     md.push_str(
         "## What the columns are\n\n\
-         * **Eq. 30 loss** is what Table 1 reports for MAK-*: (φ(s,a)ᵀθ − r)² with θ before the step's update. \
+         * **Table 1 loss** is, for MAK-*, the paper's Eq. 30 loss: (φ(s,a)ᵀθ − r)² with θ before the step's update. \
          For MAK-SR θ weighs the reward, so this is its reward-model error; for MAK-TD θ weighs Q, so it is \
          (Q(s,a) − r)², which *grows* as Q converges towards discounted returns (≈ (γ/(1−γ)·r)² for a steady \
          reward r): a better MAK-TD shows a larger Table 1 loss. For the DNNs Table 1 is the TD / critic MSE.\n\
@@ -162,6 +165,101 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
          (MAK-*; the paper's rule, ambiguities.md item 2).\n",
     );
     md
+}
+
+/// Why the faithful presets' RBFs die, read from the code and measured on predator_prey_2v1
+/// (repeats 0–9 of the runner's seeds, first training episode); the per-run alive counts
+/// above are this run's own measurement of the same effect.
+const FAITHFUL_RGD: &str = "## Why the faithful learners' RBFs die\n\n\
+The paper's literal restricted gradient step (ambiguities.md items 11–13 F; `makrl_rbf::RgdMode::Paper`) \
+takes c = |Q − r|·Q and steps the widths when c > 0, the centres otherwise, with λ = 100 and no φ_n factor. \
+So a centre can move only on a step with Q(s,a) ≤ 0, and then it moves by 200|c|·(x − μ): far past the state \
+(e.g. Q = −4.29, r = −0.049 gives c = −18.2 and all 9 centres at ‖μ‖ ≈ 7.5e3–1.2e4 after one step). There \
+φ_n underflows to exactly 0, the step direction is 0 from then on, and the RBF is dead for good. While Q stays \
+positive the width step is tried instead, and it is almost never positive definite, so it is rejected and \
+nothing moves. Which agent freezes and which explodes is therefore decided by the sign of its first Q values, \
+which at the start are the randomly drawn θ̂₀ biases: on predator_prey_2v1 (10 repeats) the predator's \
+always-negative distance reward gives it a step with Q ≤ 0 in its first training episode in 10 of 10 repeats, \
+while 9 of 20 prey keep their initial centres through that episode. Either way the RBFs stop adapting: they \
+are dead (φ is the per-action bias alone) or fixed random features.\n\n";
+
+/// Greedy return (mean over agents) at a few points of the learning curve: IQM over repeats.
+fn learning_curve_table(env: &str, names: &[String], results: &[RepeatResult]) -> String {
+    let points = results.iter().map(|r| r.evaluations.len()).min().unwrap_or(0);
+    if points == 0 {
+        return String::new();
+    }
+    let mut picks: Vec<usize> = [0, 1, points / 2, points - 1].into_iter().filter(|k| *k < points).collect();
+    picks.dedup();
+    let at = |k: usize| results[0].evaluations[k].train_episodes;
+    let mut md = String::from(
+        "Greedy return per agent during training (IQM over repeats; 0 = before training):\n\n| algorithm |",
+    );
+    for k in &picks {
+        let _ = write!(md, " after {} episodes |", at(*k));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(picks.len()));
+    md.push('\n');
+    for n in names {
+        let rs: Vec<&RepeatResult> = results.iter().filter(|r| &r.algorithm == n).collect();
+        let _ = write!(md, "| {n} |");
+        for k in &picks {
+            let xs: Vec<f64> = rs
+                .iter()
+                .filter_map(|r| r.evaluations.get(*k))
+                .map(|p| p.returns.iter().sum::<f64>() / p.returns.len().max(1) as f64)
+                .collect();
+            let cell = iqm_of(&xs, &["report-curve", env, n, &k.to_string()]);
+            let _ = write!(md, " {} |", fmt_interval(cell, 1));
+        }
+        md.push('\n');
+    }
+    md.push('\n');
+    md
+}
+
+/// RBFs alive at the last training episode, per team, for the Kalman learners (where teams
+/// compete: the adversaries are the predators).
+fn alive_by_team(
+    names: &[String],
+    kinds: &BTreeMap<String, (LearnerKind, PresetName)>,
+    results: &[RepeatResult],
+) -> String {
+    let mut rows = Vec::new();
+    for n in
+        names.iter().filter(|n| kinds.get(*n).is_some_and(|k| matches!(k.0, LearnerKind::MakTd | LearnerKind::MakSr)))
+    {
+        let rs: Vec<&RepeatResult> = results.iter().filter(|r| &r.algorithm == n).collect();
+        let Some(first) = rs.first() else { continue };
+        let mut cells = Vec::new();
+        for (team, members) in teams(first) {
+            // per repeat: the share alive over the team's agents in the last training episode;
+            // and how many of the team's agents have no RBF alive at all
+            let (mut shares, mut dead, mut agents) = (Vec::new(), 0usize, 0usize);
+            for r in &rs {
+                let Some(e) = r.train.last() else { continue };
+                let per_agent: Vec<[usize; 2]> =
+                    members.iter().filter_map(|i| e.features_alive.get(*i).copied().flatten()).collect();
+                agents += per_agent.len();
+                dead += per_agent.iter().filter(|u| u[0] == 0).count();
+                let (a, t) = per_agent.iter().fold((0, 0), |(a, t), u| (a + u[0], t + u[1]));
+                if t > 0 {
+                    shares.push(a as f64 / t as f64);
+                }
+            }
+            if let Some(m) = mean(shares) {
+                cells.push(format!("{team}: {:.0} % alive, {dead}/{agents} agents with none", 100.0 * m));
+            }
+        }
+        if !cells.is_empty() {
+            rows.push(format!("* {n}: {}", cells.join("; ")));
+        }
+    }
+    if rows.is_empty() {
+        return String::new();
+    }
+    format!("RBFs alive in the last training episode, by team (mean over repeats):\n\n{}\n\n", rows.join("\n"))
 }
 
 /// The measured explanations of one environment's numbers.
