@@ -387,7 +387,11 @@ pub fn paper_tables(envs: &[(String, Vec<RepeatResult>)], paper: &PaperValues) -
     let mut md = String::from("# Tables 1–3: ours (mean ± 95 % CI over repeats) and the paper's (in brackets)\n\n");
     let mut csv = String::from("table,environment,algorithm,mean,ci95,paper\n");
     let tables: [(&str, &str, Pick); 4] = [
-        ("loss", "Table 1: loss (training; MAK-*: reward-prediction MSE, DNNs: TD / critic MSE)", |s| s.train_loss),
+        (
+            "loss",
+            "Table 1: loss (training; MAK-*: the paper's Eq. 30 loss (φᵀθ − r)², which for MAK-TD, whose θ weighs Q, is (Q(s,a) − r)² and grows as Q converges; MAK-SR: its reward-model MSE; DNNs: TD / critic MSE; report.md gives both Kalman learners' reward-model and TD errors)",
+            |s| s.train_loss,
+        ),
         ("reward", "Table 2: reward per step (test, including the −50 exit penalty)", |s| s.reward),
         ("steps", "Table 3: steps per episode (test)", |s| s.steps),
         ("collisions", "Collisions per episode (test)", |s| s.collisions),

@@ -103,8 +103,7 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
             "| algorithm | reward per step, IQM [95 % CI] | paper | return per agent, IQM [95 % CI] | steps per episode, IQM | paper | RBFs alive, 1st → last training episode | tie rate (training) | Table 1 loss | reward-model MSE | TD MSE |\n\
              |---|---|---|---|---|---|---|---|---|---|---|\n",
         );
-        let mut measured: BTreeMap<String, (Option<f64>, Option<f64>, Option<f64>, Option<f64>, Option<f64>)> =
-            BTreeMap::new();
+        let mut measured: BTreeMap<String, Measured> = BTreeMap::new();
         for n in &names {
             let rs = by(n);
             let reward = per_repeat(&rs, test, |e| e.reward_per_step.clone());
@@ -125,7 +124,13 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
             let steps_iqm = iqm_of(&steps, &["report", env, n, "steps"]);
             measured.insert(
                 n.clone(),
-                (reward_iqm.map(|i| i.point), steps_iqm.map(|i| i.point), mean(ret.iter().copied()), alive_last, ties),
+                Measured {
+                    reward: reward_iqm.map(|i| i.point),
+                    steps: steps_iqm.map(|i| i.point),
+                    ret: mean(ret.iter().copied()),
+                    alive_last,
+                    ties,
+                },
             );
             let alive = match (alive_first, alive_last) {
                 (Some(a), Some(b)) => format!("{:.0} % → {:.0} %", 100.0 * a, 100.0 * b),
@@ -262,12 +267,26 @@ fn alive_by_team(
     format!("RBFs alive in the last training episode, by team (mean over repeats):\n\n{}\n\n", rows.join("\n"))
 }
 
+/// What the findings of one algorithm on one environment are computed from.
+struct Measured {
+    /// IQM over repeats of the test reward per step
+    reward: Option<f64>,
+    /// IQM over repeats of the test steps per episode
+    steps: Option<f64>,
+    /// mean over repeats of the test return per agent
+    ret: Option<f64>,
+    /// share of RBFs alive in the last training episode
+    alive_last: Option<f64>,
+    /// share of training decisions that were ties
+    ties: Option<f64>,
+}
+
 /// The measured explanations of one environment's numbers.
 fn findings(
     env: &str,
     names: &[String],
     kinds: &BTreeMap<String, (LearnerKind, PresetName)>,
-    measured: &BTreeMap<String, (Option<f64>, Option<f64>, Option<f64>, Option<f64>, Option<f64>)>,
+    measured: &BTreeMap<String, Measured>,
     paper_reward: Option<&BTreeMap<String, f64>>,
 ) -> String {
     let mut out = String::from("**What the numbers show.**\n\n");
@@ -275,7 +294,7 @@ fn findings(
         names.iter().filter(|n| kinds.get(*n).is_some_and(|k| k.0 != LearnerKind::Reference)).collect();
     let best = learners
         .iter()
-        .filter_map(|n| measured.get(*n).and_then(|m| m.0).map(|v| (n.as_str(), v)))
+        .filter_map(|n| measured.get(*n).and_then(|m| m.reward).map(|v| (n.as_str(), v)))
         .max_by(|a, b| a.1.total_cmp(&b.1));
     if let Some((n, v)) = best {
         let _ = write!(out, "* Best test reward per step here: {n} ({v:.3}).");
@@ -297,8 +316,8 @@ fn findings(
     };
     if let (Some(still), Some(wall)) = (of(PresetName::Still), of(PresetName::NearestWall)) {
         if let (Some(ms), Some(mw)) = (measured.get(still), measured.get(wall)) {
-            let (rs, rw) = (ms.2.unwrap_or(f64::NAN), mw.2.unwrap_or(f64::NAN));
-            let (ss, sw) = (ms.1.unwrap_or(f64::NAN), mw.1.unwrap_or(f64::NAN));
+            let (rs, rw) = (ms.ret.unwrap_or(f64::NAN), mw.ret.unwrap_or(f64::NAN));
+            let (ss, sw) = (ms.steps.unwrap_or(f64::NAN), mw.steps.unwrap_or(f64::NAN));
             let _ = write!(
                 out,
                 "* Heading for the nearest wall returns {rw:.1} per agent in {sw:.1} steps; standing still returns {rs:.1} in {ss:.1} steps."
@@ -306,7 +325,7 @@ fn findings(
             if rw > rs {
                 let steps: Vec<String> = learners
                     .iter()
-                    .filter_map(|n| measured.get(*n).and_then(|m| m.1).map(|s| format!("{n} {s:.1}")))
+                    .filter_map(|n| measured.get(*n).and_then(|m| m.steps).map(|s| format!("{n} {s:.1}")))
                     .collect();
                 let _ = writeln!(
                     out,
@@ -320,10 +339,10 @@ fn findings(
             }
         }
     }
-    if let Some(random) = of(PresetName::Random).and_then(|n| measured.get(n)).and_then(|m| m.0) {
+    if let Some(random) = of(PresetName::Random).and_then(|n| measured.get(n)).and_then(|m| m.reward) {
         let beat: Vec<&str> = learners
             .iter()
-            .filter(|n| measured.get(**n).and_then(|m| m.0).is_some_and(|v| v > random))
+            .filter(|n| measured.get(**n).and_then(|m| m.reward).is_some_and(|v| v > random))
             .map(|n| n.as_str())
             .collect();
         let _ = writeln!(
@@ -334,7 +353,7 @@ fn findings(
     }
     for n in &learners {
         let Some(m) = measured.get(*n) else { continue };
-        if let Some(alive) = m.3 {
+        if let Some(alive) = m.alive_last {
             if alive < 0.2 {
                 let _ = writeln!(
                     out,
@@ -345,7 +364,7 @@ fn findings(
                 );
             }
         }
-        if let Some(t) = m.4 {
+        if let Some(t) = m.ties {
             if t > 0.25 {
                 let _ = writeln!(
                     out,
