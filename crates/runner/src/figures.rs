@@ -75,7 +75,7 @@ fn smooth(xs: &[Option<f64>], half: usize) -> Vec<Option<f64>> {
 }
 
 /// One curve: per point, (x, centre, band low, band high).
-type Curve = Vec<(f64, f64, f64, f64)>;
+pub(crate) type Curve = Vec<(f64, f64, f64, f64)>;
 
 fn band(results: &[&RepeatResult], metric: Metric) -> Curve {
     let series: Vec<Vec<Option<f64>>> = results
@@ -105,7 +105,7 @@ fn band(results: &[&RepeatResult], metric: Metric) -> Curve {
         .collect()
 }
 
-const COLOURS: [RGBColor; 8] = [
+const COLOURS: [RGBColor; 12] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -114,15 +114,19 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(23, 190, 207),
+    RGBColor(188, 189, 34),
+    RGBColor(127, 127, 127),
+    RGBColor(0, 0, 128),
+    RGBColor(128, 0, 0),
 ];
 
 /// What one chart shows.
-struct Chart<'a> {
-    title: &'a str,
-    x_desc: &'a str,
-    y_desc: &'a str,
+pub(crate) struct Chart<'a> {
+    pub(crate) title: &'a str,
+    pub(crate) x_desc: &'a str,
+    pub(crate) y_desc: &'a str,
     /// a vertical line (the end of training)
-    boundary: Option<f64>,
+    pub(crate) boundary: Option<f64>,
 }
 
 fn draw<DB: DrawingBackend>(
@@ -136,8 +140,9 @@ where
     let e = |err: DrawingAreaErrorKind<DB::ErrorType>| err.to_string();
     root.fill(&WHITE).map_err(e)?;
     let points = curves.iter().flat_map(|(_, c)| c.iter());
-    let (mut x_max, mut y_lo, mut y_hi) = (1.0_f64, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x_min, mut x_max, mut y_lo, mut y_hi) = (0.0_f64, 1.0_f64, f64::INFINITY, f64::NEG_INFINITY);
     for &(x, _, lo, hi) in points {
+        x_min = x_min.min(x);
         x_max = x_max.max(x);
         y_lo = y_lo.min(lo);
         y_hi = y_hi.max(hi);
@@ -151,14 +156,14 @@ where
         .margin(12)
         .x_label_area_size(42)
         .y_label_area_size(64)
-        .build_cartesian_2d(0.0..x_max, (y_lo - pad)..(y_hi + pad))
+        .build_cartesian_2d(x_min..x_max, (y_lo - pad)..(y_hi + pad))
         .map_err(e)?;
     chart
         .configure_mesh()
         .x_desc(chart_spec.x_desc)
         .y_desc(chart_spec.y_desc)
         .label_style(("sans-serif", 14))
-        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_label_formatter(&|x| if x_max - x_min > 20.0 { format!("{x:.0}") } else { format!("{x:.2}") })
         .light_line_style(RGBColor(245, 245, 245))
         .draw()
         .map_err(e)?;
@@ -189,7 +194,7 @@ where
     root.present().map_err(e)
 }
 
-fn register_font() {
+pub(crate) fn register_font() {
     REGISTER.call_once(|| {
         // the embedded font is valid: a failure here would be a packaging bug, and plotters
         // then reports missing glyphs when drawing, which surfaces as an error below
@@ -198,7 +203,7 @@ fn register_font() {
 }
 
 /// Draw one chart as `<dir>/<stem>.svg` and `<dir>/<stem>.png`, each written atomically.
-fn write_chart(
+pub(crate) fn write_chart(
     dir: &Path,
     stem: &str,
     spec: &Chart<'_>,

@@ -28,7 +28,7 @@ pub use experiment::{
 };
 pub use figures::{write_figures, write_learning_curves};
 pub use learners::{build_learner, replay_warm_up};
-pub use pages::{paper_report, suite_page};
+pub use pages::{paper_report, suite_page, write_suite_figures};
 pub use reference::ReferencePolicy;
 
 /// Everything that can go wrong in a run; each names the file or the algorithm concerned.

@@ -529,12 +529,11 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
 
 /// Normalised greedy return over the training budget: IQM over all strata's runs at each
 /// evaluation point (the figures draw the same with bootstrap bands).
-fn sample_efficiency(
-    tasks: &[(String, Vec<RepeatResult>)],
-    names: &[String],
-    norm: &BTreeMap<String, Normaliser>,
-) -> String {
-    // (algorithm, point index) → per stratum normalised scores
+/// (algorithm, evaluation point) → per stratum, the runs' normalised greedy returns; and the
+/// share of the training budget at each point.
+type CurveScores = (BTreeMap<(String, usize), BTreeMap<String, Vec<f64>>>, BTreeMap<usize, f64>);
+
+fn curve_scores(tasks: &[(String, Vec<RepeatResult>)], norm: &BTreeMap<String, Normaliser>) -> CurveScores {
     let mut curves: BTreeMap<(String, usize), BTreeMap<String, Vec<f64>>> = BTreeMap::new();
     let mut fractions: BTreeMap<usize, f64> = BTreeMap::new();
     for (task, results) in tasks {
@@ -550,6 +549,15 @@ fn sample_efficiency(
             }
         }
     }
+    (curves, fractions)
+}
+
+fn sample_efficiency(
+    tasks: &[(String, Vec<RepeatResult>)],
+    names: &[String],
+    norm: &BTreeMap<String, Normaliser>,
+) -> String {
+    let (curves, fractions) = curve_scores(tasks, norm);
     if curves.is_empty() {
         return String::new();
     }
@@ -603,4 +611,81 @@ fn warmups(scenarios: &[Scenario], tasks: &[(String, Vec<RepeatResult>)]) -> Str
         }
     }
     if any { md } else { String::new() }
+}
+
+/// The suite's aggregate figures in `dir`: `suite_sample_efficiency.{png,svg}` (normalised
+/// greedy return, IQM over all strata's runs, against the share of the training budget, with a
+/// 95 % stratified-bootstrap band of 2,000 resamples a point) and
+/// `suite_performance_profiles.{png,svg}` (fraction of runs with normalised score > τ, with
+/// its band). Nothing is drawn without a random reference to normalise by.
+pub fn write_suite_figures(
+    tasks: &[(String, Vec<RepeatResult>)],
+    scenarios: &[Scenario],
+    dir: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>, RunnerError> {
+    use crate::figures::{Chart, Curve, register_font, write_chart};
+    let kinds = kinds(scenarios);
+    let scores = final_scores(tasks);
+    let norm = normalisers(&scores, &random_references(&kinds));
+    if norm.is_empty() {
+        return Ok(Vec::new());
+    }
+    register_font();
+    std::fs::create_dir_all(dir).map_err(|source| RunnerError::Io { path: dir.to_path_buf(), source })?;
+    let mut names: Vec<String> = tasks.iter().flat_map(|(_, r)| algorithms_of(r)).collect();
+    names.sort();
+    names.dedup();
+    let (curves, fractions) = curve_scores(tasks, &norm);
+    let mut efficiency: Vec<(String, Curve)> = Vec::new();
+    let mut profiles: Vec<(String, Curve)> = Vec::new();
+    let taus: Vec<f64> = (0..=40).map(|k| -1.0 + 0.05 * k as f64).collect();
+    for n in &names {
+        let curve: Curve = fractions
+            .iter()
+            .filter_map(|(k, share)| {
+                let per = curves.get(&(n.clone(), *k)).filter(|per| per.len() == norm.len())?;
+                let s = Scores::new(per.values().cloned().collect()).ok()?;
+                let b = Bootstrap::comparisons(bootstrap_seed(&["suite-curve", n, &k.to_string()]));
+                let i = b.interval(&s, makrl_eval::aggregate_iqm).ok()?;
+                Some((100.0 * share, i.point, i.lower, i.upper))
+            })
+            .collect();
+        if !curve.is_empty() {
+            efficiency.push((n.clone(), curve));
+        }
+        let per_task: Vec<Vec<f64>> = scores
+            .iter()
+            .filter_map(|(stratum, per)| {
+                let z = norm.get(stratum)?;
+                per.get(n).map(|xs| xs.iter().map(|x| z.apply(*x)).collect())
+            })
+            .collect();
+        if per_task.len() == norm.len() {
+            if let Ok(s) = Scores::new(per_task) {
+                let b = Bootstrap::comparisons(bootstrap_seed(&["suite-profile-figure", n]));
+                if let Ok(band) = b.profile_band(&s, &taus) {
+                    profiles.push((
+                        n.clone(),
+                        taus.iter().zip(band).map(|(t, i)| (*t, i.point, i.lower, i.upper)).collect(),
+                    ));
+                }
+            }
+        }
+    }
+    let mut written = Vec::new();
+    let spec = Chart {
+        title: "suite: normalised greedy return (IQM over strata and runs, 95 % bootstrap band)",
+        x_desc: "% of the training budget",
+        y_desc: "normalised greedy return",
+        boundary: None,
+    };
+    written.extend(write_chart(dir, "suite_sample_efficiency", &spec, &efficiency)?);
+    let spec = Chart {
+        title: "suite: performance profiles (fraction of runs with normalised score > τ)",
+        x_desc: "τ (normalised score: 0 = the random policy, 1 = the best run)",
+        y_desc: "fraction of runs",
+        boundary: None,
+    };
+    written.extend(write_chart(dir, "suite_performance_profiles", &spec, &profiles)?);
+    Ok(written)
 }

@@ -14,7 +14,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use makrl_runner::{
     PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results, paper_report,
     paper_tables, run_experiment, run_experiments, suite_page, summary_markdown, work_list, write_atomic,
-    write_figures, write_learning_curves,
+    write_figures, write_learning_curves, write_suite_figures,
 };
 
 #[derive(Parser)]
@@ -334,8 +334,9 @@ fn write_outputs(
     if !args.no_figures {
         let figures = dir.join(if pages == Pages::Suite { "suite-figures" } else { "figures" });
         let mut written = Vec::new();
-        if pages == Pages::Paper {
-            written.extend(write_figures(envs, &figures)?);
+        match pages {
+            Pages::Paper => written.extend(write_figures(envs, &figures)?),
+            Pages::Suite => written.extend(write_suite_figures(envs, scenarios, &figures)?),
         }
         written.extend(write_learning_curves(envs, &figures)?);
         reporter.log(&format!("wrote {} figure files (PNG + SVG) to {}", written.len(), figures.display()));
