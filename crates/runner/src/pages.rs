@@ -104,6 +104,8 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
              |---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         let mut measured: BTreeMap<String, Measured> = BTreeMap::new();
+        // (cell, the paper's value, our mean's 95 % interval)
+        let mut cells: Vec<(String, f64, makrl_eval::Interval)> = Vec::new();
         for n in &names {
             let rs = by(n);
             let reward = per_repeat(&rs, test, |e| e.reward_per_step.clone());
@@ -122,6 +124,19 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
             let td = mean(per_repeat(&rs, train, |e| e.td_sq_error.iter().flatten().copied().collect()));
             let reward_iqm = iqm_of(&reward, &["report", env, n, "reward"]);
             let steps_iqm = iqm_of(&steps, &["report", env, n, "steps"]);
+            // is the paper's cell inside our interval (mean-based, the paper's statistic)?
+            let mean_ci = |xs: &[f64], what: &str| {
+                Scores::single_task(xs.to_vec()).ok().and_then(|s| {
+                    Bootstrap::aggregates(bootstrap_seed(&["report-mean", env, n, what]))
+                        .interval(&s, makrl_eval::aggregate_mean)
+                        .ok()
+                })
+            };
+            for (what, xs, table) in [("reward per step", &reward, paper_reward), ("steps", &steps, paper_steps)] {
+                if let (Some(p), Some(ci)) = (table.and_then(|t| t.get(n)), mean_ci(xs, what)) {
+                    cells.push((format!("{n} {what}"), *p, ci));
+                }
+            }
             measured.insert(
                 n.clone(),
                 Measured {
@@ -151,6 +166,22 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
             );
         }
         md.push('\n');
+        if !cells.is_empty() {
+            let inside: Vec<&str> = cells.iter().filter(|c| c.2.contains(c.1)).map(|c| c.0.as_str()).collect();
+            let outside: Vec<String> = cells
+                .iter()
+                .filter(|c| !c.2.contains(c.1))
+                .map(|c| format!("{} (paper {}, ours {:.3} [{:.3}, {:.3}])", c.0, c.1, c.2.point, c.2.lower, c.2.upper))
+                .collect();
+            let _ = writeln!(
+                md,
+                "**Reproduced?** {} of the paper's {} reward-per-step and steps cells for this environment lie inside our 95 % interval of the mean over repeats{}. Not reproduced: {}.\n",
+                inside.len(),
+                cells.len(),
+                if inside.is_empty() { String::new() } else { format!(" ({})", inside.join(", ")) },
+                if outside.is_empty() { "none".to_string() } else { outside.join("; ") }
+            );
+        }
         md.push_str(&learning_curve_table(env, &names, results));
         md.push_str(&alive_by_team(&names, &kinds, results));
         md.push_str(&findings(env, &names, &kinds, &measured, paper_reward));
