@@ -20,7 +20,8 @@ pub(crate) fn teams(r: &RepeatResult) -> Vec<(&'static str, Vec<usize>)> {
     }
 }
 
-fn mean(xs: impl IntoIterator<Item = f64>) -> Option<f64> {
+/// The mean of some numbers, `None` for none.
+pub(crate) fn mean(xs: impl IntoIterator<Item = f64>) -> Option<f64> {
     let (s, n) = xs.into_iter().fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     (n > 0).then(|| s / n as f64)
 }

@@ -13,19 +13,27 @@ use std::fmt::Write as _;
 use makrl_eval::{Bootstrap, Scores};
 
 use crate::analysis::{
-    Normaliser, bootstrap_seed, final_scores, fmt_interval, fmt_opt, iqm_interval, normalisers, random_references,
-    team_value, teams,
+    Normaliser, bootstrap_seed, final_scores, fmt_interval, fmt_opt, iqm_interval, mean, normalisers,
+    random_references, team_value, teams,
 };
 use crate::{LearnerKind, PaperValues, PresetName, RepeatResult, RunnerError, Scenario};
+
+/// The rest of a markdown table's header after its first cell: one cell per column, then the
+/// separator row.
+fn push_columns(md: &mut String, columns: impl Iterator<Item = String>) {
+    let mut count = 0;
+    for c in columns {
+        let _ = write!(md, " {c} |");
+        count += 1;
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(count));
+    md.push('\n');
+}
 
 /// (learner, preset) of every algorithm name in `scenarios`.
 fn kinds(scenarios: &[Scenario]) -> BTreeMap<String, (LearnerKind, PresetName)> {
     scenarios.iter().flat_map(|s| s.file.algorithms.iter().map(|(n, a)| (n.clone(), (a.learner, a.preset)))).collect()
-}
-
-fn mean(xs: impl IntoIterator<Item = f64>) -> Option<f64> {
-    let (s, n) = xs.into_iter().fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    (n > 0).then(|| s / n as f64)
 }
 
 fn algorithms_of(results: &[RepeatResult]) -> Vec<String> {
@@ -231,12 +239,7 @@ fn learning_curve_table(env: &str, names: &[String], results: &[RepeatResult]) -
     let mut md = String::from(
         "Greedy return per agent during training (IQM over repeats; 0 = before training):\n\n| algorithm |",
     );
-    for k in &picks {
-        let _ = write!(md, " after {} episodes |", at(*k));
-    }
-    md.push_str("\n|---|");
-    md.push_str(&"---|".repeat(picks.len()));
-    md.push('\n');
+    push_columns(&mut md, picks.iter().map(|k| format!("after {} episodes", at(*k))));
     for n in names {
         let rs: Vec<&RepeatResult> = results.iter().filter(|r| &r.algorithm == n).collect();
         let _ = write!(md, "| {n} |");
@@ -410,6 +413,23 @@ fn findings(
     out
 }
 
+/// An algorithm's normalised final scores on every stratum that has a normaliser; `None`
+/// unless it has runs on all of them.
+fn normalised_scores(
+    scores: &crate::analysis::StratumScores,
+    norm: &BTreeMap<String, Normaliser>,
+    algorithm: &str,
+) -> Option<Scores> {
+    let per_task: Vec<Vec<f64>> = scores
+        .iter()
+        .filter_map(|(stratum, per)| {
+            let z = norm.get(stratum)?;
+            per.get(algorithm).map(|xs| xs.iter().map(|x| z.apply(*x)).collect())
+        })
+        .collect();
+    (per_task.len() == norm.len() && !per_task.is_empty()).then(|| Scores::new(per_task).ok()).flatten()
+}
+
 /// The benchmark suite's page.
 pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]) -> Result<String, RunnerError> {
     let kinds = kinds(scenarios);
@@ -448,12 +468,7 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
     );
     // per stratum
     md.push_str("## Per task: return, IQM [95 % CI] (normalised IQM)\n\n| algorithm |");
-    for s in scores.keys() {
-        let _ = write!(md, " {s} |");
-    }
-    md.push_str("\n|---|");
-    md.push_str(&"---|".repeat(scores.len()));
-    md.push('\n');
+    push_columns(&mut md, scores.keys().cloned());
     for n in &names {
         let _ = write!(md, "| {n} |");
         for (stratum, per) in &scores {
@@ -467,16 +482,7 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
         md.push('\n');
     }
     // aggregates across strata, on normalised scores
-    let normalised = |n: &str| -> Option<Scores> {
-        let per_task: Vec<Vec<f64>> = scores
-            .iter()
-            .filter_map(|(stratum, per)| {
-                let z = norm.get(stratum)?;
-                per.get(n).map(|xs| xs.iter().map(|x| z.apply(*x)).collect())
-            })
-            .collect();
-        (per_task.len() == norm.len() && !per_task.is_empty()).then(|| Scores::new(per_task).ok()).flatten()
-    };
+    let normalised = |n: &str| normalised_scores(&scores, &norm, n);
     if norm.is_empty() {
         md.push_str("\nNo stratum has a random reference, so no normalised aggregate is given.\n");
     } else {
@@ -510,22 +516,14 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
                 "\n## Probability of improvement, P(X > Y) [95 % CI], over all strata\n\n\
                  Mann–Whitney form per stratum (ties count one half), averaged over strata.\n\n| X \\ Y |",
             );
-            for y in &rivals {
-                let _ = write!(md, " {y} |");
-            }
-            md.push_str("\n|---|");
-            md.push_str(&"---|".repeat(rivals.len()));
-            md.push('\n');
+            push_columns(&mut md, rivals.iter().map(|y| y.to_string()));
             for x in &mak {
                 let _ = write!(md, "| {x} |");
                 for y in &rivals {
                     let cell = match (normalised(x), normalised(y)) {
                         (Some(sx), Some(sy)) => {
                             let b = Bootstrap::comparisons(bootstrap_seed(&["suite", "poi", x, y]));
-                            b.interval_pair(&sx, &sy, |a, b| {
-                                makrl_eval::probability_of_improvement(a, b).unwrap_or(f64::NAN)
-                            })
-                            .ok()
+                            b.probability_of_improvement(&sx, &sy).ok()
                         }
                         _ => None,
                     };
@@ -537,12 +535,7 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
         // performance profiles
         let taus: Vec<f64> = (0..=8).map(|k| -0.5 + 0.25 * k as f64).collect();
         md.push_str("\n## Performance profiles: fraction of runs with normalised score > τ [95 % CI]\n\n| algorithm |");
-        for t in &taus {
-            let _ = write!(md, " τ = {t:.2} |");
-        }
-        md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(taus.len()));
-        md.push('\n');
+        push_columns(&mut md, taus.iter().map(|t| format!("τ = {t:.2}")));
         for n in &names {
             let Some(s) = normalised(n) else { continue };
             let band = Bootstrap::comparisons(bootstrap_seed(&["suite", "profile", n])).profile_band(&s, &taus).ok();
@@ -596,12 +589,7 @@ fn sample_efficiency(
     let mut md = String::from(
         "\n## Sample efficiency: normalised greedy return (IQM over strata and runs) against the share of the training budget\n\n| algorithm |",
     );
-    for k in &points {
-        let _ = write!(md, " {:.0} % |", 100.0 * fractions[k]);
-    }
-    md.push_str("\n|---|");
-    md.push_str(&"---|".repeat(points.len()));
-    md.push('\n');
+    push_columns(&mut md, points.iter().map(|k| format!("{:.0} %", 100.0 * fractions[k])));
     for n in names {
         if !curves.keys().any(|(a, _)| a == n) {
             continue;
@@ -684,22 +672,11 @@ pub fn write_suite_figures(
         if !curve.is_empty() {
             efficiency.push((n.clone(), curve));
         }
-        let per_task: Vec<Vec<f64>> = scores
-            .iter()
-            .filter_map(|(stratum, per)| {
-                let z = norm.get(stratum)?;
-                per.get(n).map(|xs| xs.iter().map(|x| z.apply(*x)).collect())
-            })
-            .collect();
-        if per_task.len() == norm.len() {
-            if let Ok(s) = Scores::new(per_task) {
-                let b = Bootstrap::comparisons(bootstrap_seed(&["suite-profile-figure", n]));
-                if let Ok(band) = b.profile_band(&s, &taus) {
-                    profiles.push((
-                        n.clone(),
-                        taus.iter().zip(band).map(|(t, i)| (*t, i.point, i.lower, i.upper)).collect(),
-                    ));
-                }
+        if let Some(s) = normalised_scores(&scores, &norm, n) {
+            let b = Bootstrap::comparisons(bootstrap_seed(&["suite-profile-figure", n]));
+            if let Ok(band) = b.profile_band(&s, &taus) {
+                profiles
+                    .push((n.clone(), taus.iter().zip(band).map(|(t, i)| (*t, i.point, i.lower, i.upper)).collect()));
             }
         }
     }
