@@ -93,7 +93,8 @@ impl DqnParams {
 
     /// Check the parameters; the message names the field.
     pub fn check(self) -> Result<Self, LearnerError> {
-        let bad = |field: &str, why: String| Err(LearnerError::Unsupported(format!("DQN parameter `{field}`: {why}")));
+        let bad =
+            |field: &'static str, why: String| Err(LearnerError::Param(makrl_core::ParamError::new("DQN", field, why)));
         if self.update_every == 0 {
             return bad("update_every", "must be at least 1".into());
         }

@@ -100,8 +100,9 @@ impl MaddpgParams {
 
     /// Check the parameters; the message names the field.
     pub fn check(self) -> Result<Self, LearnerError> {
-        let bad =
-            |field: &str, why: String| Err(LearnerError::Unsupported(format!("MADDPG parameter `{field}`: {why}")));
+        let bad = |field: &'static str, why: String| {
+            Err(LearnerError::Param(makrl_core::ParamError::new("MADDPG", field, why)))
+        };
         if !(0.0..1.0).contains(&self.gamma) {
             return bad("gamma", format!("{} must be in [0, 1)", self.gamma));
         }

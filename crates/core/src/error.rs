@@ -40,6 +40,9 @@ pub enum LearnerError {
         /// Why it is invalid.
         reason: String,
     },
+    /// A hyper-parameter is invalid; names the learner and the field.
+    #[error(transparent)]
+    Param(#[from] crate::ParamError),
     /// The learner's configuration needs something the caller did not provide.
     #[error("unsupported: {0}")]
     Unsupported(String),

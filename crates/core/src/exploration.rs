@@ -1,10 +1,27 @@
-//! Action-selection rules shared by the Kalman learners (ambiguities.md items 1–2).
+//! Training-action rules, written once for every learner that exposes a [`ValueModel`]
+//! (docs/ambiguities.md items 1–2).
+//!
+//! A learner keeps an [`Explorer`] (the rule, its random stream and the tie count of the paper
+//! rule) and implements [`ValueModel`] on its value estimate: greedy action, Q̂(s, ·), and —
+//! where its estimator has them — Var[Q(s, a)], the information gain of a measurement and
+//! greedy action under a posterior draw. [`Explorer::choose`] runs the rule. What each rule
+//! needs from the model is checked beside its arm, in [`ActionRule::check`], from the
+//! [`Capabilities`] the learner declares for its estimator.
+//!
+//! Adding a rule means one arm in [`ActionRule`], its check and its `choose` arm here, and a
+//! test; the learners do not change unless the rule needs a model quantity they do not offer.
 
+use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
-/// How a Kalman learner picks its training action. Test mode is always greedy (item 5).
+use crate::{ActContext, Action, LearnerError, MakrlRng};
+
+/// How a learner picks its training action. Test mode is always greedy (item 5).
+///
+/// In a config: `{ rule = "paper" }`, `{ rule = "ucb", beta = 2.0, half_life = 5000.0 }`, …;
+/// a key the rule does not take is an error, for the field-less rules too.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "rule", rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(from = "ActionRuleForm", into = "ActionRuleForm")]
 pub enum ActionRule {
     /// Paper Eq. 40 / Alg. 1 l.7 / Alg. 2 l.9 with the one-step lookahead of item 1 F:
     /// argmax_a ‖h_a‖² (MAK-TD) or ‖g_a‖² (MAK-SR), lowest index on ties, ties counted
@@ -21,7 +38,8 @@ pub enum ActionRule {
         /// Steps after which β has halved.
         half_life: f64,
     },
-    /// Thompson sampling θ̃ ~ N(θ̂, P), then greedy under θ̃ (item 1 P).
+    /// Thompson sampling: a draw of the value weights from their posterior, then greedy under
+    /// the draw (item 1 P).
     Thompson,
     /// ε-greedy with ε_t = max(ε_min, ε₀ · decay^t), the plain reference.
     EpsilonGreedy {
@@ -34,10 +52,76 @@ pub enum ActionRule {
     },
 }
 
+/// [`ActionRule`] as configs write it. serde's `deny_unknown_fields` does not reach the unit
+/// variants of an internally tagged enum, so the field-less rules are empty struct variants
+/// here, and `{ rule = "thompson", epsilon = 0.5 }` is refused.
+#[derive(Clone, Copy, Serialize, Deserialize)]
+#[serde(tag = "rule", rename_all = "kebab-case", deny_unknown_fields)]
+enum ActionRuleForm {
+    Paper {},
+    InfoGain {},
+    Ucb { beta: f64, half_life: f64 },
+    Thompson {},
+    EpsilonGreedy { epsilon: f64, min_epsilon: f64, decay: f64 },
+}
+
+impl From<ActionRuleForm> for ActionRule {
+    fn from(form: ActionRuleForm) -> Self {
+        match form {
+            ActionRuleForm::Paper {} => ActionRule::Paper,
+            ActionRuleForm::InfoGain {} => ActionRule::InfoGain,
+            ActionRuleForm::Ucb { beta, half_life } => ActionRule::Ucb { beta, half_life },
+            ActionRuleForm::Thompson {} => ActionRule::Thompson,
+            ActionRuleForm::EpsilonGreedy { epsilon, min_epsilon, decay } => {
+                ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay }
+            }
+        }
+    }
+}
+
+impl From<ActionRule> for ActionRuleForm {
+    fn from(rule: ActionRule) -> Self {
+        match rule {
+            ActionRule::Paper => ActionRuleForm::Paper {},
+            ActionRule::InfoGain => ActionRuleForm::InfoGain {},
+            ActionRule::Ucb { beta, half_life } => ActionRuleForm::Ucb { beta, half_life },
+            ActionRule::Thompson => ActionRuleForm::Thompson {},
+            ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
+                ActionRuleForm::EpsilonGreedy { epsilon, min_epsilon, decay }
+            }
+        }
+    }
+}
+
+/// What a learner's value model offers the rules beyond greedy Q̂, as configured (its
+/// estimator decides); [`ActionRule::check`] compares it with what a rule needs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Capabilities {
+    /// Var[Q(s, a)] ([`ValueModel::q_values_and_variances`]).
+    pub q_variance: bool,
+    /// The information gain of a measurement ([`ValueModel::information_gain`]).
+    pub information_gain: bool,
+    /// Greedy action under a posterior draw ([`ValueModel::greedy_under_posterior_draw`]).
+    pub posterior_draw: bool,
+    /// The estimator, as a phrase for messages ("the instrumental estimator").
+    pub estimator: &'static str,
+}
+
 impl ActionRule {
     /// ε-greedy with a constant ε.
     pub fn constant_epsilon(epsilon: f64) -> Self {
         ActionRule::EpsilonGreedy { epsilon, min_epsilon: epsilon, decay: 1.0 }
+    }
+
+    /// The rule's name as a config writes it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ActionRule::Paper => "paper",
+            ActionRule::InfoGain => "info-gain",
+            ActionRule::Ucb { .. } => "ucb",
+            ActionRule::Thompson => "thompson",
+            ActionRule::EpsilonGreedy { .. } => "epsilon-greedy",
+        }
     }
 
     /// β_t of the UCB rule after `t` training steps (0 for the other rules).
@@ -58,15 +142,33 @@ impl ActionRule {
         }
     }
 
-    /// Check the rule's parameters; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Check the rule's parameters, and that a model with `model`'s capabilities can run it;
+    /// the message names the field. (The paper rule's lookahead is offered or not at run
+    /// time, so it is checked when the rule runs.)
+    pub fn check(&self, model: Capabilities) -> Result<(), String> {
+        let needs =
+            |what: &str| format!("the `{}` rule needs {what}, which {} does not have", self.name(), model.estimator);
         match *self {
+            ActionRule::Paper => {}
+            ActionRule::InfoGain => {
+                if !model.information_gain {
+                    return Err(needs("a posterior covariance (the information gain hᵀPh)"));
+                }
+            }
             ActionRule::Ucb { beta, half_life } => {
                 if !(beta.is_finite() && beta >= 0.0) {
                     return Err(format!("ucb.beta = {beta} must be a non-negative number"));
                 }
                 if !(half_life.is_finite() && half_life > 0.0) {
                     return Err(format!("ucb.half_life = {half_life} must be positive"));
+                }
+                if !model.q_variance {
+                    return Err(needs("a posterior covariance (Var[Q(s, a)])"));
+                }
+            }
+            ActionRule::Thompson => {
+                if !model.posterior_draw {
+                    return Err(needs("a posterior covariance to draw from"));
                 }
             }
             ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
@@ -76,9 +178,167 @@ impl ActionRule {
                     }
                 }
             }
-            _ => {}
         }
         Ok(())
+    }
+}
+
+/// A learner's value estimate as the action rules see it. Only [`greedy`](Self::greedy),
+/// [`q_values`](Self::q_values) and [`td_feature_sq_norm`](Self::td_feature_sq_norm) are
+/// required; the posterior quantities default to an `Unsupported` error, and a learner
+/// declares which it offers in its [`Capabilities`].
+pub trait ValueModel {
+    /// argmax_a Q̂(s, a) under the point estimate, lowest index on ties.
+    fn greedy(&mut self, s: &[f64]) -> Result<usize, LearnerError>;
+
+    /// Q̂(s, a) of every action into `q`.
+    fn q_values(&mut self, s: &[f64], q: &mut [f64]) -> Result<(), LearnerError>;
+
+    /// The paper rule's score ‖h_a‖², h_a = φ(s, a) − γ φ(s'_a, a*) with the next observation
+    /// `next` a lookahead predicted for action `a` and a* greedy there (h_a = φ(s, a) when
+    /// `cut`: the step would end the agent's episode and the learner cuts the bootstrap).
+    fn td_feature_sq_norm(&mut self, s: &[f64], a: usize, next: &[f64], cut: bool) -> Result<f64, LearnerError>;
+
+    /// Whether the learner drops the bootstrap term at the agent's own done (item 7 P).
+    fn cuts_bootstrap_at_done(&self) -> bool;
+
+    /// Q̂(s, a) into `q` and Var[Q(s, a)] into `variance`, for every action.
+    fn q_values_and_variances(
+        &mut self,
+        _s: &[f64],
+        _q: &mut [f64],
+        _variance: &mut [f64],
+    ) -> Result<(), LearnerError> {
+        Err(LearnerError::Unsupported("this learner's estimator has no Var[Q(s, a)]".into()))
+    }
+
+    /// The information gain of measuring action `a` at `s`: hᵀPh with h from the predicted
+    /// next observation (`Some((next, cut))`), φ(s, a)ᵀPφ(s, a) without one.
+    fn information_gain(&mut self, _s: &[f64], _a: usize, _next: Option<(&[f64], bool)>) -> Result<f64, LearnerError> {
+        Err(LearnerError::Unsupported("this learner's estimator has no posterior covariance".into()))
+    }
+
+    /// argmax_a Q(s, a) under value weights drawn from their posterior with `rng`.
+    fn greedy_under_posterior_draw(&mut self, _s: &[f64], _rng: &mut MakrlRng) -> Result<usize, LearnerError> {
+        Err(LearnerError::Unsupported("this learner's estimator has no posterior to draw from".into()))
+    }
+}
+
+/// A learner's exploration state: the rule, its random stream, the paper rule's tie count
+/// (item 2 F) and the rule's scratch.
+#[derive(Clone, Debug)]
+pub struct Explorer {
+    rule: ActionRule,
+    rng: MakrlRng,
+    decisions: u64,
+    ties: u64,
+    last_tie: Option<bool>,
+    scores: Vec<f64>,
+    variances: Vec<f64>,
+    next_obs: Vec<f64>,
+}
+
+impl Explorer {
+    /// An explorer for `n_actions` actions on `obs_dim`-dimensional observations, drawing
+    /// from `rng`.
+    pub fn new(rule: ActionRule, n_actions: usize, obs_dim: usize, rng: MakrlRng) -> Self {
+        Self {
+            rule,
+            rng,
+            decisions: 0,
+            ties: 0,
+            last_tie: None,
+            scores: vec![0.0; n_actions],
+            variances: vec![0.0; n_actions],
+            next_obs: vec![0.0; obs_dim],
+        }
+    }
+
+    /// The rule.
+    pub fn rule(&self) -> ActionRule {
+        self.rule
+    }
+
+    /// (training decisions, ties of the paper rule among them) (item 2 F).
+    pub fn tie_count(&self) -> (u64, u64) {
+        (self.decisions, self.ties)
+    }
+
+    /// Whether the last decision was a tie of the paper rule (`None` for the other rules, and
+    /// once taken).
+    pub fn take_last_tie(&mut self) -> Option<bool> {
+        self.last_tie.take()
+    }
+
+    /// Bytes of scratch held.
+    pub fn memory_bytes(&self) -> usize {
+        (self.scores.len() + self.variances.len() + self.next_obs.len()) * 8
+    }
+
+    /// The training action at observation `s` after `steps` training steps.
+    pub fn choose<M: ValueModel + ?Sized>(
+        &mut self,
+        model: &mut M,
+        s: &[f64],
+        ctx: ActContext<'_>,
+        steps: u64,
+    ) -> Result<usize, LearnerError> {
+        let agent = ctx.agent;
+        let n_actions = self.scores.len();
+        let cut_on_done = model.cuts_bootstrap_at_done();
+        let chosen = match self.rule {
+            // Eq. 40 / Alg. 1 l.7 / Alg. 2 l.9 with the lookahead of item 1 F
+            ActionRule::Paper => {
+                let Some(lookahead) = ctx.lookahead else {
+                    return Err(LearnerError::Unsupported(
+                        "the paper action rule needs an environment lookahead (docs/ambiguities.md item 1)".into(),
+                    ));
+                };
+                for a in 0..n_actions {
+                    let peek = lookahead.peek(agent, &Action::Discrete(a), &mut self.next_obs)?;
+                    self.scores[a] = model.td_feature_sq_norm(s, a, &self.next_obs, cut_on_done && peek.done)?;
+                }
+                let (a, tie) = argmax_with_tie(&self.scores);
+                self.decisions += 1;
+                self.ties += u64::from(tie);
+                self.last_tie = Some(tie);
+                a
+            }
+            // item 2 P: argmax h_aᵀ P h_a
+            ActionRule::InfoGain => {
+                let mut lookahead = ctx.lookahead;
+                for a in 0..n_actions {
+                    let next = match lookahead.as_deref_mut() {
+                        Some(l) => {
+                            let peek = l.peek(agent, &Action::Discrete(a), &mut self.next_obs)?;
+                            Some((&self.next_obs[..], cut_on_done && peek.done))
+                        }
+                        None => None,
+                    };
+                    self.scores[a] = model.information_gain(s, a, next)?;
+                }
+                argmax_with_tie(&self.scores).0
+            }
+            // item 1 P: Q̂ + β_t σ_Q
+            ActionRule::Ucb { .. } => {
+                let beta_t = self.rule.ucb_beta(steps);
+                model.q_values_and_variances(s, &mut self.scores, &mut self.variances)?;
+                for (score, var) in self.scores.iter_mut().zip(&self.variances) {
+                    *score += beta_t * var.max(0.0).sqrt();
+                }
+                argmax_with_tie(&self.scores).0
+            }
+            // item 1 P: weights drawn from the posterior, greedy under the draw
+            ActionRule::Thompson => model.greedy_under_posterior_draw(s, &mut self.rng)?,
+            ActionRule::EpsilonGreedy { .. } => {
+                if self.rng.random::<f64>() < self.rule.epsilon(steps) {
+                    self.rng.random_range(0..n_actions)
+                } else {
+                    model.greedy(s)?
+                }
+            }
+        };
+        Ok(chosen)
     }
 }
 
@@ -100,6 +360,71 @@ pub fn argmax_with_tie(values: &[f64]) -> (usize, bool) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::{Lookahead, LookaheadError, Peek, SeedTree};
+
+    const FULL: Capabilities =
+        Capabilities { q_variance: true, information_gain: true, posterior_draw: true, estimator: "the model" };
+    const POINT: Capabilities = Capabilities {
+        q_variance: false,
+        information_gain: false,
+        posterior_draw: false,
+        estimator: "a point estimate",
+    };
+
+    /// Q̂ = (1, 3, 2), Var = (4, 0, 1); the paper score is the action's index mod 2 (so
+    /// actions 1 and 3 tie) and the information gain the predicted next observation's first
+    /// component; the posterior draw adds a standard normal to each Q̂.
+    struct Toy;
+
+    impl ValueModel for Toy {
+        fn greedy(&mut self, _s: &[f64]) -> Result<usize, LearnerError> {
+            Ok(1)
+        }
+        fn q_values(&mut self, _s: &[f64], q: &mut [f64]) -> Result<(), LearnerError> {
+            q.copy_from_slice(&[1.0, 3.0, 2.0, 0.0][..q.len()]);
+            Ok(())
+        }
+        fn td_feature_sq_norm(&mut self, _s: &[f64], a: usize, _next: &[f64], _cut: bool) -> Result<f64, LearnerError> {
+            Ok((a % 2) as f64)
+        }
+        fn cuts_bootstrap_at_done(&self) -> bool {
+            false
+        }
+        fn q_values_and_variances(&mut self, s: &[f64], q: &mut [f64], var: &mut [f64]) -> Result<(), LearnerError> {
+            self.q_values(s, q)?;
+            var.copy_from_slice(&[4.0, 0.0, 1.0, 0.0][..var.len()]);
+            Ok(())
+        }
+        fn information_gain(
+            &mut self,
+            _s: &[f64],
+            a: usize,
+            next: Option<(&[f64], bool)>,
+        ) -> Result<f64, LearnerError> {
+            Ok(next.map_or(-(a as f64), |(n, _)| n[0]))
+        }
+        fn greedy_under_posterior_draw(&mut self, _s: &[f64], rng: &mut MakrlRng) -> Result<usize, LearnerError> {
+            let q: Vec<f64> = [1.0, 3.0, 2.0].iter().map(|q| q + 10.0 * crate::standard_normal(rng)).collect();
+            Ok(argmax_with_tie(&q).0)
+        }
+    }
+
+    /// Predicts next observation [a] for action a.
+    struct Echo;
+    impl Lookahead for Echo {
+        fn peek(&mut self, _agent: usize, action: &Action, next: &mut [f64]) -> Result<Peek, LookaheadError> {
+            next[0] = action.discrete().unwrap_or(0) as f64;
+            Ok(Peek { reward: 0.0, done: false })
+        }
+    }
+
+    fn explorer(rule: ActionRule, n: usize) -> Explorer {
+        Explorer::new(rule, n, 1, SeedTree::new(7).rng())
+    }
+
+    fn ctx(lookahead: Option<&mut dyn Lookahead>) -> ActContext<'_> {
+        ActContext { agent: 0, lookahead }
+    }
 
     #[test]
     fn argmax_prefers_lowest_index_and_reports_ties() {
@@ -111,11 +436,76 @@ mod tests {
     }
 
     #[test]
-    fn rules_parse_from_toml_and_validate() {
+    fn rules_parse_from_toml_and_check_their_needs() {
         let r: ActionRule = toml::from_str("rule = \"ucb\"\nbeta = 1.0\nhalf_life = 1000.0").unwrap();
         assert_eq!(r, ActionRule::Ucb { beta: 1.0, half_life: 1000.0 });
-        assert!(ActionRule::EpsilonGreedy { epsilon: 1.5, min_epsilon: 0.0, decay: 1.0 }.validate().is_err());
+        assert!(r.check(FULL).is_ok());
+        let e = r.check(POINT).unwrap_err();
+        assert!(e.contains("`ucb` rule needs") && e.contains("a point estimate"), "{e}");
+        assert!(ActionRule::Thompson.check(POINT).is_err());
+        assert!(ActionRule::InfoGain.check(POINT).is_err());
+        assert!(ActionRule::Paper.check(POINT).is_ok());
+        assert!(ActionRule::constant_epsilon(0.1).check(POINT).is_ok());
+        assert!(ActionRule::EpsilonGreedy { epsilon: 1.5, min_epsilon: 0.0, decay: 1.0 }.check(FULL).is_err());
         assert!(toml::from_str::<ActionRule>("rule = \"ucb\"\nbeta = 1.0\nhalf_life = 2.0\nextra = 1").is_err());
+        assert!(toml::from_str::<ActionRule>("rule = \"thompson\"\nepsilon = 0.5").is_err());
         assert_eq!(toml::from_str::<ActionRule>("rule = \"paper\"").unwrap(), ActionRule::Paper);
+    }
+
+    #[test]
+    fn the_paper_rule_needs_a_lookahead_and_counts_ties() {
+        let mut ex = explorer(ActionRule::Paper, 4);
+        assert!(matches!(ex.choose(&mut Toy, &[0.0], ctx(None), 0), Err(LearnerError::Unsupported(_))));
+        // scores (0, 1, 0, 1): actions 1 and 3 tie, the lowest index wins
+        assert_eq!(ex.choose(&mut Toy, &[0.0], ctx(Some(&mut Echo)), 0).unwrap(), 1);
+        assert_eq!(ex.take_last_tie(), Some(true));
+        assert_eq!(ex.take_last_tie(), None);
+        // the refused call made no decision
+        assert_eq!(ex.tie_count(), (1, 1));
+    }
+
+    #[test]
+    fn ucb_adds_the_decaying_bonus_to_q() {
+        let rule = ActionRule::Ucb { beta: 1.0, half_life: 10.0 };
+        // t = 0, β = 1: scores (1 + 2, 3 + 0, 2 + 1) all tie, the lowest index wins;
+        // t = 10, β = ½: (2, 3, 2.5)
+        let mut ex = explorer(rule, 3);
+        assert_eq!(ex.choose(&mut Toy, &[0.0], ctx(None), 0).unwrap(), 0);
+        assert_eq!(ex.choose(&mut Toy, &[0.0], ctx(None), 10).unwrap(), 1);
+        assert_eq!(ex.take_last_tie(), None, "only the paper rule counts ties");
+    }
+
+    #[test]
+    fn info_gain_uses_the_lookahead_when_offered() {
+        let mut ex = explorer(ActionRule::InfoGain, 3);
+        // with the lookahead, the gain is the predicted next observation a: the last action wins
+        assert_eq!(ex.choose(&mut Toy, &[0.0], ctx(Some(&mut Echo)), 0).unwrap(), 2);
+        // without, −a: the first
+        assert_eq!(ex.choose(&mut Toy, &[0.0], ctx(None), 0).unwrap(), 0);
+    }
+
+    #[test]
+    fn epsilon_greedy_explores_at_its_rate() {
+        let mut ex = explorer(ActionRule::constant_epsilon(0.3), 3);
+        let n = 20_000;
+        let off_greedy = (0..n).filter(|_| ex.choose(&mut Toy, &[0.0], ctx(None), 0).unwrap() != 1).count();
+        // a random action is off the greedy one with probability ε · 2/3 = 0.2
+        let rate = off_greedy as f64 / n as f64;
+        assert!((rate - 0.2).abs() < 0.01, "{rate}");
+        // ε = 0 is greedy
+        let mut greedy = explorer(ActionRule::constant_epsilon(0.0), 3);
+        assert!((0..100).all(|_| greedy.choose(&mut Toy, &[0.0], ctx(None), 0).unwrap() == 1));
+    }
+
+    #[test]
+    fn thompson_acts_on_draws_and_is_seeded() {
+        let draw = |seed| {
+            let mut ex = Explorer::new(ActionRule::Thompson, 3, 1, SeedTree::new(seed).rng());
+            (0..200).map(|_| ex.choose(&mut Toy, &[0.0], ctx(None), 0).unwrap()).collect::<Vec<_>>()
+        };
+        let a = draw(1);
+        assert_eq!(a, draw(1));
+        // with noise sd 10 around Q̂ = (1, 3, 2), every action is chosen sometimes
+        assert!((0..3).all(|k| a.contains(&k)), "{a:?}");
     }
 }

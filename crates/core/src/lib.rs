@@ -10,8 +10,12 @@
 //!   DDPG) become a [`MultiAgentLearner`] without extra code, while a joint learner with
 //!   centralised critics (MADDPG) implements [`MultiAgentLearner`] directly;
 //! * [`Lookahead`]: a one-step "what if" query on the environment, which the paper-faithful
-//!   action rule of MAK-TD / MAK-SR needs (ambiguities.md item 1 F), without the learner ever
+//!   action rule of MAK-TD / MAK-SR needs (docs/ambiguities.md item 1), without the learner ever
 //!   seeing the simulator type;
+//! * [`ActionRule`] + [`Explorer`]: the training-action rules, written once over the
+//!   [`ValueModel`] a learner implements;
+//! * [`ParamError`], [`builder_setters!`], [`Terminal`], [`Theta0`]: what learners'
+//!   hyper-parameters share;
 //! * [`SeedTree`]: independent, reproducible RNG streams derived from
 //!   (seed, repeat, agent, purpose) or any other path of labels.
 //!
@@ -23,13 +27,15 @@ mod error;
 mod exploration;
 mod learner;
 mod seed;
+mod support;
 mod transition;
 
 pub use action::{Action, ActionSpace, AgentSpec, ContinuousAction, MAX_CONTINUOUS_DIM};
 pub use error::{LearnerError, LookaheadError};
-pub use exploration::{ActionRule, argmax_with_tie};
+pub use exploration::{ActionRule, Capabilities, Explorer, ValueModel, argmax_with_tie};
 pub use learner::{
     ActContext, AgentLearner, FeatureUsage, Independent, Lookahead, Mode, MultiAgentLearner, Peek, StepDiagnostics,
 };
 pub use seed::{MakrlRng, Purpose, SeedTree, standard_normal, stream_rng};
+pub use support::{ParamError, Terminal, Theta0};
 pub use transition::{AgentTransition, JointTransition};

@@ -391,6 +391,27 @@ impl Gaussian {
         Ok(0.5 * self.measurement_information(h, r)?.ln_1p())
     }
 
+    /// A draw θ̃ = θ̂ + L z from N(θ̂, P) into `out`, with P = L Lᵀ (Cholesky) and `z` a vector
+    /// of independent standard normals the caller drew (so the random stream stays theirs).
+    pub fn draw_into(&self, z: &[f64], out: &mut [f64]) -> Result<(), KalmanError> {
+        let n = self.dim();
+        for (what, len) in [("posterior draw: standard normals", z.len()), ("posterior draw: output", out.len())] {
+            if len != n {
+                return Err(KalmanError::Dimension { what, expected: n, got: len });
+            }
+        }
+        let llt =
+            self.cov.llt(Side::Lower).map_err(|_| KalmanError::NotPositiveDefinite { what: "P (posterior draw)" })?;
+        let l = llt.L();
+        out.copy_from_slice(&self.mean);
+        for j in 0..n {
+            for i in j..n {
+                out[i] += l[(i, j)] * z[j];
+            }
+        }
+        Ok(())
+    }
+
     /// hᵀPh for a row h without changing the state's scratch (allocation-free).
     pub fn quadratic_form(&self, h: &[f64]) -> Result<f64, KalmanError> {
         self.check_row(h)?;

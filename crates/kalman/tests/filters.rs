@@ -330,3 +330,40 @@ fn structured_filter_bank_primitives_compose_to_an_update() {
     assert!(max_abs_diff(a.mean(), b.mean()) < 1e-14);
     assert!(max_abs_diff(&a.row_cov().to_mat(), &b.row_cov().to_mat()) < 1e-14);
 }
+
+/// θ̂ + L z over many standard-normal z has the posterior's mean and covariance, and a wrong
+/// length is a typed error.
+#[test]
+fn posterior_draws_have_the_posterior_moments() {
+    let mut r = rng(11);
+    let n = 3;
+    let cov = random_spd(&mut r, n, 0.5);
+    let mean = random_vec(&mut r, n);
+    let g = Gaussian::new(mean.clone(), cov.clone()).unwrap();
+    let draws = 200_000;
+    let (mut m1, mut m2) = (vec![0.0; n], Mat::<f64>::zeros(n, n));
+    let (mut z, mut x) = (vec![0.0; n], vec![0.0; n]);
+    for _ in 0..draws {
+        z.iter_mut().for_each(|v| *v = normal(&mut r));
+        g.draw_into(&z, &mut x).unwrap();
+        for i in 0..n {
+            m1[i] += x[i] / draws as f64;
+            for j in 0..n {
+                m2[(i, j)] += (x[i] - mean[i]) * (x[j] - mean[j]) / draws as f64;
+            }
+        }
+    }
+    let scale = (0..n).map(|i| cov[(i, i)]).fold(0.0, f64::max);
+    for i in 0..n {
+        assert!((m1[i] - mean[i]).abs() < 0.02 * scale.sqrt(), "mean {i}: {} vs {}", m1[i], mean[i]);
+        for j in 0..n {
+            assert!(
+                (m2[(i, j)] - cov[(i, j)]).abs() < 0.02 * scale,
+                "cov ({i},{j}): {} vs {}",
+                m2[(i, j)],
+                cov[(i, j)]
+            );
+        }
+    }
+    assert!(g.draw_into(&z[..2], &mut x).is_err());
+}

@@ -17,16 +17,20 @@
 //! * restricted gradient descent ([`rgd_step`]) in the paper's literal reading
 //!   ([`RgdMode::Paper`], items 11 F, 12 F, 13 F) and the principled one
 //!   ([`RgdMode::Principled`], items 11 P, 12 P, 13 P);
+//! * [`TdBlocks`], [`BlockCache`]: the two non-zero blocks of a TD feature difference and every
+//!   action's block at one observation, so learners never index blocks themselves;
 //! * [`AliveTracker`]: which RBFs were non-negligible at the states an episode visited.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 mod bank;
+mod blocks;
 mod config;
 mod features;
 mod rgd;
 mod usage;
 
 pub use bank::{CovarianceKind, MAX_DIM, RbfBank, RbfError, cholesky};
+pub use blocks::{BlockCache, TdBlocks};
 pub use config::{FLAT_VARIANCE_FACTOR, Layout, MAX_GRID_RBFS, RbfConfig, WidthInit};
 pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature, td_feature_sq_norm};
 pub use rgd::{PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};

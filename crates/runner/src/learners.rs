@@ -80,7 +80,7 @@ fn override_key(field: &str) -> String {
 
 fn td_error(e: TdError) -> KeyError {
     match e {
-        TdError::Param { field, message } => (override_key(field), message),
+        TdError::Param(e) => (override_key(e.field), e.message),
         TdError::Rbf(makrl_rbf::RbfError::Shape { what, message }) => (override_key(what), message),
         other => ("overrides".into(), other.to_string()),
     }
@@ -88,17 +88,18 @@ fn td_error(e: TdError) -> KeyError {
 
 fn sr_error(e: SrError) -> KeyError {
     match e {
-        SrError::Param { field, message } => (override_key(field), message),
+        SrError::Param(e) => (override_key(e.field), e.message),
         SrError::Rbf(makrl_rbf::RbfError::Shape { what, message }) => (override_key(what), message),
         other => ("overrides".into(), other.to_string()),
     }
 }
 
-/// The baselines report "… parameter `field`: why"; name the override key from it.
+/// A baseline's parameter error, at the override key that sets its field.
 fn baseline_error(e: LearnerError) -> KeyError {
-    let text = e.to_string();
-    let field = text.split('`').nth(1).unwrap_or("");
-    (if field.is_empty() { "overrides".into() } else { override_key(field) }, text)
+    match e {
+        LearnerError::Param(p) => (override_key(p.field), p.to_string()),
+        other => ("overrides".into(), other.to_string()),
+    }
 }
 
 /// The parameters of an algorithm entry: its preset with the overrides applied, validated.

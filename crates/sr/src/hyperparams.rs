@@ -1,20 +1,11 @@
 //! MAK-SR hyper-parameters: two presets and a builder whose `check()` validates them.
 
-use makrl_core::ActionRule;
+use makrl_core::{ActionRule, Capabilities, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
 use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 
 use crate::SrError;
-
-/// Terminal transitions (ambiguities.md item 7).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Terminal {
-    /// Always bootstrap (item 7 F).
-    Bootstrap,
-    /// g = φ(s,a) when the agent's own done is set (item 7 P).
-    Cut,
-}
 
 /// Which next action a' enters g = φ(s,a) − γφ(s',a') (ambiguities.md item 8).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -51,15 +42,6 @@ pub enum M0 {
     Zero,
     /// M̂₀ = I, the γ = 0 SR (item 26 P option).
     Identity,
-}
-
-/// Initial reward weights (ambiguities.md item 27).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Theta0 {
-    /// θ̂₀ ~ N(0, P₀) (item 27 F).
-    SampleFromPrior,
-    /// θ̂₀ = 0 (item 27 P).
-    Zero,
 }
 
 /// Validated MAK-SR parameters.
@@ -214,10 +196,19 @@ impl MakSrParams {
     }
 }
 
-macro_rules! setter {
-    ($(#[$doc:meta] $name:ident : $ty:ty),* $(,)?) => {
-        $(#[$doc] pub fn $name(mut self, value: $ty) -> Self { self.0.$name = value; self })*
-    };
+impl MakSrParams {
+    /// What the configured estimators offer the action rules: θ always has its Gaussian
+    /// posterior (so Thompson draws are available); Var[Q] and the information gain need the
+    /// Kalman SR filter's covariance, which the instrumental estimator does not have.
+    pub fn capabilities(&self) -> Capabilities {
+        let kalman = self.estimator == SrEstimator::Kalman;
+        Capabilities {
+            q_variance: kalman,
+            information_gain: kalman,
+            posterior_draw: true,
+            estimator: if kalman { "the Kalman SR filter" } else { "the instrumental SR estimator" },
+        }
+    }
 }
 
 impl MakSrBuilder {
@@ -226,7 +217,7 @@ impl MakSrBuilder {
         &self.0
     }
 
-    setter! {
+    makrl_core::builder_setters! {
         /// Override γ.
         gamma: f64,
         /// Override Q_θ.
@@ -270,7 +261,7 @@ impl MakSrBuilder {
     /// Validate and return the parameters.
     pub fn check(self) -> Result<MakSrParams, SrError> {
         let p = self.0;
-        let err = |field, message: String| Err(SrError::Param { field, message });
+        let err = |field, message: String| Err(SrError::Param(ParamError::new("MAK-SR", field, message)));
         if !(0.0..1.0).contains(&p.gamma) {
             return err("gamma", format!("{} must be in [0, 1)", p.gamma));
         }
@@ -302,7 +293,6 @@ impl MakSrBuilder {
                 return err(field, format!("{v} must be a non-negative number"));
             }
         }
-        p.action_rule.validate().map_err(|m| SrError::Param { field: "action_rule", message: m })?;
         if let SrEstimator::Instrumental { r } = p.estimator {
             if !(r.is_finite() && r > 0.0) {
                 return err("estimator", format!("the instrumental noise r = {r} must be positive"));
@@ -310,14 +300,8 @@ impl MakSrBuilder {
             if p.sr_bank.is_some() {
                 return err("sr_bank", "the instrumental SR estimator uses one fixed r: set no r_M bank".into());
             }
-            if matches!(p.action_rule, ActionRule::Ucb { .. } | ActionRule::InfoGain) {
-                return err(
-                    "action_rule",
-                    "UCB and info-gain need the Kalman SR filter's covariance; the instrumental estimator has none"
-                        .into(),
-                );
-            }
         }
+        p.action_rule.check(p.capabilities()).map_err(|m| ParamError::new("MAK-SR", "action_rule", m))?;
         p.rbf.validate()?;
         Ok(p)
     }

@@ -22,6 +22,7 @@ mod algorithm;
 mod errors;
 mod hyperparams;
 
-pub use algorithm::{MakSr, SrBackend};
+pub use algorithm::{MakSr, SrBackend, SuccessorQ};
 pub use errors::SrError;
-pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrEstimator, SrTarget, Terminal, Theta0};
+pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrEstimator, SrTarget};
+pub use makrl_core::{Terminal, Theta0};

@@ -1,16 +1,18 @@
 //! The MAK-TD learner, written to be read beside Algorithm 1.
+//!
+//! [`MakTd::learn`] is Alg. 1 l.9–27, one call per numbered line; the value model it updates,
+//! Q(s, a) = φ(s, a)ᵀθ̂ with θ's estimate, is [`QFunction`], which is also what the action rules
+//! of [`makrl_core::Explorer`] query (Alg. 1 l.7).
 
 use makrl_core::{
-    ActContext, Action, ActionRule, AgentLearner, AgentTransition, FeatureUsage, LearnerError, MakrlRng, Mode, Purpose,
-    SeedTree, StepDiagnostics, argmax_with_tie, standard_normal,
+    ActContext, Action, AgentLearner, AgentTransition, Explorer, FeatureUsage, LearnerError, MakrlRng, Mode, Purpose,
+    SeedTree, StepDiagnostics, Terminal, ValueModel, standard_normal,
 };
-use makrl_kalman::faer::Side;
 use makrl_kalman::{Gaussian, InstrumentalRls, KalmanError, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank};
-use makrl_rbf::{AliveTracker, Features, GradTerm, rgd_step, td_feature_sq_norm};
-use rand::RngExt;
+use makrl_rbf::{AliveTracker, BlockCache, Features, GradTerm, TdBlocks, rgd_step};
 
-use crate::{Estimator, MakTdParams, TdError, TdLoss, Terminal, Theta0};
+use crate::{Estimator, MakTdParams, TdError, TdLoss};
 
 /// θ̂ and how it is estimated (see [`Estimator`]).
 #[derive(Clone, Debug)]
@@ -62,40 +64,147 @@ impl ThetaEstimate {
     }
 }
 
+fn num(e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
+    LearnerError::numerical(None, e)
+}
+
+/// Q(s, a) = φ(s, a)ᵀθ̂ (Eq. 7) on the adaptive RBF features, with θ's estimate, and the
+/// feature views an update needs.
+#[derive(Clone, Debug)]
+pub struct QFunction {
+    features: Features,
+    /// θ and P_θ (Alg. 1 l.2).
+    theta: ThetaEstimate,
+    gamma: f64,
+    terminal: Terminal,
+    /// φ(s, ·) at the last training decision's state, reused by the update at that state
+    decision: BlockCache,
+    /// the two non-zero blocks of h = φ(s, a) − γφ(s', a*)
+    pair: TdBlocks,
+    /// the dense measurement row h
+    row: Vec<f64>,
+    /// the dense instrument φ(s, a) (instrumental estimator only)
+    instrument: Vec<f64>,
+    /// a posterior draw of θ and its standard normals (Thompson)
+    draw: Vec<f64>,
+    normals: Vec<f64>,
+}
+
+impl QFunction {
+    /// The feature map.
+    pub fn features(&self) -> &Features {
+        &self.features
+    }
+
+    /// θ̂ (and P_θ for the Kalman estimator).
+    pub fn theta(&self) -> &ThetaEstimate {
+        &self.theta
+    }
+
+    /// Q(s, a) = φ(s, a)ᵀθ̂ (Eq. 7).
+    pub fn q_value(&self, s: &[f64], a: usize) -> Result<f64, LearnerError> {
+        Ok(self.features.sparse(s, a).map_err(num)?.dot(self.theta.mean()))
+    }
+
+    /// (argmax_a Q(s, a), max_a Q(s, a)) under θ̂, lowest index on ties.
+    pub fn greedy_value(&self, s: &[f64]) -> Result<(usize, f64), LearnerError> {
+        self.features.greedy(s, self.theta.mean()).map_err(num)
+    }
+
+    /// The Kalman posterior, for the rules that need it (`check()` refuses them without one).
+    fn posterior(theta: &ThetaEstimate) -> Result<&Gaussian, LearnerError> {
+        theta.gaussian().ok_or_else(|| {
+            LearnerError::Unsupported("this action rule needs the Kalman estimator's posterior covariance".into())
+        })
+    }
+
+    /// The discount of a transition's bootstrap term: 0 at the agent's own done with
+    /// [`Terminal::Cut`] (item 7 P), γ otherwise.
+    fn discount(&self, terminal: bool) -> f64 {
+        if terminal && self.terminal == Terminal::Cut { 0.0 } else { self.gamma }
+    }
+
+    /// Alg. 1 l.9 (Eq. 28n–30n): φ(s, a), and a* = argmax_a' φ(s', a')ᵀθ̂_{k|k−1} (item 6);
+    /// returns a*.
+    fn load_transition(&mut self, s: &[f64], a: usize, s_next: &[f64]) -> Result<usize, LearnerError> {
+        self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
+        Ok(self.pair.set_greedy_next(&self.features, s_next, self.theta.mean()).map_err(num)?.0)
+    }
+}
+
+impl ValueModel for QFunction {
+    /// argmax_a φ(s, a)ᵀθ̂ through the decision cache (the update at s reuses its blocks).
+    fn greedy(&mut self, s: &[f64]) -> Result<usize, LearnerError> {
+        self.decision.fill(&self.features, s).map_err(num)?;
+        Ok(self.decision.greedy(self.theta.mean()))
+    }
+
+    fn q_values(&mut self, s: &[f64], q: &mut [f64]) -> Result<(), LearnerError> {
+        self.features.all_q(s, self.theta.mean(), q).map_err(num)
+    }
+
+    /// ‖h_a‖² (Eq. 40 with the lookahead of item 1 F) from h's two blocks (algorithms.md §6).
+    fn td_feature_sq_norm(&mut self, s: &[f64], a: usize, next: &[f64], cut: bool) -> Result<f64, LearnerError> {
+        self.pair.set_current(&self.features, None, s, a).map_err(num)?;
+        if cut {
+            return Ok(self.pair.current().iter().map(|v| v * v).sum());
+        }
+        self.pair.set_greedy_next(&self.features, next, self.theta.mean()).map_err(num)?;
+        Ok(self.pair.sq_norm(self.gamma))
+    }
+
+    fn cuts_bootstrap_at_done(&self) -> bool {
+        self.terminal == Terminal::Cut
+    }
+
+    /// Q̂ and σ²_Q = φᵀP_θφ, each from φ(s, a)'s block and P_θ's diagonal block.
+    fn q_values_and_variances(&mut self, s: &[f64], q: &mut [f64], variance: &mut [f64]) -> Result<(), LearnerError> {
+        self.decision.fill(&self.features, s).map_err(num)?;
+        let posterior = Self::posterior(&self.theta)?;
+        let (theta, cov) = (posterior.mean(), posterior.cov());
+        for (a, block) in self.decision.blocks() {
+            let off = a * block.len();
+            q[a] = block.iter().zip(&theta[off..off + block.len()]).map(|(x, t)| x * t).sum();
+            variance[a] = block_quadratic(cov, off, block);
+        }
+        Ok(())
+    }
+
+    /// h_aᵀP_θh_a (item 2 P), h_a = φ(s, a) − γφ(s'_a, a*) or φ(s, a) without a lookahead.
+    fn information_gain(&mut self, s: &[f64], a: usize, next: Option<(&[f64], bool)>) -> Result<f64, LearnerError> {
+        self.pair.set_current(&self.features, None, s, a).map_err(num)?;
+        match next {
+            Some((next, cut)) => {
+                self.pair.set_greedy_next(&self.features, next, self.theta.mean()).map_err(num)?;
+                self.pair.write_difference(if cut { 0.0 } else { self.gamma }, &mut self.row);
+            }
+            None => self.pair.write_current(&mut self.row),
+        }
+        Self::posterior(&self.theta)?.quadratic_form(&self.row).map_err(num)
+    }
+
+    /// θ̃ ~ N(θ̂, P_θ), then argmax_a φ(s, a)ᵀθ̃.
+    fn greedy_under_posterior_draw(&mut self, s: &[f64], rng: &mut MakrlRng) -> Result<usize, LearnerError> {
+        self.normals.iter_mut().for_each(|z| *z = standard_normal(rng));
+        Self::posterior(&self.theta)?.draw_into(&self.normals, &mut self.draw).map_err(num)?;
+        Ok(self.features.greedy(s, &self.draw).map_err(num)?.0)
+    }
+}
+
 /// One agent's MAK-TD learner.
 #[derive(Clone, Debug)]
 pub struct MakTd {
     params: MakTdParams,
     n_actions: usize,
-    features: Features,
-    /// θ and P_θ (Alg. 1 l.2).
-    theta: ThetaEstimate,
+    /// Q = φᵀθ and θ's estimate.
+    q: QFunction,
     /// The bank over R (Alg. 1 l.13–20).
     bank: ScalarBank,
-    rng: MakrlRng,
+    /// The training-action rule and its random stream (Alg. 1 l.7).
+    explorer: Explorer,
     train_steps: u64,
-    decisions: u64,
-    ties: u64,
-    last_tie: Option<bool>,
-    // scratch, sized once
-    h: Vec<f64>,
-    /// the instrument φ(s,a), dense (instrumental estimator only)
-    z: Vec<f64>,
-    block_s: Vec<f64>,
-    block_n: Vec<f64>,
-    next_obs: Vec<f64>,
-    scores: Vec<f64>,
-    /// φ(s, ·) of the last training decision (every action's block), reused by `learn` while
-    /// the features have not changed since
-    act_obs: Vec<f64>,
-    act_blocks: Vec<f64>,
-    act_valid: bool,
     /// which RBFs were alive at the states visited since the episode began (diagnostics)
     alive: AliveTracker,
-}
-
-fn num(agent: Option<usize>, e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
-    LearnerError::numerical(agent, e)
 }
 
 impl MakTd {
@@ -109,44 +218,36 @@ impl MakTd {
     /// A learner on a feature map built elsewhere (e.g. centres from data, item 16 P);
     /// `params.rbf` is then ignored.
     pub fn with_features(params: MakTdParams, features: Features, seed: SeedTree) -> Result<Self, TdError> {
-        let (n_actions, obs_dim) = (features.n_actions(), features.obs_dim());
-        let l = features.len();
+        let (n_actions, obs_dim, l) = (features.n_actions(), features.obs_dim(), features.len());
         // Alg. 1 l.2: θ₀, P_θ,0 = p₀ I
         let mut theta = match params.estimator {
             Estimator::Kalman => ThetaEstimate::Kalman(Gaussian::isotropic(l, params.p0)),
             Estimator::Instrumental { .. } => ThetaEstimate::Instrumental(InstrumentalRls::isotropic(l, params.p0)),
         };
-        if params.theta0 == Theta0::SampleFromPrior {
-            let mut r = seed.child("theta0").rng();
-            let sd = params.p0.sqrt();
-            for x in theta.mean_mut() {
-                *x = sd * standard_normal(&mut r);
-            }
-        }
+        params.theta0.initialise(theta.mean_mut(), params.p0, &seed);
         let bank = ScalarBank::new(params.r_candidates.clone(), params.weight_rule, Implementation::Collapsed)?;
-        let z_len = if matches!(params.estimator, Estimator::Instrumental { .. }) { l } else { 0 };
-        let block = features.block_len();
+        let thompson = matches!(params.action_rule, makrl_core::ActionRule::Thompson);
+        let instrumental = matches!(params.estimator, Estimator::Instrumental { .. });
+        let q = QFunction {
+            instrument: vec![0.0; if instrumental { l } else { 0 }],
+            decision: BlockCache::new(&features),
+            pair: TdBlocks::new(&features),
+            row: vec![0.0; l],
+            draw: vec![0.0; if thompson { l } else { 0 }],
+            normals: vec![0.0; if thompson { l } else { 0 }],
+            gamma: params.gamma,
+            terminal: params.terminal,
+            theta,
+            features,
+        };
         Ok(Self {
-            rng: seed.purpose(Purpose::Exploration).rng(),
-            alive: AliveTracker::new(&features, FeatureUsage::ALIVE_THRESHOLD),
+            explorer: Explorer::new(params.action_rule, n_actions, obs_dim, seed.purpose(Purpose::Exploration).rng()),
+            alive: AliveTracker::new(&q.features, FeatureUsage::ALIVE_THRESHOLD),
             params,
             n_actions,
-            features,
-            theta,
+            q,
             bank,
             train_steps: 0,
-            decisions: 0,
-            ties: 0,
-            last_tie: None,
-            h: vec![0.0; l],
-            z: vec![0.0; z_len],
-            block_s: vec![0.0; block],
-            block_n: vec![0.0; block],
-            next_obs: vec![0.0; obs_dim],
-            scores: vec![0.0; n_actions],
-            act_obs: vec![0.0; obs_dim],
-            act_blocks: vec![0.0; n_actions * block],
-            act_valid: false,
         })
     }
 
@@ -157,178 +258,99 @@ impl MakTd {
 
     /// θ̂ (and P_θ for the Kalman estimator).
     pub fn theta(&self) -> &ThetaEstimate {
-        &self.theta
+        &self.q.theta
     }
 
     /// The feature map.
     pub fn features(&self) -> &Features {
-        &self.features
+        &self.q.features
+    }
+
+    /// The value model Q = φᵀθ̂.
+    pub fn q_function(&self) -> &QFunction {
+        &self.q
     }
 
     /// The estimated value Q(s, a) = φ(s,a)ᵀθ̂ (Eq. 7).
     pub fn q_value(&self, s: &[f64], a: usize) -> Result<f64, LearnerError> {
-        Ok(self.features.sparse(s, a).map_err(|e| num(None, e))?.dot(self.theta.mean()))
+        self.q.q_value(s, a)
     }
 
     /// max_a Q(s, a): the value estimate V(s).
     pub fn value(&self, s: &[f64]) -> Result<f64, LearnerError> {
-        Ok(self.features.greedy(s, self.theta.mean()).map_err(|e| num(None, e))?.1)
+        Ok(self.q.greedy_value(s)?.1)
     }
 
     /// (training decisions, ties of the paper rule among them) (item 2 F).
     pub fn tie_count(&self) -> (u64, u64) {
-        (self.decisions, self.ties)
+        self.explorer.tie_count()
     }
 
-    /// Write h = φ(s,a) − γ φ(s', a') into `self.h` (or φ(s,a) when `cut`).
-    fn measurement_row(
-        &mut self,
-        s: &[f64],
-        a: usize,
-        s_next: &[f64],
-        a_next: usize,
-        cut: bool,
-    ) -> Result<(), LearnerError> {
-        self.features.dense_into(s, a, &mut self.h).map_err(|e| num(None, e))?;
-        if !cut {
-            self.features.sparse(s_next, a_next).map_err(|e| num(None, e))?.add_to(-self.params.gamma, &mut self.h);
+    /// The transition's discrete action, checked.
+    fn action_of(&self, t: &AgentTransition<'_>) -> Result<usize, LearnerError> {
+        let Action::Discrete(a) = t.action else {
+            return Err(LearnerError::InvalidAction { reason: "MAK-TD takes discrete actions".into() });
+        };
+        if a >= self.n_actions {
+            return Err(LearnerError::InvalidAction { reason: format!("action {a} is not below {}", self.n_actions) });
+        }
+        if !t.reward.is_finite() {
+            return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "reward".into() });
+        }
+        Ok(a)
+    }
+
+    /// Diagnostics: the RBFs alive at the visited states, before this step moves them.
+    fn record_visits(&mut self, t: &AgentTransition<'_>) -> Result<(), LearnerError> {
+        self.alive.visit(&self.q.features, t.observation).map_err(num)?;
+        if t.episode_end {
+            self.alive.visit(&self.q.features, t.next_observation).map_err(num)?;
         }
         Ok(())
     }
 
-    /// ‖h_a‖² of the paper rule for candidate a with next observation `self.next_obs`, from
-    /// the two non-zero blocks (algorithms.md §6).
-    fn paper_score(&mut self, s: &[f64], a: usize, cut: bool) -> Result<f64, LearnerError> {
-        let f = &self.features;
-        f.block_into(s, a, &mut self.block_s).map_err(|e| num(None, e))?;
-        if cut {
-            return Ok(self.block_s.iter().map(|v| v * v).sum());
+    /// Alg. 1 l.11–20: predict θ⁻ = Fθ, P⁻ = FPFᵀ + Q with F = I (l.11–12), then the update on
+    /// r = hᵀθ + v with h in the model's row: the MMAE bank over R merged exactly in one
+    /// rank-one update (l.13–20, Eq. 18–28), or the instrumental-variable step with φ(s, a) as
+    /// instrument (the TD fixed point, an extension).
+    fn update_theta(&mut self, r: f64) -> Result<(), LearnerError> {
+        let q = &mut self.q;
+        match (&mut q.theta, self.params.estimator) {
+            (ThetaEstimate::Kalman(g), _) => {
+                g.predict_identity(&ProcessNoise::Isotropic(self.params.q_theta)).map_err(num)?;
+                self.bank.update(g, &q.row, r).map_err(num)?;
+            }
+            (ThetaEstimate::Instrumental(iv), Estimator::Instrumental { r: noise }) => {
+                iv.predict_identity(self.params.q_theta).map_err(num)?;
+                q.pair.write_current(&mut q.instrument);
+                iv.update(&q.instrument, &q.row, r, noise).map_err(num)?;
+            }
+            (ThetaEstimate::Instrumental(_), Estimator::Kalman) => {
+                return Err(LearnerError::Unsupported("θ estimate and estimator disagree".into()));
+            }
         }
-        let (a_star, _) =
-            f.greedy_into(&self.next_obs, self.theta.mean(), &mut self.block_n).map_err(|e| num(None, e))?;
-        Ok(td_feature_sq_norm(&self.block_s, a, &self.block_n, a_star, self.params.gamma))
-    }
-
-    /// N(θ̂, P_θ) for the rules that need it (`check()` refuses them without one).
-    fn posterior(&self) -> Result<&Gaussian, LearnerError> {
-        self.theta.gaussian().ok_or_else(|| {
-            LearnerError::Unsupported("this action rule needs the Kalman estimator's posterior covariance".into())
-        })
-    }
-
-    fn greedy(&self, s: &[f64], theta: &[f64]) -> Result<usize, LearnerError> {
-        Ok(self.features.greedy(s, theta).map_err(|e| num(None, e))?.0)
-    }
-
-    /// Evaluate every action's block at `s` into the decision cache.
-    fn cache_blocks(&mut self, s: &[f64]) -> Result<(), LearnerError> {
-        let blocks = &mut self.act_blocks;
-        self.features
-            .for_each_block(s, |a, block| blocks[a * block.len()..(a + 1) * block.len()].copy_from_slice(block))
-            .map_err(|e| num(None, e))?;
-        self.act_obs.copy_from_slice(s);
-        self.act_valid = true;
         Ok(())
     }
 
-    /// argmax_a φ(s,a)ᵀθ̂ (lowest index on ties) through the decision cache.
-    fn greedy_cached(&mut self, s: &[f64]) -> Result<usize, LearnerError> {
-        self.cache_blocks(s)?;
-        let bl = self.block_s.len();
-        let theta = self.theta.mean();
-        let mut best = (0, f64::NEG_INFINITY);
-        for a in 0..self.n_actions {
-            let q: f64 = self.act_blocks[a * bl..(a + 1) * bl]
-                .iter()
-                .zip(&theta[a * bl..(a + 1) * bl])
-                .map(|(x, t)| x * t)
-                .sum();
-            if a == 0 || q > best.1 {
-                best = (a, q);
+    /// Alg. 1 l.21–27 (Eq. 30–38): one restricted gradient step on the RBF centres and widths,
+    /// on the loss of [`TdLoss`] at the updated θ̂; the decision cache is stale afterwards.
+    fn rgd_step(&mut self, s: &[f64], s_next: &[f64], r: f64, gamma: f64) {
+        let q = &mut self.q;
+        let theta = q.theta.mean();
+        let (a, a_star) = (q.pair.action(), q.pair.next_action());
+        let q_sa = q.pair.current_value(theta);
+        let (e, next_coef) = match self.params.loss {
+            TdLoss::RewardEq30 => (q_sa - r, 0.0),
+            TdLoss::TdSemiGradient => (q_sa - gamma * q.pair.next_value(theta) - r, 0.0),
+            TdLoss::TdFullGradient => {
+                let e = q_sa - gamma * q.pair.next_value(theta) - r;
+                (e, -gamma * e)
             }
-        }
-        Ok(best.0)
-    }
-
-    fn explore(&mut self, s: &[f64], ctx: ActContext<'_>) -> Result<usize, LearnerError> {
-        let agent = ctx.agent;
-        let cut_on_done = self.params.terminal == Terminal::Cut;
-        match self.params.action_rule {
-            // Alg. 1 l.7 / Eq. 40 with the lookahead of item 1 F
-            ActionRule::Paper => {
-                let Some(la) = ctx.lookahead else {
-                    return Err(LearnerError::Unsupported(
-                        "the paper action rule needs an environment lookahead (ambiguities.md item 1 F)".into(),
-                    ));
-                };
-                for a in 0..self.n_actions {
-                    let peek = la.peek(agent, &Action::Discrete(a), &mut self.next_obs)?;
-                    self.scores[a] = self.paper_score(s, a, cut_on_done && peek.done)?;
-                }
-                let (a, tie) = argmax_with_tie(&self.scores);
-                self.decisions += 1;
-                self.ties += u64::from(tie);
-                self.last_tie = Some(tie);
-                Ok(a)
-            }
-            // item 2 P: argmax h_aᵀ P h_a
-            ActionRule::InfoGain => {
-                let mut la = ctx.lookahead;
-                for a in 0..self.n_actions {
-                    match la.as_deref_mut() {
-                        Some(l) => {
-                            let peek = l.peek(agent, &Action::Discrete(a), &mut self.next_obs)?;
-                            let next = self.next_obs.clone();
-                            let a_star = self.greedy(&next, self.theta.mean())?;
-                            self.measurement_row(s, a, &next, a_star, cut_on_done && peek.done)?;
-                        }
-                        None => self.features.dense_into(s, a, &mut self.h).map_err(|e| num(None, e))?,
-                    }
-                    self.scores[a] = self.posterior()?.quadratic_form(&self.h).map_err(|e| num(None, e))?;
-                }
-                Ok(argmax_with_tie(&self.scores).0)
-            }
-            // item 1 P: Q̂ + β_t σ_Q, σ²_Q = φᵀPφ
-            ActionRule::Ucb { .. } => {
-                let beta_t = self.params.action_rule.ucb_beta(self.train_steps);
-                self.cache_blocks(s)?;
-                let bl = self.block_s.len();
-                let posterior = self.theta.gaussian().ok_or_else(|| {
-                    LearnerError::Unsupported("UCB needs the Kalman estimator's posterior covariance".into())
-                })?;
-                let (theta, cov) = (posterior.mean(), posterior.cov());
-                for (a, block) in self.act_blocks.chunks_exact(bl).enumerate() {
-                    let off = a * bl;
-                    let q: f64 = block.iter().zip(&theta[off..off + bl]).map(|(x, t)| x * t).sum();
-                    self.scores[a] = q + beta_t * block_quadratic(cov, off, block).max(0.0).sqrt();
-                }
-                Ok(argmax_with_tie(&self.scores).0)
-            }
-            // item 1 P: θ̃ ~ N(θ̂, P), greedy under θ̃
-            ActionRule::Thompson => {
-                let llt = self.posterior()?.cov().llt(Side::Lower).map_err(|_| {
-                    num(Some(agent), makrl_kalman::KalmanError::NotPositiveDefinite { what: "P_θ (Thompson draw)" })
-                })?;
-                let l = llt.L();
-                let n = self.h.len();
-                let z: Vec<f64> = (0..n).map(|_| standard_normal(&mut self.rng)).collect();
-                let mut sample = self.theta.mean().to_vec();
-                for j in 0..n {
-                    for i in j..n {
-                        sample[i] += l[(i, j)] * z[j];
-                    }
-                }
-                self.greedy(s, &sample)
-            }
-            ActionRule::EpsilonGreedy { .. } => {
-                let eps = self.params.action_rule.epsilon(self.train_steps);
-                if self.rng.random::<f64>() < eps {
-                    Ok(self.rng.random_range(0..self.n_actions))
-                } else {
-                    self.greedy_cached(s)
-                }
-            }
-        }
+        };
+        let terms = [GradTerm { x: s, action: a, coef: e }, GradTerm { x: s_next, action: a_star, coef: next_coef }];
+        let used = if next_coef == 0.0 { 1 } else { 2 };
+        rgd_step(&mut q.features, &terms[..used], theta, q_sa, e, &self.params.rgd);
+        q.decision.invalidate();
     }
 }
 
@@ -338,10 +360,11 @@ impl AgentLearner for MakTd {
             // Alg. 1 testing phase: a = argmax_a φ(s,a)ᵀθ
             Mode::Test => {
                 // diagnostics: test episodes do not learn, so the visit is recorded here
-                self.alive.visit(&self.features, observation).map_err(|e| num(None, e))?;
-                self.greedy(observation, self.theta.mean())?
+                self.alive.visit(&self.q.features, observation).map_err(num)?;
+                self.q.greedy_value(observation)?.0
             }
-            Mode::Train => self.explore(observation, ctx)?,
+            // Alg. 1 l.7: the training rule
+            Mode::Train => self.explorer.choose(&mut self.q, observation, ctx, self.train_steps)?,
         };
         Ok(Action::Discrete(a))
     }
@@ -351,79 +374,21 @@ impl AgentLearner for MakTd {
     }
 
     fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
-        let agent = Some(t.agent);
-        let Action::Discrete(a) = t.action else {
-            return Err(LearnerError::InvalidAction { reason: "MAK-TD takes discrete actions".into() });
-        };
-        if a >= self.n_actions {
-            return Err(LearnerError::InvalidAction { reason: format!("action {a} is not below {}", self.n_actions) });
-        }
         let (s, s_next, r) = (t.observation, t.next_observation, t.reward);
-        if !r.is_finite() {
-            return Err(LearnerError::NonFinite { agent, what: "reward".into() });
-        }
-        let cut = t.terminal && self.params.terminal == Terminal::Cut;
-        let gamma = if cut { 0.0 } else { self.params.gamma };
-        // diagnostics: the RBFs alive at the visited states, before this step moves them
-        self.alive.visit(&self.features, s).map_err(|e| num(agent, e))?;
-        if t.episode_end {
-            self.alive.visit(&self.features, s_next).map_err(|e| num(agent, e))?;
-        }
-        let bl = self.block_s.len();
-        // Alg. 1 l.9: φ(s,a) (Eq. 28n–30n); a* greedy at s' under θ̂_{k|k−1} (item 6)
-        let f = &self.features;
-        if self.act_valid && self.act_obs == s {
-            // the decision at s evaluated these features, and they have not changed since
-            self.block_s.copy_from_slice(&self.act_blocks[a * bl..(a + 1) * bl]);
-        } else {
-            f.block_into(s, a, &mut self.block_s).map_err(|e| num(agent, e))?;
-        }
-        let (a_star, _) = f.greedy_into(s_next, self.theta.mean(), &mut self.block_n).map_err(|e| num(agent, e))?;
-        // Alg. 1 l.10, Eq. 12n: h = φ(s,a) − γ φ(s', a*)
-        self.h.fill(0.0);
-        self.h[a * bl..(a + 1) * bl].copy_from_slice(&self.block_s);
-        for (x, b) in self.h[a_star * bl..(a_star + 1) * bl].iter_mut().zip(&self.block_n) {
-            *x -= gamma * b;
-        }
-        let q_sa = |theta: &[f64], blk: &[f64], act: usize| -> f64 {
-            blk.iter().zip(&theta[act * bl..(act + 1) * bl]).map(|(x, w)| x * w).sum()
-        };
-        let q_prior = q_sa(self.theta.mean(), &self.block_s, a);
-        let td_prior = r - (q_prior - gamma * q_sa(self.theta.mean(), &self.block_n, a_star));
-        // Alg. 1 l.11–12: θ⁻ = F θ, P⁻ = F P Fᵀ + Q with F = I
-        match &mut self.theta {
-            ThetaEstimate::Kalman(g) => {
-                g.predict_identity(&ProcessNoise::Isotropic(self.params.q_theta)).map_err(|e| num(agent, e))?;
-                // Alg. 1 l.13–20 (Eq. 18–28): the bank over R, merged exactly in one rank-one update
-                self.bank.update(g, &self.h, r).map_err(|e| num(agent, e))?;
-            }
-            ThetaEstimate::Instrumental(iv) => {
-                // the TD fixed point instead of the Bellman residual: φ(s,a) as instrument
-                let Estimator::Instrumental { r: noise } = self.params.estimator else {
-                    return Err(LearnerError::Unsupported("θ estimate and estimator disagree".into()));
-                };
-                iv.predict_identity(self.params.q_theta).map_err(|e| num(agent, e))?;
-                self.z.fill(0.0);
-                self.z[a * bl..(a + 1) * bl].copy_from_slice(&self.block_s);
-                iv.update(&self.z, &self.h, r, noise).map_err(|e| num(agent, e))?;
-            }
-        }
-        // Alg. 1 l.21–27 (Eq. 30–38): restricted gradient step on the RBFs
-        let theta = self.theta.mean();
-        let q = q_sa(theta, &self.block_s, a);
-        let (e, terms) = match self.params.loss {
-            TdLoss::RewardEq30 => {
-                (q - r, [GradTerm { x: s, action: a, coef: q - r }, GradTerm { x: s, action: a, coef: 0.0 }])
-            }
-            TdLoss::TdSemiGradient | TdLoss::TdFullGradient => {
-                let e = q - gamma * q_sa(theta, &self.block_n, a_star) - r;
-                let next_coef = if self.params.loss == TdLoss::TdFullGradient { -gamma * e } else { 0.0 };
-                (e, [GradTerm { x: s, action: a, coef: e }, GradTerm { x: s_next, action: a_star, coef: next_coef }])
-            }
-        };
-        let used = if terms[1].coef == 0.0 { 1 } else { 2 };
-        rgd_step(&mut self.features, &terms[..used], theta, q, e, &self.params.rgd);
-        self.act_valid = false;
+        let a = self.action_of(t)?;
+        self.record_visits(t).map_err(|e| e.for_agent(t.agent))?;
+        let gamma = self.q.discount(t.terminal);
+        // l.9: φ(s, a) and the greedy next action a*
+        self.q.load_transition(s, a, s_next).map_err(|e| e.for_agent(t.agent))?;
+        // l.10 (Eq. 12n): h = φ(s, a) − γ φ(s', a*)
+        self.q.pair.write_difference(gamma, &mut self.q.row);
+        // the a-priori TD error and Eq. 30 loss, for the diagnostics
+        let q_prior = self.q.pair.current_value(self.q.theta.mean());
+        let td_prior = r - (q_prior - gamma * self.q.pair.next_value(self.q.theta.mean()));
+        // l.11–20: θ's filter step on r = hᵀθ + v
+        self.update_theta(r).map_err(|e| e.for_agent(t.agent))?;
+        // l.21–27: RGD on the RBFs
+        self.rgd_step(s, s_next, r, gamma);
         self.train_steps += 1;
 
         // θ weighs Q here, so the model's reward prediction is hᵀθ = Q(s,a) − γQ(s',a*): its
@@ -432,7 +397,7 @@ impl AgentLearner for MakTd {
         diag.reward_prediction_sq_error = Some(td_prior * td_prior);
         diag.td_sq_error = Some(td_prior * td_prior);
         diag.loss = Some((q_prior - r).powi(2));
-        diag.action_tie = self.last_tie.take();
+        diag.action_tie = self.explorer.take_last_tie();
         Ok(())
     }
 
@@ -443,14 +408,16 @@ impl AgentLearner for MakTd {
 
     fn mmae_weights(&self) -> Option<&[f64]> {
         // the instrumental estimator uses one fixed r, no bank
-        self.theta.gaussian().map(|_| self.bank.weights())
+        self.q.theta.gaussian().map(|_| self.bank.weights())
     }
 
     fn memory_bytes(&self) -> usize {
-        self.features.memory_bytes()
-            + self.theta.memory_bytes()
-            + (self.h.len() + self.z.len() + 2 * self.block_s.len() + self.next_obs.len() + self.scores.len()) * 8
-            + (self.act_obs.len() + self.act_blocks.len()) * 8
+        let q = &self.q;
+        q.features.memory_bytes()
+            + q.theta.memory_bytes()
+            + (q.row.len() + q.instrument.len() + q.draw.len() + q.normals.len() + 2 * q.features.block_len()) * 8
+            + q.decision.memory_bytes()
+            + self.explorer.memory_bytes()
             + self.bank.candidates().len() * 4 * 8
     }
 }

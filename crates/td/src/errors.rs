@@ -6,13 +6,8 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum TdError {
     /// A hyper-parameter is out of range; the message names it.
-    #[error("invalid MAK-TD parameter `{field}`: {message}")]
-    Param {
-        /// The parameter.
-        field: &'static str,
-        /// What is wrong.
-        message: String,
-    },
+    #[error(transparent)]
+    Param(#[from] makrl_core::ParamError),
     /// The RBF features could not be built or evaluated.
     #[error(transparent)]
     Rbf(#[from] makrl_rbf::RbfError),

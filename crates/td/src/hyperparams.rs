@@ -1,20 +1,11 @@
 //! MAK-TD hyper-parameters: two presets and a builder whose `check()` validates them.
 
-use makrl_core::ActionRule;
+use makrl_core::{ActionRule, Capabilities, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
 use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 
 use crate::TdError;
-
-/// Terminal transitions (ambiguities.md item 7).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Terminal {
-    /// Always bootstrap: h = φ(s,a) − γφ(s',a*) (item 7 F, the authors' code).
-    Bootstrap,
-    /// h = φ(s,a) when the agent's own done is set (item 7 P).
-    Cut,
-}
 
 /// How θ is estimated from the TD measurement r = hᵀθ + v.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,15 +33,6 @@ pub enum TdLoss {
     TdSemiGradient,
     /// (r − hᵀθ)², full gradient through φ(s', a*) as well.
     TdFullGradient,
-}
-
-/// Initial θ̂ (ambiguities.md item 27).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Theta0 {
-    /// θ̂₀ ~ N(0, P₀), seeded (item 27 F: "sample from N(θ₀, P_θ,0)").
-    SampleFromPrior,
-    /// θ̂₀ = 0, the prior mean (item 27 P).
-    Zero,
 }
 
 /// Validated MAK-TD parameters. Build with [`MakTdParams::faithful`] or
@@ -144,6 +126,18 @@ impl MakTdParams {
 }
 
 impl MakTdParams {
+    /// What the configured estimator offers the action rules: the Kalman posterior gives
+    /// Var[Q], the information gain and posterior draws; the instrumental estimate none.
+    pub fn capabilities(&self) -> Capabilities {
+        let kalman = self.estimator == Estimator::Kalman;
+        Capabilities {
+            q_variance: kalman,
+            information_gain: kalman,
+            posterior_draw: kalman,
+            estimator: if kalman { "the Kalman estimator" } else { "the instrumental estimator" },
+        }
+    }
+
     /// The previous principled preset: every P choice with the paper's Kalman estimator (MMAE
     /// over the R candidates), UCB on its posterior (β₀ = 2, halved after 5000 steps) and 9
     /// random RBFs with Σ₀ = (d/2)·I on halved inputs (L = 50 at d = 12). It learns neither
@@ -156,19 +150,13 @@ impl MakTdParams {
     }
 }
 
-macro_rules! setter {
-    ($(#[$doc:meta] $name:ident : $ty:ty),* $(,)?) => {
-        $(#[$doc] pub fn $name(mut self, value: $ty) -> Self { self.0.$name = value; self })*
-    };
-}
-
 impl MakTdBuilder {
     /// The parameters as set so far (before `check()`).
     pub fn current(&self) -> &MakTdParams {
         &self.0
     }
 
-    setter! {
+    makrl_core::builder_setters! {
         /// Override γ.
         gamma: f64,
         /// Override Q_θ = q·I.
@@ -200,7 +188,7 @@ impl MakTdBuilder {
     /// Validate and return the parameters.
     pub fn check(self) -> Result<MakTdParams, TdError> {
         let p = self.0;
-        let err = |field, message: String| Err(TdError::Param { field, message });
+        let err = |field, message: String| Err(TdError::Param(ParamError::new("MAK-TD", field, message)));
         if !(0.0..1.0).contains(&p.gamma) {
             return err("gamma", format!("{} must be in [0, 1)", p.gamma));
         }
@@ -221,21 +209,12 @@ impl MakTdBuilder {
                 return err(field, format!("{v} must be a non-negative number"));
             }
         }
-        p.action_rule.validate().map_err(|m| TdError::Param { field: "action_rule", message: m })?;
         if let Estimator::Instrumental { r } = p.estimator {
             if !(r.is_finite() && r > 0.0) {
                 return err("estimator", format!("instrumental noise r = {r} must be positive"));
             }
-            if matches!(p.action_rule, ActionRule::Ucb { .. } | ActionRule::Thompson | ActionRule::InfoGain) {
-                return err(
-                    "action_rule",
-                    format!(
-                        "{:?} needs a posterior covariance, which the instrumental estimator does not have",
-                        p.action_rule
-                    ),
-                );
-            }
         }
+        p.action_rule.check(p.capabilities()).map_err(|m| ParamError::new("MAK-TD", "action_rule", m))?;
         p.rbf.validate()?;
         Ok(p)
     }

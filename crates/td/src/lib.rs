@@ -21,6 +21,7 @@ mod algorithm;
 mod errors;
 mod hyperparams;
 
-pub use algorithm::{MakTd, ThetaEstimate};
+pub use algorithm::{MakTd, QFunction, ThetaEstimate};
 pub use errors::TdError;
-pub use hyperparams::{Estimator, MakTdBuilder, MakTdParams, TdLoss, Terminal, Theta0};
+pub use hyperparams::{Estimator, MakTdBuilder, MakTdParams, TdLoss};
+pub use makrl_core::{Terminal, Theta0};
