@@ -176,7 +176,7 @@ pub fn simple_test_returns<L: MultiAgentLearner>(
     train: usize,
     make: impl Fn(&Env, u64) -> L + Sync,
 ) -> Vec<f64> {
-    let config = EnvConfig::mpe2(Scenario::Simple);
+    let config = EnvConfig::mpe2(Scenario::Simple {});
     per_seed(seeds, |seed| {
         let mut env = Env::new(config.clone()).unwrap();
         let mut learner = make(&env, seed);

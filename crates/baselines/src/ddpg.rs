@@ -7,12 +7,13 @@ use makrl_core::{
     SeedTree, StepDiagnostics,
 };
 
-use crate::mlp::{Activation, Adam, Cache, Grads, Mlp, mse};
+use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
+use crate::mlp::{Activation, Cache, Mlp};
 use crate::noise::{Noise, NoiseKind};
 use crate::replay::Replay;
 
 /// DDPG hyper-parameters.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct DdpgParams {
     /// Actor hidden widths (ReLU), tanh output.
     pub actor_hidden: Vec<usize>,
@@ -118,27 +119,13 @@ pub struct Ddpg {
     params: DdpgParams,
     act_dim: usize,
     bound: f64,
-    actor: Mlp,
-    actor_target: Mlp,
-    critic: Mlp,
-    critic_target: Mlp,
-    actor_opt: Adam,
-    critic_opt: Adam,
+    nets: ActorCritic,
     replay: Replay,
     noise: Noise,
     rng: MakrlRng,
     steps: usize,
     cache: Cache,
     cache2: Cache,
-    actor_grads: Grads,
-    critic_grads: Grads,
-}
-
-fn sizes(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
-    let mut s = vec![input];
-    s.extend(hidden);
-    s.push(output);
-    s
 }
 
 impl Ddpg {
@@ -152,10 +139,14 @@ impl Ddpg {
     ) -> Result<Self, LearnerError> {
         let params = params.check()?;
         let mut init = seed.purpose(Purpose::Init).rng();
-        let actor =
-            Mlp::new(&sizes(obs_dim, &params.actor_hidden, act_dim), Activation::Relu, Activation::Tanh, &mut init);
+        let actor = Mlp::new(
+            &layer_sizes(obs_dim, &params.actor_hidden, act_dim),
+            Activation::Relu,
+            Activation::Tanh,
+            &mut init,
+        );
         let critic = Mlp::new(
-            &sizes(obs_dim + act_dim, &params.critic_hidden, 1),
+            &layer_sizes(obs_dim + act_dim, &params.critic_hidden, 1),
             Activation::Relu,
             Activation::Identity,
             &mut init,
@@ -163,20 +154,13 @@ impl Ddpg {
         Ok(Self {
             act_dim,
             bound,
-            actor_target: actor.clone(),
-            critic_target: critic.clone(),
-            actor_opt: Adam::new(&actor, params.actor_lr),
-            critic_opt: Adam::new(&critic, params.critic_lr),
-            actor_grads: Grads::zeros_like(&actor),
-            critic_grads: Grads::zeros_like(&critic),
+            nets: ActorCritic::new(actor, critic, params.actor_lr, params.critic_lr),
             replay: Replay::new(params.replay_capacity, obs_dim, act_dim),
             noise: Noise::new(params.noise, act_dim),
             rng: seed.purpose(Purpose::Exploration).rng(),
             steps: 0,
             cache: Cache::default(),
             cache2: Cache::default(),
-            actor,
-            critic,
             params,
         })
     }
@@ -184,14 +168,14 @@ impl Ddpg {
     /// The deterministic action μ(s) (scaled by the bound).
     pub fn policy(&mut self, s: &[f64]) -> Vec<f64> {
         let x = Mat::from_fn(s.len(), 1, |i, _| s[i]);
-        self.actor.forward(&x, &mut self.cache);
+        self.nets.actor.forward(&x, &mut self.cache);
         (0..self.act_dim).map(|k| self.bound * self.cache.output()[(k, 0)]).collect()
     }
 
     /// Q(s, a) of the online critic.
     pub fn q_value(&mut self, s: &[f64], a: &[f64]) -> f64 {
         let x = Mat::from_fn(s.len() + a.len(), 1, |i, _| if i < s.len() { s[i] } else { a[i - s.len()] });
-        self.critic.forward(&x, &mut self.cache);
+        self.nets.critic.forward(&x, &mut self.cache);
         self.cache.output()[(0, 0)]
     }
 
@@ -203,39 +187,25 @@ impl Ddpg {
         let s = Mat::from_fn(d, b, |i, j| self.replay.obs(idx[j])[i]);
         let sn = Mat::from_fn(d, b, |i, j| self.replay.next_obs(idx[j])[i]);
         // critic target y = r + γ (1 − done) Q′(s′, μ′(s′))
-        self.actor_target.forward(&sn, &mut self.cache2);
+        self.nets.actor_target.forward(&sn, &mut self.cache2);
         let an = Mat::from_fn(k, b, |i, j| self.bound * self.cache2.output()[(i, j)]);
         let xn = Mat::from_fn(d + k, b, |i, j| if i < d { sn[(i, j)] } else { an[(i - d, j)] });
-        self.critic_target.forward(&xn, &mut self.cache2);
+        self.nets.critic_target.forward(&xn, &mut self.cache2);
         let y = Mat::from_fn(1, b, |_, j| {
             let e = idx[j];
             self.replay.reward(e) + if self.replay.terminal(e) { 0.0 } else { p.gamma * self.cache2.output()[(0, j)] }
         });
         let x = Mat::from_fn(d + k, b, |i, j| if i < d { s[(i, j)] } else { self.replay.action(idx[j])[i - d] });
-        self.critic.forward(&x, &mut self.cache);
-        let (critic_loss, g) = mse(self.cache.output(), &y);
-        self.critic.backward(&self.cache, &g, &mut self.critic_grads);
-        if let Some(c) = p.grad_clip {
-            self.critic_grads.clip_norm(c);
-        }
-        self.critic_opt.step(&mut self.critic, &self.critic_grads);
-        // actor: maximise Q(s, μ(s)); ∂(−mean Q)/∂a through the critic, then through the actor
-        self.actor.forward(&s, &mut self.cache2);
+        let critic_loss = self.nets.critic_step(&x, &y, p.grad_clip, &mut self.cache);
+        // actor: maximise Q(s, μ(s)), through the critic, then through the bound and the actor
+        self.nets.actor.forward(&s, &mut self.cache2);
         let a = Mat::from_fn(k, b, |i, j| self.bound * self.cache2.output()[(i, j)]);
         let xa = Mat::from_fn(d + k, b, |i, j| if i < d { s[(i, j)] } else { a[(i - d, j)] });
-        self.critic.forward(&xa, &mut self.cache);
-        let actor_loss = -(0..b).map(|j| self.cache.output()[(0, j)]).sum::<f64>() / b as f64;
-        let dq = Mat::from_fn(1, b, |_, _| -1.0 / b as f64);
-        let mut scratch = Grads::zeros_like(&self.critic);
-        let d_in = self.critic.backward(&self.cache, &dq, &mut scratch);
-        let d_actor_out = Mat::from_fn(k, b, |i, j| self.bound * d_in[(d + i, j)]);
-        self.actor.backward(&self.cache2, &d_actor_out, &mut self.actor_grads);
-        if let Some(c) = p.grad_clip {
-            self.actor_grads.clip_norm(c);
-        }
-        self.actor_opt.step(&mut self.actor, &self.actor_grads);
-        self.actor_target.soft_update_from(&self.actor, p.tau);
-        self.critic_target.soft_update_from(&self.critic, p.tau);
+        let bound = self.bound;
+        let actor_loss = self
+            .nets
+            .actor_step(&xa, d..d + k, &self.cache2, &mut self.cache, p.grad_clip, |g| scale_in_place(g, bound));
+        self.nets.soft_update_targets(p.tau);
         (critic_loss, actor_loss)
     }
 }
@@ -281,12 +251,12 @@ impl AgentLearner for Ddpg {
             }
             diag.loss = Some(c);
             diag.td_sq_error = Some(2.0 * c);
-            diag.actor_loss = Some(a);
+            diag.named.set(crate::ACTOR_LOSS, a);
         }
         Ok(())
     }
 
     fn memory_bytes(&self) -> usize {
-        4 * self.actor.memory_bytes() + 4 * self.critic.memory_bytes() + self.replay.memory_bytes()
+        self.nets.memory_bytes() + self.replay.memory_bytes()
     }
 }

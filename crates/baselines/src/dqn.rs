@@ -11,7 +11,7 @@ use crate::mlp::{Activation, Adam, Cache, Grads, Mlp, huber, mse};
 use crate::replay::Replay;
 
 /// The TD loss.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
 pub enum TdLossKind {
     /// ½ mean squared TD error.
     Mse,
@@ -20,7 +20,7 @@ pub enum TdLossKind {
 }
 
 /// DQN hyper-parameters.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct DqnParams {
     /// Hidden layer widths (ReLU).
     pub hidden: Vec<usize>,

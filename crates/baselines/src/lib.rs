@@ -8,12 +8,16 @@
 //! from) and, for MADDPG, `openai_maddpg()` (the MADDPG paper's defaults).
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
+mod actor_critic;
 mod ddpg;
 mod dqn;
 mod maddpg;
 pub mod mlp;
 pub mod noise;
 pub mod replay;
+
+/// The name of the actor loss in a step's named diagnostics (DDPG, MADDPG).
+pub const ACTOR_LOSS: &str = "actor_loss";
 
 pub use ddpg::{Ddpg, DdpgParams};
 pub use dqn::{Dqn, DqnParams, TdLossKind};

@@ -8,12 +8,13 @@ use makrl_core::{
 };
 use rand::RngExt;
 
-use crate::mlp::{Activation, Adam, Cache, Grads, Mlp, mse, softmax_backward};
+use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
+use crate::mlp::{Activation, Cache, Mlp, softmax_backward};
 use crate::noise::{Noise, NoiseKind};
 use crate::replay::Replay;
 
 /// How an actor's output becomes the action vector.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub enum ActorOutput {
     /// tanh × bound, plus exploration noise clipped to ±clip (the paper's lineage).
     Tanh {
@@ -31,7 +32,7 @@ pub enum ActorOutput {
 }
 
 /// MADDPG hyper-parameters.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct MaddpgParams {
     /// Actor hidden widths (ReLU).
     pub actor_hidden: Vec<usize>,
@@ -125,12 +126,7 @@ impl MaddpgParams {
 }
 
 struct AgentNets {
-    actor: Mlp,
-    actor_target: Mlp,
-    critic: Mlp,
-    critic_target: Mlp,
-    actor_opt: Adam,
-    critic_opt: Adam,
+    nets: ActorCritic,
     noise: Noise,
     bound: f64,
 }
@@ -146,13 +142,6 @@ pub struct Maddpg {
     steps: usize,
     cache: Cache,
     cache2: Cache,
-}
-
-fn sizes(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
-    let mut s = vec![input];
-    s.extend(hidden);
-    s.push(output);
-    s
 }
 
 fn softmax_in_place(v: &mut [f64]) {
@@ -202,23 +191,22 @@ impl Maddpg {
         let agents = (0..n)
             .map(|i| {
                 let mut init = seed.labelled("agent", i as u64).purpose(Purpose::Init).rng();
-                let actor =
-                    Mlp::new(&sizes(obs_dims[i], &params.actor_hidden, act_dim), Activation::Relu, out_act, &mut init);
+                let actor = Mlp::new(
+                    &layer_sizes(obs_dims[i], &params.actor_hidden, act_dim),
+                    Activation::Relu,
+                    out_act,
+                    &mut init,
+                );
                 let critic = Mlp::new(
-                    &sizes(joint, &params.critic_hidden, 1),
+                    &layer_sizes(joint, &params.critic_hidden, 1),
                     Activation::Relu,
                     Activation::Identity,
                     &mut init,
                 );
                 AgentNets {
-                    actor_target: actor.clone(),
-                    critic_target: critic.clone(),
-                    actor_opt: Adam::new(&actor, params.lr),
-                    critic_opt: Adam::new(&critic, params.lr),
+                    nets: ActorCritic::new(actor, critic, params.lr, params.lr),
                     noise: Noise::new(noise_kind, act_dim),
                     bound: bounds[i],
-                    actor,
-                    critic,
                 }
             })
             .collect();
@@ -238,7 +226,8 @@ impl Maddpg {
     /// Agent i's actor output for a batch of its observations: the action vectors and the raw
     /// outputs (tanh values or softmax probabilities), with fresh Gumbel noise when `sample`.
     fn batch_actions(&mut self, i: usize, obs: &Mat<f64>, target: bool, sample: bool) -> (Mat<f64>, Mat<f64>) {
-        let net = if target { &self.agents[i].actor_target } else { &self.agents[i].actor };
+        let nets = &self.agents[i].nets;
+        let net = if target { &nets.actor_target } else { &nets.actor };
         net.forward(obs, &mut self.cache2);
         let out = self.cache2.output().clone();
         let mut act = out.clone();
@@ -289,42 +278,25 @@ impl Maddpg {
         let p = self.params.clone();
         // critic: y = r_i + γ(1 − done_i) Q′_i(s′, a′)
         let xn = joint(&next, &next_acts);
-        self.agents[i].critic_target.forward(&xn, &mut self.cache);
+        self.agents[i].nets.critic_target.forward(&xn, &mut self.cache);
         let y = Mat::from_fn(1, b, |_, c| {
             let e = idx[c];
             self.replays[i].reward(e)
                 + if self.replays[i].terminal(e) { 0.0 } else { p.gamma * self.cache.output()[(0, c)] }
         });
         let x = joint(&obs, &acts);
-        let ag = &mut self.agents[i];
-        ag.critic.forward(&x, &mut self.cache);
-        let (critic_loss, g) = mse(self.cache.output(), &y);
-        let mut cg = Grads::zeros_like(&ag.critic);
-        ag.critic.backward(&self.cache, &g, &mut cg);
-        if let Some(c) = p.grad_clip {
-            cg.clip_norm(c);
-        }
-        ag.critic_opt.step(&mut ag.critic, &cg);
+        let critic_loss = self.agents[i].nets.critic_step(&x, &y, p.grad_clip, &mut self.cache);
         // actor: maximise Q_i(s, a_1..μ_i(s_i)..a_N), the others' actions from the buffer
         let (a_i, raw) = self.batch_actions(i, &obs[i], false, true);
         let actor_cache = self.cache2.clone();
         let mut acts_pi = acts;
         acts_pi[i] = a_i.clone();
         let xa = joint(&obs, &acts_pi);
-        let ag = &mut self.agents[i];
-        ag.critic.forward(&xa, &mut self.cache);
-        let actor_loss = -(0..b).map(|c| self.cache.output()[(0, c)]).sum::<f64>() / b as f64;
-        let dq = Mat::from_fn(1, b, |_, _| -1.0 / b as f64);
-        let mut scratch = Grads::zeros_like(&ag.critic);
-        let d_in = ag.critic.backward(&self.cache, &dq, &mut scratch);
         let off = self.obs_dims.iter().sum::<usize>() + i * k;
-        let mut d_out = Mat::from_fn(k, b, |r, c| d_in[(off + r, c)]);
-        match p.output {
-            ActorOutput::Tanh { .. } => {
-                for c in 0..b {
-                    d_out.col_as_slice_mut(c).iter_mut().for_each(|x| *x *= ag.bound);
-                }
-            }
+        let ag = &mut self.agents[i];
+        let bound = ag.bound;
+        let to_actor_output = |d_out: &mut Mat<f64>| match p.output {
+            ActorOutput::Tanh { .. } => scale_in_place(d_out, bound),
             ActorOutput::GumbelSoftmax { temperature } => {
                 // through y = softmax((l + g)/T): ∂l = y ⊙ (∂y − yᵀ∂y) / T, plus openai's
                 // 1e−3 · mean(l²) regulariser on the logits
@@ -336,15 +308,10 @@ impl Maddpg {
                     }
                 }
             }
-        }
-        let mut agr = Grads::zeros_like(&ag.actor);
-        ag.actor.backward(&actor_cache, &d_out, &mut agr);
-        if let Some(c) = p.grad_clip {
-            agr.clip_norm(c);
-        }
-        ag.actor_opt.step(&mut ag.actor, &agr);
-        ag.actor_target.soft_update_from(&ag.actor, p.tau);
-        ag.critic_target.soft_update_from(&ag.critic, p.tau);
+        };
+        let actor_loss =
+            ag.nets.actor_step(&xa, off..off + k, &actor_cache, &mut self.cache, p.grad_clip, to_actor_output);
+        ag.nets.soft_update_targets(p.tau);
         (critic_loss, actor_loss)
     }
 }
@@ -415,7 +382,7 @@ impl MultiAgentLearner for Maddpg {
                 }
                 d.loss = Some(c);
                 d.td_sq_error = Some(2.0 * c);
-                d.actor_loss = Some(a);
+                d.named.set(crate::ACTOR_LOSS, a);
             }
         }
         Ok(())
@@ -428,7 +395,7 @@ impl MultiAgentLearner for Maddpg {
     }
 
     fn memory_bytes(&self, agent: usize) -> usize {
-        self.agents.get(agent).map_or(0, |a| 4 * a.actor.memory_bytes() + 4 * a.critic.memory_bytes())
+        self.agents.get(agent).map_or(0, |a| a.nets.memory_bytes())
             + self.replays.get(agent).map_or(0, Replay::memory_bytes)
     }
 }

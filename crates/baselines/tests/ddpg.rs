@@ -77,6 +77,6 @@ fn ddpg_reaches_the_target() {
         eprintln!("DDPG seed {seed}: deterministic test return {test:.2} vs uniform random {random:.2}");
         // margin: at least 75 % of the gap between random (−20.0) and 0 closed (measured −3.0 … −3.2)
         assert!(test > 0.25 * random, "seed {seed}: {test} vs random {random}");
-        assert!(diag.actor_loss.is_some_and(f64::is_finite));
+        assert!(diag.named.get(makrl_baselines::ACTOR_LOSS).is_some_and(f64::is_finite));
     }
 }

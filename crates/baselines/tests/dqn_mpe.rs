@@ -11,7 +11,7 @@ use mpe_loop::*;
 
 #[test]
 fn dqn_goes_to_the_landmark() {
-    let config = EnvConfig::mpe2(Scenario::Simple);
+    let config = EnvConfig::mpe2(Scenario::Simple {});
     let random = random_returns(&config, 100, TEST_SEED0)[0];
     let mut tests = Vec::new();
     for seed in [1u64, 2, 3, 4] {

@@ -3,7 +3,7 @@
 //!
 //! A learner keeps an [`Explorer`] (the rule, its random stream and the tie count of the paper
 //! rule) and implements [`ValueModel`] on its value estimate: greedy action, Q̂(s, ·), and —
-//! where its estimator has them — Var[Q(s, a)], the information gain of a measurement and
+//! where its estimator has them — Var(Q(s, a)), the information gain of a measurement and
 //! greedy action under a posterior draw. [`Explorer::choose`] runs the rule. What each rule
 //! needs from the model is checked beside its arm, in [`ActionRule::check`], from the
 //! [`Capabilities`] the learner declares for its estimator.
@@ -97,7 +97,7 @@ impl From<ActionRule> for ActionRuleForm {
 /// estimator decides); [`ActionRule::check`] compares it with what a rule needs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Capabilities {
-    /// Var[Q(s, a)] ([`ValueModel::q_values_and_variances`]).
+    /// Var(Q(s, a)) ([`ValueModel::q_values_and_variances`]).
     pub q_variance: bool,
     /// The information gain of a measurement ([`ValueModel::information_gain`]).
     pub information_gain: bool,
@@ -202,7 +202,7 @@ pub trait ValueModel {
     /// Whether the learner drops the bootstrap term at the agent's own done (item 7 P).
     fn cuts_bootstrap_at_done(&self) -> bool;
 
-    /// Q̂(s, a) into `q` and Var[Q(s, a)] into `variance`, for every action.
+    /// Q̂(s, a) into `q` and Var(Q(s, a)) into `variance`, for every action.
     fn q_values_and_variances(
         &mut self,
         _s: &[f64],

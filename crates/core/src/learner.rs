@@ -57,12 +57,45 @@ pub struct StepDiagnostics {
     pub reward_prediction_sq_error: Option<f64>,
     /// Squared TD error (r − hᵀθ)² or the DNN TD / critic MSE.
     pub td_sq_error: Option<f64>,
-    /// SR feature-prediction error ‖φ − Mg‖² / L (MAK-SR).
-    pub sr_feature_sq_error: Option<f64>,
-    /// Actor loss (DDPG, MADDPG).
-    pub actor_loss: Option<f64>,
     /// Whether the last action choice was a tie of the paper's rule (ambiguities.md item 2 F).
     pub action_tie: Option<bool>,
+    /// Scalars particular to one learner family, by name (MAK-SR's SR feature error, the DNN
+    /// actor loss, …); the crate that reports one exports its name.
+    pub named: NamedScalars,
+}
+
+/// Up to [`NamedScalars::CAPACITY`] named per-step scalars, stored inline (no allocation per
+/// step).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NamedScalars {
+    entries: [(&'static str, f64); NamedScalars::CAPACITY],
+    len: usize,
+}
+
+impl NamedScalars {
+    /// How many names one step can carry.
+    pub const CAPACITY: usize = 4;
+
+    /// Set `name` to `value` (replacing an earlier value of the same name). A name beyond the
+    /// capacity is dropped: the diagnostics never fail a step.
+    pub fn set(&mut self, name: &'static str, value: f64) {
+        if let Some(e) = self.entries[..self.len].iter_mut().find(|e| e.0 == name) {
+            e.1 = value;
+        } else if self.len < Self::CAPACITY {
+            self.entries[self.len] = (name, value);
+            self.len += 1;
+        }
+    }
+
+    /// The value of `name`, if set this step.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.entries[..self.len].iter().find(|e| e.0 == name).map(|e| e.1)
+    }
+
+    /// Every (name, value) set, in the order first set.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, f64)> + '_ {
+        self.entries[..self.len].iter().copied()
+    }
 }
 
 /// How many of a feature-based learner's basis functions were in use during an episode.
@@ -101,8 +134,9 @@ pub trait AgentLearner {
     /// Called at the start of every episode (reset exploration noise, pending updates, ...).
     fn begin_episode(&mut self, _mode: Mode) {}
 
-    /// The current weights of a multiple-model bank, if the learner has one.
-    fn mmae_weights(&self) -> Option<&[f64]> {
+    /// A vector of the learner's state it reports by name (e.g. a multiple-model bank's
+    /// weights); `None` for a name it does not know.
+    fn named_vector(&self, _name: &str) -> Option<&[f64]> {
         None
     }
 
@@ -145,8 +179,9 @@ pub trait MultiAgentLearner {
     /// Called at the start of every episode.
     fn begin_episode(&mut self, _mode: Mode) {}
 
-    /// Agent `agent`'s multiple-model weights, if any.
-    fn mmae_weights(&self, _agent: usize) -> Option<&[f64]> {
+    /// Agent `agent`'s state vector of that name, if it reports one
+    /// ([`AgentLearner::named_vector`]).
+    fn named_vector(&self, _agent: usize, _name: &str) -> Option<&[f64]> {
         None
     }
 
@@ -246,8 +281,8 @@ impl<L: AgentLearner> MultiAgentLearner for Independent<L> {
         }
     }
 
-    fn mmae_weights(&self, agent: usize) -> Option<&[f64]> {
-        self.agents.get(agent).and_then(|l| l.mmae_weights())
+    fn named_vector(&self, agent: usize, name: &str) -> Option<&[f64]> {
+        self.agents.get(agent).and_then(|l| l.named_vector(name))
     }
 
     fn feature_usage(&self, agent: usize) -> Option<FeatureUsage> {
@@ -282,6 +317,7 @@ mod tests {
         fn learn(&mut self, t: &AgentTransition<'_>, d: &mut StepDiagnostics) -> Result<(), LearnerError> {
             self.last = usize::from(t.reward > 0.0);
             d.loss = Some(t.reward);
+            d.named.set("reward_sign", t.reward.signum());
             Ok(())
         }
         fn memory_bytes(&self) -> usize {
@@ -315,11 +351,27 @@ mod tests {
         learner.learn(&t, &mut diag).unwrap();
         assert_eq!(diag[0].loss, Some(1.0));
         assert_eq!(diag[1].loss, Some(-1.0));
+        assert_eq!(diag[0].named.get("reward_sign"), Some(1.0));
+        assert_eq!(diag[1].named.get("reward_sign"), Some(-1.0));
         let mut out = [Action::Discrete(9); 2];
         let mut la = Shift;
         learner.act(&obs, Mode::Train, Some(&mut la), &mut out).unwrap();
         assert_eq!(out, [Action::Discrete(1), Action::Discrete(0)]);
         assert!(learner.agents().iter().all(|a| a.peeks == 1));
+    }
+
+    #[test]
+    fn named_scalars_replace_and_cap() {
+        let mut n = NamedScalars::default();
+        n.set("a", 1.0);
+        n.set("a", 2.0);
+        for (i, name) in ["b", "c", "d", "e"].into_iter().enumerate() {
+            n.set(name, i as f64);
+        }
+        assert_eq!(n.get("a"), Some(2.0));
+        assert_eq!(n.get("d"), Some(2.0));
+        assert_eq!(n.get("e"), None, "beyond the capacity");
+        assert_eq!(n.iter().map(|e| e.0).collect::<Vec<_>>(), ["a", "b", "c", "d"]);
     }
 
     #[test]

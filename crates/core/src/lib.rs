@@ -34,7 +34,8 @@ pub use action::{Action, ActionSpace, AgentSpec, ContinuousAction, MAX_CONTINUOU
 pub use error::{LearnerError, LookaheadError};
 pub use exploration::{ActionRule, Capabilities, Explorer, ValueModel, argmax_with_tie};
 pub use learner::{
-    ActContext, AgentLearner, FeatureUsage, Independent, Lookahead, Mode, MultiAgentLearner, Peek, StepDiagnostics,
+    ActContext, AgentLearner, FeatureUsage, Independent, Lookahead, Mode, MultiAgentLearner, NamedScalars, Peek,
+    StepDiagnostics,
 };
 pub use seed::{MakrlRng, Purpose, SeedTree, standard_normal, stream_rng};
 pub use support::{ParamError, Terminal, Theta0};

@@ -18,7 +18,7 @@ pub fn gaussian_log_likelihood(e: f64, s: f64) -> f64 {
 }
 
 /// How the posterior covariance of an update is computed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
 pub enum CovarianceForm {
     /// P − K S Kᵀ (scalar case: P − uuᵀ/s).
     Standard,

@@ -18,6 +18,10 @@ mod scalar;
 mod sr;
 mod weights;
 
+/// The name under which a learner reports its bank's current weights
+/// (makrl-core's `AgentLearner::named_vector`; the runner records them per episode).
+pub const WEIGHTS_DIAGNOSTIC: &str = "mmae_weights";
+
 pub use scalar::{Implementation, MmaeError, MmaeUpdate, ScalarBank};
 pub use sr::{SrMergedBank, SrMmaeUpdate, SrStaticBank};
 pub use weights::{PAPER_R_CANDIDATES, WeightRule, Weights};

@@ -122,7 +122,7 @@ fn reset_without_seed_continues_the_stream() {
 
 #[test]
 fn config_errors_name_the_field() {
-    let mut c = EnvConfig::mpe2(Scenario::Simple);
+    let mut c = EnvConfig::mpe2(Scenario::Simple {});
     c.dt = -0.1;
     let err = Env::new(c).unwrap_err();
     assert!(err.to_string().contains("`dt`"), "{err}");

@@ -86,14 +86,14 @@ fn cmp_obs(w: &mut Worst, env: &Env, obs64: &Value, obs32: &Value, names: &[Stri
 fn modern_scenario(g: &Value) -> Scenario {
     let kw = &g["env_kwargs"];
     match g["env"].as_str().expect("env") {
-        "simple_v3" => Scenario::Simple,
+        "simple_v3" => Scenario::Simple {},
         "simple_spread_v3" => Scenario::SimpleSpread {
             n: usize_of(kw, "N"),
             local_ratio: f(&kw["local_ratio"]),
             reward: RewardVariant::Modern,
         },
         "simple_adversary_v3" => Scenario::SimpleAdversary { n: usize_of(kw, "N"), reward: RewardVariant::Modern },
-        "simple_push_v3" => Scenario::SimplePush,
+        "simple_push_v3" => Scenario::SimplePush {},
         "simple_tag_v3" => Scenario::SimpleTag {
             num_good: usize_of(kw, "num_good"),
             num_adversaries: usize_of(kw, "num_adversaries"),
@@ -111,7 +111,7 @@ fn legacy_scenario(g: &Value) -> Scenario {
         "simple_tag" => Scenario::SimpleTag { num_good: 1, num_adversaries: 3, num_obstacles: 2 },
         "simple_spread" => Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: RewardVariant::Original },
         "simple_adversary" => Scenario::SimpleAdversary { n: 2, reward: RewardVariant::Original },
-        "simple_push" => Scenario::SimplePush,
+        "simple_push" => Scenario::SimplePush {},
         other => panic!("unknown env {other}"),
     }
 }

@@ -32,7 +32,7 @@ pub enum RbfError {
 }
 
 /// Full or diagonal covariances.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
 pub enum CovarianceKind {
     /// Full SPD Σ_n (paper).
     #[default]

@@ -4,7 +4,7 @@ use crate::bank::{MAX_DIM, RbfBank, RbfError};
 
 /// Whether all actions share one RBF bank (default) or each has its own (ambiguities.md
 /// item 14).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
 pub enum Sharing {
     /// One bank φ(s), placed in the block of the action (Eq. 30n, AKF-SR, R1).
     #[default]

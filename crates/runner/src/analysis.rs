@@ -84,7 +84,9 @@ impl Normaliser {
 pub(crate) fn random_references(kinds: &BTreeMap<String, (LearnerKind, crate::PresetName)>) -> Vec<String> {
     kinds
         .iter()
-        .filter(|(_, (k, p))| *k == LearnerKind::Reference && *p == crate::PresetName::Random)
+        .filter(|(_, (k, p))| {
+            *k == LearnerKind::Reference && *p == crate::PresetName::Reference(crate::ReferencePolicy::Random)
+        })
         .map(|(n, _)| n.clone())
         .collect()
 }

@@ -7,6 +7,8 @@ use makrl_mpe::EnvConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::RunnerError;
+use crate::algorithms::{AlgorithmConfig, PresetName};
+use crate::reference::ReferencePolicy;
 
 /// The experiment protocol (ambiguities.md item 40: 1000 training + 1000 test episodes, 10
 /// repeats in the paper).
@@ -42,188 +44,6 @@ fn default_eval_episodes() -> usize {
 
 fn is_default_eval_episodes(n: &usize) -> bool {
     *n == DEFAULT_EVAL_EPISODES
-}
-
-/// Which learner an algorithm entry runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LearnerKind {
-    /// MAK-TD (crates/td).
-    MakTd,
-    /// MAK-SR (crates/sr).
-    MakSr,
-    /// DQN (crates/baselines).
-    Dqn,
-    /// DDPG (crates/baselines).
-    Ddpg,
-    /// MADDPG (crates/baselines).
-    Maddpg,
-    /// A fixed reference policy that never learns (`preset` names it: random, still,
-    /// nearest-wall); the anchors of score normalisation and of the results report.
-    Reference,
-}
-
-/// A named parameter set of a learner.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PresetName {
-    /// Every paper-faithful choice (MAK-TD, MAK-SR).
-    Faithful,
-    /// Every principled choice (MAK-TD, MAK-SR).
-    Principled,
-    /// The principled choices with the paper's Kalman filters and UCB on their posterior
-    /// (MAK-TD, MAK-SR: `principled_kalman()`).
-    PrincipledKalman,
-    /// The paper's baseline code lineage (DQN, DDPG, MADDPG).
-    PaperLineage,
-    /// The MADDPG paper's defaults (DQN, DDPG, MADDPG).
-    OpenaiMaddpg,
-    /// Uniformly random discrete actions (reference).
-    Random,
-    /// The no-op action at every step (reference).
-    Still,
-    /// Straight towards the nearest arena wall (reference; scenarios whose observation starts
-    /// with the agent's velocity and position: simple_spread, simple_tag, guided_tag).
-    NearestWall,
-}
-
-/// One `[algorithms.<name>]` table.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AlgorithmConfig {
-    /// The learner.
-    pub learner: LearnerKind,
-    /// Its preset.
-    pub preset: PresetName,
-    /// Single parameters changed from the preset (`[algorithms.<name>.overrides]`).
-    #[serde(default, skip_serializing_if = "Overrides::is_empty")]
-    pub overrides: Overrides,
-}
-
-/// Parameters an algorithm entry may change from its preset. Each applies to the learners named
-/// in its doc; setting one a learner does not have is a config error naming the key.
-/// Unset fields are not serialised, so adding an override changes the config hash and an
-/// entry without overrides keeps the hash it had before overrides existed.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Overrides {
-    /// Discount γ in [0, 1) (every learner).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub gamma: Option<f64>,
-    /// Process noise Q_θ = q·I (MAK-TD, MAK-SR).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub q_theta: Option<f64>,
-    /// Prior covariance P₀ = p₀·I (MAK-TD, MAK-SR).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub p0: Option<f64>,
-    /// The MMAE candidate measurement-noise variances (MAK-TD, MAK-SR).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub r_candidates: Option<Vec<f64>>,
-    /// RBFs per bank (MAK-TD, MAK-SR); with this or `rbf_width` the centres are random, also
-    /// for a preset whose layout is a grid (the principled MAK-TD).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub n_rbf: Option<usize>,
-    /// Input scale x̃ = scale · x before the RBFs (MAK-TD, MAK-SR; item 19).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub input_scale: Option<f64>,
-    /// Initial RBF width: Σ₀ = rbf_width · d · I in the scaled inputs (MAK-TD, MAK-SR; item 16).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub rbf_width: Option<f64>,
-    /// RBFs on an additive grid instead of random centres (MAK-TD, MAK-SR):
-    /// `{ per_axis = 4, range = 1.5, width = 1.0, group = 2 }` (`makrl_rbf::Layout::AdditiveGrid`;
-    /// `width` defaults to 1, `group` to 2). Not together with `n_rbf` or `rbf_width`.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub rbf_grid: Option<GridOverride>,
-    /// RGD step size of the centres (MAK-TD, MAK-SR).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub rgd_lr_mu: Option<f64>,
-    /// RGD step size of the widths (MAK-TD, MAK-SR).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub rgd_lr_sigma: Option<f64>,
-    /// The training action rule (MAK-TD, MAK-SR), e.g. `{ rule = "epsilon-greedy", ... }`.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub action_rule: Option<makrl_core::ActionRule>,
-    /// How MAK-TD estimates θ, or MAK-SR the successor matrix M: `{ kind = "kalman" }` (the
-    /// paper's filters: Alg. 1 with MMAE over the R candidates; Alg. 2 l.13 with `r_m` or
-    /// `sr_bank`) or `{ kind = "instrumental", r = 100.0 }` (the TD fixed point;
-    /// `makrl_td::Estimator`, `makrl_sr::SrEstimator`).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub estimator: Option<EstimatorOverride>,
-    /// SR process noise Q_M = q_M·I (MAK-SR).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub q_m: Option<f64>,
-    /// SR measurement noise R_M = r_M·I (MAK-SR).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub r_m: Option<f64>,
-    /// Candidate r_M values of a merged SR bank (MAK-SR; item 25 P).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub sr_bank: Option<Vec<f64>>,
-    /// Adam step size (DQN, MADDPG; DDPG: both actor and critic).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub lr: Option<f64>,
-    /// Minibatch size (DQN, DDPG, MADDPG).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub batch_size: Option<usize>,
-    /// Replay capacity (DQN, DDPG, MADDPG).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub replay_capacity: Option<usize>,
-    /// One update every this many steps (DQN, DDPG, MADDPG).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub update_every: Option<usize>,
-    /// Soft target rate τ (DQN, DDPG, MADDPG).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub tau: Option<f64>,
-    /// Hidden layer widths of every network (DQN, DDPG, MADDPG).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub hidden: Option<Vec<usize>>,
-    /// Learning starts once the replay memory holds this many transitions (DQN, DDPG,
-    /// MADDPG): the warm-up, to be scaled to the budget of a short run.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub learning_starts: Option<usize>,
-}
-
-/// The `estimator` override of MAK-TD and MAK-SR.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum EstimatorOverride {
-    /// The Kalman update with MMAE over R (Alg. 1).
-    Kalman,
-    /// Recursive instrumental-variable least squares with noise `r`.
-    Instrumental {
-        /// Measurement noise.
-        r: f64,
-    },
-}
-
-/// The `rbf_grid` override: an additive grid of 2-D RBFs (see `makrl_rbf::Layout`).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GridOverride {
-    /// Centres per axis.
-    pub per_axis: usize,
-    /// Half-width of the grid in (scaled) observation units.
-    pub range: f64,
-    /// Standard deviation in grid spacings.
-    #[serde(default = "one")]
-    pub width: f64,
-    /// Observation components per group.
-    #[serde(default = "two")]
-    pub group: usize,
-}
-
-fn one() -> f64 {
-    1.0
-}
-
-fn two() -> usize {
-    2
-}
-
-impl Overrides {
-    /// True when nothing is overridden.
-    pub fn is_empty(&self) -> bool {
-        self == &Self::default()
-    }
 }
 
 /// A whole scenario file.
@@ -272,32 +92,15 @@ impl ScenarioFile {
             return Err(("algorithms".into(), "no algorithm is listed (add an [algorithms.<name>] table)".into()));
         }
         for (name, a) in &self.algorithms {
-            let ok = match a.learner {
-                LearnerKind::MakTd | LearnerKind::MakSr => {
-                    matches!(a.preset, PresetName::Faithful | PresetName::Principled | PresetName::PrincipledKalman)
-                }
-                LearnerKind::Reference => {
-                    matches!(a.preset, PresetName::Random | PresetName::Still | PresetName::NearestWall)
-                }
-                _ => matches!(a.preset, PresetName::PaperLineage | PresetName::OpenaiMaddpg),
-            };
-            if !ok {
-                return Err((
-                    format!("algorithms.{name}.preset"),
-                    format!(
-                        "{:?} has no preset {:?} (MAK-* take faithful / principled / principled-kalman; DQN, DDPG, MADDPG take paper-lineage / openai-maddpg; reference takes random / still / nearest-wall)",
-                        a.learner, a.preset
-                    ),
-                ));
-            }
-            if a.preset == PresetName::NearestWall && !crate::reference::observes_position(&self.environment.scenario) {
+            if a.preset() == PresetName::Reference(ReferencePolicy::NearestWall)
+                && !crate::reference::observes_position(&self.environment.scenario)
+            {
                 return Err((
                     format!("algorithms.{name}.preset"),
                     "nearest-wall reads the agent's position from its observation, which only simple_spread, simple_tag and guided_tag observations start with (after the velocity)".into(),
                 ));
             }
-            crate::learners::resolve_params(a)
-                .map_err(|(key, message)| (format!("algorithms.{name}.{key}"), message))?;
+            a.resolve().map_err(|(key, message)| (format!("algorithms.{name}.{key}"), message))?;
         }
         Ok(())
     }
@@ -306,6 +109,24 @@ impl ScenarioFile {
 /// Line (1-based) of a byte offset in `text`.
 fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
+}
+
+/// Line of the dotted `key` (`algorithms.a.overrides.gamma`) in the TOML `text`, from the
+/// parser's spans: the line of the deepest part of the path the file spells out (a key that
+/// is missing, or set by default, points at its table).
+fn key_line(text: &str, key: &str) -> Option<usize> {
+    let doc = toml::de::DeTable::parse(text).ok()?;
+    let mut table = doc.get_ref();
+    let mut line = None;
+    for part in key.split('.') {
+        let Some((k, v)) = table.iter().find(|(k, _)| k.get_ref().as_ref() == part) else { break };
+        line = Some(line_of(text, k.span().start));
+        match v.get_ref() {
+            toml::de::DeValue::Table(t) => table = t,
+            _ => break,
+        }
+    }
+    line
 }
 
 impl Scenario {
@@ -317,15 +138,11 @@ impl Scenario {
             key: None,
             message: e.message().to_string(),
         })?;
-        file.validate().map_err(|(key, message)| {
-            let line = text.lines().position(|l| {
-                let last = key.rsplit('.').next().unwrap_or(&key);
-                l.trim_start().starts_with(last)
-                    || l.contains(&format!(" {last} ="))
-                    || l.contains(&format!("{{{last} ="))
-                    || l.contains(&format!("[{key}]"))
-            });
-            RunnerError::Config { path: path.to_path_buf(), line: line.map(|l| l + 1), key: Some(key), message }
+        file.validate().map_err(|(key, message)| RunnerError::Config {
+            path: path.to_path_buf(),
+            line: key_line(text, &key),
+            key: Some(key),
+            message,
         })?;
         let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
         Ok(Self { path: path.to_path_buf(), name, file, quick: false })
@@ -361,7 +178,7 @@ impl Scenario {
     /// changed preset recomputes too, not only a changed file).
     pub fn config_hash(&self, algorithm: &str) -> String {
         let entry = self.file.algorithms.get(algorithm);
-        let resolved = entry.map(|a| format!("{:?}", crate::learners::resolve_params(a)));
+        let resolved = entry.and_then(|a| a.resolve().ok());
         let key = serde_json::json!({
             "environment": self.file.environment,
             "protocol": self.file.protocol,

@@ -195,7 +195,7 @@ pub fn run_episode(
             for i in 0..n {
                 loss[i].add(diag[i].loss);
                 td[i].add(diag[i].td_sq_error);
-                sr[i].add(diag[i].sr_feature_sq_error);
+                sr[i].add(diag[i].named.get(makrl_sr::SR_FEATURE_SQ_ERROR));
                 reward_prediction[i].add(diag[i].reward_prediction_sq_error);
                 ties[i] += u64::from(diag[i].action_tie == Some(true));
             }
@@ -206,8 +206,9 @@ pub fn run_episode(
             break;
         }
     }
-    let mmae_weights = if mode == Mode::Train && (0..n).any(|i| learner.mmae_weights(i).is_some()) {
-        (0..n).map(|i| learner.mmae_weights(i).map(<[f64]>::to_vec)).collect()
+    let weights = |i| learner.named_vector(i, makrl_mmae::WEIGHTS_DIAGNOSTIC);
+    let mmae_weights = if mode == Mode::Train && (0..n).any(|i| weights(i).is_some()) {
+        (0..n).map(|i| weights(i).map(<[f64]>::to_vec)).collect()
     } else {
         Vec::new()
     };

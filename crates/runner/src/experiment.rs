@@ -155,7 +155,7 @@ pub fn run_experiments(
         }
     }
     let rank = |w: &(usize, usize, String, usize)| {
-        scenarios[w.0].file.algorithms.get(&w.2).map_or(u8::MAX, |a| cost_rank(a.learner))
+        scenarios[w.0].file.algorithms.get(&w.2).map_or(u8::MAX, |a| cost_rank(a.kind()))
     };
     work.sort_by_key(|w| (rank(w), w.0, w.1));
     // a smoke run never writes over a full run's result: checked before any work starts

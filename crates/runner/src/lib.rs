@@ -6,6 +6,7 @@
 //! hash matches ([`run_experiment`]), and a summary table ([`summary_markdown`]).
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
+mod algorithms;
 mod analysis;
 mod config;
 mod episode;
@@ -17,17 +18,18 @@ pub(crate) mod reference;
 
 use std::path::PathBuf;
 
-pub use config::{
-    AlgorithmConfig, EstimatorOverride, GridOverride, LearnerKind, Overrides, PresetName, Protocol, Scenario,
-    ScenarioFile,
+pub use algorithms::{
+    AlgorithmConfig, BaselinePreset, EstimatorOverride, GridOverride, KalmanPreset, LearnerKind, LearnerParams,
+    PresetName, ReplayOverrides, SrOverrides, TdOverrides, replay_warm_up,
 };
+pub use config::{Protocol, Scenario, ScenarioFile};
 pub use episode::{EpisodeRecord, EvalPoint, RepeatResult, render_episode, run_repeat, run_repeat_observed};
 pub use experiment::{
     PaperValues, Progress, RunOptions, Shard, Summary, collect_results, paper_tables, run_experiment, run_experiments,
     summarise, summary_markdown, work_list, write_atomic,
 };
 pub use figures::{write_figures, write_learning_curves};
-pub use learners::{build_learner, replay_warm_up};
+pub use learners::build_learner;
 pub use pages::{paper_report, suite_page, write_suite_figures};
 pub use reference::ReferencePolicy;
 

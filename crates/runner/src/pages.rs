@@ -16,7 +16,7 @@ use crate::analysis::{
     Normaliser, bootstrap_seed, final_scores, fmt_interval, fmt_opt, iqm_interval, mean, normalisers,
     random_references, team_value, teams,
 };
-use crate::{LearnerKind, PaperValues, PresetName, RepeatResult, RunnerError, Scenario};
+use crate::{LearnerKind, PaperValues, PresetName, ReferencePolicy, RepeatResult, RunnerError, Scenario};
 
 /// The rest of a markdown table's header after its first cell: one cell per column, then the
 /// separator row.
@@ -33,7 +33,7 @@ fn push_columns(md: &mut String, columns: impl Iterator<Item = String>) {
 
 /// (learner, preset) of every algorithm name in `scenarios`.
 fn kinds(scenarios: &[Scenario]) -> BTreeMap<String, (LearnerKind, PresetName)> {
-    scenarios.iter().flat_map(|s| s.file.algorithms.iter().map(|(n, a)| (n.clone(), (a.learner, a.preset)))).collect()
+    scenarios.iter().flat_map(|s| s.file.algorithms.iter().map(|(n, a)| (n.clone(), (a.kind(), a.preset())))).collect()
 }
 
 fn algorithms_of(results: &[RepeatResult]) -> Vec<String> {
@@ -348,7 +348,9 @@ fn findings(
     let of = |preset: PresetName| {
         names.iter().find(|n| kinds.get(*n).is_some_and(|k| k.0 == LearnerKind::Reference && k.1 == preset))
     };
-    if let (Some(still), Some(wall)) = (of(PresetName::Still), of(PresetName::NearestWall)) {
+    if let (Some(still), Some(wall)) =
+        (of(PresetName::Reference(ReferencePolicy::Still)), of(PresetName::Reference(ReferencePolicy::NearestWall)))
+    {
         if let (Some(ms), Some(mw)) = (measured.get(still), measured.get(wall)) {
             let (rs, rw) = (ms.ret.unwrap_or(f64::NAN), mw.ret.unwrap_or(f64::NAN));
             let (ss, sw) = (ms.steps.unwrap_or(f64::NAN), mw.steps.unwrap_or(f64::NAN));
@@ -373,7 +375,9 @@ fn findings(
             }
         }
     }
-    if let Some(random) = of(PresetName::Random).and_then(|n| measured.get(n)).and_then(|m| m.reward) {
+    if let Some(random) =
+        of(PresetName::Reference(ReferencePolicy::Random)).and_then(|n| measured.get(n)).and_then(|m| m.reward)
+    {
         let beat: Vec<&str> = learners
             .iter()
             .filter(|n| measured.get(**n).and_then(|m| m.reward).is_some_and(|v| v > random))
@@ -617,7 +621,7 @@ fn warmups(scenarios: &[Scenario], tasks: &[(String, Vec<RepeatResult>)]) -> Str
     let mut any = false;
     for (s, (_, results)) in scenarios.iter().zip(tasks) {
         for (name, a) in &s.file.algorithms {
-            if let Some(w) = crate::learners::replay_warm_up(a) {
+            if let Some(w) = a.replay_warm_up() {
                 any = true;
                 let steps = mean(
                     results

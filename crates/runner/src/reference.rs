@@ -10,7 +10,8 @@ use makrl_mpe::{Core, Env};
 use rand::RngExt;
 
 /// Which fixed behaviour (the `preset` of a `learner = "reference"` entry).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum ReferencePolicy {
     /// Every discrete action equally likely at every step.
     Random,

@@ -163,7 +163,10 @@ fn a_rerun_resumes_finished_repeats_and_recomputes_changed_ones() {
     assert_eq!(computed, 1, "only the missing repeat is recomputed");
     assert_eq!(first, again);
     // a changed algorithm entry recomputes that algorithm only
-    s.file.algorithms.get_mut("mak-td").unwrap().preset = makrl_runner::PresetName::Principled;
+    *s.file.algorithms.get_mut("mak-td").unwrap() = makrl_runner::AlgorithmConfig::MakTd {
+        preset: makrl_runner::KalmanPreset::Principled,
+        overrides: Default::default(),
+    };
     let (_, computed) = run_experiment(&s, &opts).unwrap();
     assert_eq!(computed, 3);
     let _ = std::fs::remove_dir_all(out);
@@ -365,7 +368,7 @@ fn the_readme_scenario_example_is_valid() {
     let start = readme.find("```toml\n[environment]").expect("README has a scenario example") + "```toml\n".len();
     let len = readme[start..].find("```").unwrap();
     let s = Scenario::parse(Path::new("README.md"), &readme[start..start + len]).unwrap();
-    assert!(!s.file.algorithms["mak-td-wide"].overrides.is_empty());
+    assert!(s.file.algorithms["mak-td-wide"].has_overrides());
 }
 
 /// Each training episode records every Kalman agent's MMAE weights over the 8 R candidates (a

@@ -174,7 +174,7 @@ impl ValueModel for SuccessorQ {
         self.terminal == Terminal::Cut
     }
 
-    /// Q̂ = wᵀφ and the exact Var[Q(s, a)] of the structured filter.
+    /// Q̂ = wᵀφ and the exact Var(Q(s, a)) of the structured filter.
     fn q_values_and_variances(&mut self, s: &[f64], q: &mut [f64], variance: &mut [f64]) -> Result<(), LearnerError> {
         for a in 0..q.len() {
             variance[a] = self.q_variance(s, a)?;
@@ -519,7 +519,9 @@ impl AgentLearner for MakSr {
         let q_next = if cut { 0.0 } else { q_greedy };
         diag.reward_prediction_sq_error = Some(reward_err);
         diag.loss = Some(reward_err);
-        diag.sr_feature_sq_error = sr_err.map(|e2| e2 / self.q.w.len() as f64);
+        if let Some(e2) = sr_err {
+            diag.named.set(crate::SR_FEATURE_SQ_ERROR, e2 / self.q.w.len() as f64);
+        }
         diag.td_sq_error = Some((r + if cut { 0.0 } else { self.params.gamma * q_next } - q_sa).powi(2));
         diag.action_tie = self.explorer.take_last_tie();
         Ok(())
@@ -530,8 +532,8 @@ impl AgentLearner for MakSr {
         Some(FeatureUsage { alive, total })
     }
 
-    fn mmae_weights(&self) -> Option<&[f64]> {
-        Some(self.reward_bank.weights())
+    fn named_vector(&self, name: &str) -> Option<&[f64]> {
+        (name == makrl_mmae::WEIGHTS_DIAGNOSTIC).then(|| self.reward_bank.weights())
     }
 
     fn memory_bytes(&self) -> usize {

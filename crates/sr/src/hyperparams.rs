@@ -8,7 +8,7 @@ use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 use crate::SrError;
 
 /// Which next action a' enters g = φ(s,a) − γφ(s',a') (ambiguities.md item 8).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
 pub enum SrTarget {
     /// The next action actually taken (Eq. TD_SR2, SARSA-like): the SR update of a step waits
     /// for the next step's action (item 8 F); at the end of an episode a' is greedy.
@@ -18,7 +18,7 @@ pub enum SrTarget {
 }
 
 /// How the successor matrix M is estimated from φ = M g + n.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub enum SrEstimator {
     /// The Kronecker-structured Kalman filter (Alg. 2 l.13, Eq. 11, Kronecker, SSpace) with
     /// `r_m` or the `sr_bank`. It treats g as an exact regressor, so it minimises the residual
@@ -36,7 +36,7 @@ pub enum SrEstimator {
 }
 
 /// Initial successor matrix (ambiguities.md item 26).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
 pub enum M0 {
     /// M̂₀ = 0 (item 26 F).
     Zero,
@@ -45,7 +45,7 @@ pub enum M0 {
 }
 
 /// Validated MAK-SR parameters.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct MakSrParams {
     /// Discount γ (0.95).
     pub gamma: f64,
@@ -198,7 +198,7 @@ impl MakSrParams {
 
 impl MakSrParams {
     /// What the configured estimators offer the action rules: θ always has its Gaussian
-    /// posterior (so Thompson draws are available); Var[Q] and the information gain need the
+    /// posterior (so Thompson draws are available); Var(Q) and the information gain need the
     /// Kalman SR filter's covariance, which the instrumental estimator does not have.
     pub fn capabilities(&self) -> Capabilities {
         let kalman = self.estimator == SrEstimator::Kalman;

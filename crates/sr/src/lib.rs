@@ -22,6 +22,9 @@ mod algorithm;
 mod errors;
 mod hyperparams;
 
+/// The name of the SR feature-prediction error ‖φ − M⁻g‖² / L in a step's named diagnostics.
+pub const SR_FEATURE_SQ_ERROR: &str = "sr_feature_sq_error";
+
 pub use algorithm::{MakSr, SrBackend, SuccessorQ};
 pub use errors::SrError;
 pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrEstimator, SrTarget};

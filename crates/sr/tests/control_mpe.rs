@@ -21,7 +21,7 @@ const SEEDS: [u64; 16] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16]
 
 /// Every seed beats random and the mean beats it by ≥ 40 %.
 fn assert_goes_to_the_landmark(params: MakSrParams) {
-    let random = random_returns(&EnvConfig::mpe2(Scenario::Simple), 100, TEST_SEED0)[0];
+    let random = random_returns(&EnvConfig::mpe2(Scenario::Simple {}), 100, TEST_SEED0)[0];
     let tests = simple_test_returns(&SEEDS, 400, |env, seed| learners(env, params.clone(), seed));
     let mean = tests.iter().sum::<f64>() / tests.len() as f64;
     eprintln!("simple: greedy test returns {tests:.1?}, mean {mean:.2} vs uniform random {random:.2}");

@@ -26,7 +26,7 @@ fn run(learner: &mut MakSr, steps: usize, seed: u64) {
             episode_end: restart,
         };
         learner.learn(&t, &mut diag).unwrap();
-        assert!(diag.sr_feature_sq_error.is_none_or(f64::is_finite));
+        assert!(diag.named.get(makrl_sr::SR_FEATURE_SQ_ERROR).is_none_or(f64::is_finite));
         if restart {
             learner.begin_episode(Mode::Train);
             s = vec![rng.random_range(-1.0..1.0)];
@@ -173,7 +173,12 @@ fn structured_sr_equals_dense_sr_inside_the_learner() {
                 worst = worst.max((ms[(i, j)] - md[(i, j)]).abs());
             }
         }
-        assert!((da.sr_feature_sq_error.unwrap() - db.sr_feature_sq_error.unwrap()).abs() < 1e-9);
+        assert!(
+            (da.named.get(makrl_sr::SR_FEATURE_SQ_ERROR).unwrap()
+                - db.named.get(makrl_sr::SR_FEATURE_SQ_ERROR).unwrap())
+            .abs()
+                < 1e-9
+        );
         s = next;
     }
     assert!(worst < 1e-9, "structured and dense M differ by {worst:e}");

@@ -406,9 +406,10 @@ impl AgentLearner for MakTd {
         Some(FeatureUsage { alive, total })
     }
 
-    fn mmae_weights(&self) -> Option<&[f64]> {
+    fn named_vector(&self, name: &str) -> Option<&[f64]> {
         // the instrumental estimator uses one fixed r, no bank
-        self.q.theta.gaussian().map(|_| self.bank.weights())
+        let kalman = self.q.theta.gaussian().is_some();
+        (name == makrl_mmae::WEIGHTS_DIAGNOSTIC && kalman).then(|| self.bank.weights())
     }
 
     fn memory_bytes(&self) -> usize {

@@ -25,7 +25,7 @@ const SEEDS: [u64; 16] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16]
 /// averaged −31.8 here; the grid with full covariances −20.26.
 #[test]
 fn principled_mak_td_goes_to_the_landmark() {
-    let random = random_returns(&EnvConfig::mpe2(Scenario::Simple), 100, TEST_SEED0)[0];
+    let random = random_returns(&EnvConfig::mpe2(Scenario::Simple {}), 100, TEST_SEED0)[0];
     let tests =
         simple_test_returns(&SEEDS, 400, |env, seed| learners(env, MakTdParams::principled().check().unwrap(), seed));
     let mean = tests.iter().sum::<f64>() / tests.len() as f64;

@@ -1,0 +1,110 @@
+//! What DDPG and MADDPG share: an actor and a critic with their targets and Adam optimisers,
+//! the critic's regression step, the deterministic policy-gradient step of the actor, and the
+//! soft target update. The two differ only in what the critic sees (own observation and action,
+//! or every agent's) and in how the actor's output becomes an action; those stay with them.
+
+use faer::Mat;
+
+use crate::mlp::{Adam, Cache, Grads, Mlp, mse};
+
+/// Layer sizes `[input, hidden…, output]`.
+pub(crate) fn layer_sizes(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
+    let mut s = vec![input];
+    s.extend(hidden);
+    s.push(output);
+    s
+}
+
+/// An actor, a critic, their targets (initialised as copies) and their optimisers.
+#[derive(Clone, Debug)]
+pub(crate) struct ActorCritic {
+    pub actor: Mlp,
+    pub actor_target: Mlp,
+    pub critic: Mlp,
+    pub critic_target: Mlp,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    actor_grads: Grads,
+    critic_grads: Grads,
+    /// the critic's parameter gradients of the actor step, which are not applied
+    critic_scratch: Grads,
+}
+
+impl ActorCritic {
+    /// Targets start as copies of `actor` and `critic`.
+    pub fn new(actor: Mlp, critic: Mlp, actor_lr: f64, critic_lr: f64) -> Self {
+        Self {
+            actor_target: actor.clone(),
+            critic_target: critic.clone(),
+            actor_opt: Adam::new(&actor, actor_lr),
+            critic_opt: Adam::new(&critic, critic_lr),
+            actor_grads: Grads::zeros_like(&actor),
+            critic_grads: Grads::zeros_like(&critic),
+            critic_scratch: Grads::zeros_like(&critic),
+            actor,
+            critic,
+        }
+    }
+
+    /// The critic's regression step on targets `y` (1 × batch) at inputs `x`: the MSE, its
+    /// gradient (norm-clipped to `grad_clip`), one Adam step. Returns the MSE.
+    pub fn critic_step(&mut self, x: &Mat<f64>, y: &Mat<f64>, grad_clip: Option<f64>, cache: &mut Cache) -> f64 {
+        self.critic.forward(x, cache);
+        let (loss, g) = mse(cache.output(), y);
+        self.critic.backward(cache, &g, &mut self.critic_grads);
+        if let Some(c) = grad_clip {
+            self.critic_grads.clip_norm(c);
+        }
+        self.critic_opt.step(&mut self.critic, &self.critic_grads);
+        loss
+    }
+
+    /// The deterministic policy-gradient step: minimise −mean_j Q(x_j) where the critic input
+    /// `xa` holds the actor's actions in rows `action_rows`, the actor's forward pass of the
+    /// batch being in `actor_cache`. ∂(−mean Q)/∂a comes back through the critic;
+    /// `to_actor_output` turns it, in place, into the gradient at the actor's output (the
+    /// action bound's scale, or the Gumbel-softmax's Jacobian). Norm clip, one Adam step.
+    /// Returns the actor loss −mean Q.
+    pub fn actor_step(
+        &mut self,
+        xa: &Mat<f64>,
+        action_rows: std::ops::Range<usize>,
+        actor_cache: &Cache,
+        cache: &mut Cache,
+        grad_clip: Option<f64>,
+        to_actor_output: impl FnOnce(&mut Mat<f64>),
+    ) -> f64 {
+        let b = xa.ncols();
+        self.critic.forward(xa, cache);
+        let actor_loss = -(0..b).map(|j| cache.output()[(0, j)]).sum::<f64>() / b as f64;
+        let dq = Mat::from_fn(1, b, |_, _| -1.0 / b as f64);
+        let d_in = self.critic.backward(cache, &dq, &mut self.critic_scratch);
+        let off = action_rows.start;
+        let mut d_out = Mat::from_fn(action_rows.len(), b, |r, c| d_in[(off + r, c)]);
+        to_actor_output(&mut d_out);
+        self.actor.backward(actor_cache, &d_out, &mut self.actor_grads);
+        if let Some(c) = grad_clip {
+            self.actor_grads.clip_norm(c);
+        }
+        self.actor_opt.step(&mut self.actor, &self.actor_grads);
+        actor_loss
+    }
+
+    /// θ′ ← τθ + (1 − τ)θ′ for the actor's and the critic's targets.
+    pub fn soft_update_targets(&mut self, tau: f64) {
+        self.actor_target.soft_update_from(&self.actor, tau);
+        self.critic_target.soft_update_from(&self.critic, tau);
+    }
+
+    /// Bytes of the four networks and the two optimisers' moments.
+    pub fn memory_bytes(&self) -> usize {
+        4 * self.actor.memory_bytes() + 4 * self.critic.memory_bytes()
+    }
+}
+
+/// Scale every entry of `m` by `c` (the tanh actor's action bound).
+pub(crate) fn scale_in_place(m: &mut Mat<f64>, c: f64) {
+    for j in 0..m.ncols() {
+        m.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= c);
+    }
+}

@@ -1,0 +1,555 @@
+//! Algorithm entries (`[algorithms.<name>]`), typed per learner.
+//!
+//! An entry names its `learner`, one of that learner's presets and, optionally, `overrides`
+//! of single parameters. Each learner has its own preset enum and override struct, all
+//! `deny_unknown_fields`, so a preset or a key the learner does not have is a parse error that
+//! names it and lists the ones it does have. [`AlgorithmConfig::resolve`] applies the overrides
+//! to the preset's builder and validates the result (the learners' own `check()`), giving the
+//! [`LearnerParams`] a run is built from and its resume hash is taken of.
+
+use makrl_baselines::{DdpgParams, DqnParams, MaddpgParams};
+use makrl_core::{ActionRule, LearnerError, ParamError};
+use makrl_sr::{MakSrBuilder, MakSrParams, SrError};
+use makrl_td::{MakTdBuilder, MakTdParams, TdError};
+use serde::{Deserialize, Serialize};
+
+use crate::reference::ReferencePolicy;
+
+/// A config problem: (key below `algorithms.<name>`, message).
+pub(crate) type KeyError = (String, String);
+
+/// The presets of MAK-TD and MAK-SR.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum KalmanPreset {
+    /// Every paper-faithful choice (`faithful()`).
+    Faithful,
+    /// Every principled choice (`principled()`).
+    Principled,
+    /// The principled choices with the paper's Kalman filters and UCB on their posterior
+    /// (`principled_kalman()`).
+    PrincipledKalman,
+}
+
+/// The presets of DQN, DDPG and MADDPG.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BaselinePreset {
+    /// The paper's baseline code lineage (`paper_lineage()`).
+    PaperLineage,
+    /// The MADDPG paper's defaults (`openai_maddpg()`).
+    OpenaiMaddpg,
+}
+
+/// The `estimator` override of MAK-TD and MAK-SR: `{ kind = "kalman" }` or
+/// `{ kind = "instrumental", r = 100.0 }`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum EstimatorOverride {
+    /// The paper's filters: Alg. 1 with MMAE over the R candidates; Alg. 2 l.13 with `r_m` or
+    /// `sr_bank`. (An empty struct variant, so that an extra key is refused.)
+    Kalman {},
+    /// Recursive instrumental-variable least squares with noise `r` (the TD fixed point;
+    /// `makrl_td::Estimator`, `makrl_sr::SrEstimator`).
+    Instrumental {
+        /// Measurement noise.
+        r: f64,
+    },
+}
+
+/// The `rbf_grid` override: an additive grid of 2-D RBFs (see `makrl_rbf::Layout`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridOverride {
+    /// Centres per axis.
+    pub per_axis: usize,
+    /// Half-width of the grid in (scaled) observation units.
+    pub range: f64,
+    /// Standard deviation in grid spacings.
+    #[serde(default = "one")]
+    pub width: f64,
+    /// Observation components per group.
+    #[serde(default = "two")]
+    pub group: usize,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn two() -> usize {
+    2
+}
+
+/// An override struct of one Kalman learner: the parameters MAK-TD and MAK-SR share, then the
+/// learner's own. Unset fields are not serialised.
+macro_rules! kalman_overrides {
+    ($(#[$doc:meta])* $name:ident { $($(#[$fdoc:meta])* $field:ident : $ty:ty),* $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            /// Discount γ in [0, 1).
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub gamma: Option<f64>,
+            /// Process noise Q_θ = q·I.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub q_theta: Option<f64>,
+            /// Prior covariance P₀ = p₀·I.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub p0: Option<f64>,
+            /// The MMAE candidate measurement-noise variances.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub r_candidates: Option<Vec<f64>>,
+            /// RBFs per bank; with this or `rbf_width` the centres are random (with full
+            /// covariances), also for a preset whose layout is a grid.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub n_rbf: Option<usize>,
+            /// Input scale x̃ = scale · x before the RBFs (item 19).
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub input_scale: Option<f64>,
+            /// Initial RBF width: Σ₀ = rbf_width · d · I in the scaled inputs (item 16).
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub rbf_width: Option<f64>,
+            /// RBFs on an additive grid instead of random centres:
+            /// `{ per_axis = 4, range = 1.5, width = 1.0, group = 2 }`. Not with `n_rbf` or
+            /// `rbf_width`.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub rbf_grid: Option<GridOverride>,
+            /// RGD step size of the centres.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub rgd_lr_mu: Option<f64>,
+            /// RGD step size of the widths.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub rgd_lr_sigma: Option<f64>,
+            /// The training action rule, e.g. `{ rule = "epsilon-greedy", ... }`.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub action_rule: Option<ActionRule>,
+            /// How θ (MAK-TD) or the successor matrix M (MAK-SR) is estimated.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub estimator: Option<EstimatorOverride>,
+            $($(#[$fdoc])* #[serde(skip_serializing_if = "Option::is_none")] pub $field: Option<$ty>,)*
+        }
+
+        impl $name {
+            /// True when nothing is overridden.
+            pub fn is_empty(&self) -> bool {
+                self == &Self::default()
+            }
+
+            /// The RBF and RGD settings of `rbf`, `rgd` with the feature overrides applied.
+            fn features(
+                &self,
+                mut rbf: makrl_rbf::RbfConfig,
+                mut rgd: makrl_rbf::RgdParams,
+            ) -> Result<(makrl_rbf::RbfConfig, makrl_rbf::RgdParams), KeyError> {
+                if self.rbf_grid.is_some() {
+                    for (key, set) in [("n_rbf", self.n_rbf.is_some()), ("rbf_width", self.rbf_width.is_some())] {
+                        if set {
+                            return Err((
+                                format!("overrides.{key}"),
+                                format!("`{key}` does not apply to grid features (`rbf_grid` sets their number and width)"),
+                            ));
+                        }
+                    }
+                }
+                rbf.n_rbf = self.n_rbf.unwrap_or(rbf.n_rbf);
+                if self.n_rbf.is_some() || self.rbf_width.is_some() {
+                    // a count or a width of random RBFs: the paper's random centres with full
+                    // covariances, whatever the preset's layout
+                    rbf.layout = makrl_rbf::Layout::Random;
+                    rbf.kind = makrl_rbf::CovarianceKind::Full;
+                }
+                rbf.input_scale = self.input_scale.unwrap_or(rbf.input_scale);
+                if let Some(w) = self.rbf_width {
+                    rbf.width = makrl_rbf::WidthInit::PerDimension(w);
+                }
+                if let Some(g) = self.rbf_grid {
+                    rbf.layout = makrl_rbf::Layout::AdditiveGrid {
+                        group: g.group,
+                        per_axis: g.per_axis,
+                        range: g.range,
+                        width: g.width,
+                    };
+                }
+                rgd.lr_mu = self.rgd_lr_mu.unwrap_or(rgd.lr_mu);
+                rgd.lr_sigma = self.rgd_lr_sigma.unwrap_or(rgd.lr_sigma);
+                Ok((rbf, rgd))
+            }
+        }
+    };
+}
+
+/// The shared overrides applied to a Kalman learner's builder `$b` (MakTdBuilder or
+/// MakSrBuilder, which have the same setters for them).
+macro_rules! apply_shared_kalman {
+    ($o:expr, $b:expr) => {{
+        let cur = $b.current().clone();
+        let (rbf, rgd) = $o.features(cur.rbf, cur.rgd)?;
+        $b.gamma($o.gamma.unwrap_or(cur.gamma))
+            .q_theta($o.q_theta.unwrap_or(cur.q_theta))
+            .p0($o.p0.unwrap_or(cur.p0))
+            .r_candidates($o.r_candidates.clone().unwrap_or(cur.r_candidates))
+            .action_rule($o.action_rule.unwrap_or(cur.action_rule))
+            .rbf(rbf)
+            .rgd(rgd)
+    }};
+}
+
+kalman_overrides! {
+    /// MAK-TD's overrides.
+    TdOverrides {}
+}
+
+kalman_overrides! {
+    /// MAK-SR's overrides.
+    SrOverrides {
+        /// SR process noise Q_M = q_M·I.
+        q_m: f64,
+        /// SR measurement noise R_M = r_M·I.
+        r_m: f64,
+        /// Candidate r_M values of a merged SR bank (item 25 P).
+        sr_bank: Vec<f64>,
+    }
+}
+
+impl TdOverrides {
+    /// The overrides on `b`.
+    pub fn apply(&self, b: MakTdBuilder) -> Result<MakTdBuilder, KeyError> {
+        let estimator = b.current().estimator;
+        let b = apply_shared_kalman!(self, b);
+        Ok(b.estimator(match self.estimator {
+            None => estimator,
+            Some(EstimatorOverride::Kalman {}) => makrl_td::Estimator::Kalman,
+            Some(EstimatorOverride::Instrumental { r }) => makrl_td::Estimator::Instrumental { r },
+        }))
+    }
+}
+
+impl SrOverrides {
+    /// The overrides on `b`.
+    pub fn apply(&self, b: MakSrBuilder) -> Result<MakSrBuilder, KeyError> {
+        let cur = b.current().clone();
+        let b = apply_shared_kalman!(self, b);
+        Ok(b.estimator(match self.estimator {
+            None => cur.estimator,
+            Some(EstimatorOverride::Kalman {}) => makrl_sr::SrEstimator::Kalman,
+            Some(EstimatorOverride::Instrumental { r }) => makrl_sr::SrEstimator::Instrumental { r },
+        })
+        .q_m(self.q_m.unwrap_or(cur.q_m))
+        .r_m(self.r_m.unwrap_or(cur.r_m))
+        .sr_bank(self.sr_bank.clone().or(cur.sr_bank)))
+    }
+}
+
+/// The overrides of the replay-based network learners (DQN, DDPG, MADDPG).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayOverrides {
+    /// Discount γ in [0, 1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma: Option<f64>,
+    /// Adam step size (DDPG: both actor and critic).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lr: Option<f64>,
+    /// Minibatch size.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub batch_size: Option<usize>,
+    /// Replay capacity.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay_capacity: Option<usize>,
+    /// One update every this many steps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub update_every: Option<usize>,
+    /// Soft target rate τ.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tau: Option<f64>,
+    /// Hidden layer widths of every network.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hidden: Option<Vec<usize>>,
+    /// Learning starts once the replay memory holds this many transitions: the warm-up, to be
+    /// scaled to the budget of a short run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub learning_starts: Option<usize>,
+}
+
+/// The fields every replay learner's parameters share, overridden on `$p`.
+macro_rules! apply_replay {
+    ($o:expr, $p:expr) => {
+        $p.gamma = $o.gamma.unwrap_or($p.gamma);
+        $p.batch_size = $o.batch_size.unwrap_or($p.batch_size);
+        $p.replay_capacity = $o.replay_capacity.unwrap_or($p.replay_capacity);
+        $p.update_every = $o.update_every.unwrap_or($p.update_every);
+        $p.tau = $o.tau.unwrap_or($p.tau);
+        $p.learning_starts = $o.learning_starts.unwrap_or($p.learning_starts);
+    };
+}
+
+impl ReplayOverrides {
+    /// True when nothing is overridden.
+    pub fn is_empty(&self) -> bool {
+        self == &Self::default()
+    }
+
+    /// The overrides on DQN's parameters.
+    pub fn apply_dqn(&self, mut p: DqnParams) -> DqnParams {
+        apply_replay!(self, p);
+        p.lr = self.lr.unwrap_or(p.lr);
+        p.hidden = self.hidden.clone().unwrap_or(p.hidden);
+        p
+    }
+
+    /// The overrides on DDPG's parameters (`lr` and `hidden` set actor and critic alike).
+    pub fn apply_ddpg(&self, mut p: DdpgParams) -> DdpgParams {
+        apply_replay!(self, p);
+        p.actor_lr = self.lr.unwrap_or(p.actor_lr);
+        p.critic_lr = self.lr.unwrap_or(p.critic_lr);
+        if let Some(h) = &self.hidden {
+            p.actor_hidden = h.clone();
+            p.critic_hidden = h.clone();
+        }
+        p
+    }
+
+    /// The overrides on MADDPG's parameters (`hidden` sets actors and critics alike).
+    pub fn apply_maddpg(&self, mut p: MaddpgParams) -> MaddpgParams {
+        apply_replay!(self, p);
+        p.lr = self.lr.unwrap_or(p.lr);
+        if let Some(h) = &self.hidden {
+            p.actor_hidden = h.clone();
+            p.critic_hidden = h.clone();
+        }
+        p
+    }
+}
+
+/// One `[algorithms.<name>]` table: `learner = "mak-td"`, `preset = "faithful"`, optional
+/// `overrides = { ... }`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "learner", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum AlgorithmConfig {
+    /// MAK-TD (crates/td).
+    MakTd {
+        /// Its preset.
+        preset: KalmanPreset,
+        /// Single parameters changed from the preset.
+        #[serde(default, skip_serializing_if = "TdOverrides::is_empty")]
+        overrides: TdOverrides,
+    },
+    /// MAK-SR (crates/sr).
+    MakSr {
+        /// Its preset.
+        preset: KalmanPreset,
+        /// Single parameters changed from the preset.
+        #[serde(default, skip_serializing_if = "SrOverrides::is_empty")]
+        overrides: SrOverrides,
+    },
+    /// DQN (crates/baselines).
+    Dqn {
+        /// Its preset.
+        preset: BaselinePreset,
+        /// Single parameters changed from the preset.
+        #[serde(default, skip_serializing_if = "ReplayOverrides::is_empty")]
+        overrides: ReplayOverrides,
+    },
+    /// DDPG (crates/baselines).
+    Ddpg {
+        /// Its preset.
+        preset: BaselinePreset,
+        /// Single parameters changed from the preset.
+        #[serde(default, skip_serializing_if = "ReplayOverrides::is_empty")]
+        overrides: ReplayOverrides,
+    },
+    /// MADDPG (crates/baselines).
+    Maddpg {
+        /// Its preset.
+        preset: BaselinePreset,
+        /// Single parameters changed from the preset.
+        #[serde(default, skip_serializing_if = "ReplayOverrides::is_empty")]
+        overrides: ReplayOverrides,
+    },
+    /// A fixed policy that never learns; the anchors of score normalisation and of the
+    /// results report.
+    Reference {
+        /// Which policy.
+        preset: ReferencePolicy,
+    },
+}
+
+/// Which learner an algorithm entry runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LearnerKind {
+    /// MAK-TD.
+    MakTd,
+    /// MAK-SR.
+    MakSr,
+    /// DQN.
+    Dqn,
+    /// DDPG.
+    Ddpg,
+    /// MADDPG.
+    Maddpg,
+    /// A reference policy.
+    Reference,
+}
+
+/// Any learner's preset, by name (what the pages group algorithms by).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PresetName {
+    /// A Kalman learner's preset.
+    Kalman(KalmanPreset),
+    /// A network learner's preset.
+    Baseline(BaselinePreset),
+    /// A reference policy.
+    Reference(ReferencePolicy),
+}
+
+/// The validated parameters of one algorithm entry.
+#[derive(Clone, Debug, Serialize)]
+pub enum LearnerParams {
+    /// MAK-TD.
+    Td(MakTdParams),
+    /// MAK-SR.
+    Sr(MakSrParams),
+    /// DQN.
+    Dqn(DqnParams),
+    /// DDPG.
+    Ddpg(DdpgParams),
+    /// MADDPG.
+    Maddpg(MaddpgParams),
+    /// A reference policy.
+    Reference(ReferencePolicy),
+}
+
+/// The override key that sets a learner's parameter field (where the names differ).
+fn override_key(field: &str) -> String {
+    let key = match field {
+        "rgd.lr_mu" => "rgd_lr_mu",
+        "rgd.lr_sigma" => "rgd_lr_sigma",
+        "actor_lr" | "critic_lr" => "lr",
+        "actor_hidden" | "critic_hidden" => "hidden",
+        "width" => "rbf_width",
+        "layout" => "rbf_grid",
+        other => other,
+    };
+    format!("overrides.{key}")
+}
+
+fn param_key(e: ParamError) -> KeyError {
+    (override_key(e.field), e.message)
+}
+
+fn td_error(e: TdError) -> KeyError {
+    match e {
+        TdError::Param(p) => param_key(p),
+        TdError::Rbf(makrl_rbf::RbfError::Shape { what, message }) => (override_key(what), message),
+        other => ("overrides".into(), other.to_string()),
+    }
+}
+
+fn sr_error(e: SrError) -> KeyError {
+    match e {
+        SrError::Param(p) => param_key(p),
+        SrError::Rbf(makrl_rbf::RbfError::Shape { what, message }) => (override_key(what), message),
+        other => ("overrides".into(), other.to_string()),
+    }
+}
+
+fn baseline_error(e: LearnerError) -> KeyError {
+    match e {
+        LearnerError::Param(p) => (override_key(p.field), p.to_string()),
+        other => ("overrides".into(), other.to_string()),
+    }
+}
+
+impl AlgorithmConfig {
+    /// The learner.
+    pub fn kind(&self) -> LearnerKind {
+        match self {
+            Self::MakTd { .. } => LearnerKind::MakTd,
+            Self::MakSr { .. } => LearnerKind::MakSr,
+            Self::Dqn { .. } => LearnerKind::Dqn,
+            Self::Ddpg { .. } => LearnerKind::Ddpg,
+            Self::Maddpg { .. } => LearnerKind::Maddpg,
+            Self::Reference { .. } => LearnerKind::Reference,
+        }
+    }
+
+    /// The preset.
+    pub fn preset(&self) -> PresetName {
+        match *self {
+            Self::MakTd { preset, .. } | Self::MakSr { preset, .. } => PresetName::Kalman(preset),
+            Self::Dqn { preset, .. } | Self::Ddpg { preset, .. } | Self::Maddpg { preset, .. } => {
+                PresetName::Baseline(preset)
+            }
+            Self::Reference { preset } => PresetName::Reference(preset),
+        }
+    }
+
+    /// Whether the entry overrides any parameter of its preset.
+    pub fn has_overrides(&self) -> bool {
+        match self {
+            Self::MakTd { overrides, .. } => !overrides.is_empty(),
+            Self::MakSr { overrides, .. } => !overrides.is_empty(),
+            Self::Dqn { overrides, .. } | Self::Ddpg { overrides, .. } | Self::Maddpg { overrides, .. } => {
+                !overrides.is_empty()
+            }
+            Self::Reference { .. } => false,
+        }
+    }
+
+    /// The entry's parameters: its preset with the overrides applied, validated; an error
+    /// names the key below `algorithms.<name>` that set the offending value.
+    pub fn resolve(&self) -> Result<LearnerParams, KeyError> {
+        let lineage = |p: &BaselinePreset| *p == BaselinePreset::PaperLineage;
+        Ok(match self {
+            Self::MakTd { preset, overrides } => {
+                let b = match preset {
+                    KalmanPreset::Faithful => MakTdParams::faithful(),
+                    KalmanPreset::Principled => MakTdParams::principled(),
+                    KalmanPreset::PrincipledKalman => MakTdParams::principled_kalman(),
+                };
+                LearnerParams::Td(overrides.apply(b)?.check().map_err(td_error)?)
+            }
+            Self::MakSr { preset, overrides } => {
+                let b = match preset {
+                    KalmanPreset::Faithful => MakSrParams::faithful(),
+                    KalmanPreset::Principled => MakSrParams::principled(),
+                    KalmanPreset::PrincipledKalman => MakSrParams::principled_kalman(),
+                };
+                LearnerParams::Sr(overrides.apply(b)?.check().map_err(sr_error)?)
+            }
+            Self::Dqn { preset, overrides } => {
+                let p = if lineage(preset) { DqnParams::paper_lineage() } else { DqnParams::openai_maddpg() };
+                LearnerParams::Dqn(overrides.apply_dqn(p).check().map_err(baseline_error)?)
+            }
+            Self::Ddpg { preset, overrides } => {
+                let p = if lineage(preset) { DdpgParams::paper_lineage() } else { DdpgParams::openai_maddpg() };
+                LearnerParams::Ddpg(overrides.apply_ddpg(p).check().map_err(baseline_error)?)
+            }
+            Self::Maddpg { preset, overrides } => {
+                let p = if lineage(preset) { MaddpgParams::paper_lineage() } else { MaddpgParams::openai_maddpg() };
+                LearnerParams::Maddpg(overrides.apply_maddpg(p).check().map_err(baseline_error)?)
+            }
+            Self::Reference { preset } => LearnerParams::Reference(*preset),
+        })
+    }
+
+    /// The transitions a replay learner (DQN, DDPG, MADDPG) collects before its first update,
+    /// its preset and overrides applied; `None` for the other learners (which update from the
+    /// first step) and for an entry that does not resolve.
+    pub fn replay_warm_up(&self) -> Option<usize> {
+        match self.resolve().ok()? {
+            LearnerParams::Dqn(p) => Some(p.learning_starts.max(p.batch_size)),
+            LearnerParams::Ddpg(p) => Some(p.learning_starts.max(p.batch_size)),
+            LearnerParams::Maddpg(p) => Some(p.learning_starts.max(p.batch_size)),
+            _ => None,
+        }
+    }
+}
+
+/// [`AlgorithmConfig::replay_warm_up`] as a function.
+pub fn replay_warm_up(cfg: &AlgorithmConfig) -> Option<usize> {
+    cfg.replay_warm_up()
+}
