@@ -3,14 +3,14 @@
 
 use faer::Mat;
 use makrl_core::{
-    ActContext, Action, AgentLearner, AgentTransition, ContinuousAction, LearnerError, MakrlRng, Mode, Purpose,
-    SeedTree, StepDiagnostics,
+    ActContext, Action, AgentLearner, AgentTransition, ContinuousAction, LearnerError, MakrlRng, Mode, ParamCheck,
+    Purpose, SeedTree, StepDiagnostics,
 };
 
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
 use crate::mlp::{Activation, Cache, Mlp};
 use crate::noise::{Noise, NoiseKind};
-use crate::replay::Replay;
+use crate::replay::{Replay, check_replay};
 
 /// DDPG hyper-parameters.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -89,25 +89,12 @@ impl DdpgParams {
 
     /// Check the parameters; the message names the field.
     pub fn check(self) -> Result<Self, LearnerError> {
-        let bad = |field: &'static str, why: String| {
-            Err(LearnerError::Param(makrl_core::ParamError::new("DDPG", field, why)))
-        };
-        if self.update_every == 0 {
-            return bad("update_every", "must be at least 1".into());
-        }
-        if !(0.0..1.0).contains(&self.gamma) {
-            return bad("gamma", format!("{} must be in [0, 1)", self.gamma));
-        }
-        if !(0.0..=1.0).contains(&self.tau) {
-            return bad("tau", format!("{} is outside [0, 1]", self.tau));
-        }
+        let c = ParamCheck::new("DDPG");
+        check_replay(&c, self.update_every, self.batch_size, self.replay_capacity)?;
+        c.discount("gamma", self.gamma)?;
+        c.unit_interval("tau", self.tau)?;
         for (f, v) in [("actor_lr", self.actor_lr), ("critic_lr", self.critic_lr), ("action_clip", self.action_clip)] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(f, format!("{v} must be positive"));
-            }
-        }
-        if self.batch_size == 0 || self.replay_capacity < self.batch_size {
-            return bad("batch_size", "must be ≥ 1 and at most replay_capacity".into());
+            c.positive(f, v)?;
         }
         Ok(self)
     }

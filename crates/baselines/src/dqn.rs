@@ -3,12 +3,13 @@
 
 use faer::Mat;
 use makrl_core::{
-    ActContext, Action, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode, Purpose, SeedTree, StepDiagnostics,
+    ActContext, Action, AgentLearner, AgentTransition, LearnerError, MakrlRng, Mode, ParamCheck, Purpose, SeedTree,
+    StepDiagnostics,
 };
 use rand::RngExt;
 
 use crate::mlp::{Activation, Adam, Cache, Grads, Mlp, huber, mse};
-use crate::replay::Replay;
+use crate::replay::{Replay, check_replay};
 
 /// The TD loss.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
@@ -93,27 +94,15 @@ impl DqnParams {
 
     /// Check the parameters; the message names the field.
     pub fn check(self) -> Result<Self, LearnerError> {
-        let bad =
-            |field: &'static str, why: String| Err(LearnerError::Param(makrl_core::ParamError::new("DQN", field, why)));
-        if self.update_every == 0 {
-            return bad("update_every", "must be at least 1".into());
-        }
-        if !(0.0..1.0).contains(&self.gamma) {
-            return bad("gamma", format!("{} must be in [0, 1)", self.gamma));
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return bad("lr", format!("{} must be positive", self.lr));
-        }
-        if self.batch_size == 0 || self.replay_capacity < self.batch_size {
-            return bad("batch_size", "must be ≥ 1 and at most replay_capacity".into());
-        }
+        let c = ParamCheck::new("DQN");
+        check_replay(&c, self.update_every, self.batch_size, self.replay_capacity)?;
+        c.discount("gamma", self.gamma)?;
+        c.positive("lr", self.lr)?;
         for (f, v) in [("greedy_start", self.greedy_start), ("greedy_max", self.greedy_max), ("tau", self.tau)] {
-            if !(0.0..=1.0).contains(&v) {
-                return bad(f, format!("{v} is outside [0, 1]"));
-            }
+            c.unit_interval(f, v)?;
         }
         if self.hidden.contains(&0) {
-            return bad("hidden", "a layer has width 0".into());
+            return Err(c.error("hidden", "a layer has width 0").into());
         }
         Ok(self)
     }

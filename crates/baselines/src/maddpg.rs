@@ -3,15 +3,15 @@
 
 use faer::Mat;
 use makrl_core::{
-    Action, ContinuousAction, JointTransition, LearnerError, Lookahead, MakrlRng, Mode, MultiAgentLearner, Purpose,
-    SeedTree, StepDiagnostics,
+    Action, ContinuousAction, JointTransition, LearnerError, Lookahead, MakrlRng, Mode, MultiAgentLearner, ParamCheck,
+    Purpose, SeedTree, StepDiagnostics,
 };
 use rand::RngExt;
 
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
 use crate::mlp::{Activation, Cache, Mlp, softmax_backward};
 use crate::noise::{Noise, NoiseKind};
-use crate::replay::Replay;
+use crate::replay::{Replay, check_replay};
 
 /// How an actor's output becomes the action vector.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -101,25 +101,13 @@ impl MaddpgParams {
 
     /// Check the parameters; the message names the field.
     pub fn check(self) -> Result<Self, LearnerError> {
-        let bad = |field: &'static str, why: String| {
-            Err(LearnerError::Param(makrl_core::ParamError::new("MADDPG", field, why)))
-        };
-        if !(0.0..1.0).contains(&self.gamma) {
-            return bad("gamma", format!("{} must be in [0, 1)", self.gamma));
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return bad("lr", format!("{} must be positive", self.lr));
-        }
-        if self.batch_size == 0 || self.replay_capacity < self.batch_size {
-            return bad("batch_size", "must be ≥ 1 and at most replay_capacity".into());
-        }
-        if self.update_every == 0 {
-            return bad("update_every", "must be at least 1".into());
-        }
+        let c = ParamCheck::new("MADDPG");
+        check_replay(&c, self.update_every, self.batch_size, self.replay_capacity)?;
+        c.discount("gamma", self.gamma)?;
+        c.positive("lr", self.lr)?;
+        c.unit_interval("tau", self.tau)?;
         if let ActorOutput::GumbelSoftmax { temperature } = self.output {
-            if !(temperature.is_finite() && temperature > 0.0) {
-                return bad("output.temperature", format!("{temperature} must be positive"));
-            }
+            c.positive("output.temperature", temperature)?;
         }
         Ok(self)
     }

@@ -1,6 +1,24 @@
 //! A fixed-capacity replay memory with seeded uniform sampling.
 
+use makrl_core::{ParamCheck, ParamError};
 use rand::{Rng, RngExt};
+
+/// The replay settings every replay learner checks alike: an update every ≥ 1 steps and a
+/// minibatch of at least 1 and at most the capacity.
+pub(crate) fn check_replay(
+    c: &ParamCheck,
+    update_every: usize,
+    batch_size: usize,
+    replay_capacity: usize,
+) -> Result<(), ParamError> {
+    if update_every == 0 {
+        return Err(c.error("update_every", "must be at least 1"));
+    }
+    if batch_size == 0 || replay_capacity < batch_size {
+        return Err(c.error("batch_size", "must be ≥ 1 and at most replay_capacity"));
+    }
+    Ok(())
+}
 
 /// A ring buffer of (s, a, r, s', terminal) with flat storage.
 #[derive(Clone, Debug)]

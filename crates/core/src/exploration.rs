@@ -14,7 +14,7 @@
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
-use crate::{ActContext, Action, LearnerError, MakrlRng};
+use crate::{ActContext, Action, LearnerError, MakrlRng, Mode};
 
 /// How a learner picks its training action. Test mode is always greedy (item 5).
 ///
@@ -41,6 +41,11 @@ pub enum ActionRule {
     /// Thompson sampling: a draw of the value weights from their posterior, then greedy under
     /// the draw (item 1 P).
     Thompson,
+    /// Boltzmann (softmax) exploration: a drawn with probability ∝ exp(Q̂(s, a) / T).
+    Boltzmann {
+        /// The temperature T > 0 (T → 0 is greedy, T → ∞ uniform).
+        temperature: f64,
+    },
     /// ε-greedy with ε_t = max(ε_min, ε₀ · decay^t), the plain reference.
     EpsilonGreedy {
         /// ε₀.
@@ -62,6 +67,7 @@ enum ActionRuleForm {
     InfoGain {},
     Ucb { beta: f64, half_life: f64 },
     Thompson {},
+    Boltzmann { temperature: f64 },
     EpsilonGreedy { epsilon: f64, min_epsilon: f64, decay: f64 },
 }
 
@@ -72,6 +78,7 @@ impl From<ActionRuleForm> for ActionRule {
             ActionRuleForm::InfoGain {} => ActionRule::InfoGain,
             ActionRuleForm::Ucb { beta, half_life } => ActionRule::Ucb { beta, half_life },
             ActionRuleForm::Thompson {} => ActionRule::Thompson,
+            ActionRuleForm::Boltzmann { temperature } => ActionRule::Boltzmann { temperature },
             ActionRuleForm::EpsilonGreedy { epsilon, min_epsilon, decay } => {
                 ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay }
             }
@@ -86,6 +93,7 @@ impl From<ActionRule> for ActionRuleForm {
             ActionRule::InfoGain => ActionRuleForm::InfoGain {},
             ActionRule::Ucb { beta, half_life } => ActionRuleForm::Ucb { beta, half_life },
             ActionRule::Thompson => ActionRuleForm::Thompson {},
+            ActionRule::Boltzmann { temperature } => ActionRuleForm::Boltzmann { temperature },
             ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
                 ActionRuleForm::EpsilonGreedy { epsilon, min_epsilon, decay }
             }
@@ -120,6 +128,7 @@ impl ActionRule {
             ActionRule::InfoGain => "info-gain",
             ActionRule::Ucb { .. } => "ucb",
             ActionRule::Thompson => "thompson",
+            ActionRule::Boltzmann { .. } => "boltzmann",
             ActionRule::EpsilonGreedy { .. } => "epsilon-greedy",
         }
     }
@@ -169,6 +178,11 @@ impl ActionRule {
             ActionRule::Thompson => {
                 if !model.posterior_draw {
                     return Err(needs("a posterior covariance to draw from"));
+                }
+            }
+            ActionRule::Boltzmann { temperature } => {
+                if !(temperature.is_finite() && temperature > 0.0) {
+                    return Err(format!("boltzmann.temperature = {temperature} must be positive"));
                 }
             }
             ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
@@ -275,6 +289,22 @@ impl Explorer {
         (self.scores.len() + self.variances.len() + self.next_obs.len()) * 8
     }
 
+    /// A discrete learner's action at `s`: greedy under the point estimate in test mode (item
+    /// 5), the rule's in training, after `steps` training steps.
+    pub fn act<M: ValueModel + ?Sized>(
+        &mut self,
+        model: &mut M,
+        s: &[f64],
+        mode: Mode,
+        ctx: ActContext<'_>,
+        steps: u64,
+    ) -> Result<Action, LearnerError> {
+        Ok(Action::Discrete(match mode {
+            Mode::Test => model.greedy(s)?,
+            Mode::Train => self.choose(model, s, ctx, steps)?,
+        }))
+    }
+
     /// The training action at observation `s` after `steps` training steps.
     pub fn choose<M: ValueModel + ?Sized>(
         &mut self,
@@ -330,6 +360,26 @@ impl Explorer {
             }
             // item 1 P: weights drawn from the posterior, greedy under the draw
             ActionRule::Thompson => model.greedy_under_posterior_draw(s, &mut self.rng)?,
+            // softmax over Q̂ / T, drawn by inverting the cumulative distribution
+            ActionRule::Boltzmann { temperature } => {
+                model.q_values(s, &mut self.scores)?;
+                let top = self.scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let mut total = 0.0;
+                for q in &mut self.scores {
+                    *q = ((*q - top) / temperature).exp();
+                    total += *q;
+                }
+                let mut u = self.rng.random::<f64>() * total;
+                let mut chosen = n_actions - 1;
+                for (a, w) in self.scores.iter().enumerate() {
+                    if u < *w {
+                        chosen = a;
+                        break;
+                    }
+                    u -= w;
+                }
+                chosen
+            }
             ActionRule::EpsilonGreedy { .. } => {
                 if self.rng.random::<f64>() < self.rule.epsilon(steps) {
                     self.rng.random_range(0..n_actions)
@@ -495,6 +545,30 @@ mod tests {
         // ε = 0 is greedy
         let mut greedy = explorer(ActionRule::constant_epsilon(0.0), 3);
         assert!((0..100).all(|_| greedy.choose(&mut Toy, &[0.0], ctx(None), 0).unwrap() == 1));
+    }
+
+    #[test]
+    fn boltzmann_draws_from_the_softmax_of_q() {
+        let mut ex = explorer(ActionRule::Boltzmann { temperature: 1.0 }, 3);
+        let n = 40_000;
+        let mut counts = [0usize; 3];
+        for _ in 0..n {
+            counts[ex.choose(&mut Toy, &[0.0], ctx(None), 0).unwrap()] += 1;
+        }
+        // Q̂ = (1, 3, 2): p ∝ (e⁻², 1, e⁻¹)
+        let z = (-2f64).exp() + 1.0 + (-1f64).exp();
+        let p = [(-2f64).exp() / z, 1.0 / z, (-1f64).exp() / z];
+        for a in 0..3 {
+            let f = counts[a] as f64 / n as f64;
+            assert!((f - p[a]).abs() < 0.01, "action {a}: {f} vs {}", p[a]);
+        }
+        // a cold softmax is greedy
+        let mut cold = explorer(ActionRule::Boltzmann { temperature: 1e-3 }, 3);
+        assert!((0..200).all(|_| cold.choose(&mut Toy, &[0.0], ctx(None), 0).unwrap() == 1));
+        assert!(ActionRule::Boltzmann { temperature: 0.0 }.check(POINT).is_err());
+        let parsed: ActionRule = toml::from_str("rule = \"boltzmann\"\ntemperature = 0.5").unwrap();
+        assert_eq!(parsed, ActionRule::Boltzmann { temperature: 0.5 });
+        assert_eq!(toml::to_string(&parsed).unwrap().trim(), "rule = \"boltzmann\"\ntemperature = 0.5");
     }
 
     #[test]

@@ -38,5 +38,5 @@ pub use learner::{
     StepDiagnostics,
 };
 pub use seed::{MakrlRng, Purpose, SeedTree, standard_normal, stream_rng};
-pub use support::{ParamError, Terminal, Theta0};
+pub use support::{ParamCheck, ParamError, Terminal, Theta0, discrete_action};
 pub use transition::{AgentTransition, JointTransition};

@@ -3,7 +3,7 @@
 
 use thiserror::Error;
 
-use crate::{SeedTree, standard_normal};
+use crate::{Action, AgentTransition, LearnerError, SeedTree, standard_normal};
 
 /// A hyper-parameter is out of range or inconsistent with another; it names the learner and the
 /// field, so a config layer can point at the key that set it.
@@ -23,6 +23,79 @@ impl ParamError {
     pub fn new(learner: &'static str, field: &'static str, message: impl Into<String>) -> Self {
         Self { learner, field, message: message.into() }
     }
+}
+
+/// The range checks every learner's `check()` makes, each failing with a [`ParamError`] that
+/// names the learner and the field.
+#[derive(Clone, Copy, Debug)]
+pub struct ParamCheck {
+    learner: &'static str,
+}
+
+impl ParamCheck {
+    /// Checks for `learner` ("MAK-TD", "DQN", …).
+    pub fn new(learner: &'static str) -> Self {
+        Self { learner }
+    }
+
+    /// The error for `field` of this learner.
+    pub fn error(&self, field: &'static str, message: impl Into<String>) -> ParamError {
+        ParamError::new(self.learner, field, message)
+    }
+
+    fn fail(&self, field: &'static str, message: String) -> Result<(), ParamError> {
+        Err(self.error(field, message))
+    }
+
+    /// γ ∈ [0, 1).
+    pub fn discount(&self, field: &'static str, gamma: f64) -> Result<(), ParamError> {
+        if (0.0..1.0).contains(&gamma) { Ok(()) } else { self.fail(field, format!("{gamma} must be in [0, 1)")) }
+    }
+
+    /// A finite value ≥ 0.
+    pub fn non_negative(&self, field: &'static str, v: f64) -> Result<(), ParamError> {
+        if v.is_finite() && v >= 0.0 { Ok(()) } else { self.fail(field, format!("{v} must be a non-negative number")) }
+    }
+
+    /// A finite value > 0.
+    pub fn positive(&self, field: &'static str, v: f64) -> Result<(), ParamError> {
+        if v.is_finite() && v > 0.0 { Ok(()) } else { self.fail(field, format!("{v} must be positive")) }
+    }
+
+    /// A value in [0, 1].
+    pub fn unit_interval(&self, field: &'static str, v: f64) -> Result<(), ParamError> {
+        if (0.0..=1.0).contains(&v) { Ok(()) } else { self.fail(field, format!("{v} is outside [0, 1]")) }
+    }
+
+    /// A non-empty set of positive noise variances.
+    pub fn noise_set(&self, field: &'static str, set: &[f64]) -> Result<(), ParamError> {
+        if set.is_empty() {
+            return self.fail(field, "the set of candidate noise variances is empty".into());
+        }
+        match set.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
+            Some(r) => self.fail(field, format!("{r} is not a positive noise variance")),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The discrete action of a transition, checked against `n_actions`, and its reward checked
+/// finite: what every discrete-action learner's `learn` checks first.
+pub fn discrete_action(
+    t: &AgentTransition<'_>,
+    n_actions: usize,
+    learner: &'static str,
+) -> Result<usize, LearnerError> {
+    let Action::Discrete(a) = t.action else {
+        return Err(LearnerError::InvalidAction { reason: format!("{learner} takes discrete actions") });
+    };
+    if a >= n_actions {
+        return Err(LearnerError::InvalidAction { reason: format!("action {a} is not below {n_actions}") });
+    }
+    if !t.reward.is_finite() {
+        return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "reward".into() });
+    }
+    Ok(a)
 }
 
 /// Setters on a builder that wraps its parameter struct (`struct Builder(Params)`): one
@@ -90,5 +163,38 @@ mod tests {
     fn param_errors_name_learner_and_field() {
         let e = ParamError::new("MAK-TD", "gamma", "1 must be in [0, 1)");
         assert_eq!(e.to_string(), "invalid MAK-TD parameter `gamma`: 1 must be in [0, 1)");
+        let c = ParamCheck::new("DQN");
+        assert_eq!(c.discount("gamma", 1.0).unwrap_err(), ParamError::new("DQN", "gamma", "1 must be in [0, 1)"));
+        assert!(c.discount("gamma", 0.0).is_ok());
+        assert!(
+            c.positive("lr", 0.0).is_err() && c.positive("lr", f64::NAN).is_err() && c.positive("lr", 1e-9).is_ok()
+        );
+        assert!(c.non_negative("q", 0.0).is_ok() && c.non_negative("q", -1e-300).is_err());
+        assert!(c.unit_interval("tau", 1.0).is_ok() && c.unit_interval("tau", 1.5).is_err());
+        assert!(c.noise_set("r", &[]).unwrap_err().message.contains("empty"));
+        assert!(c.noise_set("r", &[1.0, -0.5]).unwrap_err().message.contains("-0.5"));
+        assert!(c.noise_set("r", &[1.0]).is_ok());
+    }
+
+    #[test]
+    fn discrete_action_checks_kind_range_and_reward() {
+        let obs = [0.0];
+        let t = |action, reward| AgentTransition {
+            agent: 2,
+            observation: &obs,
+            action,
+            reward,
+            next_observation: &obs,
+            terminal: false,
+            episode_end: false,
+        };
+        assert_eq!(discrete_action(&t(Action::Discrete(3), 1.0), 5, "X").unwrap(), 3);
+        assert!(discrete_action(&t(Action::Discrete(5), 1.0), 5, "X").is_err());
+        assert!(matches!(
+            discrete_action(&t(Action::Discrete(0), f64::NAN), 5, "X"),
+            Err(LearnerError::NonFinite { agent: Some(2), .. })
+        ));
+        let continuous = Action::Continuous(crate::ContinuousAction::zeros(2));
+        assert!(discrete_action(&t(continuous, 1.0), 5, "X").unwrap_err().to_string().contains("X takes discrete"));
     }
 }

@@ -25,6 +25,22 @@ impl AliveTracker {
         self.alive.fill(false);
     }
 
+    /// Record a training step's visited states: `s`, and `s_next` too when the episode ends
+    /// there (no later step will visit it).
+    pub fn visit_step(
+        &mut self,
+        features: &Features,
+        s: &[f64],
+        s_next: &[f64],
+        episode_end: bool,
+    ) -> Result<(), RbfError> {
+        self.visit(features, s)?;
+        if episode_end {
+            self.visit(features, s_next)?;
+        }
+        Ok(())
+    }
+
     /// Record the visited state `s`: every bank is evaluated there (a shared bank once).
     /// Allocation-free for N_b < 256.
     pub fn visit(&mut self, features: &Features, s: &[f64]) -> Result<(), RbfError> {

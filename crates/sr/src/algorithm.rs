@@ -7,7 +7,7 @@
 
 use makrl_core::{
     ActContext, Action, AgentLearner, AgentTransition, Explorer, FeatureUsage, LearnerError, MakrlRng, Mode, Purpose,
-    SeedTree, StepDiagnostics, Terminal, ValueModel, standard_normal,
+    SeedTree, StepDiagnostics, Terminal, ValueModel, discrete_action, standard_normal,
 };
 use makrl_kalman::faer::Mat;
 use makrl_kalman::{DenseSrReference, Gaussian, InstrumentalSr, MatrixNormal, ProcessNoise};
@@ -381,29 +381,6 @@ impl MakSr {
         Ok(self.q.greedy_value(s)?.1)
     }
 
-    /// The transition's discrete action, checked.
-    fn action_of(&self, t: &AgentTransition<'_>) -> Result<usize, LearnerError> {
-        let Action::Discrete(a) = t.action else {
-            return Err(LearnerError::InvalidAction { reason: "MAK-SR takes discrete actions".into() });
-        };
-        if a >= self.n_actions {
-            return Err(LearnerError::InvalidAction { reason: format!("action {a} is not below {}", self.n_actions) });
-        }
-        if !t.reward.is_finite() {
-            return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "reward".into() });
-        }
-        Ok(a)
-    }
-
-    /// Diagnostics: the RBFs alive at the visited states, before this step moves them.
-    fn record_visits(&mut self, t: &AgentTransition<'_>) -> Result<(), LearnerError> {
-        self.alive.visit(&self.q.features, t.observation).map_err(num)?;
-        if t.episode_end {
-            self.alive.visit(&self.q.features, t.next_observation).map_err(num)?;
-        }
-        Ok(())
-    }
-
     /// Alg. 2 l.12: the reward weights by MMAE on r = φ(s,a)ᵀθ + v (θ⁻ = θ, P⁻ = P + Q_θ).
     fn update_reward_weights(&mut self, r: f64) -> Result<(), LearnerError> {
         let q = &mut self.q;
@@ -477,17 +454,12 @@ impl MakSr {
 
 impl AgentLearner for MakSr {
     fn act(&mut self, observation: &[f64], mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError> {
-        let a = match mode {
-            // greedy test policy argmax θᵀMφ (item 5)
-            Mode::Test => {
-                // diagnostics: test episodes do not learn, so the visit is recorded here
-                self.alive.visit(&self.q.features, observation).map_err(num)?;
-                self.q.greedy_value(observation)?.0
-            }
-            // Alg. 2 l.9: the training rule
-            Mode::Train => self.explorer.choose(&mut self.q, observation, ctx, self.train_steps)?,
-        };
-        Ok(Action::Discrete(a))
+        if mode == Mode::Test {
+            // diagnostics: test episodes do not learn, so the visit is recorded here
+            self.alive.visit(&self.q.features, observation).map_err(num)?;
+        }
+        // Alg. 2 l.9 in training; the greedy test policy argmax θᵀMφ (item 5)
+        self.explorer.act(&mut self.q, observation, mode, ctx, self.train_steps)
     }
 
     fn begin_episode(&mut self, _mode: Mode) {
@@ -497,9 +469,9 @@ impl AgentLearner for MakSr {
 
     fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
         let (s, s_next, r) = (t.observation, t.next_observation, t.reward);
-        let a = self.action_of(t)?;
+        let a = discrete_action(t, self.n_actions, "MAK-SR")?;
         let agent = |e: LearnerError| e.for_agent(t.agent);
-        self.record_visits(t).map_err(agent)?;
+        self.alive.visit_step(&self.q.features, s, s_next, t.episode_end).map_err(num).map_err(agent)?;
         let cut = t.terminal && self.params.terminal == Terminal::Cut;
         // l.11: φ(s, a), and the greedy next action a* with Q(s', a*)
         let (_, q_greedy) = self.q.load_transition(s, a, s_next).map_err(agent)?;

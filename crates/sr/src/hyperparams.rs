@@ -1,6 +1,6 @@
 //! MAK-SR hyper-parameters: two presets and a builder whose `check()` validates them.
 
-use makrl_core::{ActionRule, Capabilities, ParamError, Terminal, Theta0};
+use makrl_core::{ActionRule, Capabilities, ParamCheck, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
 use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
@@ -261,42 +261,26 @@ impl MakSrBuilder {
     /// Validate and return the parameters.
     pub fn check(self) -> Result<MakSrParams, SrError> {
         let p = self.0;
+        let c = ParamCheck::new("MAK-SR");
         let err = |field, message: String| Err(SrError::Param(ParamError::new("MAK-SR", field, message)));
-        if !(0.0..1.0).contains(&p.gamma) {
-            return err("gamma", format!("{} must be in [0, 1)", p.gamma));
-        }
-        for (field, v) in [("q_theta", p.q_theta), ("q_m", p.q_m)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return err(field, format!("{v} must be a non-negative number"));
-            }
-        }
-        for (field, v) in [("p0", p.p0), ("p_m0", p.p_m0), ("r_m", p.r_m)] {
-            if !(v.is_finite() && v > 0.0) {
-                return err(field, format!("{v} must be positive"));
-            }
-        }
+        c.discount("gamma", p.gamma)?;
+        c.non_negative("q_theta", p.q_theta)?;
+        c.non_negative("q_m", p.q_m)?;
+        c.positive("p0", p.p0)?;
+        c.positive("p_m0", p.p_m0)?;
+        c.positive("r_m", p.r_m)?;
         if !p.sr_transition.is_finite() {
             return err("sr_transition", "must be finite".into());
         }
-        for (field, set) in [("r_candidates", Some(&p.r_candidates)), ("sr_bank", p.sr_bank.as_ref())] {
-            if let Some(set) = set {
-                if set.is_empty() {
-                    return err(field, "the set of candidate noise variances is empty".into());
-                }
-                if let Some(r) = set.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
-                    return err(field, format!("{r} is not a positive noise variance"));
-                }
-            }
+        c.noise_set("r_candidates", &p.r_candidates)?;
+        if let Some(bank) = &p.sr_bank {
+            c.noise_set("sr_bank", bank)?;
         }
-        for (field, v) in [("rgd.lr_mu", p.rgd.lr_mu), ("rgd.lr_sigma", p.rgd.lr_sigma)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return err(field, format!("{v} must be a non-negative number"));
-            }
-        }
+        c.non_negative("rgd.lr_mu", p.rgd.lr_mu)?;
+        c.non_negative("rgd.lr_sigma", p.rgd.lr_sigma)?;
         if let SrEstimator::Instrumental { r } = p.estimator {
-            if !(r.is_finite() && r > 0.0) {
-                return err("estimator", format!("the instrumental noise r = {r} must be positive"));
-            }
+            c.positive("estimator", r)
+                .map_err(|e| ParamError { message: format!("instrumental noise r = {}", e.message), ..e })?;
             if p.sr_bank.is_some() {
                 return err("sr_bank", "the instrumental SR estimator uses one fixed r: set no r_M bank".into());
             }

@@ -6,7 +6,7 @@
 
 use makrl_core::{
     ActContext, Action, AgentLearner, AgentTransition, Explorer, FeatureUsage, LearnerError, MakrlRng, Mode, Purpose,
-    SeedTree, StepDiagnostics, Terminal, ValueModel, standard_normal,
+    SeedTree, StepDiagnostics, Terminal, ValueModel, discrete_action, standard_normal,
 };
 use makrl_kalman::{Gaussian, InstrumentalRls, KalmanError, ProcessNoise};
 use makrl_mmae::{Implementation, ScalarBank};
@@ -286,29 +286,6 @@ impl MakTd {
         self.explorer.tie_count()
     }
 
-    /// The transition's discrete action, checked.
-    fn action_of(&self, t: &AgentTransition<'_>) -> Result<usize, LearnerError> {
-        let Action::Discrete(a) = t.action else {
-            return Err(LearnerError::InvalidAction { reason: "MAK-TD takes discrete actions".into() });
-        };
-        if a >= self.n_actions {
-            return Err(LearnerError::InvalidAction { reason: format!("action {a} is not below {}", self.n_actions) });
-        }
-        if !t.reward.is_finite() {
-            return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "reward".into() });
-        }
-        Ok(a)
-    }
-
-    /// Diagnostics: the RBFs alive at the visited states, before this step moves them.
-    fn record_visits(&mut self, t: &AgentTransition<'_>) -> Result<(), LearnerError> {
-        self.alive.visit(&self.q.features, t.observation).map_err(num)?;
-        if t.episode_end {
-            self.alive.visit(&self.q.features, t.next_observation).map_err(num)?;
-        }
-        Ok(())
-    }
-
     /// Alg. 1 l.11–20: predict θ⁻ = Fθ, P⁻ = FPFᵀ + Q with F = I (l.11–12), then the update on
     /// r = hᵀθ + v with h in the model's row: the MMAE bank over R merged exactly in one
     /// rank-one update (l.13–20, Eq. 18–28), or the instrumental-variable step with φ(s, a) as
@@ -356,17 +333,12 @@ impl MakTd {
 
 impl AgentLearner for MakTd {
     fn act(&mut self, observation: &[f64], mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError> {
-        let a = match mode {
-            // Alg. 1 testing phase: a = argmax_a φ(s,a)ᵀθ
-            Mode::Test => {
-                // diagnostics: test episodes do not learn, so the visit is recorded here
-                self.alive.visit(&self.q.features, observation).map_err(num)?;
-                self.q.greedy_value(observation)?.0
-            }
-            // Alg. 1 l.7: the training rule
-            Mode::Train => self.explorer.choose(&mut self.q, observation, ctx, self.train_steps)?,
-        };
-        Ok(Action::Discrete(a))
+        if mode == Mode::Test {
+            // diagnostics: test episodes do not learn, so the visit is recorded here
+            self.alive.visit(&self.q.features, observation).map_err(num)?;
+        }
+        // Alg. 1 l.7 in training; the testing phase's a = argmax_a φ(s,a)ᵀθ
+        self.explorer.act(&mut self.q, observation, mode, ctx, self.train_steps)
     }
 
     fn begin_episode(&mut self, _mode: Mode) {
@@ -375,18 +347,19 @@ impl AgentLearner for MakTd {
 
     fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
         let (s, s_next, r) = (t.observation, t.next_observation, t.reward);
-        let a = self.action_of(t)?;
-        self.record_visits(t).map_err(|e| e.for_agent(t.agent))?;
+        let a = discrete_action(t, self.n_actions, "MAK-TD")?;
+        let agent = |e: LearnerError| e.for_agent(t.agent);
+        self.alive.visit_step(&self.q.features, s, s_next, t.episode_end).map_err(num).map_err(agent)?;
         let gamma = self.q.discount(t.terminal);
         // l.9: φ(s, a) and the greedy next action a*
-        self.q.load_transition(s, a, s_next).map_err(|e| e.for_agent(t.agent))?;
+        self.q.load_transition(s, a, s_next).map_err(agent)?;
         // l.10 (Eq. 12n): h = φ(s, a) − γ φ(s', a*)
         self.q.pair.write_difference(gamma, &mut self.q.row);
         // the a-priori TD error and Eq. 30 loss, for the diagnostics
         let q_prior = self.q.pair.current_value(self.q.theta.mean());
         let td_prior = r - (q_prior - gamma * self.q.pair.next_value(self.q.theta.mean()));
         // l.11–20: θ's filter step on r = hᵀθ + v
-        self.update_theta(r).map_err(|e| e.for_agent(t.agent))?;
+        self.update_theta(r).map_err(agent)?;
         // l.21–27: RGD on the RBFs
         self.rgd_step(s, s_next, r, gamma);
         self.train_steps += 1;

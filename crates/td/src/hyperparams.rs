@@ -1,6 +1,6 @@
 //! MAK-TD hyper-parameters: two presets and a builder whose `check()` validates them.
 
-use makrl_core::{ActionRule, Capabilities, ParamError, Terminal, Theta0};
+use makrl_core::{ActionRule, Capabilities, ParamCheck, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
 use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
@@ -188,31 +188,16 @@ impl MakTdBuilder {
     /// Validate and return the parameters.
     pub fn check(self) -> Result<MakTdParams, TdError> {
         let p = self.0;
-        let err = |field, message: String| Err(TdError::Param(ParamError::new("MAK-TD", field, message)));
-        if !(0.0..1.0).contains(&p.gamma) {
-            return err("gamma", format!("{} must be in [0, 1)", p.gamma));
-        }
-        if !(p.q_theta.is_finite() && p.q_theta >= 0.0) {
-            return err("q_theta", format!("{} must be a non-negative number", p.q_theta));
-        }
-        if !(p.p0.is_finite() && p.p0 > 0.0) {
-            return err("p0", format!("{} must be positive", p.p0));
-        }
-        if p.r_candidates.is_empty() {
-            return err("r_candidates", "the set of candidate R values is empty".into());
-        }
-        if let Some(r) = p.r_candidates.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
-            return err("r_candidates", format!("{r} is not a positive noise variance"));
-        }
-        for (field, v) in [("rgd.lr_mu", p.rgd.lr_mu), ("rgd.lr_sigma", p.rgd.lr_sigma)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return err(field, format!("{v} must be a non-negative number"));
-            }
-        }
+        let c = ParamCheck::new("MAK-TD");
+        c.discount("gamma", p.gamma)?;
+        c.non_negative("q_theta", p.q_theta)?;
+        c.positive("p0", p.p0)?;
+        c.noise_set("r_candidates", &p.r_candidates)?;
+        c.non_negative("rgd.lr_mu", p.rgd.lr_mu)?;
+        c.non_negative("rgd.lr_sigma", p.rgd.lr_sigma)?;
         if let Estimator::Instrumental { r } = p.estimator {
-            if !(r.is_finite() && r > 0.0) {
-                return err("estimator", format!("instrumental noise r = {r} must be positive"));
-            }
+            c.positive("estimator", r)
+                .map_err(|e| ParamError { message: format!("instrumental noise r = {}", e.message), ..e })?;
         }
         p.action_rule.check(p.capabilities()).map_err(|m| ParamError::new("MAK-TD", "action_rule", m))?;
         p.rbf.validate()?;
