@@ -92,6 +92,9 @@ impl ScenarioFile {
             return Err(("algorithms".into(), "no algorithm is listed (add an [algorithms.<name>] table)".into()));
         }
         for (name, a) in &self.algorithms {
+            if let Some(why) = name_problem(name) {
+                return Err((format!("algorithms.{name}"), format!("the algorithm name {name:?} {why}")));
+            }
             if a.preset() == PresetName::Reference(ReferencePolicy::NearestWall)
                 && !crate::reference::observes_position(&self.environment.scenario)
             {
@@ -102,7 +105,38 @@ impl ScenarioFile {
             }
             a.resolve().map_err(|(key, message)| (format!("algorithms.{name}.{key}"), message))?;
         }
+        // no done rule guarantees an end (an agent that never leaves the arena is never done)
+        if self.environment.max_cycles.is_none() {
+            return Err((
+                "environment.max_cycles".into(),
+                "a run needs a step cap: without one an episode whose agents are never done never ends (the paper's guided tag runs use 200)".into(),
+            ));
+        }
         Ok(())
+    }
+}
+
+/// Longest algorithm or scenario name.
+pub const MAX_NAME_LEN: usize = 64;
+
+/// Algorithm and scenario names become folder names under `--out`, so they are data, not
+/// paths: 1 to [`MAX_NAME_LEN`] characters from `A–Z a–z 0–9 _ - .`, starting with a letter
+/// or a digit (no separators, no `..`, nothing hidden, nothing that breaks a log line or a
+/// Markdown table). `None` when `name` is one, else why not.
+pub fn name_problem(name: &str) -> Option<String> {
+    let allowed = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
+    if name.is_empty() {
+        Some("is empty".into())
+    } else if name.chars().count() > MAX_NAME_LEN {
+        Some(format!("is longer than {MAX_NAME_LEN} characters"))
+    } else if !name.starts_with(|c: char| c.is_ascii_alphanumeric()) {
+        Some("must start with a letter or a digit".into())
+    } else if let Some(c) = name.chars().find(|c| !allowed(*c)) {
+        Some(format!("contains {c:?}; names may use only letters, digits, `_`, `-` and `.`"))
+    } else if name.contains("..") {
+        Some("contains `..`".into())
+    } else {
+        None
     }
 }
 
@@ -144,7 +178,15 @@ impl Scenario {
             key: Some(key),
             message,
         })?;
-        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
+        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        if let Some(why) = name_problem(&name) {
+            return Err(RunnerError::Config {
+                path: path.to_path_buf(),
+                line: None,
+                key: None,
+                message: format!("the scenario name (the file's stem) {name:?} {why}; rename the file"),
+            });
+        }
         Ok(Self { path: path.to_path_buf(), name, file, quick: false })
     }
 

@@ -75,15 +75,92 @@ fn result_path(out: &Path, scenario: &str, algorithm: &str, repeat: usize) -> Pa
 
 /// Write `bytes` to `path` atomically: a temporary file in the same folder, then a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunnerError> {
+    use std::io::Write;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
     let io = |source| RunnerError::Io { path: path.to_path_buf(), source };
-    if let Some(dir) = path.parent() {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
+    if let Some(dir) = dir {
         std::fs::create_dir_all(dir).map_err(io)?;
     }
+    // a name no other writer (thread or process) uses; `create_new` refuses an existing file
+    // or a planted link rather than following it
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
+    tmp.push(format!(".{}.{}.tmp", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed)));
     let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    let written = std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    let renamed = written.and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = renamed {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    // the rename itself is durable once the folder is
+    if let Some(dir) = dir {
+        std::fs::File::open(dir).and_then(|d| d.sync_all()).map_err(io)?;
+    }
+    Ok(())
+}
+
+/// An advisory lock on a results folder: the file `<out>/.makrl-run.lock` (or
+/// `.makrl-run-shard-i-of-n.lock` for one shard, so that the shards of one run can share a
+/// folder) holding the pid of the run that writes there. A second run on the same folder
+/// gets a clear error at once; a lock left by a process that no longer runs is taken over.
+/// Creating it also proves the folder writable before any work starts. Removed on drop.
+struct RunLock {
+    path: PathBuf,
+}
+
+impl RunLock {
+    fn acquire(out: &Path, shard: Option<Shard>) -> Result<Self, RunnerError> {
+        let name = match shard {
+            Some(s) => format!(".makrl-run-shard-{}-of-{}.lock", s.index, s.count),
+            None => ".makrl-run.lock".into(),
+        };
+        let path = out.join(name);
+        let io = |source| RunnerError::Io { path: path.clone(), source };
+        std::fs::create_dir_all(out).map_err(io)?;
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    writeln!(f, "{}", std::process::id()).map_err(io)?;
+                    return Ok(Self { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let holder = std::fs::read_to_string(&path).ok().and_then(|t| t.trim().parse::<u32>().ok());
+                    if let Some(pid) = holder.filter(|pid| process_alive(*pid)) {
+                        return Err(RunnerError::Argument {
+                            argument: "--out".into(),
+                            message: format!(
+                                "{} is being written by another makrl run (pid {pid}, lock {}); wait for it, or give this run another --out",
+                                out.display(),
+                                path.display()
+                            ),
+                        });
+                    }
+                    // a stale lock: its run is gone
+                    std::fs::remove_file(&path).map_err(io)?;
+                }
+                Err(e) => return Err(io(e)),
+            }
+        }
+        Err(io(std::io::Error::other("could not take the run lock")))
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// Whether a process with this pid runs (Linux: `/proc/<pid>`; elsewhere every holder counts
+/// as running, so a stale lock must be removed by hand).
+fn process_alive(pid: u32) -> bool {
+    if cfg!(target_os = "linux") { Path::new(&format!("/proc/{pid}")).exists() } else { true }
 }
 
 /// A finished result whose config hash matches, if there is one.
@@ -145,6 +222,21 @@ pub fn run_experiments(
     scenarios: &[Scenario],
     opts: &RunOptions,
 ) -> Result<Vec<(Vec<RepeatResult>, usize)>, RunnerError> {
+    // every scenario writes to `<out>/<name>/`: two files of one name would share a folder
+    for (i, s) in scenarios.iter().enumerate() {
+        if let Some(other) = scenarios[..i].iter().find(|o| o.name == s.name) {
+            return Err(RunnerError::Config {
+                path: s.path.clone(),
+                line: None,
+                key: None,
+                message: format!(
+                    "has the scenario name {:?} of {} (the file stem names the results folder); rename one",
+                    s.name,
+                    other.path.display()
+                ),
+            });
+        }
+    }
     // (scenario index, position in its canonical list, algorithm, repeat)
     let mut work: Vec<(usize, usize, String, usize)> = Vec::new();
     for (si, scenario) in scenarios.iter().enumerate() {
@@ -171,6 +263,8 @@ pub fn run_experiments(
             });
         }
     }
+    // one writer per results folder (and shard), and a writable folder, before any work
+    let _lock = RunLock::acquire(&opts.out, opts.shard)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))
         .build()

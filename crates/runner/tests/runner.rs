@@ -388,3 +388,99 @@ fn episodes_record_the_mmae_weights_of_the_kalman_learners() {
     let dqn = makrl_runner::run_repeat(&s, "dqn", 0).unwrap();
     assert!(dqn.train.iter().all(|e| e.mmae_weights.is_empty()));
 }
+
+/// Scenario names come from file stems and become folders under `--out`: a stem outside the
+/// safe alphabet is refused, and two files of one stem cannot run together (they would share
+/// and overwrite one results folder).
+#[test]
+fn scenario_names_are_data_not_paths() {
+    for bad in ["a b.toml", ".hidden.toml", "x|y.toml"] {
+        let err = Scenario::parse(Path::new(bad), TINY).unwrap_err().to_string();
+        assert!(err.contains("scenario name") && err.contains(bad), "{bad}: {err}");
+    }
+    let a = Scenario::parse(Path::new("one/tiny.toml"), TINY).unwrap().quick();
+    let b = Scenario::parse(Path::new("two/tiny.toml"), TINY).unwrap().quick();
+    let out = std::env::temp_dir().join(format!("makrl-dup-stem-{}", std::process::id()));
+    let opts = RunOptions::new(out.clone(), 1);
+    let err = makrl_runner::run_experiments(&[a, b], &opts).unwrap_err().to_string();
+    assert!(err.contains("two/tiny.toml") && err.contains("one/tiny.toml"), "{err}");
+    assert!(!out.exists(), "refused before anything was written");
+}
+
+/// `write_atomic` writes through a fresh temporary name of its own (so concurrent writers do
+/// not collide and a planted `<file>.tmp` link is never followed), leaves nothing behind, and
+/// replaces the file whole.
+#[test]
+fn atomic_writes_use_private_temporaries() {
+    let dir = std::env::temp_dir().join(format!("makrl-atomic-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let target = dir.join("r.json");
+    // a link planted at the old fixed temporary name, pointing outside the folder
+    let outside = std::env::temp_dir().join(format!("makrl-atomic-outside-{}", std::process::id()));
+    std::fs::write(&outside, b"untouched").unwrap();
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(&outside, dir.join("r.json.tmp")).unwrap();
+    std::thread::scope(|s| {
+        for k in 0..8u8 {
+            let t = &target;
+            s.spawn(move || makrl_runner::write_atomic(t, &[k; 1000]).unwrap());
+        }
+    });
+    let bytes = std::fs::read(&target).unwrap();
+    assert_eq!(bytes.len(), 1000);
+    assert!(bytes.iter().all(|b| *b == bytes[0]), "one writer's content, whole");
+    assert_eq!(std::fs::read(&outside).unwrap(), b"untouched");
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "r.json" && n != "r.json.tmp")
+        .collect();
+    assert!(left.is_empty(), "temporaries left behind: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&outside);
+}
+
+/// An absurd `--jobs` is refused before any work, with exit code 2 and the limit named.
+#[test]
+fn too_many_jobs_are_refused_up_front() {
+    let out = std::env::temp_dir().join(format!("makrl-jobs-{}", std::process::id()));
+    let cfg = workspace().join("configs/simple_cooperation.toml");
+    let o = Command::new(env!("CARGO_BIN_EXE_makrl"))
+        .args(["run", "--quick", "--jobs", "100000", "--out"])
+        .arg(&out)
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--jobs") && stderr.contains("1024"), "{stderr}");
+    assert!(!out.exists());
+}
+
+/// A results folder held by a running makrl (its lock names a live pid) is refused at once
+/// with the holder named; a stale lock (its process is gone) is taken over; the lock is gone
+/// after a run.
+#[test]
+fn a_second_writer_on_one_results_folder_is_refused() {
+    let out = std::env::temp_dir().join(format!("makrl-lock-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(&out).unwrap();
+    let s = tiny().quick();
+    let opts = RunOptions::new(out.clone(), 1);
+    // this test's own process is alive: it stands for the other run
+    std::fs::write(out.join(".makrl-run.lock"), format!("{}\n", std::process::id())).unwrap();
+    let err = run_experiment(&s, &opts).unwrap_err().to_string();
+    assert!(err.contains("another makrl run") && err.contains(&std::process::id().to_string()), "{err}");
+    assert!(!out.join("tiny").exists(), "nothing computed");
+    // a pid that cannot be running: stale, taken over
+    std::fs::write(out.join(".makrl-run.lock"), "4294967295\n").unwrap();
+    run_experiment(&s, &opts).unwrap();
+    assert!(!out.join(".makrl-run.lock").exists(), "released after the run");
+    // shards of one run lock separately
+    let shard = makrl_runner::Shard::parse("1/2").unwrap();
+    std::fs::write(out.join(".makrl-run-shard-2-of-2.lock"), format!("{}\n", std::process::id())).unwrap();
+    let opts1 = RunOptions { shard: Some(shard), ..RunOptions::new(out.clone(), 1) };
+    run_experiment(&s, &opts1).unwrap();
+    let _ = std::fs::remove_dir_all(&out);
+}

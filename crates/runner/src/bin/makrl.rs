@@ -249,6 +249,13 @@ fn options<'a>(run: &RunArgs, progress: &'a Reporter) -> Result<RunOptions<'a>, 
     if jobs == 0 {
         return Err(RunnerError::Argument { argument: "--jobs".into(), message: "must be at least 1".into() }.into());
     }
+    if jobs > MAX_JOBS {
+        return Err(RunnerError::Argument {
+            argument: "--jobs".into(),
+            message: format!("{jobs} is more than {MAX_JOBS} worker threads (each repeat runs on one)"),
+        }
+        .into());
+    }
     let shard = run.shard.as_deref().map(Shard::parse).transpose()?;
     Ok(RunOptions { out: results_dir(run.out.as_ref(), run.quick), jobs, shard, progress: Some(progress) })
 }
@@ -447,6 +454,9 @@ fn run_files(
     reporter.log(&format!("finished in {:.1} s with {} jobs", reporter.start.elapsed().as_secs_f64(), opts.jobs));
     Ok(())
 }
+
+/// Most worker threads a run starts.
+const MAX_JOBS: usize = 1024;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
