@@ -192,8 +192,13 @@ impl Scenario {
 
     /// Read and parse a scenario file.
     pub fn load(path: &Path) -> Result<Self, RunnerError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| RunnerError::Io { path: path.to_path_buf(), source: e })?;
+        // an unreadable scenario file is bad input (exit code 2), like a malformed one
+        let text = std::fs::read_to_string(path).map_err(|e| RunnerError::Config {
+            path: path.to_path_buf(),
+            line: None,
+            key: None,
+            message: format!("cannot read the scenario file: {e}"),
+        })?;
         Self::parse(path, &text)
     }
 

@@ -484,3 +484,24 @@ fn a_second_writer_on_one_results_folder_is_refused() {
     run_experiment(&s, &opts1).unwrap();
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A missing or non-UTF-8 scenario file, or no scenario file at all, is bad input: exit code
+/// 2 with the file named, and `tables` with no files writes nothing.
+#[test]
+fn unreadable_or_missing_scenario_files_exit_with_code_2() {
+    let dir = std::env::temp_dir().join(format!("makrl-unreadable-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("binary.toml");
+    std::fs::write(&bad, b"\xff\xfe[environment]").unwrap();
+    for (path, what) in [(dir.join("missing.toml"), "missing.toml"), (bad, "binary.toml")] {
+        let o = Command::new(env!("CARGO_BIN_EXE_makrl")).arg("validate").arg(&path).output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{stderr}");
+        assert!(stderr.contains(what) && stderr.contains("cannot read"), "{stderr}");
+    }
+    let tables = dir.join("tables");
+    let o = Command::new(env!("CARGO_BIN_EXE_makrl")).arg("tables").arg("--tables").arg(&tables).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!tables.exists(), "no empty tables written");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -72,6 +72,7 @@ enum Command {
     /// and the per-episode figures. With `--shard`, only run the slice (no tables).
     Tables {
         /// The scenario files (one per environment).
+        #[arg(required = true)]
         scenarios: Vec<PathBuf>,
         #[command(flatten)]
         run: RunArgs,
@@ -84,6 +85,7 @@ enum Command {
     /// curves). With `--shard`, only run the slice.
     Suite {
         /// The suite's scenario files (one per task).
+        #[arg(required = true)]
         scenarios: Vec<PathBuf>,
         #[command(flatten)]
         run: RunArgs,
