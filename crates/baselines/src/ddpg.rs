@@ -10,7 +10,7 @@ use makrl_core::{
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
 use crate::mlp::{Activation, Cache, Mlp};
 use crate::noise::{Noise, NoiseKind};
-use crate::replay::{Replay, check_replay};
+use crate::replay::{Replay, check_hidden, check_replay};
 
 /// DDPG hyper-parameters.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -91,6 +91,8 @@ impl DdpgParams {
     pub fn check(self) -> Result<Self, LearnerError> {
         let c = ParamCheck::new("DDPG");
         check_replay(&c, self.update_every, self.batch_size, self.replay_capacity)?;
+        check_hidden(&c, "actor_hidden", &self.actor_hidden)?;
+        check_hidden(&c, "critic_hidden", &self.critic_hidden)?;
         c.discount("gamma", self.gamma)?;
         c.unit_interval("tau", self.tau)?;
         for (f, v) in [("actor_lr", self.actor_lr), ("critic_lr", self.critic_lr), ("action_clip", self.action_clip)] {

@@ -9,7 +9,7 @@ use makrl_core::{
 use rand::RngExt;
 
 use crate::mlp::{Activation, Adam, Cache, Grads, Mlp, huber, mse};
-use crate::replay::{Replay, check_replay};
+use crate::replay::{Replay, check_hidden, check_replay};
 
 /// The TD loss.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
@@ -101,9 +101,7 @@ impl DqnParams {
         for (f, v) in [("greedy_start", self.greedy_start), ("greedy_max", self.greedy_max), ("tau", self.tau)] {
             c.unit_interval(f, v)?;
         }
-        if self.hidden.contains(&0) {
-            return Err(c.error("hidden", "a layer has width 0").into());
-        }
+        check_hidden(&c, "hidden", &self.hidden)?;
         Ok(self)
     }
 }

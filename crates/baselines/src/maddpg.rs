@@ -11,7 +11,7 @@ use rand::RngExt;
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
 use crate::mlp::{Activation, Cache, Mlp, softmax_backward};
 use crate::noise::{Noise, NoiseKind};
-use crate::replay::{Replay, check_replay};
+use crate::replay::{Replay, check_hidden, check_replay};
 
 /// How an actor's output becomes the action vector.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -103,6 +103,8 @@ impl MaddpgParams {
     pub fn check(self) -> Result<Self, LearnerError> {
         let c = ParamCheck::new("MADDPG");
         check_replay(&c, self.update_every, self.batch_size, self.replay_capacity)?;
+        check_hidden(&c, "actor_hidden", &self.actor_hidden)?;
+        check_hidden(&c, "critic_hidden", &self.critic_hidden)?;
         c.discount("gamma", self.gamma)?;
         c.positive("lr", self.lr)?;
         c.unit_interval("tau", self.tau)?;

@@ -17,8 +17,37 @@ pub(crate) fn check_replay(
     if batch_size == 0 || replay_capacity < batch_size {
         return Err(c.error("batch_size", "must be ≥ 1 and at most replay_capacity"));
     }
+    if batch_size > MAX_BATCH {
+        return Err(c.error("batch_size", format!("{batch_size} is more than {MAX_BATCH}")));
+    }
+    if replay_capacity > MAX_REPLAY {
+        return Err(c.error("replay_capacity", format!("{replay_capacity} transitions are more than {MAX_REPLAY}")));
+    }
     Ok(())
 }
+
+/// Hidden widths: 1 to [`MAX_LAYERS`] layers, each 1 to [`MAX_WIDTH`] units.
+pub(crate) fn check_hidden(c: &ParamCheck, field: &'static str, widths: &[usize]) -> Result<(), ParamError> {
+    if widths.len() > MAX_LAYERS {
+        return Err(c.error(field, format!("{} hidden layers are more than {MAX_LAYERS}", widths.len())));
+    }
+    if widths.contains(&0) {
+        return Err(c.error(field, "a layer has width 0"));
+    }
+    match widths.iter().find(|w| **w > MAX_WIDTH) {
+        Some(w) => Err(c.error(field, format!("a layer of {w} units is wider than {MAX_WIDTH}"))),
+        None => Ok(()),
+    }
+}
+
+/// Largest minibatch.
+pub const MAX_BATCH: usize = 65_536;
+/// Largest replay memory, in transitions.
+pub const MAX_REPLAY: usize = 10_000_000;
+/// Most hidden layers of a network.
+pub const MAX_LAYERS: usize = 16;
+/// Widest hidden layer.
+pub const MAX_WIDTH: usize = 4096;
 
 /// A ring buffer of (s, a, r, s', terminal) with flat storage.
 #[derive(Clone, Debug)]

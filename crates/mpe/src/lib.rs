@@ -28,5 +28,5 @@ mod scenario;
 mod world;
 
 pub use env::{Core, DoneRule, Env, EnvConfig, MpeAction, MpeError, StepOutput};
-pub use scenario::{GuidedVariant, RewardVariant, Scenario};
+pub use scenario::{GuidedVariant, MAX_ENTITIES, RewardVariant, Scenario};
 pub use world::{AgentBody, EntityState, Integrator, LandmarkBody, Physics, World, WorldState, dist};

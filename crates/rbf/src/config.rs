@@ -112,6 +112,12 @@ impl RbfConfig {
         if self.n_rbf == 0 {
             return Err(RbfError::Shape { what: "n_rbf", message: "at least one RBF is needed".into() });
         }
+        if self.n_rbf > MAX_GRID_RBFS {
+            return Err(RbfError::Shape {
+                what: "n_rbf",
+                message: format!("{} RBFs are more than {MAX_GRID_RBFS} per bank", self.n_rbf),
+            });
+        }
         let (lo, hi) = self.centre_range;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return Err(RbfError::Shape { what: "centre_range", message: format!("({lo}, {hi}) is not an interval") });

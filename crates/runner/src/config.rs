@@ -79,6 +79,17 @@ impl ScenarioFile {
         if p.repeats == 0 {
             return Err(("protocol.repeats".into(), "must be at least 1".into()));
         }
+        for (key, value, limit) in [
+            ("protocol.repeats", p.repeats, MAX_REPEATS),
+            ("protocol.train_episodes", p.train_episodes, MAX_EPISODES),
+            ("protocol.test_episodes", p.test_episodes, MAX_EPISODES),
+            ("protocol.eval_episodes", p.eval_episodes, MAX_EPISODES),
+            ("environment.max_cycles", self.environment.max_cycles.unwrap_or(0), MAX_STEPS_PER_EPISODE),
+        ] {
+            if value > limit {
+                return Err((key.into(), format!("{value} is more than the limit of {limit}")));
+            }
+        }
         if p.train_episodes == 0 && p.test_episodes == 0 {
             return Err(("protocol".into(), "train_episodes and test_episodes are both 0: nothing to run".into()));
         }
@@ -115,6 +126,13 @@ impl ScenarioFile {
         Ok(())
     }
 }
+
+/// Most repeats a scenario file may ask for.
+pub const MAX_REPEATS: usize = 100_000;
+/// Most training, test or evaluation episodes per repeat.
+pub const MAX_EPISODES: usize = 10_000_000;
+/// Largest step cap.
+pub const MAX_STEPS_PER_EPISODE: usize = 10_000_000;
 
 /// Longest algorithm or scenario name.
 pub const MAX_NAME_LEN: usize = 64;

@@ -257,6 +257,16 @@ pub fn render_episode(
     episode: usize,
 ) -> Result<Vec<String>, crate::RunnerError> {
     let p = &scenario.file.protocol;
+    if repeat >= p.repeats {
+        return Err(crate::RunnerError::Argument {
+            argument: "--repeat".into(),
+            message: format!(
+                "{repeat} is past the last repeat (the protocol runs {} repeats, 0 to {})",
+                p.repeats,
+                p.repeats - 1
+            ),
+        });
+    }
     let total = p.train_episodes + p.test_episodes;
     if episode >= total {
         return Err(crate::RunnerError::Argument {

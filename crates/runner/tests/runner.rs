@@ -505,3 +505,20 @@ fn unreadable_or_missing_scenario_files_exit_with_code_2() {
     assert!(!tables.exists(), "no empty tables written");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `render` of a repeat the protocol does not run is refused (exit code 2) and draws nothing.
+#[test]
+fn render_refuses_a_repeat_that_never_ran() {
+    let out = std::env::temp_dir().join(format!("makrl-render-{}", std::process::id()));
+    let cfg = workspace().join("configs/simple_cooperation.toml");
+    let o = Command::new(env!("CARGO_BIN_EXE_makrl"))
+        .args(["render", "--quick", "--episode", "0", "--repeat", "7", "--out"])
+        .arg(&out)
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--repeat") && stderr.contains("2 repeats"), "{stderr}");
+    assert!(!out.exists());
+}

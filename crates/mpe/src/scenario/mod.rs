@@ -162,6 +162,9 @@ pub(crate) enum Kind {
     },
 }
 
+/// Most agents, and most landmarks, a scenario may have.
+pub const MAX_ENTITIES: usize = 256;
+
 impl Scenario {
     /// Check the parameters (counts ≥ 1 where needed, finite ratios).
     pub fn validate(&self) -> Result<(), String> {
@@ -181,6 +184,19 @@ impl Scenario {
                 return Err("simple_tag: num_good and num_adversaries must be at least 1".into());
             }
             _ => {}
+        }
+        let (agents, landmarks) = match *self {
+            Scenario::SimpleSpread { n, .. } => (n, n),
+            Scenario::SimpleAdversary { n, .. } => (n + 1, n),
+            Scenario::SimpleTag { num_good, num_adversaries, num_obstacles } => {
+                (num_good.saturating_add(num_adversaries), num_obstacles)
+            }
+            _ => (0, 0),
+        };
+        if agents > MAX_ENTITIES || landmarks > MAX_ENTITIES {
+            return Err(format!(
+                "{agents} agents and {landmarks} landmarks: at most {MAX_ENTITIES} of each (every step is quadratic in them)"
+            ));
         }
         Ok(())
     }
