@@ -252,8 +252,6 @@ impl Scenario {
             "parameters": resolved,
         })
         .to_string();
-        let h =
-            key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3));
-        format!("{h:016x}")
+        format!("{:016x}", crate::fnv1a(key.as_bytes()))
     }
 }

@@ -82,6 +82,44 @@ pub struct RepeatResult {
     /// Whether this is a `--quick` smoke run's result (never written over a full run's).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub quick: bool,
+    /// FNV-1a 64 of the result's compact JSON with this field empty ([`RepeatResult::sealed`]):
+    /// a file whose content was edited, copied or damaged no longer matches it.
+    #[serde(default)]
+    pub checksum: String,
+}
+
+impl RepeatResult {
+    /// The checksum of everything but the checksum.
+    fn payload_checksum(&self) -> String {
+        let mut unsealed = self.clone();
+        unsealed.checksum.clear();
+        let json = serde_json::to_vec(&unsealed).unwrap_or_default();
+        format!("{:016x}", crate::fnv1a(&json))
+    }
+
+    /// The result with its checksum set.
+    pub fn sealed(mut self) -> Self {
+        self.checksum = self.payload_checksum();
+        self
+    }
+
+    /// Why this result does not belong at (scenario, algorithm, repeat) with config hash
+    /// `hash`, or does not match its checksum; `None` when it does.
+    pub fn mismatch(&self, scenario: &str, algorithm: &str, repeat: usize, hash: &str) -> Option<String> {
+        if self.checksum != self.payload_checksum() {
+            return Some("its content does not match its checksum (edited or damaged)".into());
+        }
+        for (what, found, expected) in [
+            ("scenario", self.scenario.as_str(), scenario),
+            ("algorithm", self.algorithm.as_str(), algorithm),
+            ("config hash", self.config_hash.as_str(), hash),
+        ] {
+            if found != expected {
+                return Some(format!("it records {what} {found:?}, not {expected:?}"));
+            }
+        }
+        (self.repeat != repeat).then(|| format!("it records repeat {}, not {repeat}", self.repeat))
+    }
 }
 
 /// A learner's action as an MPE action. Continuous actors output [−1, 1]⁵ (tanh); the legacy
@@ -385,6 +423,8 @@ fn drive(
         evaluations,
         adversary: (0..env.num_agents()).map(|i| env.is_adversary(i)).collect(),
         quick: scenario.quick,
-    };
+        checksum: String::new(),
+    }
+    .sealed();
     Ok((result, frames))
 }

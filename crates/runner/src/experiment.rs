@@ -163,11 +163,46 @@ fn process_alive(pid: u32) -> bool {
     if cfg!(target_os = "linux") { Path::new(&format!("/proc/{pid}")).exists() } else { true }
 }
 
-/// A finished result whose config hash matches, if there is one.
-fn load_finished(path: &Path, hash: &str) -> Option<RepeatResult> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let r: RepeatResult = serde_json::from_str(&text).ok()?;
-    (r.config_hash == hash).then_some(r)
+/// What the result file at a work item's place holds.
+enum Stored {
+    /// No file: the repeat is to be computed.
+    Missing,
+    /// A result of this repeat with another config: recomputed (the config changed).
+    OtherConfig,
+    /// This repeat's result, verified.
+    Finished(Box<RepeatResult>),
+    /// A file that is not this repeat's result: damaged, edited or copied from elsewhere.
+    Foreign(String),
+}
+
+/// Read and verify the result file `path` of (scenario, algorithm, repeat).
+fn load_stored(path: &Path, scenario: &str, algorithm: &str, repeat: usize, hash: &str) -> Stored {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Stored::Missing,
+        Err(e) => return Stored::Foreign(format!("cannot be read: {e}")),
+    };
+    let r: RepeatResult = match serde_json::from_slice(&bytes) {
+        Ok(r) => r,
+        Err(e) => return Stored::Foreign(format!("is not a result file (truncated or damaged?): {e}")),
+    };
+    if let Some(why) = r.mismatch(scenario, algorithm, repeat, &r.config_hash) {
+        return Stored::Foreign(why);
+    }
+    if r.config_hash != hash { Stored::OtherConfig } else { Stored::Finished(Box::new(r)) }
+}
+
+/// The error for result files that are not what their place says, listed.
+fn foreign_files(problems: &[(PathBuf, String)]) -> RunnerError {
+    let list: Vec<String> = problems.iter().take(8).map(|(p, why)| format!("{}: {why}", p.display())).collect();
+    RunnerError::Incomplete {
+        message: format!(
+            "{} result file(s) do not match their place and are neither used nor overwritten; remove them to recompute those repeats:\n  {}{}",
+            problems.len(),
+            list.join("\n  "),
+            if problems.len() > 8 { "\n  …" } else { "" }
+        ),
+    }
 }
 
 /// Whether `path` holds a result of a full (not `--quick`) run, whatever its config.
@@ -263,6 +298,19 @@ pub fn run_experiments(
             });
         }
     }
+    // every stored result is verified before any work: a file that is not what its place says
+    // is reported, never silently recomputed or counted
+    let mut foreign = Vec::new();
+    for (si, _, algorithm, repeat) in &work {
+        let s = &scenarios[*si];
+        let path = result_path(&opts.out, &s.name, algorithm, *repeat);
+        if let Stored::Foreign(why) = load_stored(&path, &s.name, algorithm, *repeat, &s.config_hash(algorithm)) {
+            foreign.push((path, why));
+        }
+    }
+    if !foreign.is_empty() {
+        return Err(foreign_files(&foreign));
+    }
     // one writer per results folder (and shard), and a writable folder, before any work
     let _lock = RunLock::acquire(&opts.out, opts.shard)?;
     let pool = rayon::ThreadPoolBuilder::new()
@@ -278,11 +326,11 @@ pub fn run_experiments(
                 let name = scenario.name.as_str();
                 let path = result_path(&opts.out, name, algorithm, *repeat);
                 let hash = scenario.config_hash(algorithm);
-                if let Some(done) = load_finished(&path, &hash) {
+                if let Stored::Finished(done) = load_stored(&path, name, algorithm, *repeat, &hash) {
                     if let Some(pr) = opts.progress {
                         pr.repeat_started(name, algorithm, *repeat, episodes, true);
                     }
-                    return Ok((done, false));
+                    return Ok((*done, false));
                 }
                 if let Some(pr) = opts.progress {
                     pr.repeat_started(name, algorithm, *repeat, episodes, false);
@@ -331,13 +379,19 @@ pub fn run_experiments(
 pub fn collect_results(scenario: &Scenario, dirs: &[PathBuf], out: &Path) -> Result<Vec<RepeatResult>, RunnerError> {
     let mut results = Vec::new();
     let mut missing = Vec::new();
+    let mut foreign = Vec::new();
     for (algorithm, repeat) in work_list(scenario) {
         let hash = scenario.config_hash(&algorithm);
         let found = dirs.iter().find_map(|d| {
             let path = result_path(d, &scenario.name, &algorithm, repeat);
-            let bytes = std::fs::read(&path).ok()?;
-            let r: RepeatResult = serde_json::from_slice(&bytes).ok()?;
-            (r.config_hash == hash).then_some((r, bytes))
+            match load_stored(&path, &scenario.name, &algorithm, repeat, &hash) {
+                Stored::Finished(r) => Some((*r, std::fs::read(&path).ok()?)),
+                Stored::Foreign(why) => {
+                    foreign.push((path, why));
+                    None
+                }
+                Stored::Missing | Stored::OtherConfig => None,
+            }
         });
         match found {
             Some((r, bytes)) => {
@@ -349,6 +403,9 @@ pub fn collect_results(scenario: &Scenario, dirs: &[PathBuf], out: &Path) -> Res
             }
             None => missing.push(format!("{algorithm} repeat {repeat}")),
         }
+    }
+    if !foreign.is_empty() {
+        return Err(foreign_files(&foreign));
     }
     if !missing.is_empty() {
         return Err(RunnerError::Incomplete {

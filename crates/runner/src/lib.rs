@@ -18,6 +18,11 @@ pub(crate) mod reference;
 
 use std::path::PathBuf;
 
+/// FNV-1a, 64 bits: the resume hash and the result checksums.
+pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
 pub use algorithms::{
     AlgorithmConfig, BaselinePreset, EstimatorOverride, GridOverride, KalmanPreset, LearnerKind, LearnerParams,
     PresetName, ReplayOverrides, SrOverrides, TdOverrides, replay_warm_up,

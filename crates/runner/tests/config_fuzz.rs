@@ -64,7 +64,10 @@ fn mutation() -> impl Strategy<Value = Mutation> {
 
 fn apply(text: &str, m: &Mutation) -> String {
     let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
-    let n = lines.len().max(1);
+    let n = lines.len();
+    if n == 0 {
+        return text.to_owned();
+    }
     match *m {
         Mutation::DeleteLine(i) => {
             lines.remove(i % n);
@@ -97,7 +100,13 @@ fn apply(text: &str, m: &Mutation) -> String {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 768, ..ProptestConfig::default() })]
+    // a fixed seed: the same 768 cases on every run and machine
+    #![proptest_config(ProptestConfig {
+        cases: 768,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20261216),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn mutated_configs_never_panic_and_errors_point_at_the_input(

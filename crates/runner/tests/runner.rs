@@ -522,3 +522,49 @@ fn render_refuses_a_repeat_that_never_ran() {
     assert!(stderr.contains("--repeat") && stderr.contains("2 repeats"), "{stderr}");
     assert!(!out.exists());
 }
+
+/// Result files verify themselves: a copy of repeat 0 over repeat 1, an edited `algorithm`
+/// field, a flipped digit or a truncated file is reported by resume and by `tables` (named,
+/// not recomputed, not counted); removing it recomputes that repeat only; a changed config
+/// still recomputes silently.
+#[test]
+fn damaged_or_misplaced_result_files_are_reported_not_used() {
+    let out = std::env::temp_dir().join(format!("makrl-verify-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let s = tiny().quick();
+    let opts = RunOptions::new(out.clone(), 1);
+    let (first, _) = run_experiment(&s, &opts).unwrap();
+    let dir = out.join("tiny/dqn");
+    let (r0, r1) = (dir.join("repeat_000.json"), dir.join("repeat_001.json"));
+    let original = std::fs::read_to_string(&r1).unwrap();
+    type Edit<'a> = Box<dyn Fn(&str) -> String + 'a>;
+    let edits: [(&str, Edit); 4] = [
+        ("copied", Box::new(|_| std::fs::read_to_string(&r0).unwrap())),
+        ("moved", Box::new(|t: &str| t.replacen("\"algorithm\": \"dqn\"", "\"algorithm\": \"maddpg\"", 1))),
+        (
+            "flipped",
+            Box::new(|t: &str| {
+                // one digit of the first episode's step count
+                let at = t.find("\"steps\": ").unwrap() + "\"steps\": ".len();
+                let d = t.as_bytes()[at] - b'0';
+                format!("{}{}{}", &t[..at], (d + 1) % 10, &t[at + 1..])
+            }),
+        ),
+        ("truncated", Box::new(|t: &str| t[..t.len() / 2].to_string())),
+    ];
+    for (what, edit) in &edits {
+        let damaged = edit(&original);
+        assert_ne!(damaged, original, "{what}: the edit changed nothing");
+        std::fs::write(&r1, &damaged).unwrap();
+        let err = run_experiment(&s, &opts).unwrap_err().to_string();
+        assert!(err.contains("repeat_001.json") && err.contains("do not match"), "{what}: {err}");
+        assert_eq!(std::fs::read_to_string(&r1).unwrap(), damaged, "{what}: the file is left as it was");
+        let err = makrl_runner::collect_results(&s, std::slice::from_ref(&out), &out).unwrap_err().to_string();
+        assert!(err.contains("repeat_001.json"), "{what}: tables: {err}");
+    }
+    std::fs::remove_file(&r1).unwrap();
+    let (again, computed) = run_experiment(&s, &opts).unwrap();
+    assert_eq!(computed, 1);
+    assert_eq!(first, again);
+    let _ = std::fs::remove_dir_all(&out);
+}
