@@ -377,6 +377,28 @@ pub fn run_experiments(
 /// into `out` (atomically) so that it holds what one unsharded run would have written.
 /// Every missing or stale repeat is listed in the error.
 pub fn collect_results(scenario: &Scenario, dirs: &[PathBuf], out: &Path) -> Result<Vec<RepeatResult>, RunnerError> {
+    // everything is verified before anything is written: a failed merge leaves `out` as it was
+    let found = gather_results(scenario, dirs)?;
+    let mut results = Vec::with_capacity(found.len());
+    for (r, bytes) in found {
+        let target = result_path(out, &scenario.name, &r.algorithm, r.repeat);
+        if std::fs::read(&target).ok().as_deref() != Some(&bytes[..]) {
+            write_atomic(&target, &bytes)?;
+        }
+        results.push(r);
+    }
+    Ok(results)
+}
+
+/// Check that `dirs` hold every repeat of `scenario`, verified, without writing anything (what
+/// [`collect_results`] checks first; `aggregate` checks every scenario before merging any).
+pub fn check_results(scenario: &Scenario, dirs: &[PathBuf]) -> Result<(), RunnerError> {
+    gather_results(scenario, dirs).map(|_| ())
+}
+
+/// Every repeat of `scenario` from the first of `dirs` that holds it, verified, with the file's
+/// bytes; an error lists the missing repeats or the files that do not match their place.
+fn gather_results(scenario: &Scenario, dirs: &[PathBuf]) -> Result<Vec<(RepeatResult, Vec<u8>)>, RunnerError> {
     let mut results = Vec::new();
     let mut missing = Vec::new();
     let mut foreign = Vec::new();
@@ -394,13 +416,7 @@ pub fn collect_results(scenario: &Scenario, dirs: &[PathBuf], out: &Path) -> Res
             }
         });
         match found {
-            Some((r, bytes)) => {
-                let target = result_path(out, &scenario.name, &algorithm, repeat);
-                if std::fs::read(&target).ok().as_deref() != Some(&bytes[..]) {
-                    write_atomic(&target, &bytes)?;
-                }
-                results.push(r);
-            }
+            Some(found) => results.push(found),
             None => missing.push(format!("{algorithm} repeat {repeat}")),
         }
     }

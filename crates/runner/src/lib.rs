@@ -30,8 +30,8 @@ pub use algorithms::{
 pub use config::{Protocol, Scenario, ScenarioFile};
 pub use episode::{EpisodeRecord, EvalPoint, RepeatResult, render_episode, run_repeat, run_repeat_observed};
 pub use experiment::{
-    PaperValues, Progress, RunOptions, Shard, Summary, collect_results, paper_tables, run_experiment, run_experiments,
-    summarise, summary_markdown, work_list, write_atomic,
+    PaperValues, Progress, RunOptions, Shard, Summary, check_results, collect_results, paper_tables, run_experiment,
+    run_experiments, summarise, summary_markdown, work_list, write_atomic,
 };
 pub use figures::{write_figures, write_learning_curves};
 pub use learners::build_learner;

@@ -568,3 +568,21 @@ fn damaged_or_misplaced_result_files_are_reported_not_used() {
     assert_eq!(first, again);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A merge that fails (repeats missing) writes nothing: the found repeats are not copied.
+#[test]
+fn a_failed_merge_leaves_the_output_untouched() {
+    let root = std::env::temp_dir().join(format!("makrl-merge-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let s = tiny().quick();
+    let half = root.join("shard1");
+    let opts =
+        RunOptions { shard: Some(makrl_runner::Shard::parse("1/2").unwrap()), ..RunOptions::new(half.clone(), 1) };
+    run_experiment(&s, &opts).unwrap();
+    let merged = root.join("merged");
+    let err = makrl_runner::collect_results(&s, std::slice::from_ref(&half), &merged).unwrap_err().to_string();
+    assert!(err.contains("missing"), "{err}");
+    assert!(!merged.exists(), "a failed merge wrote into its output");
+    assert!(makrl_runner::check_results(&s, std::slice::from_ref(&half)).is_err());
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -394,9 +394,14 @@ fn execute(command: Command) -> Result<(), Failure> {
             let mut envs = Vec::new();
             let mut loaded = Vec::new();
             for path in &scenarios {
-                let s = load(path, quick)?;
-                envs.push((s.name.clone(), collect_results(&s, &dirs, &out)?));
-                loaded.push(s);
+                loaded.push(load(path, quick)?);
+            }
+            // every scenario complete and verified before anything is merged
+            for s in &loaded {
+                makrl_runner::check_results(s, &dirs)?;
+            }
+            for s in &loaded {
+                envs.push((s.name.clone(), collect_results(s, &dirs, &out)?));
             }
             reporter.log(&format!("merged {} folders into {}", dirs.len(), out.display()));
             write_outputs(&envs, &loaded, &tables, quick, if suite { Pages::Suite } else { Pages::Paper }, &reporter)?;
