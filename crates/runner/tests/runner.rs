@@ -441,19 +441,30 @@ fn atomic_writes_use_private_temporaries() {
     let _ = std::fs::remove_file(&outside);
 }
 
+/// Run the `makrl` binary with `args`, assert that it refuses them with exit code 2 and no
+/// panic, and return its stderr.
+fn makrl_refuses(args: &[&std::ffi::OsStr]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_makrl")).args(args).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
 /// An absurd `--jobs` is refused before any work, with exit code 2 and the limit named.
 #[test]
 fn too_many_jobs_are_refused_up_front() {
     let out = std::env::temp_dir().join(format!("makrl-jobs-{}", std::process::id()));
     let cfg = workspace().join("configs/simple_cooperation.toml");
-    let o = Command::new(env!("CARGO_BIN_EXE_makrl"))
-        .args(["run", "--quick", "--jobs", "100000", "--out"])
-        .arg(&out)
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let stderr = makrl_refuses(&[
+        "run".as_ref(),
+        "--quick".as_ref(),
+        "--jobs".as_ref(),
+        "100000".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        cfg.as_os_str(),
+    ]);
     assert!(stderr.contains("--jobs") && stderr.contains("1024"), "{stderr}");
     assert!(!out.exists());
 }
@@ -494,14 +505,11 @@ fn unreadable_or_missing_scenario_files_exit_with_code_2() {
     let bad = dir.join("binary.toml");
     std::fs::write(&bad, b"\xff\xfe[environment]").unwrap();
     for (path, what) in [(dir.join("missing.toml"), "missing.toml"), (bad, "binary.toml")] {
-        let o = Command::new(env!("CARGO_BIN_EXE_makrl")).arg("validate").arg(&path).output().unwrap();
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{stderr}");
+        let stderr = makrl_refuses(&["validate".as_ref(), path.as_os_str()]);
         assert!(stderr.contains(what) && stderr.contains("cannot read"), "{stderr}");
     }
     let tables = dir.join("tables");
-    let o = Command::new(env!("CARGO_BIN_EXE_makrl")).arg("tables").arg("--tables").arg(&tables).output().unwrap();
-    assert_eq!(o.status.code(), Some(2));
+    makrl_refuses(&["tables".as_ref(), "--tables".as_ref(), tables.as_os_str()]);
     assert!(!tables.exists(), "no empty tables written");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -511,14 +519,10 @@ fn unreadable_or_missing_scenario_files_exit_with_code_2() {
 fn render_refuses_a_repeat_that_never_ran() {
     let out = std::env::temp_dir().join(format!("makrl-render-{}", std::process::id()));
     let cfg = workspace().join("configs/simple_cooperation.toml");
-    let o = Command::new(env!("CARGO_BIN_EXE_makrl"))
-        .args(["render", "--quick", "--episode", "0", "--repeat", "7", "--out"])
-        .arg(&out)
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let args = ["render", "--quick", "--episode", "0", "--repeat", "7", "--out"];
+    let mut args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_ref()).collect();
+    args.extend([out.as_os_str(), cfg.as_os_str()]);
+    let stderr = makrl_refuses(&args);
     assert!(stderr.contains("--repeat") && stderr.contains("2 repeats"), "{stderr}");
     assert!(!out.exists());
 }
