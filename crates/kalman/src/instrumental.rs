@@ -53,14 +53,7 @@ impl IvGain {
     /// r + hᵀPz. Changes nothing but the scratch.
     fn prepare(&mut self, z: &[f64], h: &[f64], r: f64) -> Result<f64, KalmanError> {
         let n = self.dim();
-        for (what, v) in [("instrument z", z), ("regressor h", h)] {
-            if v.len() != n {
-                return Err(KalmanError::Dimension { what, expected: n, got: v.len() });
-            }
-            if !v.iter().all(|x| x.is_finite()) {
-                return Err(KalmanError::NonFinite { what });
-            }
-        }
+        check_pair(n, z, h)?;
         check_noise(r)?;
         self.nz_z.clear();
         self.nz_z.extend((0..n).filter(|&i| z[i] != 0.0));
@@ -104,6 +97,18 @@ impl IvGain {
         }
     }
 
+    /// P ← P / β: forgetting as a true factor on A = P⁻¹ (A ← βA).
+    fn forget(&mut self, beta: f64) -> Result<(), KalmanError> {
+        crate::posterior::check_forgetting(beta)?;
+        if beta != 1.0 {
+            let c = 1.0 / beta;
+            for j in 0..self.dim() {
+                self.p.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= c);
+            }
+        }
+        Ok(())
+    }
+
     fn validate(&self) -> Result<(), KalmanError> {
         if (0..self.dim()).all(|j| self.p.col_as_slice(j).iter().all(|x| x.is_finite())) {
             Ok(())
@@ -116,6 +121,19 @@ impl IvGain {
         let n = self.dim();
         (n * n + 2 * n) * 8 + 2 * n * std::mem::size_of::<usize>()
     }
+}
+
+/// z and h of length `n` with finite entries.
+pub(crate) fn check_pair(n: usize, z: &[f64], h: &[f64]) -> Result<(), KalmanError> {
+    for (what, v) in [("instrument z", z), ("regressor h", h)] {
+        if v.len() != n {
+            return Err(KalmanError::Dimension { what, expected: n, got: v.len() });
+        }
+        if !v.iter().all(|x| x.is_finite()) {
+            return Err(KalmanError::NonFinite { what });
+        }
+    }
+    Ok(())
 }
 
 /// Recursive instrumental-variable estimation of θ in y = hᵀθ + v with instrument z:
@@ -172,6 +190,11 @@ impl InstrumentalRls {
     /// P ← P + q I (forgetting, the analogue of F = I, Q = q I).
     pub fn predict_identity(&mut self, q: f64) -> Result<(), KalmanError> {
         self.gain.predict(1.0, q)
+    }
+
+    /// P ← P / β (0 < β ≤ 1): exponential forgetting of every past step, A ← βA.
+    pub fn forget(&mut self, beta: f64) -> Result<(), KalmanError> {
+        self.gain.forget(beta)
     }
 
     /// One update with instrument `z`, regressor `h`, measurement `y` and noise `r`. The zero
@@ -270,6 +293,11 @@ impl InstrumentalSr {
         Ok(())
     }
 
+    /// P ← P / β (0 < β ≤ 1): exponential forgetting of every past step, A ← βA.
+    pub fn forget(&mut self, beta: f64) -> Result<(), KalmanError> {
+        self.gain.forget(beta)
+    }
+
     /// One update with instrument `z`, regressor `g`, target `phi` and noise `r`; zero entries
     /// of z and g are skipped. On error (sizes, non-finite input, r + gᵀPz ≤ 0) nothing changes.
     pub fn update(&mut self, z: &[f64], g: &[f64], phi: &[f64], r: f64) -> Result<IvSrUpdate, KalmanError> {
@@ -325,13 +353,13 @@ impl InstrumentalSr {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
 
     /// Solve A x = b by Gaussian elimination with partial pivoting (test reference).
     #[allow(clippy::needless_range_loop)]
-    fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+    pub(crate) fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
         let n = b.len();
         for c in 0..n {
             let piv = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs())).unwrap();
@@ -388,7 +416,7 @@ mod tests {
     }
 
     /// A block-sparse LSTD-like pair (z = φ(s,a), g = φ(s,a) − γφ(s′,a′)) over `block`-sized blocks.
-    fn lstd_pair(rng: &mut rand_pcg::Pcg64, n: usize, block: usize, gamma: f64) -> (Vec<f64>, Vec<f64>) {
+    pub(crate) fn lstd_pair(rng: &mut rand_pcg::Pcg64, n: usize, block: usize, gamma: f64) -> (Vec<f64>, Vec<f64>) {
         let (act, act_next) = (rng.random_range(0..n / block), rng.random_range(0..n / block));
         let mut z = vec![0.0; n];
         let mut g = vec![0.0; n];

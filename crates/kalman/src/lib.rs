@@ -12,6 +12,8 @@
 //!   O(L²) instead of the O(L⁴)–O(L⁶) dense filter over vec(M);
 //! * [`InstrumentalRls`]: recursive instrumental-variable least squares, the TD fixed point
 //!   (recursive LSTD) as an alternative to the Kalman update's Bellman-residual solution;
+//! * [`LstdPosterior`] and [`SandwichMeat`]: a posterior at the TD fixed point, the
+//!   instrumental estimate with its sandwich covariance Σ = P C Pᵀ kept by rank-one updates;
 //! * [`DenseSrReference`]: that dense filter, H = gᵀ ⊗ I, for tests and benchmarks only.
 //!
 //! Hot paths write into buffers sized when the filter is built, so a step never allocates.
@@ -36,6 +38,7 @@ mod instrumental;
 pub mod kernels;
 mod matrix_normal;
 mod packed;
+mod posterior;
 
 pub use dense_sr::{DenseSrReference, kron_gt_identity};
 pub use error::KalmanError;
@@ -46,6 +49,7 @@ pub use gaussian::{
 pub use instrumental::{InstrumentalRls, InstrumentalSr, IvSrUpdate, IvUpdate};
 pub use matrix_normal::{MatrixNormal, SrProjection, SrUpdate};
 pub use packed::PackedSym;
+pub use posterior::{LstdPosterior, PosteriorStep, SandwichMeat};
 
 /// Re-export of the faer version this crate is built on.
 pub use faer;
