@@ -41,6 +41,13 @@ pub enum ActionRule {
     /// Thompson sampling: a draw of the value weights from their posterior, then greedy under
     /// the draw (item 1 P).
     Thompson,
+    /// Episode-level posterior sampling (RLSVI; Osband, Van Roy & Wen 2016): value weights
+    /// drawn once per training episode from the posterior, with the standard deviation scaled
+    /// by `scale`, and greedy under that draw for the whole episode.
+    PosteriorSampling {
+        /// The factor on the posterior's standard deviation (1: the posterior itself).
+        scale: f64,
+    },
     /// Boltzmann (softmax) exploration: a drawn with probability ∝ exp(Q̂(s, a) / T).
     Boltzmann {
         /// The temperature T > 0 (T → 0 is greedy, T → ∞ uniform).
@@ -67,6 +74,7 @@ enum ActionRuleForm {
     InfoGain {},
     Ucb { beta: f64, half_life: f64 },
     Thompson {},
+    PosteriorSampling { scale: f64 },
     Boltzmann { temperature: f64 },
     EpsilonGreedy { epsilon: f64, min_epsilon: f64, decay: f64 },
 }
@@ -78,6 +86,7 @@ impl From<ActionRuleForm> for ActionRule {
             ActionRuleForm::InfoGain {} => ActionRule::InfoGain,
             ActionRuleForm::Ucb { beta, half_life } => ActionRule::Ucb { beta, half_life },
             ActionRuleForm::Thompson {} => ActionRule::Thompson,
+            ActionRuleForm::PosteriorSampling { scale } => ActionRule::PosteriorSampling { scale },
             ActionRuleForm::Boltzmann { temperature } => ActionRule::Boltzmann { temperature },
             ActionRuleForm::EpsilonGreedy { epsilon, min_epsilon, decay } => {
                 ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay }
@@ -93,6 +102,7 @@ impl From<ActionRule> for ActionRuleForm {
             ActionRule::InfoGain => ActionRuleForm::InfoGain {},
             ActionRule::Ucb { beta, half_life } => ActionRuleForm::Ucb { beta, half_life },
             ActionRule::Thompson => ActionRuleForm::Thompson {},
+            ActionRule::PosteriorSampling { scale } => ActionRuleForm::PosteriorSampling { scale },
             ActionRule::Boltzmann { temperature } => ActionRuleForm::Boltzmann { temperature },
             ActionRule::EpsilonGreedy { epsilon, min_epsilon, decay } => {
                 ActionRuleForm::EpsilonGreedy { epsilon, min_epsilon, decay }
@@ -128,6 +138,7 @@ impl ActionRule {
             ActionRule::InfoGain => "info-gain",
             ActionRule::Ucb { .. } => "ucb",
             ActionRule::Thompson => "thompson",
+            ActionRule::PosteriorSampling { .. } => "posterior-sampling",
             ActionRule::Boltzmann { .. } => "boltzmann",
             ActionRule::EpsilonGreedy { .. } => "epsilon-greedy",
         }
@@ -176,6 +187,14 @@ impl ActionRule {
                 }
             }
             ActionRule::Thompson => {
+                if !model.posterior_draw {
+                    return Err(needs("a posterior covariance to draw from"));
+                }
+            }
+            ActionRule::PosteriorSampling { scale } => {
+                if !(scale.is_finite() && scale >= 0.0) {
+                    return Err(format!("posterior-sampling.scale = {scale} must be a non-negative number"));
+                }
                 if !model.posterior_draw {
                     return Err(needs("a posterior covariance to draw from"));
                 }
@@ -236,6 +255,18 @@ pub trait ValueModel {
     fn greedy_under_posterior_draw(&mut self, _s: &[f64], _rng: &mut MakrlRng) -> Result<usize, LearnerError> {
         Err(LearnerError::Unsupported("this learner's estimator has no posterior to draw from".into()))
     }
+
+    /// Draw the episode's value weights from the posterior, with its standard deviation
+    /// scaled by `scale`, for [`greedy_under_episode_draw`](Self::greedy_under_episode_draw).
+    fn redraw_episode_weights(&mut self, _scale: f64, _rng: &mut MakrlRng) -> Result<(), LearnerError> {
+        Err(LearnerError::Unsupported("this learner's estimator has no posterior to draw from".into()))
+    }
+
+    /// argmax_a Q(s, a) under the weights of the last
+    /// [`redraw_episode_weights`](Self::redraw_episode_weights).
+    fn greedy_under_episode_draw(&mut self, _s: &[f64]) -> Result<usize, LearnerError> {
+        Err(LearnerError::Unsupported("this learner's estimator has no posterior to draw from".into()))
+    }
 }
 
 /// A learner's exploration state: the rule, its random stream, the paper rule's tie count
@@ -247,6 +278,8 @@ pub struct Explorer {
     decisions: u64,
     ties: u64,
     last_tie: Option<bool>,
+    /// a training episode began and the episode-level draw is still to be made
+    episode_draw_due: bool,
     scores: Vec<f64>,
     variances: Vec<f64>,
     next_obs: Vec<f64>,
@@ -262,6 +295,7 @@ impl Explorer {
             decisions: 0,
             ties: 0,
             last_tie: None,
+            episode_draw_due: true,
             scores: vec![0.0; n_actions],
             variances: vec![0.0; n_actions],
             next_obs: vec![0.0; obs_dim],
@@ -282,6 +316,14 @@ impl Explorer {
     /// once taken).
     pub fn take_last_tie(&mut self) -> Option<bool> {
         self.last_tie.take()
+    }
+
+    /// Mark the start of an episode: the next training decision of
+    /// [`ActionRule::PosteriorSampling`] first draws the episode's weights.
+    pub fn begin_episode(&mut self, mode: Mode) {
+        if mode == Mode::Train {
+            self.episode_draw_due = true;
+        }
     }
 
     /// Bytes of scratch held.
@@ -360,6 +402,14 @@ impl Explorer {
             }
             // item 1 P: weights drawn from the posterior, greedy under the draw
             ActionRule::Thompson => model.greedy_under_posterior_draw(s, &mut self.rng)?,
+            // RLSVI: one draw per training episode, greedy under it
+            ActionRule::PosteriorSampling { scale } => {
+                if self.episode_draw_due {
+                    model.redraw_episode_weights(scale, &mut self.rng)?;
+                    self.episode_draw_due = false;
+                }
+                model.greedy_under_episode_draw(s)?
+            }
             // softmax over Q̂ / T, drawn by inverting the cumulative distribution
             ActionRule::Boltzmann { temperature } => {
                 model.q_values(s, &mut self.scores)?;
@@ -569,6 +619,61 @@ mod tests {
         let parsed: ActionRule = toml::from_str("rule = \"boltzmann\"\ntemperature = 0.5").unwrap();
         assert_eq!(parsed, ActionRule::Boltzmann { temperature: 0.5 });
         assert_eq!(toml::to_string(&parsed).unwrap().trim(), "rule = \"boltzmann\"\ntemperature = 0.5");
+    }
+
+    /// A model whose episode draw is a scaled normal per action; counts its draws.
+    #[derive(Default)]
+    struct EpisodeToy {
+        draw: Vec<f64>,
+        draws: usize,
+    }
+
+    impl ValueModel for EpisodeToy {
+        fn greedy(&mut self, _s: &[f64]) -> Result<usize, LearnerError> {
+            Ok(1)
+        }
+        fn q_values(&mut self, _s: &[f64], q: &mut [f64]) -> Result<(), LearnerError> {
+            q.fill(0.0);
+            Ok(())
+        }
+        fn td_feature_sq_norm(&mut self, _: &[f64], _: usize, _: &[f64], _: bool) -> Result<f64, LearnerError> {
+            Ok(0.0)
+        }
+        fn cuts_bootstrap_at_done(&self) -> bool {
+            false
+        }
+        fn redraw_episode_weights(&mut self, scale: f64, rng: &mut MakrlRng) -> Result<(), LearnerError> {
+            self.draw = [1.0, 3.0, 2.0].iter().map(|q| q + scale * crate::standard_normal(rng)).collect();
+            self.draws += 1;
+            Ok(())
+        }
+        fn greedy_under_episode_draw(&mut self, _s: &[f64]) -> Result<usize, LearnerError> {
+            Ok(argmax_with_tie(&self.draw).0)
+        }
+    }
+
+    /// Posterior sampling draws once per training episode (not per step, not in test
+    /// episodes), acts greedily under the draw all episode, and scale 0 is greedy on Q̂.
+    #[test]
+    fn posterior_sampling_draws_once_per_training_episode() {
+        let mut ex = Explorer::new(ActionRule::PosteriorSampling { scale: 10.0 }, 3, 1, SeedTree::new(4).rng());
+        let mut model = EpisodeToy::default();
+        let mut seen = Vec::new();
+        for episode in 0..40 {
+            ex.begin_episode(if episode % 4 == 3 { Mode::Test } else { Mode::Train });
+            let actions: Vec<usize> = (0..5).map(|_| ex.choose(&mut model, &[0.0], ctx(None), 0).unwrap()).collect();
+            assert!(actions.iter().all(|a| *a == actions[0]), "one draw per episode: {actions:?}");
+            seen.push(actions[0]);
+        }
+        assert_eq!(model.draws, 30, "one draw per training episode");
+        assert!((0..3).all(|k| seen.contains(&k)), "{seen:?}");
+        let mut greedy = Explorer::new(ActionRule::PosteriorSampling { scale: 0.0 }, 3, 1, SeedTree::new(4).rng());
+        assert_eq!(greedy.choose(&mut model, &[0.0], ctx(None), 0).unwrap(), 1);
+        assert!(ActionRule::PosteriorSampling { scale: 1.0 }.check(POINT).is_err());
+        assert!(ActionRule::PosteriorSampling { scale: -1.0 }.check(FULL).is_err());
+        let parsed: ActionRule = toml::from_str("rule = \"posterior-sampling\"\nscale = 0.5").unwrap();
+        assert_eq!(parsed, ActionRule::PosteriorSampling { scale: 0.5 });
+        assert!(toml::from_str::<ActionRule>("rule = \"posterior-sampling\"").is_err(), "scale is required");
     }
 
     #[test]

@@ -67,6 +67,11 @@ impl ParamCheck {
         if (0.0..=1.0).contains(&v) { Ok(()) } else { self.fail(field, format!("{v} is outside [0, 1]")) }
     }
 
+    /// A forgetting factor in (0, 1].
+    pub fn forgetting(&self, field: &'static str, v: f64) -> Result<(), ParamError> {
+        if v > 0.0 && v <= 1.0 { Ok(()) } else { self.fail(field, format!("{v} is outside (0, 1]")) }
+    }
+
     /// A non-empty set of positive noise variances.
     pub fn noise_set(&self, field: &'static str, set: &[f64]) -> Result<(), ParamError> {
         if set.is_empty() {

@@ -49,7 +49,11 @@ pub use gaussian::{
 pub use instrumental::{InstrumentalRls, InstrumentalSr, IvSrUpdate, IvUpdate};
 pub use matrix_normal::{MatrixNormal, SrProjection, SrUpdate};
 pub use packed::PackedSym;
-pub use posterior::{LstdPosterior, PosteriorStep, SandwichMeat};
+pub use posterior::{LstdPosterior, PosteriorStep, SandwichMeat, robust};
+
+/// The per-step diagnostic a learner sets to 1 when its posterior skipped a step for a
+/// non-positive denominator ([`PosteriorStep::Skipped`]).
+pub const SKIPPED_STEP_DIAGNOSTIC: &str = "posterior_skipped_step";
 
 /// Re-export of the faer version this crate is built on.
 pub use faer;

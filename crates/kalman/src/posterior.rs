@@ -13,8 +13,14 @@
 //! With z = h (ordinary regression) and wₜ = 1/r this is exactly the Bayesian posterior
 //! covariance P of the Kalman update, so Σ generalises it to the instrumental (TD fixed point)
 //! case. Unknown vₜ² is replaced by the squared innovation eₜ² = (yₜ − hₜᵀθ̂ₜ₋₁)², the
-//! heteroscedasticity-robust (Eicker–Huber–White) form built from recursive residuals, which is
-//! slightly conservative because eₜ also carries the estimate's own error.
+//! heteroscedasticity-robust (Eicker–Huber–White) form built from recursive residuals, each a
+//! prediction from the data before it (like the jackknife's HC3, it errs wide when few data
+//! are in; the a-posteriori residual (yₜ − hₜᵀθ̂ₜ)² errs narrow, which is worse for
+//! exploration). A pooled estimate (one noise variance for every step, e.g. an MMAE bank's)
+//! gives the homoscedastic posterior instead, which is what exploration wants with few data
+//! (makrl-runner's tests/posterior_bandit.rs). On a policy-evaluation chain the 95 % intervals
+//! cover the true values for 96.6 % (robust) and 97.4 % (pooled) of 2048 (state, seed) pairs
+//! (tests/calibration.rs).
 //!
 //! [`SandwichMeat`] keeps C as a lower Cholesky factor R (C = s · R Rᵀ with a scalar s) under
 //! rank-one updates, so nothing is ever factorised from scratch: a step costs O((L − k)²) for
@@ -275,9 +281,17 @@ impl LstdPosterior {
     }
 
     /// Forget (β), then the LSTD step with instrument `z`, regressor `h` and target `y`, then
-    /// C += (e/r)² z zᵀ with the innovation e = y − hᵀθ̂. Bad input (sizes, non-finite values)
-    /// is an error that changes nothing.
-    pub fn update(&mut self, z: &[f64], h: &[f64], y: f64) -> Result<PosteriorStep, KalmanError> {
+    /// C += (v̂²/r²) z zᵀ with v̂² = `noise(e)` the noise variance estimated at the innovation
+    /// e = y − hᵀθ̂: [`robust`] (v̂² = e², module docs), or a pooled estimate such as an MMAE
+    /// bank's (then Σ is the Bayesian posterior of regression when z = h and v̂² = r). Bad
+    /// input (sizes, non-finite values) is an error that changes nothing.
+    pub fn update(
+        &mut self,
+        z: &[f64],
+        h: &[f64],
+        y: f64,
+        noise: impl FnOnce(f64) -> f64,
+    ) -> Result<PosteriorStep, KalmanError> {
         check_pair(self.dim(), z, h)?;
         if !y.is_finite() {
             return Err(KalmanError::NonFinite { what: "measurement y" });
@@ -288,8 +302,7 @@ impl LstdPosterior {
         }
         match self.estimate.update(z, h, y, self.r) {
             Ok(step) => {
-                let e = step.innovation / self.r;
-                self.meat.add(z, e * e)?;
+                self.meat.add(z, noise(step.innovation) / (self.r * self.r))?;
                 Ok(PosteriorStep::Applied(step))
             }
             Err(KalmanError::NonPositiveInnovationVariance { s }) => {
@@ -332,6 +345,11 @@ impl LstdPosterior {
     }
 }
 
+/// The robust noise estimate of [`LstdPosterior::update`]: the squared innovation.
+pub fn robust(innovation: f64) -> f64 {
+    innovation * innovation
+}
+
 /// 0 < β ≤ 1.
 pub(crate) fn check_forgetting(beta: f64) -> Result<(), KalmanError> {
     if beta > 0.0 && beta <= 1.0 {
@@ -371,7 +389,7 @@ mod tests {
             for _ in 0..150 {
                 let (z, h) = lstd_pair(&mut rng, n, block, gamma);
                 let y = rng.random_range(-3.0..3.0);
-                let PosteriorStep::Applied(step) = post.update(&z, &h, y).unwrap() else { panic!("skipped") };
+                let PosteriorStep::Applied(step) = post.update(&z, &h, y, robust).unwrap() else { panic!("skipped") };
                 let w = (step.innovation / r).powi(2);
                 for i in 0..n {
                     for j in 0..n {
@@ -397,9 +415,8 @@ mod tests {
             let sigma = post.covariance();
             for i in 0..n {
                 for j in 0..n {
-                    let want: f64 = (0..n)
-                        .map(|k| (0..n).map(|l| p_cols[k][i] * c[k][l] * p_cols[l][j]).sum::<f64>())
-                        .sum();
+                    let want: f64 =
+                        (0..n).map(|k| (0..n).map(|l| p_cols[k][i] * c[k][l] * p_cols[l][j]).sum::<f64>()).sum();
                     assert_close(sigma[(i, j)], want, 1e-8, "Σ");
                 }
             }
@@ -436,7 +453,7 @@ mod tests {
         let mut post = LstdPosterior::isotropic(n, 2.0, 1.5, 0.99).unwrap();
         for _ in 0..60 {
             let (z, h) = lstd_pair(&mut rng, n, block, 0.8);
-            post.update(&z, &h, rng.random_range(-2.0..2.0)).unwrap();
+            post.update(&z, &h, rng.random_range(-2.0..2.0), robust).unwrap();
         }
         let sigma = post.covariance();
         let mut outer = Mat::<f64>::zeros(n, n);
@@ -470,14 +487,14 @@ mod tests {
         let mut post = LstdPosterior::isotropic(n, 1.0, 0.5, 1.0).unwrap();
         let before = (post.mean().to_vec(), post.covariance());
         // hᵀPz = −1 for P = I: 0.5 − 1 < 0
-        let step = post.update(&[1.0, 0.0], &[-1.0, 0.0], 1.0).unwrap();
+        let step = post.update(&[1.0, 0.0], &[-1.0, 0.0], 1.0, robust).unwrap();
         assert!(matches!(step, PosteriorStep::Skipped { denominator } if denominator < 0.0), "{step:?}");
         assert_eq!(post.skipped(), 1);
         assert_eq!(post.mean(), &before.0[..]);
         assert_eq!(post.covariance(), before.1);
-        assert!(post.update(&[1.0], &[1.0, 0.0], 1.0).is_err());
-        assert!(post.update(&[f64::NAN, 0.0], &[1.0, 0.0], 1.0).is_err());
-        assert!(post.update(&[1.0, 0.0], &[1.0, 0.0], f64::INFINITY).is_err());
+        assert!(post.update(&[1.0], &[1.0, 0.0], 1.0, robust).is_err());
+        assert!(post.update(&[f64::NAN, 0.0], &[1.0, 0.0], 1.0, robust).is_err());
+        assert!(post.update(&[1.0, 0.0], &[1.0, 0.0], f64::INFINITY, robust).is_err());
         assert_eq!(post.mean(), &before.0[..]);
         assert!(LstdPosterior::isotropic(2, 1.0, 1.0, 0.0).is_err());
         assert!(LstdPosterior::isotropic(2, 1.0, 1.0, 1.5).is_err());

@@ -4,9 +4,8 @@ use makrl_kalman::faer::Mat;
 use makrl_kalman::{CovarianceForm, Gaussian, KalmanError};
 use thiserror::Error;
 
-use crate::weights::{WeightRule, Weights, inverse_variance_moments};
-
-const LN_2PI: f64 = 1.837_877_066_409_345_5;
+use crate::noise::NoiseBank;
+use crate::weights::{WeightRule, inverse_variance_moments};
 
 /// Errors of a bank.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -48,65 +47,29 @@ pub struct MmaeUpdate {
 /// A bank of M scalar-measurement filters sharing one prior, merged every step.
 #[derive(Clone, Debug)]
 pub struct ScalarBank {
-    candidates: Vec<f64>,
-    rule: WeightRule,
+    noise: NoiseBank,
     implementation: Implementation,
-    weights: Weights,
-    log_l: Vec<f64>,
-    paper_log_l: Vec<f64>,
 }
 
 impl ScalarBank {
     /// A bank over the candidate variances `candidates` (each > 0).
     pub fn new(candidates: Vec<f64>, rule: WeightRule, implementation: Implementation) -> Result<Self, MmaeError> {
-        if candidates.is_empty() {
-            return Err(MmaeError::Config("the set of candidate noise variances R is empty".into()));
-        }
-        if let Some(r) = candidates.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
-            return Err(MmaeError::Config(format!("candidate noise variance {r} is not a positive number")));
-        }
-        rule.validate().map_err(MmaeError::Config)?;
-        let m = candidates.len();
-        Ok(Self {
-            candidates,
-            rule,
-            implementation,
-            weights: Weights::uniform(m),
-            log_l: vec![0.0; m],
-            paper_log_l: vec![0.0; m],
-        })
+        Ok(Self { noise: NoiseBank::new(candidates, rule)?, implementation })
     }
 
     /// The candidate variances R_j.
     pub fn candidates(&self) -> &[f64] {
-        &self.candidates
+        self.noise.candidates()
     }
 
     /// The current weights.
     pub fn weights(&self) -> &[f64] {
-        self.weights.values()
+        self.noise.weights()
     }
 
     /// R̄ = (Σ w_j / R_j)⁻¹, the bank's effective noise for information rules (item 31 P).
     pub fn effective_noise(&self) -> f64 {
-        1.0 / self.weights().iter().zip(&self.candidates).map(|(w, r)| w / r).sum::<f64>()
-    }
-
-    /// The weights from this step's innovation e and c = hᵀP⁻h.
-    fn weigh(&mut self, e: f64, c: f64) -> f64 {
-        let prior: Vec<f64> = self.weights.values().to_vec();
-        for (j, r) in self.candidates.iter().enumerate() {
-            let s = c + r;
-            self.paper_log_l[j] = -0.5 * e * e / s;
-            self.log_l[j] = -0.5 * (LN_2PI + s.ln()) + self.paper_log_l[j];
-        }
-        let mix = {
-            let terms: Vec<f64> = prior.iter().zip(&self.log_l).map(|(w, l)| w.ln() + l).collect();
-            let m = terms.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            m + terms.iter().map(|t| (t - m).exp()).sum::<f64>().ln()
-        };
-        self.weights.update(self.rule, &self.log_l, &self.paper_log_l);
-        mix
+        self.noise.effective_noise()
     }
 
     /// One merged update of `state` (the shared prior θ⁻, P⁻ after predict) with y = hᵀθ + v.
@@ -119,28 +82,28 @@ impl ScalarBank {
             Implementation::Collapsed => {
                 let proj = state.project(h)?;
                 let (c, e) = (proj.h_p_h, y - proj.predicted);
-                let saved = self.weights.clone();
-                let log_likelihood = self.weigh(e, c);
-                let (mean_inv_s, var_inv_s) = inverse_variance_moments(self.weights.values(), &self.candidates, c);
+                let saved = self.noise.clone();
+                let log_likelihood = self.noise.weigh(e, c);
+                let (mean_inv_s, var_inv_s) = inverse_variance_moments(self.weights(), self.candidates(), c);
                 if let Err(err) = state.apply_scalar(mean_inv_s * e, mean_inv_s - e * e * var_inv_s) {
-                    self.weights = saved;
+                    self.noise = saved;
                     return Err(err.into());
                 }
                 Ok(MmaeUpdate { innovation: e, h_p_h: c, mean_inv_s, var_inv_s, log_likelihood })
             }
             Implementation::Explicit => {
-                let mut filters = Vec::with_capacity(self.candidates.len());
+                let mut filters = Vec::with_capacity(self.candidates().len());
                 let mut e = 0.0;
                 let mut c = 0.0;
-                for &r in &self.candidates {
+                for &r in self.noise.candidates() {
                     let mut f = state.clone();
                     let up = f.update_scalar(h, y, r, CovarianceForm::Joseph)?;
                     e = up.innovation;
                     c = up.innovation_variance - r;
                     filters.push(f);
                 }
-                let log_likelihood = self.weigh(e, c);
-                let w = self.weights.values().to_vec();
+                let log_likelihood = self.noise.weigh(e, c);
+                let w = self.weights().to_vec();
                 let n = state.dim();
                 let mut mean = vec![0.0; n];
                 for (wj, f) in w.iter().zip(&filters) {
@@ -160,7 +123,7 @@ impl ScalarBank {
                 makrl_kalman::kernels::symmetrize(&mut cov);
                 state.set_cov(cov)?;
                 state.mean_mut().copy_from_slice(&mean);
-                let (mean_inv_s, var_inv_s) = inverse_variance_moments(&w, &self.candidates, c);
+                let (mean_inv_s, var_inv_s) = inverse_variance_moments(&w, self.candidates(), c);
                 Ok(MmaeUpdate { innovation: e, h_p_h: c, mean_inv_s, var_inv_s, log_likelihood })
             }
         }

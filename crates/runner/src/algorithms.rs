@@ -42,7 +42,7 @@ pub enum BaselinePreset {
 }
 
 /// The `estimator` override of MAK-TD and MAK-SR: `{ kind = "kalman" }` or
-/// `{ kind = "instrumental", r = 100.0 }`.
+/// `{ kind = "instrumental", r = 100.0 }` or `{ kind = "posterior", r = 100.0, forgetting = 1.0 }`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum EstimatorOverride {
@@ -55,6 +55,23 @@ pub enum EstimatorOverride {
         /// Measurement noise.
         r: f64,
     },
+    /// The instrumental estimate with its sandwich posterior at the TD fixed point
+    /// (`makrl_kalman::LstdPosterior`; for MAK-SR, the posterior of w = Mᵀθ).
+    Posterior {
+        /// Measurement noise.
+        r: f64,
+        /// Forgetting factor 0 < β ≤ 1 (default 1: none).
+        #[serde(default = "one")]
+        forgetting: f64,
+        /// The posterior's noise level: `"bank"` (default; MMAE over `r_candidates`) or
+        /// `"robust"` (each step's squared innovation).
+        #[serde(default = "bank_noise")]
+        noise: makrl_mmae::PosteriorNoise,
+    },
+}
+
+fn bank_noise() -> makrl_mmae::PosteriorNoise {
+    makrl_mmae::PosteriorNoise::Bank
 }
 
 /// The `rbf_grid` override: an additive grid of 2-D RBFs (see `makrl_rbf::Layout`).
@@ -222,6 +239,9 @@ impl TdOverrides {
             None => estimator,
             Some(EstimatorOverride::Kalman {}) => makrl_td::Estimator::Kalman,
             Some(EstimatorOverride::Instrumental { r }) => makrl_td::Estimator::Instrumental { r },
+            Some(EstimatorOverride::Posterior { r, forgetting, noise }) => {
+                makrl_td::Estimator::Posterior { r, forgetting, noise }
+            }
         }))
     }
 }
@@ -235,6 +255,9 @@ impl SrOverrides {
             None => cur.estimator,
             Some(EstimatorOverride::Kalman {}) => makrl_sr::SrEstimator::Kalman,
             Some(EstimatorOverride::Instrumental { r }) => makrl_sr::SrEstimator::Instrumental { r },
+            Some(EstimatorOverride::Posterior { r, forgetting, noise }) => {
+                makrl_sr::SrEstimator::Posterior { r, forgetting, noise }
+            }
         })
         .q_m(self.q_m.unwrap_or(cur.q_m))
         .r_m(self.r_m.unwrap_or(cur.r_m))

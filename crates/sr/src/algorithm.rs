@@ -10,8 +10,8 @@ use makrl_core::{
     SeedTree, StepDiagnostics, Terminal, ValueModel, discrete_action, standard_normal,
 };
 use makrl_kalman::faer::Mat;
-use makrl_kalman::{DenseSrReference, Gaussian, InstrumentalSr, MatrixNormal, ProcessNoise};
-use makrl_mmae::{Implementation, ScalarBank, SrMergedBank};
+use makrl_kalman::{DenseSrReference, Gaussian, InstrumentalSr, KalmanError, MatrixNormal, ProcessNoise, SandwichMeat};
+use makrl_mmae::{Implementation, NoiseEstimate, ScalarBank, SrMergedBank};
 use makrl_rbf::{AliveTracker, Features, GradTerm, TdBlocks, rgd_step};
 
 use crate::{M0, MakSrParams, SrError, SrEstimator, SrTarget};
@@ -32,6 +32,9 @@ enum SrFilter {
     Dense(Box<DenseSrReference>),
     /// the filter and its fixed noise r
     Instrumental(InstrumentalSr, f64),
+    /// the instrumental filter, its noise r and forgetting β, and the meat of w's sandwich
+    /// posterior (SrEstimator::Posterior)
+    Posterior(InstrumentalSr, f64, f64, Box<SandwichMeat>),
 }
 
 impl SrFilter {
@@ -40,7 +43,16 @@ impl SrFilter {
         match self {
             SrFilter::Structured(f) => f.mean().clone(),
             SrFilter::Dense(f) => f.mean_matrix(),
-            SrFilter::Instrumental(f, _) => f.mean().clone(),
+            SrFilter::Instrumental(f, _) | SrFilter::Posterior(f, ..) => f.mean().clone(),
+        }
+    }
+
+    /// out = Mᵀθ (w for the given reward weights).
+    fn transpose_times(&self, theta: &[f64], out: &mut [f64]) {
+        match self {
+            SrFilter::Structured(f) => transpose_times(f.mean(), theta, out),
+            SrFilter::Dense(f) => transpose_times(&f.mean_matrix(), theta, out),
+            SrFilter::Instrumental(f, _) | SrFilter::Posterior(f, ..) => f.transpose_times(theta, out),
         }
     }
 }
@@ -52,6 +64,22 @@ fn no_covariance() -> LearnerError {
 
 fn num(e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
     LearnerError::numerical(None, e)
+}
+
+/// An instrumental step's result: applied (its ‖φ − M⁻g‖²), or skipped for a non-positive
+/// denominator and counted in `diag` ([`makrl_kalman::SKIPPED_STEP_DIAGNOSTIC`]).
+fn counted_skip(
+    step: Result<makrl_kalman::IvSrUpdate, KalmanError>,
+    diag: &mut StepDiagnostics,
+) -> Result<Option<f64>, LearnerError> {
+    match step {
+        Ok(up) => Ok(Some(up.innovation_sq_norm)),
+        Err(KalmanError::NonPositiveInnovationVariance { .. }) => {
+            diag.named.set(makrl_kalman::SKIPPED_STEP_DIAGNOSTIC, 1.0);
+            Ok(None)
+        }
+        Err(e) => Err(num(e)),
+    }
 }
 
 /// out_j = Σ_i M_ij θ_i: w = Mᵀθ column by column.
@@ -83,6 +111,11 @@ pub struct SuccessorQ {
     phi: Vec<f64>,
     g: Vec<f64>,
     scratch: Vec<f64>,
+    /// a posterior draw (of θ, or of w with the posterior estimator; per step for Thompson,
+    /// per episode for posterior sampling), its w and its standard normals
+    draw: Vec<f64>,
+    draw_w: Vec<f64>,
+    normals: Vec<f64>,
 }
 
 impl SuccessorQ {
@@ -113,20 +146,16 @@ impl SuccessorQ {
 
     /// w = M̂ᵀθ̂.
     fn refresh_w(&mut self) {
-        let theta = self.theta.mean();
-        match &self.sr {
-            SrFilter::Structured(f) => transpose_times(f.mean(), theta, &mut self.w),
-            SrFilter::Dense(f) => transpose_times(&f.mean_matrix(), theta, &mut self.w),
-            SrFilter::Instrumental(f, _) => f.transpose_times(theta, &mut self.w),
-        }
+        self.sr.transpose_times(self.theta.mean(), &mut self.w);
     }
 
     /// Exact Var[Q(s,a)] (algorithms.md §1), with φ(s, a) dense in `self.phi`.
     fn q_variance(&mut self, s: &[f64], a: usize) -> Result<f64, LearnerError> {
         self.features.dense_into(s, a, &mut self.phi).map_err(num)?;
-        Ok(match &self.sr {
+        Ok(match &mut self.sr {
             SrFilter::Structured(f) => f.q_variance(self.theta.mean(), self.theta.cov(), &self.phi, &mut self.scratch),
             SrFilter::Dense(_) => self.theta.quadratic_form(&self.phi).map_err(num)?,
+            SrFilter::Posterior(f, _, _, meat) => meat.variance(f.gain_matrix(), &self.phi),
             SrFilter::Instrumental(..) => return Err(no_covariance()),
         })
     }
@@ -193,22 +222,40 @@ impl ValueModel for SuccessorQ {
             }
             None => self.features.dense_into(s, a, &mut self.g).map_err(num)?,
         }
-        Ok(match &self.sr {
+        Ok(match &mut self.sr {
             SrFilter::Structured(f) => f.row_cov().quadratic_form(&self.g),
             SrFilter::Dense(_) => self.g.iter().map(|x| x * x).sum(),
+            // the information in a TD measurement of w: gᵀΣ_w g
+            SrFilter::Posterior(f, _, _, meat) => meat.variance(f.gain_matrix(), &self.g),
             SrFilter::Instrumental(..) => return Err(no_covariance()),
         })
     }
 
-    /// θ̃ ~ N(θ̂, P_θ) with M at its mean, then argmax_a θ̃ᵀM̂φ(s, a).
+    /// A posterior draw, then greedy under it.
     fn greedy_under_posterior_draw(&mut self, s: &[f64], rng: &mut MakrlRng) -> Result<usize, LearnerError> {
-        let n = self.w.len();
-        let z: Vec<f64> = (0..n).map(|_| standard_normal(rng)).collect();
-        let mut theta = vec![0.0; n];
-        self.theta.draw_into(&z, &mut theta).map_err(num)?;
-        let mut w = vec![0.0; n];
-        transpose_times(&self.sr.mean(), &theta, &mut w);
-        Ok(self.features.greedy(s, &w).map_err(num)?.0)
+        self.redraw_episode_weights(1.0, rng)?;
+        self.greedy_under_episode_draw(s)
+    }
+
+    /// w̃ ~ N(w, scale² Σ_w) with the posterior estimator; otherwise θ̃ ~ N(θ̂, scale² P_θ) with
+    /// M at its mean and w̃ = M̂ᵀθ̃.
+    fn redraw_episode_weights(&mut self, scale: f64, rng: &mut MakrlRng) -> Result<(), LearnerError> {
+        self.normals.iter_mut().for_each(|z| *z = scale * standard_normal(rng));
+        match &mut self.sr {
+            SrFilter::Posterior(f, _, _, meat) => {
+                meat.draw_into(f.gain_matrix(), &self.w, &self.normals, 1.0, &mut self.draw_w).map_err(num)
+            }
+            _ => {
+                self.theta.draw_into(&self.normals, &mut self.draw).map_err(num)?;
+                self.sr.transpose_times(&self.draw, &mut self.draw_w);
+                Ok(())
+            }
+        }
+    }
+
+    /// argmax_a w̃ᵀφ(s, a).
+    fn greedy_under_episode_draw(&mut self, s: &[f64]) -> Result<usize, LearnerError> {
+        Ok(self.features.greedy(s, &self.draw_w).map_err(num)?.0)
     }
 }
 
@@ -221,6 +268,8 @@ pub struct MakSr {
     q: SuccessorQ,
     reward_bank: ScalarBank,
     sr_bank: Option<SrMergedBank>,
+    /// The noise level of w's posterior (posterior estimator only).
+    noise: Option<NoiseEstimate>,
     /// item 8 F: the step whose SR update waits for the next action
     pending: Option<(Vec<f64>, usize)>,
     /// The training-action rule and its random stream (Alg. 2 l.9).
@@ -274,7 +323,13 @@ impl MakSr {
             (SrBackend::Structured, SrEstimator::Instrumental { r }) => {
                 SrFilter::Instrumental(InstrumentalSr::isotropic(l, m_diag, params.p_m0), r)
             }
-            (SrBackend::Dense, SrEstimator::Instrumental { .. }) => {
+            (SrBackend::Structured, SrEstimator::Posterior { r, forgetting, .. }) => SrFilter::Posterior(
+                InstrumentalSr::isotropic(l, m_diag, params.p_m0),
+                r,
+                forgetting,
+                Box::new(SandwichMeat::prior(l, params.p_m0)),
+            ),
+            (SrBackend::Dense, SrEstimator::Instrumental { .. } | SrEstimator::Posterior { .. }) => {
                 return Err(param(
                     "estimator",
                     "the dense reference backend is a Kalman filter; the instrumental estimator has one form",
@@ -293,16 +348,29 @@ impl MakSr {
             }
         };
         let reward_bank = ScalarBank::new(params.r_candidates.clone(), params.weight_rule, Implementation::Collapsed)?;
+        let noise = match params.estimator {
+            SrEstimator::Posterior { noise, .. } => {
+                Some(NoiseEstimate::new(noise, &params.r_candidates, params.weight_rule)?)
+            }
+            _ => None,
+        };
         let sr_bank = match &params.sr_bank {
             Some(c) => Some(SrMergedBank::new(c.clone(), params.weight_rule)?),
             None => None,
         };
+        let draws = matches!(
+            params.action_rule,
+            makrl_core::ActionRule::Thompson | makrl_core::ActionRule::PosteriorSampling { .. }
+        );
         let mut q = SuccessorQ {
             pair: TdBlocks::new(&features),
             previous: TdBlocks::new(&features),
             phi: vec![0.0; l],
             g: vec![0.0; l],
             scratch: vec![0.0; l],
+            draw: vec![0.0; if draws { l } else { 0 }],
+            draw_w: vec![0.0; if draws { l } else { 0 }],
+            normals: vec![0.0; if draws { l } else { 0 }],
             w: vec![0.0; l],
             gamma: params.gamma,
             terminal: params.terminal,
@@ -319,6 +387,7 @@ impl MakSr {
             q,
             reward_bank,
             sr_bank,
+            noise,
             pending: None,
             train_steps: 0,
         })
@@ -357,6 +426,7 @@ impl MakSr {
             SrFilter::Structured(f) => makrl_kalman::kernels::mat_all_finite(f.mean()),
             SrFilter::Dense(f) => makrl_kalman::kernels::mat_all_finite(&f.mean_matrix()),
             SrFilter::Instrumental(f, _) => return f.validate().map_err(num),
+            SrFilter::Posterior(f, _, _, meat) => return f.validate().and_then(|()| meat.validate()).map_err(num),
         };
         if finite { Ok(()) } else { Err(LearnerError::NonFinite { agent: None, what: "successor matrix M".into() }) }
     }
@@ -391,15 +461,16 @@ impl MakSr {
 
     /// Alg. 2 l.13 (Eq. 11, Kronecker, SSpace): one SR filter step on φ = M g + n with φ(s,a)
     /// in `q.phi` and g in `q.g` (φ(s,a) is also the instrument of the instrumental estimator).
-    /// Returns ‖φ − M⁻g‖².
-    fn update_successor_matrix(&mut self) -> Result<f64, LearnerError> {
+    /// Returns ‖φ − M⁻g‖², or `None` for an instrumental step skipped (and counted in `diag`)
+    /// for a non-positive denominator r + gᵀPz.
+    fn update_successor_matrix(&mut self, diag: &mut StepDiagnostics) -> Result<Option<f64>, LearnerError> {
         let (p, phi, g) = (&self.params, &self.q.phi, &self.q.g);
         match &mut self.q.sr {
             SrFilter::Structured(f) => {
                 f.predict(p.sr_transition, &ProcessNoise::Isotropic(p.q_m)).map_err(num)?;
                 match &mut self.sr_bank {
-                    Some(bank) => Ok(bank.update(f, g, phi).map_err(num)?.innovation_sq_norm),
-                    None => Ok(f.update(g, phi, p.r_m, p.covariance_form).map_err(num)?.innovation_sq_norm),
+                    Some(bank) => Ok(Some(bank.update(f, g, phi).map_err(num)?.innovation_sq_norm)),
+                    None => Ok(Some(f.update(g, phi, p.r_m, p.covariance_form).map_err(num)?.innovation_sq_norm)),
                 }
             }
             SrFilter::Dense(f) => {
@@ -407,20 +478,47 @@ impl MakSr {
                 let q = Mat::from_fn(l, l, |i, j| if i == j { p.q_m } else { 0.0 });
                 f.predict(p.sr_transition, &q).map_err(num)?;
                 let up = f.update(g, phi, p.r_m, p.covariance_form).map_err(num)?;
-                Ok(up.innovation.iter().map(|x| x * x).sum())
+                Ok(Some(up.innovation.iter().map(|x| x * x).sum()))
             }
             SrFilter::Instrumental(f, r) => {
                 f.predict(p.sr_transition, p.q_m).map_err(num)?;
-                Ok(f.update(phi, g, phi, *r).map_err(num)?.innovation_sq_norm)
+                counted_skip(f.update(phi, g, phi, *r), diag)
+            }
+            SrFilter::Posterior(f, r, forgetting, _) => {
+                f.predict(p.sr_transition, 0.0).map_err(num)?;
+                f.forget(*forgetting).map_err(num)?;
+                counted_skip(f.update(phi, g, phi, *r), diag)
             }
         }
+    }
+
+    /// The meat of w's posterior: forget (β), then C += (v̂²/r²) φ φᵀ with v̂² the noise
+    /// estimate at the a-priori TD error e = r − (φ(s,a) − γ'φ(s',a*))ᵀw of the reward, the
+    /// innovation of w's TD measurement (e² for the robust sandwich of makrl_kalman's posterior
+    /// module; γ' = 0 when cut).
+    fn update_w_meat(&mut self, td_error: f64) -> Result<(), LearnerError> {
+        let q = &mut self.q;
+        if let SrFilter::Posterior(_, r, forgetting, meat) = &mut q.sr {
+            let variance = self.noise.as_mut().map_or(td_error * td_error, |n| n.variance(td_error));
+            q.pair.write_current(&mut q.scratch);
+            meat.forget(*forgetting);
+            meat.add(&q.scratch, variance / (*r * *r)).map_err(num)?;
+        }
+        Ok(())
     }
 
     /// Alg. 2 l.13 with its target (item 8): the greedy a* now, or the next action taken —
     /// then the previous step's update runs now that its next action a is known, and this
     /// step's waits (at an episode's end it bootstraps with a*, or is cut). Returns the last
     /// update's ‖φ − M⁻g‖², if one ran.
-    fn sr_step(&mut self, s: &[f64], a: usize, cut: bool, episode_end: bool) -> Result<Option<f64>, LearnerError> {
+    fn sr_step(
+        &mut self,
+        s: &[f64],
+        a: usize,
+        cut: bool,
+        episode_end: bool,
+        diag: &mut StepDiagnostics,
+    ) -> Result<Option<f64>, LearnerError> {
         let mut sr_err = None;
         if self.params.sr_target == SrTarget::NextActionTaken {
             if let Some((s_prev, a_prev)) = self.pending.take() {
@@ -430,7 +528,7 @@ impl MakSr {
                 q.previous.set_next_block(q.pair.current(), a);
                 q.previous.write_current(&mut q.phi);
                 q.previous.write_difference(q.gamma, &mut q.g);
-                sr_err = Some(self.update_successor_matrix()?);
+                sr_err = self.update_successor_matrix(diag)?;
             }
             if !(episode_end || cut) {
                 self.pending = Some((s.to_vec(), a));
@@ -438,7 +536,7 @@ impl MakSr {
             }
         }
         self.q.write_greedy_target(cut);
-        Ok(Some(self.update_successor_matrix()?))
+        self.update_successor_matrix(diag)
     }
 
     /// Alg. 2 l.14: RGD on the reward loss Eq. 30, (φ(s,a)ᵀθ − r)², at the updated θ̂ (the
@@ -462,9 +560,10 @@ impl AgentLearner for MakSr {
         self.explorer.act(&mut self.q, observation, mode, ctx, self.train_steps)
     }
 
-    fn begin_episode(&mut self, _mode: Mode) {
+    fn begin_episode(&mut self, mode: Mode) {
         self.pending = None;
         self.alive.reset();
+        self.explorer.begin_episode(mode);
     }
 
     fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
@@ -481,20 +580,21 @@ impl AgentLearner for MakSr {
         // l.12: the reward weights
         self.update_reward_weights(r).map_err(agent)?;
         // l.13: the successor matrix, then w = Mᵀθ
-        let sr_err = self.sr_step(s, a, cut, t.episode_end).map_err(agent)?;
+        let sr_err = self.sr_step(s, a, cut, t.episode_end, diag).map_err(agent)?;
         self.q.refresh_w();
+        let td_error = r + if cut { 0.0 } else { self.params.gamma * q_greedy } - q_sa;
+        self.update_w_meat(td_error).map_err(agent)?;
         // l.14: RGD on the RBFs
         self.rgd_step(s, a, r);
         self.train_steps += 1;
 
         let reward_err = (r_pred - r).powi(2);
-        let q_next = if cut { 0.0 } else { q_greedy };
         diag.reward_prediction_sq_error = Some(reward_err);
         diag.loss = Some(reward_err);
         if let Some(e2) = sr_err {
             diag.named.set(crate::SR_FEATURE_SQ_ERROR, e2 / self.q.w.len() as f64);
         }
-        diag.td_sq_error = Some((r + if cut { 0.0 } else { self.params.gamma * q_next } - q_sa).powi(2));
+        diag.td_sq_error = Some(td_error * td_error);
         diag.action_tie = self.explorer.take_last_tie();
         Ok(())
     }
@@ -514,7 +614,9 @@ impl AgentLearner for MakSr {
             SrFilter::Structured(f) => f.memory_bytes(),
             SrFilter::Dense(_) => (l * l) * (l * l) * 8 + l * l * 8,
             SrFilter::Instrumental(f, _) => f.memory_bytes(),
+            SrFilter::Posterior(f, _, _, meat) => f.memory_bytes() + meat.memory_bytes(),
         };
-        self.q.features.memory_bytes() + (l * l + l) * 8 + sr + 7 * l * 8
+        let draws = self.q.draw.len() + self.q.draw_w.len() + self.q.normals.len();
+        self.q.features.memory_bytes() + (l * l + l) * 8 + sr + (7 * l + draws) * 8
     }
 }

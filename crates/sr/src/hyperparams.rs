@@ -2,7 +2,7 @@
 
 use makrl_core::{ActionRule, Capabilities, ParamCheck, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
-use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
+use makrl_mmae::{PAPER_R_CANDIDATES, PosteriorNoise, WeightRule};
 use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 
 use crate::SrError;
@@ -32,6 +32,19 @@ pub enum SrEstimator {
     Instrumental {
         /// The measurement noise; with P_M,0 it sets the ridge P_M,0⁻¹ r on Σ φ gᵀ.
         r: f64,
+    },
+    /// The instrumental estimate of M, and a posterior of w = Mᵀθ at the TD fixed point: the
+    /// sandwich covariance Σ_w = P C Pᵀ with the estimator's gain P and the meat of the TD
+    /// errors r − gᵀw ([`makrl_kalman::SandwichMeat`]), which the UCB, Thompson,
+    /// posterior-sampling and information-gain rules use. Forgetting is a true factor β on
+    /// M's system and the meat, and replaces `q_m` (which it ignores).
+    Posterior {
+        /// The measurement noise, as for `Instrumental`.
+        r: f64,
+        /// The forgetting factor 0 < β ≤ 1 (1: none).
+        forgetting: f64,
+        /// The noise level of w's posterior (`Bank`: over `r_candidates`).
+        noise: PosteriorNoise,
     },
 }
 
@@ -201,13 +214,12 @@ impl MakSrParams {
     /// posterior (so Thompson draws are available); Var(Q) and the information gain need the
     /// Kalman SR filter's covariance, which the instrumental estimator does not have.
     pub fn capabilities(&self) -> Capabilities {
-        let kalman = self.estimator == SrEstimator::Kalman;
-        Capabilities {
-            q_variance: kalman,
-            information_gain: kalman,
-            posterior_draw: true,
-            estimator: if kalman { "the Kalman SR filter" } else { "the instrumental SR estimator" },
-        }
+        let (covariance, estimator) = match self.estimator {
+            SrEstimator::Kalman => (true, "the Kalman SR filter"),
+            SrEstimator::Posterior { .. } => (true, "the posterior SR estimator"),
+            SrEstimator::Instrumental { .. } => (false, "the instrumental SR estimator"),
+        };
+        Capabilities { q_variance: covariance, information_gain: covariance, posterior_draw: true, estimator }
     }
 }
 
@@ -278,7 +290,10 @@ impl MakSrBuilder {
         }
         c.non_negative("rgd.lr_mu", p.rgd.lr_mu)?;
         c.non_negative("rgd.lr_sigma", p.rgd.lr_sigma)?;
-        if let SrEstimator::Instrumental { r } = p.estimator {
+        if let SrEstimator::Posterior { forgetting, .. } = p.estimator {
+            c.forgetting("estimator.forgetting", forgetting)?;
+        }
+        if let SrEstimator::Instrumental { r } | SrEstimator::Posterior { r, .. } = p.estimator {
             c.positive("estimator", r)
                 .map_err(|e| ParamError { message: format!("instrumental noise r = {}", e.message), ..e })?;
             if p.sr_bank.is_some() {

@@ -8,8 +8,8 @@ use makrl_core::{
     ActContext, Action, AgentLearner, AgentTransition, Explorer, FeatureUsage, LearnerError, MakrlRng, Mode, Purpose,
     SeedTree, StepDiagnostics, Terminal, ValueModel, discrete_action, standard_normal,
 };
-use makrl_kalman::{Gaussian, InstrumentalRls, KalmanError, ProcessNoise};
-use makrl_mmae::{Implementation, ScalarBank};
+use makrl_kalman::{Gaussian, InstrumentalRls, KalmanError, LstdPosterior, PosteriorStep, ProcessNoise};
+use makrl_mmae::{Implementation, NoiseEstimate, ScalarBank};
 use makrl_rbf::{AliveTracker, BlockCache, Features, GradTerm, TdBlocks, rgd_step};
 
 use crate::{Estimator, MakTdParams, TdError, TdLoss};
@@ -21,6 +21,8 @@ pub enum ThetaEstimate {
     Kalman(Gaussian),
     /// The recursive instrumental-variable (LSTD) estimate; no posterior covariance.
     Instrumental(InstrumentalRls),
+    /// The LSTD estimate with its sandwich posterior N(θ̂, Σ) (the TD fixed point).
+    Posterior(LstdPosterior),
 }
 
 impl ThetaEstimate {
@@ -29,6 +31,7 @@ impl ThetaEstimate {
         match self {
             Self::Kalman(g) => g.mean(),
             Self::Instrumental(iv) => iv.mean(),
+            Self::Posterior(p) => p.mean(),
         }
     }
 
@@ -36,14 +39,53 @@ impl ThetaEstimate {
         match self {
             Self::Kalman(g) => g.mean_mut(),
             Self::Instrumental(iv) => iv.mean_mut(),
+            Self::Posterior(p) => p.mean_mut(),
         }
     }
 
-    /// The posterior N(θ̂, P_θ), when the estimator has one.
+    /// The Kalman posterior N(θ̂, P_θ), for the Kalman estimator.
     pub fn gaussian(&self) -> Option<&Gaussian> {
         match self {
             Self::Kalman(g) => Some(g),
-            Self::Instrumental(_) => None,
+            Self::Instrumental(_) | Self::Posterior(_) => None,
+        }
+    }
+
+    /// The LSTD posterior, for the posterior estimator.
+    pub fn lstd_posterior(&self) -> Option<&LstdPosterior> {
+        match self {
+            Self::Posterior(p) => Some(p),
+            Self::Kalman(_) | Self::Instrumental(_) => None,
+        }
+    }
+
+    /// Var(xᵀθ) for an x that is `block` at offset `off` and zero elsewhere.
+    fn block_variance(&mut self, off: usize, block: &[f64]) -> Result<f64, LearnerError> {
+        match self {
+            Self::Kalman(g) => Ok(block_quadratic(g.cov(), off, block)),
+            Self::Posterior(p) => Ok(p.block_variance(off, block)),
+            Self::Instrumental(_) => Err(no_posterior()),
+        }
+    }
+
+    /// Var(xᵀθ) for a dense x.
+    fn variance(&mut self, x: &[f64]) -> Result<f64, LearnerError> {
+        match self {
+            Self::Kalman(g) => g.quadratic_form(x).map_err(num),
+            Self::Posterior(p) => Ok(p.variance(x)),
+            Self::Instrumental(_) => Err(no_posterior()),
+        }
+    }
+
+    /// out = θ̂ + scale · (a draw of θ − θ̂) from standard normals ξ (scaled in place).
+    fn draw_into(&mut self, normals: &mut [f64], scale: f64, out: &mut [f64]) -> Result<(), LearnerError> {
+        match self {
+            Self::Kalman(g) => {
+                normals.iter_mut().for_each(|z| *z *= scale);
+                g.draw_into(normals, out).map_err(num)
+            }
+            Self::Posterior(p) => p.draw_into(normals, scale, out).map_err(num),
+            Self::Instrumental(_) => Err(no_posterior()),
         }
     }
 
@@ -52,6 +94,7 @@ impl ThetaEstimate {
         match self {
             Self::Kalman(g) => g.validate(),
             Self::Instrumental(iv) => iv.validate(),
+            Self::Posterior(p) => p.validate(),
         }
     }
 
@@ -60,8 +103,17 @@ impl ThetaEstimate {
             // mean, P and the update's two scratch vectors
             Self::Kalman(g) => (g.dim() * g.dim() + 3 * g.dim()) * 8,
             Self::Instrumental(iv) => iv.memory_bytes(),
+            Self::Posterior(p) => p.memory_bytes(),
         }
     }
+}
+
+/// The rules that need a posterior are refused by `check()` without one; this is the
+/// run-time guard.
+fn no_posterior() -> LearnerError {
+    LearnerError::Unsupported(
+        "this action rule needs a posterior covariance, which the instrumental estimator does not have".into(),
+    )
 }
 
 fn num(e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
@@ -85,7 +137,8 @@ pub struct QFunction {
     row: Vec<f64>,
     /// the dense instrument φ(s, a) (instrumental estimator only)
     instrument: Vec<f64>,
-    /// a posterior draw of θ and its standard normals (Thompson)
+    /// a posterior draw of θ (per step for Thompson, per episode for posterior sampling) and
+    /// its standard normals
     draw: Vec<f64>,
     normals: Vec<f64>,
 }
@@ -109,13 +162,6 @@ impl QFunction {
     /// (argmax_a Q(s, a), max_a Q(s, a)) under θ̂, lowest index on ties.
     pub fn greedy_value(&self, s: &[f64]) -> Result<(usize, f64), LearnerError> {
         self.features.greedy(s, self.theta.mean()).map_err(num)
-    }
-
-    /// The Kalman posterior, for the rules that need it (`check()` refuses them without one).
-    fn posterior(theta: &ThetaEstimate) -> Result<&Gaussian, LearnerError> {
-        theta.gaussian().ok_or_else(|| {
-            LearnerError::Unsupported("this action rule needs the Kalman estimator's posterior covariance".into())
-        })
     }
 
     /// The discount of a transition's bootstrap term: 0 at the agent's own done with
@@ -157,15 +203,13 @@ impl ValueModel for QFunction {
         self.terminal == Terminal::Cut
     }
 
-    /// Q̂ and σ²_Q = φᵀP_θφ, each from φ(s, a)'s block and P_θ's diagonal block.
+    /// Q̂ and σ²_Q = φᵀΣφ, each from φ(s, a)'s block (Σ = P_θ for the Kalman estimator).
     fn q_values_and_variances(&mut self, s: &[f64], q: &mut [f64], variance: &mut [f64]) -> Result<(), LearnerError> {
         self.decision.fill(&self.features, s).map_err(num)?;
-        let posterior = Self::posterior(&self.theta)?;
-        let (theta, cov) = (posterior.mean(), posterior.cov());
         for (a, block) in self.decision.blocks() {
             let off = a * block.len();
-            q[a] = block.iter().zip(&theta[off..off + block.len()]).map(|(x, t)| x * t).sum();
-            variance[a] = block_quadratic(cov, off, block);
+            q[a] = block.iter().zip(&self.theta.mean()[off..off + block.len()]).map(|(x, t)| x * t).sum();
+            variance[a] = self.theta.block_variance(off, block)?;
         }
         Ok(())
     }
@@ -180,13 +224,23 @@ impl ValueModel for QFunction {
             }
             None => self.pair.write_current(&mut self.row),
         }
-        Self::posterior(&self.theta)?.quadratic_form(&self.row).map_err(num)
+        self.theta.variance(&self.row)
     }
 
-    /// θ̃ ~ N(θ̂, P_θ), then argmax_a φ(s, a)ᵀθ̃.
+    /// θ̃ ~ N(θ̂, Σ), then argmax_a φ(s, a)ᵀθ̃.
     fn greedy_under_posterior_draw(&mut self, s: &[f64], rng: &mut MakrlRng) -> Result<usize, LearnerError> {
+        self.redraw_episode_weights(1.0, rng)?;
+        self.greedy_under_episode_draw(s)
+    }
+
+    /// θ̃ ~ N(θ̂, scale² Σ), kept for the episode.
+    fn redraw_episode_weights(&mut self, scale: f64, rng: &mut MakrlRng) -> Result<(), LearnerError> {
         self.normals.iter_mut().for_each(|z| *z = standard_normal(rng));
-        Self::posterior(&self.theta)?.draw_into(&self.normals, &mut self.draw).map_err(num)?;
+        self.theta.draw_into(&mut self.normals, scale, &mut self.draw)
+    }
+
+    /// argmax_a φ(s, a)ᵀθ̃.
+    fn greedy_under_episode_draw(&mut self, s: &[f64]) -> Result<usize, LearnerError> {
         Ok(self.features.greedy(s, &self.draw).map_err(num)?.0)
     }
 }
@@ -200,6 +254,8 @@ pub struct MakTd {
     q: QFunction,
     /// The bank over R (Alg. 1 l.13–20).
     bank: ScalarBank,
+    /// The posterior estimator's noise level.
+    noise: Option<NoiseEstimate>,
     /// The training-action rule and its random stream (Alg. 1 l.7).
     explorer: Explorer,
     train_steps: u64,
@@ -223,18 +279,30 @@ impl MakTd {
         let mut theta = match params.estimator {
             Estimator::Kalman => ThetaEstimate::Kalman(Gaussian::isotropic(l, params.p0)),
             Estimator::Instrumental { .. } => ThetaEstimate::Instrumental(InstrumentalRls::isotropic(l, params.p0)),
+            Estimator::Posterior { r, forgetting, .. } => {
+                ThetaEstimate::Posterior(LstdPosterior::isotropic(l, params.p0, r, forgetting)?)
+            }
         };
         params.theta0.initialise(theta.mean_mut(), params.p0, &seed);
         let bank = ScalarBank::new(params.r_candidates.clone(), params.weight_rule, Implementation::Collapsed)?;
-        let thompson = matches!(params.action_rule, makrl_core::ActionRule::Thompson);
-        let instrumental = matches!(params.estimator, Estimator::Instrumental { .. });
+        let noise = match params.estimator {
+            Estimator::Posterior { noise, .. } => {
+                Some(NoiseEstimate::new(noise, &params.r_candidates, params.weight_rule)?)
+            }
+            _ => None,
+        };
+        let draws = matches!(
+            params.action_rule,
+            makrl_core::ActionRule::Thompson | makrl_core::ActionRule::PosteriorSampling { .. }
+        );
+        let instrumental = !matches!(params.estimator, Estimator::Kalman);
         let q = QFunction {
             instrument: vec![0.0; if instrumental { l } else { 0 }],
             decision: BlockCache::new(&features),
             pair: TdBlocks::new(&features),
             row: vec![0.0; l],
-            draw: vec![0.0; if thompson { l } else { 0 }],
-            normals: vec![0.0; if thompson { l } else { 0 }],
+            draw: vec![0.0; if draws { l } else { 0 }],
+            normals: vec![0.0; if draws { l } else { 0 }],
             gamma: params.gamma,
             terminal: params.terminal,
             theta,
@@ -247,6 +315,7 @@ impl MakTd {
             n_actions,
             q,
             bank,
+            noise,
             train_steps: 0,
         })
     }
@@ -290,7 +359,7 @@ impl MakTd {
     /// r = hᵀθ + v with h in the model's row: the MMAE bank over R merged exactly in one
     /// rank-one update (l.13–20, Eq. 18–28), or the instrumental-variable step with φ(s, a) as
     /// instrument (the TD fixed point, an extension).
-    fn update_theta(&mut self, r: f64) -> Result<(), LearnerError> {
+    fn update_theta(&mut self, r: f64, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
         let q = &mut self.q;
         match (&mut q.theta, self.params.estimator) {
             (ThetaEstimate::Kalman(g), _) => {
@@ -300,9 +369,24 @@ impl MakTd {
             (ThetaEstimate::Instrumental(iv), Estimator::Instrumental { r: noise }) => {
                 iv.predict_identity(self.params.q_theta).map_err(num)?;
                 q.pair.write_current(&mut q.instrument);
-                iv.update(&q.instrument, &q.row, r, noise).map_err(num)?;
+                match iv.update(&q.instrument, &q.row, r, noise) {
+                    Ok(_) => {}
+                    // skipped and counted, as the posterior estimator does
+                    Err(KalmanError::NonPositiveInnovationVariance { .. }) => {
+                        diag.named.set(makrl_kalman::SKIPPED_STEP_DIAGNOSTIC, 1.0);
+                    }
+                    Err(e) => return Err(num(e)),
+                }
             }
-            (ThetaEstimate::Instrumental(_), Estimator::Kalman) => {
+            (ThetaEstimate::Posterior(post), _) => {
+                q.pair.write_current(&mut q.instrument);
+                let noise = &mut self.noise;
+                let variance = |e: f64| noise.as_mut().map_or(e * e, |n| n.variance(e));
+                if let PosteriorStep::Skipped { .. } = post.update(&q.instrument, &q.row, r, variance).map_err(num)? {
+                    diag.named.set(makrl_kalman::SKIPPED_STEP_DIAGNOSTIC, 1.0);
+                }
+            }
+            (ThetaEstimate::Instrumental(_), _) => {
                 return Err(LearnerError::Unsupported("θ estimate and estimator disagree".into()));
             }
         }
@@ -341,8 +425,9 @@ impl AgentLearner for MakTd {
         self.explorer.act(&mut self.q, observation, mode, ctx, self.train_steps)
     }
 
-    fn begin_episode(&mut self, _mode: Mode) {
+    fn begin_episode(&mut self, mode: Mode) {
         self.alive.reset();
+        self.explorer.begin_episode(mode);
     }
 
     fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
@@ -359,7 +444,7 @@ impl AgentLearner for MakTd {
         let q_prior = self.q.pair.current_value(self.q.theta.mean());
         let td_prior = r - (q_prior - gamma * self.q.pair.next_value(self.q.theta.mean()));
         // l.11–20: θ's filter step on r = hᵀθ + v
-        self.update_theta(r).map_err(agent)?;
+        self.update_theta(r, diag).map_err(agent)?;
         // l.21–27: RGD on the RBFs
         self.rgd_step(s, s_next, r, gamma);
         self.train_steps += 1;
@@ -380,9 +465,14 @@ impl AgentLearner for MakTd {
     }
 
     fn named_vector(&self, name: &str) -> Option<&[f64]> {
-        // the instrumental estimator uses one fixed r, no bank
-        let kalman = self.q.theta.gaussian().is_some();
-        (name == makrl_mmae::WEIGHTS_DIAGNOSTIC && kalman).then(|| self.bank.weights())
+        // the instrumental estimator uses one fixed r, no bank; the posterior's may weigh its noise
+        if name != makrl_mmae::WEIGHTS_DIAGNOSTIC {
+            return None;
+        }
+        match &self.noise {
+            Some(noise) => noise.weights(),
+            None => self.q.theta.gaussian().is_some().then(|| self.bank.weights()),
+        }
     }
 
     fn memory_bytes(&self) -> usize {

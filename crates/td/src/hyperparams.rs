@@ -2,7 +2,7 @@
 
 use makrl_core::{ActionRule, Capabilities, ParamCheck, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
-use makrl_mmae::{PAPER_R_CANDIDATES, WeightRule};
+use makrl_mmae::{PAPER_R_CANDIDATES, PosteriorNoise, WeightRule};
 use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 
 use crate::TdError;
@@ -21,6 +21,18 @@ pub enum Estimator {
     Instrumental {
         /// The measurement noise, which sets the step size (rewards of ±100 want ≈ 100).
         r: f64,
+    },
+    /// The instrumental estimate with its posterior ([`makrl_kalman::LstdPosterior`]): the
+    /// same recursive LSTD mean, and the sandwich covariance Σ = P C Pᵀ of the TD fixed point,
+    /// which the UCB, Thompson, posterior-sampling and information-gain rules use. Forgetting
+    /// is a true factor β on the whole system and replaces `q_theta` (which it ignores).
+    Posterior {
+        /// The measurement noise, which sets the step size (as for `Instrumental`).
+        r: f64,
+        /// The forgetting factor 0 < β ≤ 1 (1: none).
+        forgetting: f64,
+        /// The noise level of the posterior (`Bank`: over `r_candidates`).
+        noise: PosteriorNoise,
     },
 }
 
@@ -129,13 +141,12 @@ impl MakTdParams {
     /// What the configured estimator offers the action rules: the Kalman posterior gives
     /// Var(Q), the information gain and posterior draws; the instrumental estimate none.
     pub fn capabilities(&self) -> Capabilities {
-        let kalman = self.estimator == Estimator::Kalman;
-        Capabilities {
-            q_variance: kalman,
-            information_gain: kalman,
-            posterior_draw: kalman,
-            estimator: if kalman { "the Kalman estimator" } else { "the instrumental estimator" },
-        }
+        let (posterior, estimator) = match self.estimator {
+            Estimator::Kalman => (true, "the Kalman estimator"),
+            Estimator::Posterior { .. } => (true, "the posterior estimator"),
+            Estimator::Instrumental { .. } => (false, "the instrumental estimator"),
+        };
+        Capabilities { q_variance: posterior, information_gain: posterior, posterior_draw: posterior, estimator }
     }
 
     /// The previous principled preset: every P choice with the paper's Kalman estimator (MMAE
@@ -195,9 +206,12 @@ impl MakTdBuilder {
         c.noise_set("r_candidates", &p.r_candidates)?;
         c.non_negative("rgd.lr_mu", p.rgd.lr_mu)?;
         c.non_negative("rgd.lr_sigma", p.rgd.lr_sigma)?;
-        if let Estimator::Instrumental { r } = p.estimator {
+        if let Estimator::Instrumental { r } | Estimator::Posterior { r, .. } = p.estimator {
             c.positive("estimator", r)
                 .map_err(|e| ParamError { message: format!("instrumental noise r = {}", e.message), ..e })?;
+        }
+        if let Estimator::Posterior { forgetting, .. } = p.estimator {
+            c.forgetting("estimator.forgetting", forgetting)?;
         }
         p.action_rule.check(p.capabilities()).map_err(|m| ParamError::new("MAK-TD", "action_rule", m))?;
         p.rbf.validate()?;
