@@ -49,8 +49,19 @@ pub const ALL_RULES: [(&str, ActionRule); 3] = [
     ("paper_rule_with_5_env_clones", ActionRule::Paper),
 ];
 
+/// The rules on a posterior: episode-level posterior sampling, per-step Thompson and UCB.
+pub const POSTERIOR_RULES: [(&str, ActionRule); 3] = [
+    ("posterior_sampling", ActionRule::PosteriorSampling { scale: 1.0 }),
+    ("thompson", ActionRule::Thompson),
+    ("ucb", ActionRule::Ucb { beta: 2.0, half_life: 5000.0 }),
+];
+
+/// Steps per episode in the benchmark (mpe2's max_cycles): posterior sampling draws once per
+/// episode, so its cost per step includes 1/25 of a draw.
+const EPISODE_STEPS: usize = 25;
+
 /// Benchmark `group/<rule>` for each of `rules`, with learners built by `make(rule)` (12-d
-/// observations, 5 actions).
+/// observations, 5 actions), in episodes of 25 steps.
 pub fn bench_step<L: AgentLearner>(
     c: &mut Criterion,
     group: &str,
@@ -64,11 +75,15 @@ pub fn bench_step<L: AgentLearner>(
         let mut learner = make(rule);
         let mut la = CloneLookahead { env: env.clone() };
         let mut diag = StepDiagnostics::default();
-        let mut i = 0;
+        let (mut i, mut t) = (0, 0);
         eprintln!("{label} state: {} bytes", learner.memory_bytes());
         g.bench_function(name, |b| {
             b.iter(|| {
                 i = (i + 1) % (obs.len() - 1);
+                t += 1;
+                if t % EPISODE_STEPS == 0 {
+                    learner.begin_episode(Mode::Train);
+                }
                 let lookahead: Option<&mut dyn Lookahead> =
                     if rule == ActionRule::Paper { Some(&mut la) } else { None };
                 let a = learner.act(&obs[i], Mode::Train, ActContext { agent: 0, lookahead }).expect("act");

@@ -92,16 +92,20 @@ impl SandwichMeat {
             }
             let rkk = self.factor[(k, k)];
             let rho = rkk.hypot(xk);
-            let (cos, sin) = (rho / rkk, xk / rkk);
+            if !(rho.is_finite() && rho > 0.0) {
+                // only by overflow (the inputs are finite): R is left part-updated, and says so
+                // through validate()
+                return Err(KalmanError::NonFinite { what: "sandwich factor R" });
+            }
+            // the rotation (c, s) = (ρ, x_k)/R_kk, applied as multiplications (no division in
+            // the O(L) loop)
+            let (cos, sin, inv_cos) = (rho / rkk, xk / rkk, rkk / rho);
             let col = self.factor.col_as_slice_mut(k);
             col[k] = rho;
             for (rik, xi) in col[k + 1..].iter_mut().zip(&mut self.work[k + 1..]) {
-                *rik = (*rik + sin * *xi) / cos;
+                *rik = (*rik + sin * *xi) * inv_cos;
                 *xi = cos * *xi - sin * *rik;
             }
-        }
-        if !mat_all_finite(&self.factor) {
-            return Err(KalmanError::NonFinite { what: "sandwich factor R" });
         }
         Ok(())
     }

@@ -35,6 +35,14 @@ pub struct EpisodeRecord {
     /// episode visited (MAK-TD, MAK-SR; `makrl_core::FeatureUsage`).
     #[serde(default)]
     pub features_alive: Vec<Option<[usize; 2]>>,
+    /// Per agent: instrumental steps skipped for a non-positive denominator r + hᵀPz
+    /// (`makrl_kalman::SKIPPED_STEP_DIAGNOSTIC`; written only when one was).
+    #[serde(default, skip_serializing_if = "none_skipped")]
+    pub skipped_steps: Vec<u64>,
+}
+
+fn none_skipped(skipped: &[u64]) -> bool {
+    skipped.iter().all(|k| *k == 0)
 }
 
 /// The greedy performance of a repeat's learner at one point of its training (a point of a
@@ -198,6 +206,7 @@ pub fn run_episode(
     let mut actions = vec![Action::Discrete(0); n];
     let mut diag = vec![StepDiagnostics::default(); n];
     let (mut returns, mut collisions, mut ties) = (vec![0.0; n], vec![0u64; n], vec![0u64; n]);
+    let mut skipped_steps = vec![0u64; n];
     let (mut loss, mut td, mut sr) = (vec![Mean::default(); n], vec![Mean::default(); n], vec![Mean::default(); n]);
     let mut reward_prediction = vec![Mean::default(); n];
     learner.begin_episode(mode);
@@ -236,6 +245,7 @@ pub fn run_episode(
                 sr[i].add(diag[i].named.get(makrl_sr::SR_FEATURE_SQ_ERROR));
                 reward_prediction[i].add(diag[i].reward_prediction_sq_error);
                 ties[i] += u64::from(diag[i].action_tie == Some(true));
+                skipped_steps[i] += u64::from(diag[i].named.get(makrl_kalman::SKIPPED_STEP_DIAGNOSTIC).is_some());
             }
         }
         previous = joint;
@@ -262,6 +272,7 @@ pub fn run_episode(
         sr_feature_sq_error: sr.iter().map(|m| m.get()).collect(),
         collisions,
         ties,
+        skipped_steps,
     })
 }
 

@@ -50,6 +50,30 @@ fn step(c: &mut Criterion) {
                 .expect("learner")
         },
     );
+    // the posterior estimator of w at the paper's size (9 random RBFs, L = 50) and the preset's
+    let small_rbf = makrl_rbf::RbfConfig { n_rbf: 9, ..MakSrParams::principled_kalman().current().rbf };
+    let posterior =
+        makrl_sr::SrEstimator::Posterior { r: 100.0, forgetting: 1.0, noise: makrl_mmae::PosteriorNoise::Bank };
+    learner_bench::bench_step(
+        c,
+        "mak_sr_posterior_step_L50_M8_d12",
+        "MAK-SR (posterior, 9 RBFs)",
+        &learner_bench::POSTERIOR_RULES,
+        |rule| {
+            let params = MakSrParams::principled().estimator(posterior).rbf(small_rbf).action_rule(rule);
+            MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
+    learner_bench::bench_step(
+        c,
+        "mak_sr_posterior_step_L485_M8_d12",
+        "MAK-SR (posterior, grid)",
+        &learner_bench::POSTERIOR_RULES,
+        |rule| {
+            let params = MakSrParams::principled().estimator(posterior).action_rule(rule);
+            MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
 }
 
 criterion_group!(benches, step);

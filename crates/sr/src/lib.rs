@@ -29,3 +29,4 @@ pub use algorithm::{MakSr, SrBackend, SuccessorQ};
 pub use errors::SrError;
 pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrEstimator, SrTarget};
 pub use makrl_core::{Terminal, Theta0};
+pub use makrl_mmae::PosteriorNoise;

@@ -37,6 +37,29 @@ fn step(c: &mut Criterion) {
             MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
         },
     );
+    // the posterior estimator at the paper's size (9 random RBFs, L = 50) and the preset's
+    let small_rbf = MakTdParams::principled_kalman().current().rbf;
+    let posterior = Estimator::Posterior { r: 100.0, forgetting: 1.0, noise: makrl_mmae::PosteriorNoise::Bank };
+    learner_bench::bench_step(
+        c,
+        "mak_td_posterior_step_L50_M8_d12",
+        "MAK-TD (posterior, 9 RBFs)",
+        &learner_bench::POSTERIOR_RULES,
+        |rule| {
+            let params = MakTdParams::principled().estimator(posterior).rbf(small_rbf).action_rule(rule);
+            MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
+    learner_bench::bench_step(
+        c,
+        "mak_td_posterior_step_L485_M8_d12",
+        "MAK-TD (posterior, grid)",
+        &learner_bench::POSTERIOR_RULES,
+        |rule| {
+            let params = MakTdParams::principled().estimator(posterior).action_rule(rule);
+            MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
 }
 
 criterion_group!(benches, step);

@@ -25,3 +25,4 @@ pub use algorithm::{MakTd, QFunction, ThetaEstimate};
 pub use errors::TdError;
 pub use hyperparams::{Estimator, MakTdBuilder, MakTdParams, TdLoss};
 pub use makrl_core::{Terminal, Theta0};
+pub use makrl_mmae::PosteriorNoise;
