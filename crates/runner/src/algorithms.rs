@@ -24,8 +24,12 @@ pub(crate) type KeyError = (String, String);
 pub enum KalmanPreset {
     /// Every paper-faithful choice (`faithful()`).
     Faithful,
-    /// Every principled choice (`principled()`).
+    /// Every principled choice (`principled()`): the posterior at the TD fixed point and
+    /// posterior sampling.
     Principled,
+    /// The principled choices with the TD fixed point's point estimate and ε-greedy
+    /// (`principled_lstd()`, the principled preset before the posterior estimators).
+    PrincipledLstd,
     /// The principled choices with the paper's Kalman filters and UCB on their posterior
     /// (`principled_kalman()`).
     PrincipledKalman,
@@ -531,6 +535,7 @@ impl AlgorithmConfig {
                 let b = match preset {
                     KalmanPreset::Faithful => MakTdParams::faithful(),
                     KalmanPreset::Principled => MakTdParams::principled(),
+                    KalmanPreset::PrincipledLstd => MakTdParams::principled_lstd(),
                     KalmanPreset::PrincipledKalman => MakTdParams::principled_kalman(),
                 };
                 LearnerParams::Td(overrides.apply(b)?.check().map_err(td_error)?)
@@ -539,6 +544,7 @@ impl AlgorithmConfig {
                 let b = match preset {
                     KalmanPreset::Faithful => MakSrParams::faithful(),
                     KalmanPreset::Principled => MakSrParams::principled(),
+                    KalmanPreset::PrincipledLstd => MakSrParams::principled_lstd(),
                     KalmanPreset::PrincipledKalman => MakSrParams::principled_kalman(),
                 };
                 LearnerParams::Sr(overrides.apply(b)?.check().map_err(sr_error)?)

@@ -1,6 +1,7 @@
 //! Monte-Carlo repeats on rayon, atomic per-repeat results, resume, and the summary table.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -317,9 +318,15 @@ pub fn run_experiments(
         .num_threads(opts.jobs.max(1))
         .build()
         .map_err(|e| RunnerError::Io { path: opts.out.clone(), source: std::io::Error::other(e.to_string()) })?;
-    let outcomes: Vec<Result<(RepeatResult, bool), RunnerError>> = pool.install(|| {
+    // after the first failed write no new repeat starts (the ones in flight finish and are
+    // kept); the failure is reported once, as the run's error
+    let write_failed = AtomicBool::new(false);
+    let outcomes: Vec<Result<Option<(RepeatResult, bool)>, RunnerError>> = pool.install(|| {
         work.par_iter()
             .map(|(si, _, algorithm, repeat)| {
+                if write_failed.load(Ordering::Relaxed) {
+                    return Ok(None);
+                }
                 let scenario = &scenarios[*si];
                 let p = &scenario.file.protocol;
                 let episodes = p.train_episodes + p.test_episodes;
@@ -330,7 +337,7 @@ pub fn run_experiments(
                     if let Some(pr) = opts.progress {
                         pr.repeat_started(name, algorithm, *repeat, episodes, true);
                     }
-                    return Ok((*done, false));
+                    return Ok(Some((*done, false)));
                 }
                 if let Some(pr) = opts.progress {
                     pr.repeat_started(name, algorithm, *repeat, episodes, false);
@@ -346,21 +353,37 @@ pub fn run_experiments(
                     path: path.clone(),
                     source: std::io::Error::other(e.to_string()),
                 })?;
-                write_atomic(&path, &json)?;
+                if let Err(e) = write_atomic(&path, &json) {
+                    write_failed.store(true, Ordering::Relaxed);
+                    return Err(e);
+                }
                 if let Some(pr) = opts.progress {
                     pr.repeat_finished(name, algorithm, *repeat, started.elapsed().as_secs_f64());
                 }
-                Ok((result, true))
+                Ok(Some((result, true)))
             })
             .collect()
     });
     // back to each scenario's canonical (algorithm, repeat) order
     let mut placed: Vec<Vec<(usize, RepeatResult)>> = vec![Vec::new(); scenarios.len()];
     let mut computed = vec![0usize; scenarios.len()];
+    let mut first_error = None;
     for ((si, k, _, _), o) in work.iter().zip(outcomes) {
-        let (r, fresh) = o?;
-        computed[*si] += usize::from(fresh);
-        placed[*si].push((*k, r));
+        match o {
+            Ok(Some((r, fresh))) => {
+                computed[*si] += usize::from(fresh);
+                placed[*si].push((*k, r));
+            }
+            // not started after a failed write
+            Ok(None) => {}
+            // the first error in work order: a failed write, or a repeat that failed
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    if let Some(e) = first_error {
+        return Err(e);
     }
     Ok(placed
         .into_iter()

@@ -149,6 +149,24 @@ fn results_are_byte_identical_for_any_number_of_jobs() {
     let _ = (std::fs::remove_dir_all(a), std::fs::remove_dir_all(b));
 }
 
+/// After the first failed write no new repeat starts: the run reports that write's error, and
+/// the repeats after it (here every other one, with one job: DQN's are scheduled first) are
+/// never computed only to be thrown away.
+#[test]
+fn the_first_failed_write_stops_new_repeats() {
+    let s = tiny();
+    let out = scratch("write-error");
+    std::fs::create_dir_all(out.join("tiny")).unwrap();
+    // DQN's results folder is a file: its first write fails
+    std::fs::write(out.join("tiny/dqn"), b"not a folder").unwrap();
+    let err = run_experiment(&s, &RunOptions::new(out.clone(), 1)).unwrap_err();
+    assert!(err.to_string().contains("dqn"), "{err}");
+    let written: Vec<PathBuf> =
+        files(&out).into_iter().map(|f| f.0).filter(|p| p.extension().is_some_and(|e| e == "json")).collect();
+    assert!(written.is_empty(), "repeats ran after the failed write: {written:?}");
+    let _ = std::fs::remove_dir_all(out);
+}
+
 #[test]
 fn a_rerun_resumes_finished_repeats_and_recomputes_changed_ones() {
     let mut s = tiny();
@@ -405,6 +423,42 @@ fn scenario_names_are_data_not_paths() {
     let err = makrl_runner::run_experiments(&[a, b], &opts).unwrap_err().to_string();
     assert!(err.contains("two/tiny.toml") && err.contains("one/tiny.toml"), "{err}");
     assert!(!out.exists(), "refused before anything was written");
+}
+
+/// Hostile algorithm names (paths that climb out, absolute paths, aliases of one folder, empty,
+/// newlines, `|`) are refused before anything is written, and nothing is written anywhere in
+/// the whole tree around `--out` (its parents and siblings included); a good name writes under
+/// `--out` only, so the scan sees the writes it is looking for.
+#[test]
+fn no_hostile_name_writes_outside_out() {
+    let root = scratch("probes");
+    let (cfg, out) = (root.join("cfg"), root.join("runs/out"));
+    std::fs::create_dir_all(&cfg).unwrap();
+    let absolute = root.join("absolute").to_string_lossy().into_owned();
+    let probes =
+        ["../../escaped", "../sibling/mak-td", absolute.as_str(), "a/b", "", "./a", "a//", "a\nb", "a|b", ".."];
+    let run = |name: &str, stem: &str| {
+        let text = TINY.replace("[algorithms.mak-td]", &format!("[algorithms.{name:?}]"));
+        let path = cfg.join(format!("{stem}.toml"));
+        std::fs::write(&path, text).unwrap();
+        Command::new(env!("CARGO_BIN_EXE_makrl"))
+            .args(["run", &path.to_string_lossy(), "--out", &out.to_string_lossy(), "--quick", "--jobs", "1"])
+            .output()
+            .unwrap()
+    };
+    for (k, name) in probes.iter().enumerate() {
+        let status = run(name, &format!("probe{k}"));
+        assert_eq!(status.status.code(), Some(2), "{name:?}: {}", String::from_utf8_lossy(&status.stderr));
+    }
+    let everything = |dir: &Path| files(dir).into_iter().map(|f| f.0).collect::<Vec<_>>();
+    let written: Vec<PathBuf> = everything(&root).into_iter().filter(|p| !p.starts_with("cfg")).collect();
+    assert!(written.is_empty(), "hostile names wrote {written:?}");
+    assert!(!out.exists() && !root.join("escaped").exists() && !Path::new(&absolute).exists());
+    // the control: a good name writes, and only under --out
+    assert!(run("good-name", "control").status.success());
+    let written: Vec<PathBuf> = everything(&root).into_iter().filter(|p| !p.starts_with("cfg")).collect();
+    assert!(!written.is_empty() && written.iter().all(|p| p.starts_with("runs/out")), "{written:?}");
+    let _ = std::fs::remove_dir_all(root);
 }
 
 /// `write_atomic` writes through a fresh temporary name of its own (so concurrent writers do

@@ -135,13 +135,24 @@ impl MakSrParams {
         })
     }
 
-    /// Every principled (P) choice of ambiguities.md, plus three extensions beyond the paper
-    /// without which no setting we measured learned both control tasks (docs/algorithms.md):
-    /// the SR's TD fixed point instead of the residual solution ([`SrEstimator::Instrumental`],
-    /// r = 100), a reward filter with one fixed noise variance instead of the MMAE bank, and
-    /// RBFs on an additive grid of the observation's 2-D vectors. Exploration is ε-greedy
-    /// (ε = 0.1); Thompson sampling on θ is one override away (`action_rule`).
+    /// Every principled (P) choice of ambiguities.md, plus the extensions beyond the paper that
+    /// make MAK-SR a Bayesian learner at the SR's TD fixed point (docs/algorithms.md): M from
+    /// the instrumental estimate and w = Mᵀθ's posterior ([`SrEstimator::Posterior`], r = 100,
+    /// its noise level from the bank over `r_candidates`, no forgetting), exploration by
+    /// posterior sampling of w once per episode (RLSVI, scale 1), a reward filter with one
+    /// fixed noise variance, and RBFs on an additive grid of the observation's 2-D vectors.
+    /// [`MakSrParams::principled_lstd`] is the same learner with the point estimate and
+    /// ε-greedy.
     pub fn principled() -> MakSrBuilder {
+        Self::principled_lstd()
+            .estimator(SrEstimator::Posterior { r: 100.0, forgetting: 1.0, noise: PosteriorNoise::Bank })
+            .action_rule(ActionRule::PosteriorSampling { scale: 1.0 })
+    }
+
+    /// The previous principled preset: the SR's TD fixed point as a point estimate
+    /// ([`SrEstimator::Instrumental`], r = 100, additive forgetting Q_M = 1e−4 I), ε-greedy
+    /// (ε = 0.1), a reward filter with one fixed noise variance, and the additive grid.
+    pub fn principled_lstd() -> MakSrBuilder {
         MakSrBuilder(MakSrParams {
             gamma: 0.95,
             // item 23: a stationary reward model, r(s,a) is a fixed function of the local observation

@@ -107,13 +107,23 @@ impl MakTdParams {
         })
     }
 
-    /// Every principled (P) choice of ambiguities.md, plus two extensions beyond the paper
-    /// without which no setting we measured learned both control tasks (docs/algorithms.md):
-    /// the TD fixed point instead of the Bellman residual ([`Estimator::Instrumental`], r = 100)
-    /// and RBFs on an additive grid of the observation's 2-D vectors. The instrumental estimate
-    /// has no posterior covariance, so exploration is ε-greedy (ε = 0.1); the Kalman estimator
-    /// with UCB is one override away (`estimator`, `action_rule`).
+    /// Every principled (P) choice of ambiguities.md, plus the extensions beyond the paper that
+    /// make MAK-TD a Bayesian learner at the TD fixed point (docs/algorithms.md): θ's posterior
+    /// [`Estimator::Posterior`] (the recursive LSTD mean with its sandwich covariance, r = 100,
+    /// the noise level from an MMAE bank over the paper's R candidates, no forgetting),
+    /// exploration by posterior sampling once per episode (RLSVI, scale 1), and RBFs on an
+    /// additive grid of the observation's 2-D vectors. [`MakTdParams::principled_lstd`] is the
+    /// same learner with the point estimate and ε-greedy.
     pub fn principled() -> MakTdBuilder {
+        Self::principled_lstd()
+            .estimator(Estimator::Posterior { r: 100.0, forgetting: 1.0, noise: PosteriorNoise::Bank })
+            .action_rule(ActionRule::PosteriorSampling { scale: 1.0 })
+    }
+
+    /// The previous principled preset: every P choice with the TD fixed point's point estimate
+    /// ([`Estimator::Instrumental`], r = 100, additive forgetting Q_θ = 1e−4 I) and ε-greedy
+    /// (ε = 0.1), on the additive grid.
+    pub fn principled_lstd() -> MakTdBuilder {
         MakTdBuilder(MakTdParams {
             gamma: 0.95,
             q_theta: 1e-4,
@@ -154,7 +164,7 @@ impl MakTdParams {
     /// random RBFs with Σ₀ = (d/2)·I on halved inputs (L = 50 at d = 12). It learns neither
     /// control task well (docs/algorithms.md) but keeps the paper's uncertainty-driven learner.
     pub fn principled_kalman() -> MakTdBuilder {
-        Self::principled()
+        Self::principled_lstd()
             .estimator(Estimator::Kalman)
             .action_rule(ActionRule::Ucb { beta: 2.0, half_life: 5_000.0 })
             .rbf(RbfConfig { width: WidthInit::PerDimension(0.5), input_scale: 0.5, ..RbfConfig::default() })
