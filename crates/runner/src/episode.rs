@@ -37,12 +37,9 @@ pub struct EpisodeRecord {
     pub features_alive: Vec<Option<[usize; 2]>>,
     /// Per agent: instrumental steps skipped for a non-positive denominator r + hᵀPz
     /// (`makrl_kalman::SKIPPED_STEP_DIAGNOSTIC`; written only when one was).
-    #[serde(default, skip_serializing_if = "none_skipped")]
+    /// Empty when none was.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub skipped_steps: Vec<u64>,
-}
-
-fn none_skipped(skipped: &[u64]) -> bool {
-    skipped.iter().all(|k| *k == 0)
 }
 
 /// The greedy performance of a repeat's learner at one point of its training (a point of a
@@ -272,7 +269,7 @@ pub fn run_episode(
         sr_feature_sq_error: sr.iter().map(|m| m.get()).collect(),
         collisions,
         ties,
-        skipped_steps,
+        skipped_steps: if skipped_steps.iter().all(|k| *k == 0) { Vec::new() } else { skipped_steps },
     })
 }
 

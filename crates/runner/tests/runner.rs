@@ -41,8 +41,8 @@ fn the_paper_configs_are_valid() {
         assert_eq!(s.file.protocol.repeats, 10, "{name}");
         assert_eq!(
             s.file.algorithms.len(),
-            10,
-            "{name}: the five of the tables + two principled rows + three reference policies"
+            12,
+            "{name}: the five of the tables + two principled-lstd rows + two posterior rows + three reference policies"
         );
         assert_eq!(s.file.protocol.eval_every, Some(100), "{name}: a learning curve");
     }
