@@ -35,43 +35,43 @@ fn step(c: &mut Criterion) {
         &learner_bench::ALL_RULES[1..],
         |rule| {
             let rbf = makrl_rbf::RbfConfig { n_rbf: 9, ..MakSrParams::principled_kalman().current().rbf };
-            let params = MakSrParams::principled().rbf(rbf).action_rule(rule);
+            let params = MakSrParams::principled_lstd().rbf(rbf).action_rule(rule);
             MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
         },
     );
-    // the preset itself; no UCB: the instrumental SR estimate has no posterior covariance
+    // the previous principled preset; no UCB: the instrumental SR point estimate has no
+    // posterior covariance
+    learner_bench::bench_step(
+        c,
+        "mak_sr_lstd_step_L485_M8_d12",
+        "MAK-SR (principled-lstd)",
+        &learner_bench::ALL_RULES[1..],
+        |rule| {
+            let params = MakSrParams::principled_lstd().action_rule(rule);
+            MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
+    // the principled preset (w's posterior at the TD fixed point) at the paper's size (9 random
+    // RBFs, L = 50) and on its own grid (L = 485)
+    let small_rbf = makrl_rbf::RbfConfig { n_rbf: 9, ..MakSrParams::principled_kalman().current().rbf };
+    learner_bench::bench_step(
+        c,
+        "mak_sr_principled_step_L50_M8_d12",
+        "MAK-SR (principled, 9 RBFs)",
+        &learner_bench::POSTERIOR_RULES,
+        |rule| {
+            let params = MakSrParams::principled().rbf(small_rbf).action_rule(rule);
+            MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
     learner_bench::bench_step(
         c,
         "mak_sr_principled_step_L485_M8_d12",
-        "MAK-SR (preset)",
-        &learner_bench::ALL_RULES[1..],
+        "MAK-SR (principled)",
+        &learner_bench::POSTERIOR_RULES,
         |rule| {
             MakSr::new(MakSrParams::principled().action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
                 .expect("learner")
-        },
-    );
-    // the posterior estimator of w at the paper's size (9 random RBFs, L = 50) and the preset's
-    let small_rbf = makrl_rbf::RbfConfig { n_rbf: 9, ..MakSrParams::principled_kalman().current().rbf };
-    let posterior =
-        makrl_sr::SrEstimator::Posterior { r: 100.0, forgetting: 1.0, noise: makrl_mmae::PosteriorNoise::Bank };
-    learner_bench::bench_step(
-        c,
-        "mak_sr_posterior_step_L50_M8_d12",
-        "MAK-SR (posterior, 9 RBFs)",
-        &learner_bench::POSTERIOR_RULES,
-        |rule| {
-            let params = MakSrParams::principled().estimator(posterior).rbf(small_rbf).action_rule(rule);
-            MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
-        },
-    );
-    learner_bench::bench_step(
-        c,
-        "mak_sr_posterior_step_L485_M8_d12",
-        "MAK-SR (posterior, grid)",
-        &learner_bench::POSTERIOR_RULES,
-        |rule| {
-            let params = MakSrParams::principled().estimator(posterior).action_rule(rule);
-            MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
         },
     );
 }

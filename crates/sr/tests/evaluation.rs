@@ -193,12 +193,21 @@ fn presets_validate_and_bad_parameters_are_named() {
     assert!(err.to_string().contains("`sr_bank`"), "{err}");
     let err = MakSrParams::principled().estimator(SrEstimator::Instrumental { r: 0.0 }).check().unwrap_err();
     assert!(err.to_string().contains("`estimator`"), "{err}");
+    // the instrumental point estimate has no covariance for M; the posterior estimator has one
     for rule in [ActionRule::Ucb { beta: 1.0, half_life: 10.0 }, ActionRule::InfoGain] {
-        let err = MakSrParams::principled().action_rule(rule).check().unwrap_err();
+        let err = MakSrParams::principled_lstd().action_rule(rule).check().unwrap_err();
         assert!(err.to_string().contains("`action_rule`"), "{err}");
+        assert!(MakSrParams::principled().action_rule(rule).check().is_ok());
     }
-    assert!(MakSrParams::principled().action_rule(ActionRule::Thompson).check().is_ok());
-    let iv = MakSrParams::principled().check().unwrap();
+    assert!(MakSrParams::principled_lstd().action_rule(ActionRule::Thompson).check().is_ok());
+    let err = MakSrParams::principled().estimator(makrl_sr::SrEstimator::Posterior {
+        r: 1.0,
+        forgetting: 0.0,
+        noise: makrl_sr::PosteriorNoise::Bank,
+    });
+    let err = err.check().unwrap_err();
+    assert!(err.to_string().contains("`estimator.forgetting`"), "{err}");
+    let iv = MakSrParams::principled_lstd().check().unwrap();
     let err = MakSr::with_backend(iv, 2, 2, SeedTree::new(1), SrBackend::Dense).unwrap_err();
     assert!(err.to_string().contains("`estimator`"), "{err}");
     let err = MakSrParams::principled().r_m(-1.0).check().unwrap_err();

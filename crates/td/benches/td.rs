@@ -1,5 +1,5 @@
 //! One MAK-TD learning step (act + learn) at the paper's sizes: L = 50, M = 8, d = 12, and
-//! at the principled preset's own size (additive grid, L = 485).
+//! at the principled presets' own size (additive grid, L = 485), in episodes of 25 steps.
 
 #[path = "../../../tests/common/learner_bench.rs"]
 mod learner_bench;
@@ -14,16 +14,16 @@ fn step(c: &mut Criterion) {
         let params = MakTdParams::principled_kalman().action_rule(rule);
         MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
     });
-    // the principled preset itself: instrumental estimator on the additive grid, L = 5 · 97 = 485
-    // (no UCB: the instrumental estimate has no posterior covariance)
+    // the previous principled preset: the instrumental point estimate on the additive grid,
+    // L = 5 · 97 = 485 (no UCB: the point estimate has no posterior covariance)
     learner_bench::bench_step(
         c,
-        "mak_td_principled_step_L485_M8_d12",
-        "MAK-TD (preset)",
+        "mak_td_lstd_step_L485_M8_d12",
+        "MAK-TD (principled-lstd)",
         &learner_bench::ALL_RULES[1..],
         |rule| {
-            MakTd::new(MakTdParams::principled().action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
-                .expect("learner")
+            let params = MakTdParams::principled_lstd().action_rule(rule);
+            MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
         },
     );
     // the same features with the Kalman estimator
@@ -33,31 +33,31 @@ fn step(c: &mut Criterion) {
         "MAK-TD (grid, Kalman)",
         &learner_bench::ALL_RULES,
         |rule| {
-            let params = MakTdParams::principled().estimator(Estimator::Kalman).action_rule(rule);
+            let params = MakTdParams::principled_lstd().estimator(Estimator::Kalman).action_rule(rule);
             MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
         },
     );
-    // the posterior estimator at the paper's size (9 random RBFs, L = 50) and the preset's
+    // the principled preset (the posterior at the TD fixed point) at the paper's size (9 random
+    // RBFs, L = 50) and on its own grid (L = 485)
     let small_rbf = MakTdParams::principled_kalman().current().rbf;
-    let posterior = Estimator::Posterior { r: 100.0, forgetting: 1.0, noise: makrl_mmae::PosteriorNoise::Bank };
     learner_bench::bench_step(
         c,
-        "mak_td_posterior_step_L50_M8_d12",
-        "MAK-TD (posterior, 9 RBFs)",
+        "mak_td_principled_step_L50_M8_d12",
+        "MAK-TD (principled, 9 RBFs)",
         &learner_bench::POSTERIOR_RULES,
         |rule| {
-            let params = MakTdParams::principled().estimator(posterior).rbf(small_rbf).action_rule(rule);
+            let params = MakTdParams::principled().rbf(small_rbf).action_rule(rule);
             MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
         },
     );
     learner_bench::bench_step(
         c,
-        "mak_td_posterior_step_L485_M8_d12",
-        "MAK-TD (posterior, grid)",
+        "mak_td_principled_step_L485_M8_d12",
+        "MAK-TD (principled)",
         &learner_bench::POSTERIOR_RULES,
         |rule| {
-            let params = MakTdParams::principled().estimator(posterior).action_rule(rule);
-            MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+            MakTd::new(MakTdParams::principled().action_rule(rule).check().expect("params"), 5, 12, SeedTree::new(1))
+                .expect("learner")
         },
     );
 }
