@@ -47,7 +47,7 @@ impl NoiseBank {
         1.0 / self.weights().iter().zip(&self.candidates).map(|(w, r)| w / r).sum::<f64>()
     }
 
-    /// E_w[R] = Σ w_j R_j, the noise variance the bank expects.
+    /// E_w(R) = Σ w_j R_j, the noise variance the bank expects.
     pub fn mean_noise(&self) -> f64 {
         self.weights().iter().zip(&self.candidates).map(|(w, r)| w * r).sum()
     }
@@ -76,7 +76,7 @@ pub enum PosteriorNoise {
     /// Each step's own squared innovation: the heteroscedasticity-robust sandwich. It needs no
     /// noise model but is narrow where few data are in (one low reward can shut an action out).
     Robust,
-    /// One pooled noise variance, E_w[R] of a [`NoiseBank`] over the learner's candidates
+    /// One pooled noise variance, E_w(R) of a [`NoiseBank`] over the learner's candidates
     /// weighing the innovations: the homoscedastic posterior, with MMAE setting its scale.
     Bank,
 }
@@ -86,7 +86,7 @@ pub enum PosteriorNoise {
 pub enum NoiseEstimate {
     /// v̂² = e².
     Robust,
-    /// v̂² = E_w[R] after weighing e.
+    /// v̂² = E_w(R) after weighing e.
     Bank(NoiseBank),
 }
 
@@ -123,7 +123,7 @@ impl NoiseEstimate {
 mod tests {
     use super::*;
 
-    /// Innovations of variance 4 move the weights to the candidate 4, and E_w[R] with them.
+    /// Innovations of variance 4 move the weights to the candidate 4, and E_w(R) with them.
     #[test]
     fn the_weights_find_the_noise_level() {
         let mut bank = NoiseBank::new(vec![0.25, 1.0, 4.0, 16.0], WeightRule::principled()).unwrap();
