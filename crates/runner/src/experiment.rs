@@ -105,6 +105,16 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunnerError> {
     Ok(())
 }
 
+/// Create `dir` if needed and prove it writable: a probe file created (`create_new`) and
+/// removed.
+fn probe_writable(dir: &Path) -> Result<(), RunnerError> {
+    let probe = dir.join(format!(".makrl-probe-{}", std::process::id()));
+    let io = |source| RunnerError::Io { path: dir.to_path_buf(), source };
+    std::fs::create_dir_all(dir).map_err(io)?;
+    std::fs::OpenOptions::new().write(true).create_new(true).open(&probe).map_err(io)?;
+    std::fs::remove_file(&probe).map_err(io)
+}
+
 /// An advisory lock on a results folder: the file `<out>/.makrl-run.lock` (or
 /// `.makrl-run-shard-i-of-n.lock` for one shard, so that the shards of one run can share a
 /// folder) holding the pid of the run that writes there. A second run on the same folder
@@ -314,6 +324,14 @@ pub fn run_experiments(
     }
     // one writer per results folder (and shard), and a writable folder, before any work
     let _lock = RunLock::acquire(&opts.out, opts.shard)?;
+    // and every results folder this run writes to, before any work
+    let mut folders: Vec<PathBuf> =
+        work.iter().map(|(si, _, a, _)| opts.out.join(&scenarios[*si].name).join(a)).collect();
+    folders.sort();
+    folders.dedup();
+    for folder in &folders {
+        probe_writable(folder)?;
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))
         .build()

@@ -149,11 +149,12 @@ fn results_are_byte_identical_for_any_number_of_jobs() {
     let _ = (std::fs::remove_dir_all(a), std::fs::remove_dir_all(b));
 }
 
-/// After the first failed write no new repeat starts: the run reports that write's error, and
-/// the repeats after it (here every other one, with one job: DQN's are scheduled first) are
-/// never computed only to be thrown away.
+/// An output that cannot be written is found before any work: every results folder of the run
+/// is probed (created, a file written and removed) up front, so no repeat is computed only to
+/// be thrown away. (A write that fails later anyway, e.g. on a full disk, stops the scheduling
+/// of new repeats; that path has no test of its own, as nothing here can fill a disk on cue.)
 #[test]
-fn the_first_failed_write_stops_new_repeats() {
+fn an_unwritable_results_folder_is_found_before_any_work() {
     let s = tiny();
     let out = scratch("write-error");
     std::fs::create_dir_all(out.join("tiny")).unwrap();
