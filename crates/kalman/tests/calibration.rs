@@ -45,6 +45,27 @@ fn normal(rng: &mut rand_pcg::Pcg64) -> f64 {
     (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * w).cos()
 }
 
+/// The posterior after 4000 steps of the chain from seed `1000 + seed`, with noise `r` and
+/// the noise level `noise` (robust or pooled).
+fn learn_chain(seed: u64, r: f64, mut noise: impl FnMut(f64) -> f64) -> LstdPosterior {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(1000 + seed);
+    let mut post = LstdPosterior::isotropic(N, 100.0, r, 1.0).unwrap();
+    let (mut z, mut h) = (vec![0.0; N], vec![0.0; N]);
+    let mut s = rng.random_range(0..N);
+    for _ in 0..4000 {
+        let s_next = next_state(s, &mut rng);
+        let reward = mean_reward(s) + normal(&mut rng);
+        z.fill(0.0);
+        h.fill(0.0);
+        z[s] = 1.0;
+        h[s] += 1.0;
+        h[s_next] -= GAMMA;
+        assert!(matches!(post.update(&z, &h, reward, &mut noise).unwrap(), PosteriorStep::Applied(_)));
+        s = s_next;
+    }
+    post
+}
+
 /// Coverage of the 95 % intervals with the noise level `pooled` (a running mean of the
 /// squared innovations, the homoscedastic posterior an MMAE bank gives) or robust (each step's
 /// own squared innovation).
@@ -52,31 +73,16 @@ fn coverage(pooled: bool) -> f64 {
     let v = true_values();
     let (mut covered, mut total) = (0, 0);
     for seed in 0..SEEDS {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(1000 + seed);
-        let mut post = LstdPosterior::isotropic(N, 100.0, 1.0, 1.0).unwrap();
-        let (mut z, mut h) = (vec![0.0; N], vec![0.0; N]);
         let (mut sum_sq, mut count) = (0.0, 0.0);
-        let mut s = rng.random_range(0..N);
-        for _ in 0..4000 {
-            let s_next = next_state(s, &mut rng);
-            let reward = mean_reward(s) + normal(&mut rng);
-            z.fill(0.0);
-            h.fill(0.0);
-            z[s] = 1.0;
-            h[s] += 1.0;
-            h[s_next] -= GAMMA;
-            let noise = |e: f64| {
-                if pooled {
-                    sum_sq += e * e;
-                    count += 1.0;
-                    sum_sq / count
-                } else {
-                    robust(e)
-                }
-            };
-            assert!(matches!(post.update(&z, &h, reward, noise).unwrap(), PosteriorStep::Applied(_)));
-            s = s_next;
-        }
+        let post = learn_chain(seed, 1.0, |e: f64| {
+            if pooled {
+                sum_sq += e * e;
+                count += 1.0;
+                sum_sq / count
+            } else {
+                robust(e)
+            }
+        });
         let sigma = post.covariance();
         for (state, value) in v.iter().enumerate() {
             let half_width = 1.96 * sigma[(state, state)].sqrt();
@@ -108,22 +114,8 @@ fn the_gain_matrix_alone_is_not_a_calibrated_covariance() {
     let v = true_values();
     let (mut covered, mut total) = (0, 0);
     for seed in 0..SEEDS {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(1000 + seed);
         // r = 100: the mean is the same LSTD solution up to the ridge, but P is 100× too large
-        let mut post = LstdPosterior::isotropic(N, 100.0, 100.0, 1.0).unwrap();
-        let (mut z, mut h) = (vec![0.0; N], vec![0.0; N]);
-        let mut s = rng.random_range(0..N);
-        for _ in 0..4000 {
-            let s_next = next_state(s, &mut rng);
-            let reward = mean_reward(s) + normal(&mut rng);
-            z.fill(0.0);
-            h.fill(0.0);
-            z[s] = 1.0;
-            h[s] += 1.0;
-            h[s_next] -= GAMMA;
-            post.update(&z, &h, reward, robust).unwrap();
-            s = s_next;
-        }
+        let post = learn_chain(seed, 100.0, robust);
         let (p, sigma) = (post.gain_matrix(), post.covariance());
         for (state, value) in v.iter().enumerate() {
             let err = (post.mean()[state] - value).abs();
