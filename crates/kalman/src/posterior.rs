@@ -296,11 +296,13 @@ impl LstdPosterior {
         y: f64,
         noise: impl FnOnce(f64) -> f64,
     ) -> Result<PosteriorStep, KalmanError> {
-        check_pair(self.dim(), z, h)?;
-        if !y.is_finite() {
-            return Err(KalmanError::NonFinite { what: "measurement y" });
-        }
         if self.forgetting != 1.0 {
+            // bad input must leave everything unchanged, so it is refused before forgetting
+            // (without forgetting, the estimator's own checks come first)
+            check_pair(self.dim(), z, h)?;
+            if !y.is_finite() {
+                return Err(KalmanError::NonFinite { what: "measurement y" });
+            }
             self.estimate.forget(self.forgetting)?;
             self.meat.forget(self.forgetting);
         }

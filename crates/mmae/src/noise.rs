@@ -102,7 +102,7 @@ impl NoiseEstimate {
     /// v̂² for this step's innovation `e` (the bank weighs e with no estimation term, c = 0).
     pub fn variance(&mut self, e: f64) -> f64 {
         match self {
-            NoiseEstimate::Robust => e * e,
+            NoiseEstimate::Robust => makrl_kalman::robust(e),
             NoiseEstimate::Bank(bank) => {
                 bank.weigh(e, 0.0);
                 bank.mean_noise()

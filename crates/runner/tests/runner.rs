@@ -419,7 +419,7 @@ fn scenario_names_are_data_not_paths() {
     }
     let a = Scenario::parse(Path::new("one/tiny.toml"), TINY).unwrap().quick();
     let b = Scenario::parse(Path::new("two/tiny.toml"), TINY).unwrap().quick();
-    let out = std::env::temp_dir().join(format!("makrl-dup-stem-{}", std::process::id()));
+    let out = scratch("dup-stem");
     let opts = RunOptions::new(out.clone(), 1);
     let err = makrl_runner::run_experiments(&[a, b], &opts).unwrap_err().to_string();
     assert!(err.contains("two/tiny.toml") && err.contains("one/tiny.toml"), "{err}");
@@ -467,12 +467,11 @@ fn no_hostile_name_writes_outside_out() {
 /// replaces the file whole.
 #[test]
 fn atomic_writes_use_private_temporaries() {
-    let dir = std::env::temp_dir().join(format!("makrl-atomic-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = scratch("atomic");
     std::fs::create_dir_all(&dir).unwrap();
     let target = dir.join("r.json");
     // a link planted at the old fixed temporary name, pointing outside the folder
-    let outside = std::env::temp_dir().join(format!("makrl-atomic-outside-{}", std::process::id()));
+    let outside = scratch("atomic-outside");
     std::fs::write(&outside, b"untouched").unwrap();
     #[cfg(unix)]
     std::os::unix::fs::symlink(&outside, dir.join("r.json.tmp")).unwrap();
@@ -509,7 +508,7 @@ fn makrl_refuses(args: &[&std::ffi::OsStr]) -> String {
 /// An absurd `--jobs` is refused before any work, with exit code 2 and the limit named.
 #[test]
 fn too_many_jobs_are_refused_up_front() {
-    let out = std::env::temp_dir().join(format!("makrl-jobs-{}", std::process::id()));
+    let out = scratch("jobs");
     let cfg = workspace().join("configs/simple_cooperation.toml");
     let stderr = makrl_refuses(&[
         "run".as_ref(),
@@ -529,8 +528,7 @@ fn too_many_jobs_are_refused_up_front() {
 /// after a run.
 #[test]
 fn a_second_writer_on_one_results_folder_is_refused() {
-    let out = std::env::temp_dir().join(format!("makrl-lock-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = scratch("lock");
     std::fs::create_dir_all(&out).unwrap();
     let s = tiny().quick();
     let opts = RunOptions::new(out.clone(), 1);
@@ -555,7 +553,7 @@ fn a_second_writer_on_one_results_folder_is_refused() {
 /// 2 with the file named, and `tables` with no files writes nothing.
 #[test]
 fn unreadable_or_missing_scenario_files_exit_with_code_2() {
-    let dir = std::env::temp_dir().join(format!("makrl-unreadable-{}", std::process::id()));
+    let dir = scratch("unreadable");
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("binary.toml");
     std::fs::write(&bad, b"\xff\xfe[environment]").unwrap();
@@ -572,7 +570,7 @@ fn unreadable_or_missing_scenario_files_exit_with_code_2() {
 /// `render` of a repeat the protocol does not run is refused (exit code 2) and draws nothing.
 #[test]
 fn render_refuses_a_repeat_that_never_ran() {
-    let out = std::env::temp_dir().join(format!("makrl-render-{}", std::process::id()));
+    let out = scratch("render");
     let cfg = workspace().join("configs/simple_cooperation.toml");
     let args = ["render", "--quick", "--episode", "0", "--repeat", "7", "--out"];
     let mut args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_ref()).collect();
@@ -588,8 +586,7 @@ fn render_refuses_a_repeat_that_never_ran() {
 /// still recomputes silently.
 #[test]
 fn damaged_or_misplaced_result_files_are_reported_not_used() {
-    let out = std::env::temp_dir().join(format!("makrl-verify-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = scratch("verify");
     let s = tiny().quick();
     let opts = RunOptions::new(out.clone(), 1);
     let (first, _) = run_experiment(&s, &opts).unwrap();
@@ -631,8 +628,7 @@ fn damaged_or_misplaced_result_files_are_reported_not_used() {
 /// A merge that fails (repeats missing) writes nothing: the found repeats are not copied.
 #[test]
 fn a_failed_merge_leaves_the_output_untouched() {
-    let root = std::env::temp_dir().join(format!("makrl-merge-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = scratch("merge");
     let s = tiny().quick();
     let half = root.join("shard1");
     let opts =

@@ -499,7 +499,7 @@ impl MakSr {
     fn update_w_meat(&mut self, td_error: f64) -> Result<(), LearnerError> {
         let q = &mut self.q;
         if let SrFilter::Posterior(_, r, forgetting, meat) = &mut q.sr {
-            let variance = self.noise.as_mut().map_or(td_error * td_error, |n| n.variance(td_error));
+            let variance = self.noise.as_mut().map_or_else(|| makrl_kalman::robust(td_error), |n| n.variance(td_error));
             q.pair.write_current(&mut q.scratch);
             meat.forget(*forgetting);
             meat.add(&q.scratch, variance / (*r * *r)).map_err(num)?;

@@ -381,7 +381,7 @@ impl MakTd {
             (ThetaEstimate::Posterior(post), _) => {
                 q.pair.write_current(&mut q.instrument);
                 let noise = &mut self.noise;
-                let variance = |e: f64| noise.as_mut().map_or(e * e, |n| n.variance(e));
+                let variance = |e: f64| noise.as_mut().map_or_else(|| makrl_kalman::robust(e), |n| n.variance(e));
                 if let PosteriorStep::Skipped { .. } = post.update(&q.instrument, &q.row, r, variance).map_err(num)? {
                     diag.named.set(makrl_kalman::SKIPPED_STEP_DIAGNOSTIC, 1.0);
                 }
