@@ -12,7 +12,12 @@ use mpe_loop::*;
 
 #[test]
 fn maddpg_improves_on_cooperative_spread() {
-    let config = EnvConfig::mpe2(Scenario::SimpleSpread { n: 2, local_ratio: 0.5, reward: RewardVariant::Modern });
+    let config = EnvConfig::mpe2(Scenario::SimpleSpread {
+        n: 2,
+        local_ratio: 0.5,
+        reward: RewardVariant::Modern,
+        terminate_on_success: false,
+    });
     let params =
         MaddpgParams { batch_size: 256, learning_starts: 2560, update_every: 25, ..MaddpgParams::openai_maddpg() };
     for seed in [1u64, 2] {

@@ -29,8 +29,14 @@ fn run(env: &mut Env, rng: &mut rand_pcg::Pcg64Mcg, actions: &mut [MpeAction], s
 
 fn cases() -> Vec<(&'static str, Scenario)> {
     vec![
-        ("simple_spread_N3", Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default() }),
-        ("simple_tag_1adv_2good", Scenario::SimpleTag { num_good: 2, num_adversaries: 1, num_obstacles: 0 }),
+        (
+            "simple_spread_N3",
+            Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false },
+        ),
+        (
+            "simple_tag_1adv_2good",
+            Scenario::SimpleTag { num_good: 2, num_adversaries: 1, num_obstacles: 0, terminate_on_success: false },
+        ),
     ]
 }
 

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::rng::{Mt19937, NumpyPcg64, ResetRng};
-use crate::scenario::{Built, EpisodeDraws, Kind, Scenario, push_color_for_goal};
+use crate::scenario::{Built, EpisodeDraws, Kind, Scenario, SortScratch, push_color_for_goal};
 use crate::world::{Integrator, Physics, World, WorldState};
 
 /// Which reference package the environment reproduces.
@@ -146,6 +146,15 @@ impl EnvConfig {
         if !self.adversary_action_scale.is_finite() {
             return Err(MpeError::Config { field: "adversary_action_scale", message: "must be finite".into() });
         }
+        if self.core == Core::Legacy && !self.scenario.has_legacy_form() {
+            return Err(MpeError::Config {
+                field: "core",
+                message: format!(
+                    "{} is an mpe2 scenario (or an mpe2-only option of one): use core = \"modern\"",
+                    self.scenario.module_name()
+                ),
+            });
+        }
         if let Some(DoneRule::ArenaExit { bound }) = self.done_rule {
             if !(bound.is_finite() && bound > 0.0) {
                 return Err(MpeError::Config {
@@ -158,13 +167,69 @@ impl EnvConfig {
     }
 }
 
+/// Most entries of a continuous action (5 movement entries and simple_reference's 10 words).
+pub const MAX_ACTION_DIM: usize = 16;
+
+/// A continuous action in mpe2's `Box(0, 1, (k,))` layout, in f32 as PettingZoo passes it:
+/// `[no-op, −x, +x, −y, +y]` for an agent that moves, then `dim_c` word entries for one that
+/// speaks. mpe2 subtracts the direction entries in f32 before widening, and keeps the word
+/// entries as f32 utterances; so does this crate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoxAction {
+    values: [f32; MAX_ACTION_DIM],
+    len: u8,
+}
+
+impl BoxAction {
+    /// An action of `values.len()` ≤ [`MAX_ACTION_DIM`] entries; `None` when longer.
+    pub fn new(values: &[f32]) -> Option<Self> {
+        if values.len() > MAX_ACTION_DIM {
+            return None;
+        }
+        let mut v = [0.0; MAX_ACTION_DIM];
+        v[..values.len()].copy_from_slice(values);
+        Some(Self { values: v, len: values.len() as u8 })
+    }
+
+    /// The entries.
+    pub fn as_slice(&self) -> &[f32] {
+        &self.values[..usize::from(self.len)]
+    }
+}
+
 /// An action for one agent.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum MpeAction {
-    /// An index 0..5 (order depends on the [`Core`]).
+    /// An index into the agent's `Discrete(n)` space: for an agent that moves and speaks,
+    /// `move + 5 · word` (mpe2); the movement order depends on the [`Core`].
     Discrete(usize),
-    /// A real 5-vector (no-op, and the four direction entries of the core's rule).
+    /// A real 5-vector (no-op, and the four direction entries of the core's rule), in f64,
+    /// for an agent that moves and does not speak.
     Vector([f64; 5]),
+    /// mpe2's continuous action for any agent, in f32 ([`BoxAction`]).
+    Box(BoxAction),
+}
+
+/// The action space of one agent (mpe2's rule: 5 movement choices if it moves, times or plus
+/// `dim_c` words if it speaks).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ActionSpace {
+    /// Whether the agent moves.
+    pub movable: bool,
+    /// Its number of words (0 for a silent agent).
+    pub words: usize,
+}
+
+impl ActionSpace {
+    /// Size of the `Discrete(n)` space: (5 or 1) × (words or 1).
+    pub fn discrete(&self) -> usize {
+        (if self.movable { 5 } else { 1 }) * self.words.max(1)
+    }
+
+    /// Length of the `Box` action: (5 or 0) + words.
+    pub fn continuous(&self) -> usize {
+        (if self.movable { 5 } else { 0 }) + self.words
+    }
 }
 
 /// Errors of the environment API.
@@ -178,8 +243,8 @@ pub enum MpeError {
         /// Number of actions given.
         got: usize,
     },
-    /// A discrete action outside 0..5.
-    #[error("agent {agent} ({name}): action {action} is out of range 0..5")]
+    /// A discrete action outside the agent's `Discrete(n)`.
+    #[error("agent {agent} ({name}): action {action} is out of range 0..{n}")]
     ActionOutOfRange {
         /// Agent index.
         agent: usize,
@@ -187,6 +252,18 @@ pub enum MpeError {
         name: String,
         /// The action.
         action: usize,
+        /// Size of the agent's discrete space.
+        n: usize,
+    },
+    /// An action of the wrong form or length for the agent.
+    #[error("agent {agent} ({name}): {message}")]
+    ActionShape {
+        /// Agent index.
+        agent: usize,
+        /// Agent name.
+        name: String,
+        /// What was expected.
+        message: String,
     },
     /// A continuous action outside its box or not finite.
     #[error("agent {agent} ({name}): continuous action component {component} = {value} is invalid ({why})")]
@@ -253,6 +330,9 @@ pub struct Env {
     truncations: Vec<bool>,
     collisions: Vec<u32>,
     forces: Vec<[f64; 2]>,
+    spaces: Vec<ActionSpace>,
+    words: Vec<f64>,
+    scratch: SortScratch,
     steps: usize,
     started: bool,
     over: bool,
@@ -265,9 +345,14 @@ impl Env {
         let legacy = config.core == Core::Legacy;
         let (agents, landmarks, built) = config.scenario.build(legacy);
         let physics = Physics { dt: config.dt, integrator: config.effective_integrator(), ..Physics::default() };
-        let world = World::new(agents, landmarks, physics);
+        let world = World::new(agents, landmarks, physics, built.dim_c);
         let n = world.agents.len();
         let obs = (0..n).map(|i| vec![0.0; built.obs_dim(&world, i)]).collect();
+        let spaces = world
+            .agents
+            .iter()
+            .map(|a| ActionSpace { movable: a.movable, words: if a.silent { 0 } else { built.dim_c } })
+            .collect();
         let rng = match config.core {
             Core::Modern => ResetRng::Numpy(NumpyPcg64::new(0)),
             Core::Legacy => ResetRng::Legacy(Mt19937::new(0)),
@@ -286,6 +371,9 @@ impl Env {
             truncations: vec![false; n],
             collisions: vec![0; n],
             forces: vec![[0.0; 2]; n],
+            spaces,
+            words: Vec::new(),
+            scratch: SortScratch::new(),
             steps: 0,
             started: false,
             over: false,
@@ -317,9 +405,14 @@ impl Env {
         self.obs.iter().map(Vec::len).collect()
     }
 
-    /// Number of discrete actions per agent (5: movable, silent).
-    pub fn action_count(&self) -> usize {
-        5
+    /// Size of agent `i`'s discrete action space (5 for an agent that moves and is silent).
+    pub fn action_count(&self, i: usize) -> usize {
+        self.spaces[i].discrete()
+    }
+
+    /// Every agent's action space.
+    pub fn action_spaces(&self) -> &[ActionSpace] {
+        &self.spaces
     }
 
     /// The world (bodies and state), read-only.
@@ -365,8 +458,17 @@ impl Env {
         self.refresh_observations();
     }
 
-    /// Set an exact world state (and goal) and start an episode from it (for goldens).
+    /// Set an exact world state (and goal) and start an episode from it (for goldens). Other
+    /// hidden draws of the last reset (simple_reference's goals, collect_treasure's treasure
+    /// types, simple_line's places) are kept.
     pub fn set_state(&mut self, state: &WorldState, goal: Option<usize>) -> Result<&[Vec<f64>], MpeError> {
+        let comm_len = self.world.agents.len() * self.world.dim_c;
+        if !(state.comm.is_empty() || state.comm.len() == comm_len) {
+            return Err(MpeError::InvalidState(format!(
+                "expected {comm_len} communication values (or none), got {}",
+                state.comm.len()
+            )));
+        }
         if state.agents.len() != self.world.agents.len() || state.landmarks.len() != self.world.landmarks.len() {
             return Err(MpeError::InvalidState(format!(
                 "expected {} agents and {} landmarks, got {} and {}",
@@ -377,7 +479,7 @@ impl Env {
             )));
         }
         let finite = |e: &crate::world::EntityState| e.p_pos.iter().chain(&e.p_vel).all(|v| v.is_finite());
-        if !state.agents.iter().chain(&state.landmarks).all(finite) {
+        if !state.agents.iter().chain(&state.landmarks).all(finite) || !state.comm.iter().all(|v| v.is_finite()) {
             return Err(MpeError::InvalidState("non-finite position or velocity".into()));
         }
         if let Some(g) = goal {
@@ -386,7 +488,10 @@ impl Env {
             }
         }
         self.world.state.clone_from(state);
-        self.draws = EpisodeDraws { goal: goal.or(self.draws.goal) };
+        if state.comm.is_empty() {
+            self.world.state.comm = vec![0.0; comm_len];
+        }
+        self.draws.goal = goal.or(self.draws.goal);
         if matches!(self.built.kind, Kind::Adversary { .. } | Kind::Push) && self.draws.goal.is_none() {
             self.draws.goal = Some(0);
         }
@@ -433,20 +538,58 @@ impl Env {
 
     fn refresh_observations(&mut self) {
         for i in 0..self.obs.len() {
-            self.built.observe(&self.world, self.draws, i, &mut self.obs[i]);
+            self.built.observe(&self.world, &self.draws, i, &mut self.obs[i], &mut self.scratch);
         }
     }
 
-    fn action_force(&self, i: usize, action: &MpeAction) -> Result<[f64; 2], MpeError> {
+    fn shape_error(&self, i: usize, message: String) -> MpeError {
+        MpeError::ActionShape { agent: i, name: self.world.agents[i].name.clone(), message }
+    }
+
+    /// Check one continuous entry against the core's box.
+    fn check_entry(&self, i: usize, component: usize, x: f64) -> Result<(), MpeError> {
+        let why = if !x.is_finite() {
+            Some("not finite")
+        } else if self.config.core == Core::Modern && !(0.0..=1.0).contains(&x) {
+            Some("outside [0, 1]")
+        } else {
+            None
+        };
+        match why {
+            Some(why) => Err(MpeError::InvalidContinuousAction {
+                agent: i,
+                name: self.world.agents[i].name.clone(),
+                component,
+                value: x,
+                why,
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// Agent `i`'s scaled action force, and its word written into `word` (mpe2's
+    /// `_set_action`; the word stays zero for a silent agent).
+    fn apply_action(&self, i: usize, action: &MpeAction, word: &mut [f64]) -> Result<[f64; 2], MpeError> {
         let s = self.world.sensitivity(i);
-        let name = || self.world.agents[i].name.clone();
+        let space = self.spaces[i];
+        word.fill(0.0);
         match (self.config.core, action) {
-            (_, MpeAction::Discrete(a)) if *a >= 5 => {
-                Err(MpeError::ActionOutOfRange { agent: i, name: name(), action: *a })
-            }
+            (_, MpeAction::Discrete(a)) if *a >= space.discrete() => Err(MpeError::ActionOutOfRange {
+                agent: i,
+                name: self.world.agents[i].name.clone(),
+                action: *a,
+                n: space.discrete(),
+            }),
             (Core::Modern, MpeAction::Discrete(a)) => {
+                let (movement, said) = if space.movable { (a % 5, a / 5) } else { (0, *a) };
+                if space.words > 0 {
+                    word[said] = 1.0;
+                }
+                if !space.movable {
+                    return Ok([0.0, 0.0]);
+                }
                 let mut u = [0.0f64; 2];
-                match a {
+                match movement {
                     1 => u[0] = -1.0,
                     2 => u[0] = 1.0,
                     3 => u[1] = -1.0,
@@ -461,27 +604,49 @@ impl Env {
                 Ok(legacy_vector_force(&v, s))
             }
             (core, MpeAction::Vector(v)) => {
+                if !space.movable || space.words > 0 {
+                    return Err(self.shape_error(
+                        i,
+                        format!("a 5-vector action is for agents that move and are silent; this one takes a Box action of {} entries", space.continuous()),
+                    ));
+                }
                 for (c, x) in v.iter().enumerate() {
-                    let why = if !x.is_finite() {
-                        Some("not finite")
-                    } else if core == Core::Modern && !(0.0..=1.0).contains(x) {
-                        Some("outside [0, 1]")
-                    } else {
-                        None
-                    };
-                    if let Some(why) = why {
-                        return Err(MpeError::InvalidContinuousAction {
-                            agent: i,
-                            name: name(),
-                            component: c,
-                            value: *x,
-                            why,
-                        });
-                    }
+                    self.check_entry(i, c, *x)?;
                 }
                 Ok(match core {
                     Core::Modern => [(0.0 + (v[2] - v[1])) * s, (0.0 + (v[4] - v[3])) * s],
                     Core::Legacy => legacy_vector_force(v, s),
+                })
+            }
+            (core, MpeAction::Box(b)) => {
+                let v = b.as_slice();
+                if v.len() != space.continuous() {
+                    return Err(self.shape_error(
+                        i,
+                        format!("expected a Box action of {} entries, got {}", space.continuous(), v.len()),
+                    ));
+                }
+                for (c, x) in v.iter().enumerate() {
+                    self.check_entry(i, c, f64::from(*x))?;
+                }
+                let (movement, said) = if space.movable { v.split_at(5) } else { v.split_at(0) };
+                for (w, x) in word.iter_mut().zip(said) {
+                    // mpe2 adds the (unset) noise 0.0 to the f32 word
+                    *w = f64::from(*x + 0.0);
+                }
+                if !space.movable {
+                    return Ok([0.0, 0.0]);
+                }
+                Ok(match core {
+                    // the differences are taken in f32, as numpy does on PettingZoo's f32 actions
+                    Core::Modern => [
+                        (0.0 + f64::from(movement[2] - movement[1])) * s,
+                        (0.0 + f64::from(movement[4] - movement[3])) * s,
+                    ],
+                    Core::Legacy => {
+                        let w: [f64; 5] = std::array::from_fn(|k| f64::from(movement[k]));
+                        legacy_vector_force(&w, s)
+                    }
                 })
             }
         }
@@ -499,30 +664,47 @@ impl Env {
         if actions.len() != n {
             return Err(MpeError::WrongActionCount { expected: n, got: actions.len() });
         }
+        // the words go into a buffer first: a bad action later in the list changes nothing
+        let dim_c = self.world.dim_c;
+        let mut words = std::mem::take(&mut self.words);
+        words.resize(n * dim_c, 0.0);
         for (i, a) in actions.iter().enumerate() {
-            self.forces[i] = self.action_force(i, a)?;
+            match self.apply_action(i, a, &mut words[i * dim_c..(i + 1) * dim_c]) {
+                Ok(f) => self.forces[i] = f,
+                Err(e) => {
+                    self.words = words;
+                    return Err(e);
+                }
+            }
         }
         self.world.step(&self.forces);
+        // mpe2's update_agent_state: the utterance is the word (zero for silent agents)
+        self.world.state.comm.copy_from_slice(&words);
+        self.words = words;
         self.steps += 1;
-        self.built.rewards(&self.world, self.draws, &mut self.raw_rewards);
+        self.built.post_step(&mut self.world, &mut self.draws);
+        self.built.rewards(&self.world, &mut self.draws, &mut self.raw_rewards);
         self.refresh_observations();
         self.built.collisions(&self.world, &mut self.collisions);
+        let truncated = self.config.max_cycles.is_some_and(|m| self.steps >= m);
+        // mpe2 checks success only when the step did not truncate
+        let success = !truncated && self.built.is_terminal(&self.world, &self.draws);
         let mut any_done = false;
         for i in 0..n {
-            let done = match self.done_rule {
+            let left = match self.done_rule {
                 DoneRule::Never => false,
                 DoneRule::ArenaExit { bound } => {
                     let p = self.world.state.agents[i].p_pos;
                     p[0].abs() > bound || p[1].abs() > bound
                 }
             };
+            let done = left || success;
             self.terminations[i] = done;
             any_done |= done;
             self.rewards[i] = if done { self.raw_rewards[i] + self.config.done_penalty } else { self.raw_rewards[i] };
         }
-        let truncated = self.config.max_cycles.is_some_and(|m| self.steps >= m);
         self.truncations.fill(truncated);
-        self.over = truncated || (any_done && self.config.end_on_done);
+        self.over = truncated || success || (any_done && self.config.end_on_done);
         Ok(StepOutput {
             observations: &self.obs,
             rewards: &self.rewards,

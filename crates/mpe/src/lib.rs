@@ -14,7 +14,7 @@
 //!
 //! ```
 //! use makrl_mpe::{Env, EnvConfig, MpeAction, Scenario};
-//! let mut env = Env::new(EnvConfig::mpe2(Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default() })).unwrap();
+//! let mut env = Env::new(EnvConfig::mpe2(Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false })).unwrap();
 //! env.reset(Some(0));
 //! let out = env.step(&[MpeAction::Discrete(1), MpeAction::Discrete(2), MpeAction::Discrete(0)]).unwrap();
 //! assert_eq!(out.observations[0].len(), 18);
@@ -27,6 +27,8 @@ pub mod rng;
 mod scenario;
 mod world;
 
-pub use env::{Core, DoneRule, Env, EnvConfig, MpeAction, MpeError, StepOutput};
+pub use env::{
+    ActionSpace, BoxAction, Core, DoneRule, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError, StepOutput,
+};
 pub use scenario::{GuidedVariant, MAX_ENTITIES, RewardVariant, Scenario};
 pub use world::{AgentBody, EntityState, Integrator, LandmarkBody, Physics, World, WorldState, dist};

@@ -76,6 +76,9 @@ pub fn seed_sequence_u64(entropy: u64, n: usize) -> Vec<u64> {
 #[derive(Clone, Debug)]
 pub struct NumpyPcg64 {
     core: rand_pcg::Pcg64,
+    /// The upper half of the last 64-bit output, kept for the next 32-bit draw (numpy's
+    /// `has_uint32` / `uinteger` in the bit generator's state).
+    spare_u32: Option<u32>,
 }
 
 impl NumpyPcg64 {
@@ -84,12 +87,25 @@ impl NumpyPcg64 {
         let s = seed_sequence_u64(seed, 4);
         let state = (u128::from(s[0]) << 64) | u128::from(s[1]);
         let stream = (u128::from(s[2]) << 64) | u128::from(s[3]);
-        Self { core: rand_pcg::Pcg64::new(state, stream) }
+        Self { core: rand_pcg::Pcg64::new(state, stream), spare_u32: None }
     }
 
     /// The next raw 64-bit output.
     pub fn next_u64(&mut self) -> u64 {
         self.core.next_u64()
+    }
+
+    /// numpy's `next_uint32`: the spare upper half if there is one, else the lower half of a
+    /// fresh 64-bit output (whose upper half is kept).
+    pub fn next_u32(&mut self) -> u32 {
+        match self.spare_u32.take() {
+            Some(hi) => hi,
+            None => {
+                let v = self.next_u64();
+                self.spare_u32 = Some((v >> 32) as u32);
+                v as u32
+            }
+        }
     }
 
     /// A double in [0, 1): `(next_u64 >> 11) · 2⁻⁵³`.
@@ -102,23 +118,15 @@ impl NumpyPcg64 {
         lo + (hi - lo) * self.next_double()
     }
 
-    /// `integers(n)` for 1 ≤ n < 2³²: numpy's buffered 32-bit Lemire draw.
+    /// `integers(n)` for 1 ≤ n < 2³²: numpy's 32-bit Lemire draw on [`NumpyPcg64::next_u32`]
+    /// (so two draws share one 64-bit output, and the spare half outlives the call).
     pub fn integers(&mut self, n: u32) -> u32 {
         if n <= 1 {
             return 0;
         }
         let threshold = n.wrapping_neg() % n; // (2³² − n) mod n
-        let mut buffered: Option<u32> = None;
         loop {
-            let x = match buffered.take() {
-                Some(hi) => hi,
-                None => {
-                    let v = self.next_u64();
-                    buffered = Some((v >> 32) as u32);
-                    v as u32
-                }
-            };
-            let m = u64::from(x) * u64::from(n);
+            let m = u64::from(self.next_u32()) * u64::from(n);
             if (m as u32) >= threshold {
                 return (m >> 32) as u32;
             }
@@ -249,6 +257,19 @@ mod tests {
             last = mt.next_u32();
         }
         assert_eq!(last, 4_123_659_995);
+    }
+
+    #[test]
+    fn integers_keep_the_spare_half_across_calls() {
+        let mut a = NumpyPcg64::new(3);
+        let mut b = a.clone();
+        let v = b.next_u64();
+        // n = 2^31 rejects nothing and gives x >> 1 for the 32-bit draw x
+        assert_eq!(a.integers(1 << 31), (v as u32) >> 1);
+        // the second call takes the upper half of the same output (numpy's has_uint32)
+        assert_eq!(a.integers(1 << 31), ((v >> 32) as u32) >> 1);
+        // and a double after that starts a fresh output
+        assert_eq!(a.next_u64(), b.next_u64());
     }
 
     #[test]

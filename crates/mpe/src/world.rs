@@ -28,7 +28,11 @@ pub struct AgentBody {
     pub max_speed: Option<f64>,
     /// Whether it takes part in contact forces.
     pub collide: bool,
-    /// Mass (1 in every scenario).
+    /// Whether it moves (false for the speakers of simple_speaker_listener and simple_crypto).
+    pub movable: bool,
+    /// Whether it cannot speak (its communication state stays zero).
+    pub silent: bool,
+    /// Mass (1 everywhere but collect_treasure's deposits, 2.25).
     pub mass: f64,
     /// RGB colour (observed in simple_push).
     pub color: [f64; 3],
@@ -56,13 +60,18 @@ pub struct EntityState {
     pub p_vel: [f64; 2],
 }
 
-/// The dynamic state of a world: agents then landmarks, in world order.
+/// The dynamic state of a world: agents then landmarks, in world order, and the agents'
+/// communication states.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct WorldState {
     /// Agent states.
     pub agents: Vec<EntityState>,
     /// Landmark states.
     pub landmarks: Vec<EntityState>,
+    /// Every agent's utterance `c`, `dim_c` values per agent in agent order (all zero for
+    /// silent agents; empty when the world has no channel).
+    #[serde(default)]
+    pub comm: Vec<f64>,
 }
 
 /// World constants (mpe.md §1).
@@ -124,6 +133,8 @@ pub struct World {
     pub landmarks: Vec<LandmarkBody>,
     /// Constants.
     pub physics: Physics,
+    /// Size of the communication channel (`dim_c`).
+    pub dim_c: usize,
     /// Current state.
     pub state: WorldState,
     /// Colliding entity pairs (a < b in entity order, at least one of them movable).
@@ -133,16 +144,17 @@ pub struct World {
 }
 
 impl World {
-    /// Build a world with every entity at rest at the origin.
-    pub fn new(agents: Vec<AgentBody>, landmarks: Vec<LandmarkBody>, physics: Physics) -> Self {
+    /// Build a world with every entity at rest at the origin and every agent silent-zero.
+    pub fn new(agents: Vec<AgentBody>, landmarks: Vec<LandmarkBody>, physics: Physics, dim_c: usize) -> Self {
         let n = agents.len();
         let mut collide: Vec<bool> = agents.iter().map(|a| a.collide).collect();
         collide.extend(landmarks.iter().map(|l| l.collide));
+        let movable = |e: usize| e < n && agents[e].movable;
         let mut pairs = Vec::new();
         for a in 0..collide.len() {
             for b in (a + 1)..collide.len() {
-                // landmarks are immovable: a landmark-landmark pair has no effect (mpe.md §3.2)
-                if collide[a] && collide[b] && a < n {
+                // a pair of immovable entities (every landmark, the speakers) has no effect
+                if collide[a] && collide[b] && (movable(a) || movable(b)) {
                     pairs.push((a, b));
                 }
             }
@@ -150,8 +162,15 @@ impl World {
         let state = WorldState {
             agents: vec![EntityState::default(); n],
             landmarks: vec![EntityState::default(); landmarks.len()],
+            comm: vec![0.0; n * dim_c],
         };
-        Self { agents, landmarks, physics, state, pairs, force: vec![[0.0; 2]; n] }
+        Self { agents, landmarks, physics, dim_c, state, pairs, force: vec![[0.0; 2]; n] }
+    }
+
+    /// Agent `i`'s utterance (`dim_c` values).
+    #[inline]
+    pub fn comm(&self, i: usize) -> &[f64] {
+        &self.state.comm[i * self.dim_c..(i + 1) * self.dim_c]
     }
 
     /// Position of entity `e` in entity order (agents, then landmarks).
@@ -194,17 +213,22 @@ impl World {
             let cf = self.physics.contact_force;
             let fx = ((cf * delta[0]) / d) * penetration;
             let fy = ((cf * delta[1]) / d) * penetration;
-            // agent a is always movable here; b may be an immovable landmark
-            self.force[a] = [fx + self.force[a][0], fy + self.force[a][1]];
-            if b < n {
+            // a is an agent (pairs start at an agent or are skipped); b may be a landmark
+            if self.agents[a].movable {
+                self.force[a] = [fx + self.force[a][0], fy + self.force[a][1]];
+            }
+            if b < n && self.agents[b].movable {
                 self.force[b] = [-fx + self.force[b][0], -fy + self.force[b][1]];
             }
         }
-        // 3. integrate every movable entity (the agents)
+        // 3. integrate every movable entity (the movable agents)
         let dt = self.physics.dt;
         let keep = 1.0 - self.physics.damping;
         for i in 0..n {
             let body = &self.agents[i];
+            if !body.movable {
+                continue;
+            }
             let st = &mut self.state.agents[i];
             let f = self.force[i];
             match self.physics.integrator {

@@ -35,6 +35,7 @@ fn state_of(v: &Value) -> WorldState {
     WorldState {
         agents: v["agents"].as_array().expect("agents").iter().map(ent).collect(),
         landmarks: v["landmarks"].as_array().expect("landmarks").iter().map(ent).collect(),
+        comm: Vec::new(),
     }
 }
 
@@ -91,6 +92,7 @@ fn modern_scenario(g: &Value) -> Scenario {
             n: usize_of(kw, "N"),
             local_ratio: f(&kw["local_ratio"]),
             reward: RewardVariant::Modern,
+            terminate_on_success: false,
         },
         "simple_adversary_v3" => Scenario::SimpleAdversary { n: usize_of(kw, "N"), reward: RewardVariant::Modern },
         "simple_push_v3" => Scenario::SimplePush {},
@@ -98,6 +100,7 @@ fn modern_scenario(g: &Value) -> Scenario {
             num_good: usize_of(kw, "num_good"),
             num_adversaries: usize_of(kw, "num_adversaries"),
             num_obstacles: usize_of(kw, "num_obstacles"),
+            terminate_on_success: false,
         },
         other => panic!("unknown env {other}"),
     }
@@ -108,8 +111,15 @@ fn legacy_scenario(g: &Value) -> Scenario {
         "simple_tag_guided" => Scenario::GuidedTag { variant: GuidedVariant::OneVsOne },
         "simple_tag_guided_1v2" => Scenario::GuidedTag { variant: GuidedVariant::OneVsTwo },
         "simple_tag_guided_2v1" => Scenario::GuidedTag { variant: GuidedVariant::TwoVsOne },
-        "simple_tag" => Scenario::SimpleTag { num_good: 1, num_adversaries: 3, num_obstacles: 2 },
-        "simple_spread" => Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: RewardVariant::Original },
+        "simple_tag" => {
+            Scenario::SimpleTag { num_good: 1, num_adversaries: 3, num_obstacles: 2, terminate_on_success: false }
+        }
+        "simple_spread" => Scenario::SimpleSpread {
+            n: 3,
+            local_ratio: 0.5,
+            reward: RewardVariant::Original,
+            terminate_on_success: false,
+        },
         "simple_adversary" => Scenario::SimpleAdversary { n: 2, reward: RewardVariant::Original },
         "simple_push" => Scenario::SimplePush {},
         other => panic!("unknown env {other}"),
@@ -166,7 +176,9 @@ fn replay(path: &Path, legacy: bool) -> Worst {
 
     // seed parity: the reference reset from the recorded seed, bit for bit
     env.reset(Some(g["seed"].as_u64().expect("seed")));
-    assert_eq!(env.state(), &initial, "{ctx}: initial state from the seed differs");
+    assert_eq!(env.state().agents, initial.agents, "{ctx}: initial agents from the seed differ");
+    assert_eq!(env.state().landmarks, initial.landmarks, "{ctx}: initial landmarks from the seed differ");
+    assert!(env.state().comm.iter().all(|c| *c == 0.0), "{ctx}: every agent is silent");
     assert_eq!(env.goal(), goal, "{ctx}: goal from the seed differs");
 
     env.set_state(&initial, goal).expect("set_state");

@@ -23,26 +23,27 @@ pub fn build_learner(
 ) -> Result<Box<dyn MultiAgentLearner>, LearnerError> {
     let params = cfg.resolve().map_err(|(key, message)| param_error(format!("`{key}`: {message}")))?;
     let dims = env.obs_dims();
-    let n_actions = env.action_count();
+    // agents that speak have `move + 5 · word` discrete actions (mpe2's layout)
+    let n_actions: Vec<usize> = (0..dims.len()).map(|i| env.action_count(i)).collect();
     let agent_seed = |i: usize| seed.labelled("agent", i as u64);
     let lineage = cfg.preset() == PresetName::Baseline(BaselinePreset::PaperLineage);
     let bounds: Vec<f64> = (0..dims.len()).map(|i| if lineage && env.is_adversary(i) { 0.8 } else { 1.0 }).collect();
     Ok(match params {
         LearnerParams::Td(p) => {
             let agents = (0..dims.len())
-                .map(|i| MakTd::new(p.clone(), n_actions, dims[i], agent_seed(i)).map_err(param_error))
+                .map(|i| MakTd::new(p.clone(), n_actions[i], dims[i], agent_seed(i)).map_err(param_error))
                 .collect::<Result<Vec<_>, _>>()?;
             Box::new(Independent::new(agents))
         }
         LearnerParams::Sr(p) => {
             let agents = (0..dims.len())
-                .map(|i| MakSr::new(p.clone(), n_actions, dims[i], agent_seed(i)).map_err(param_error))
+                .map(|i| MakSr::new(p.clone(), n_actions[i], dims[i], agent_seed(i)).map_err(param_error))
                 .collect::<Result<Vec<_>, _>>()?;
             Box::new(Independent::new(agents))
         }
         LearnerParams::Dqn(p) => {
             let agents = (0..dims.len())
-                .map(|i| Dqn::new(p.clone(), n_actions, dims[i], agent_seed(i)))
+                .map(|i| Dqn::new(p.clone(), n_actions[i], dims[i], agent_seed(i)))
                 .collect::<Result<Vec<_>, _>>()?;
             Box::new(Independent::new(agents))
         }

@@ -37,7 +37,7 @@ pub(crate) fn observes_position(scenario: &makrl_mpe::Scenario) -> bool {
 pub(crate) struct Reference {
     policy: ReferencePolicy,
     n_agents: usize,
-    n_actions: usize,
+    n_actions: Vec<usize>,
     /// discrete actions that push along +x, −x, +y, −y on this environment's core
     push: [usize; 4],
     rng: MakrlRng,
@@ -53,15 +53,15 @@ impl Reference {
         Self {
             policy,
             n_agents: env.num_agents(),
-            n_actions: env.action_count(),
+            n_actions: (0..env.num_agents()).map(|i| env.action_count(i)).collect(),
             push,
             rng: seed.purpose(Purpose::Exploration).rng(),
         }
     }
 
-    fn choose(&mut self, observation: &[f64]) -> Result<usize, LearnerError> {
+    fn choose(&mut self, agent: usize, observation: &[f64]) -> Result<usize, LearnerError> {
         Ok(match self.policy {
-            ReferencePolicy::Random => self.rng.random_range(0..self.n_actions),
+            ReferencePolicy::Random => self.rng.random_range(0..self.n_actions[agent]),
             ReferencePolicy::Still => 0,
             ReferencePolicy::NearestWall => {
                 let (x, y) = match observation {
@@ -106,8 +106,8 @@ impl MultiAgentLearner for Reference {
                 got: observations.len().min(actions.len()),
             });
         }
-        for (obs, action) in observations.iter().zip(actions.iter_mut()) {
-            *action = Action::Discrete(self.choose(obs)?);
+        for (i, (obs, action)) in observations.iter().zip(actions.iter_mut()).enumerate() {
+            *action = Action::Discrete(self.choose(i, obs)?);
         }
         Ok(())
     }

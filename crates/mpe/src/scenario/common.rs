@@ -24,9 +24,20 @@ pub(super) fn agent_name(legacy: bool, adversary: bool, team_index: usize, world
     }
 }
 
-/// An agent of mass 1 with the default force gain and no speed clamp.
+/// A movable, silent agent of mass 1 with the default force gain and no speed clamp.
 pub(super) fn body(name: String, adversary: bool, size: f64, collide: bool, color: [f64; 3]) -> AgentBody {
-    AgentBody { name, adversary, size, accel: None, max_speed: None, collide, mass: 1.0, color }
+    AgentBody {
+        name,
+        adversary,
+        size,
+        accel: None,
+        max_speed: None,
+        collide,
+        movable: true,
+        silent: true,
+        mass: 1.0,
+        color,
+    }
 }
 
 /// Landmark `j`, named `landmark {j}` in both conventions.
@@ -34,22 +45,34 @@ pub(super) fn landmark(j: usize, size: f64, collide: bool, color: [f64; 3]) -> L
     LandmarkBody { name: format!("landmark {j}"), size, collide, color }
 }
 
-/// Every agent, then every landmark, at rest at uniform positions: agents in [−1, 1]²,
-/// landmarks in [−`landmark_lim`, `landmark_lim`]² (x before y for each entity; mpe.md §5
-/// reset orders). A scenario that draws a goal does so before calling this.
-pub(super) fn reset_positions(world: &mut World, rng: &mut ResetRng, landmark_lim: f64) {
+/// Every agent at rest at a uniform position in [−1, 1]² (x before y) with a zero utterance.
+pub(super) fn reset_agents(world: &mut World, rng: &mut ResetRng) {
     for st in &mut world.state.agents {
         let x = rng.uniform(-1.0, 1.0);
         let y = rng.uniform(-1.0, 1.0);
         st.p_pos = [x, y];
         st.p_vel = [0.0, 0.0];
     }
-    for st in &mut world.state.landmarks {
-        let x = rng.uniform(-landmark_lim, landmark_lim);
-        let y = rng.uniform(-landmark_lim, landmark_lim);
+    world.state.comm.fill(0.0);
+}
+
+/// Landmarks `range` at rest at uniform positions in [−`lim`, `lim`]² (x before y).
+pub(super) fn reset_landmarks(world: &mut World, rng: &mut ResetRng, range: std::ops::Range<usize>, lim: f64) {
+    for st in &mut world.state.landmarks[range] {
+        let x = rng.uniform(-lim, lim);
+        let y = rng.uniform(-lim, lim);
         st.p_pos = [x, y];
         st.p_vel = [0.0, 0.0];
     }
+}
+
+/// Every agent, then every landmark, at rest at uniform positions: agents in [−1, 1]²,
+/// landmarks in [−`landmark_lim`, `landmark_lim`]² (x before y for each entity; mpe.md §5
+/// reset orders). A scenario that draws a goal does so before calling this.
+pub(super) fn reset_positions(world: &mut World, rng: &mut ResetRng, landmark_lim: f64) {
+    reset_agents(world, rng);
+    let nl = world.landmarks.len();
+    reset_landmarks(world, rng, 0..nl, landmark_lim);
 }
 
 /// Writes values into a fixed-length buffer (an agent's observation, no allocation).
@@ -81,4 +104,79 @@ impl Writer<'_> {
 #[inline]
 pub(super) fn rel(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     [a[0] - b[0], a[1] - b[1]]
+}
+
+/// `np.linalg.norm` of a 2-vector: numpy takes `sqrt(x·x)` through BLAS `ddot`, which fuses
+/// the second product into the sum (`sqrt(fma(y, y, x·x))`; checked against numpy 2.4 with
+/// OpenBLAS on 20 000 random vectors, where the unfused form differs in 8 % of them).
+#[inline]
+pub(super) fn blas_norm(v: [f64; 2]) -> f64 {
+    v[1].mul_add(v[1], v[0] * v[0]).sqrt()
+}
+
+/// numpy's `add.reduce` of a contiguous f64 array: sequential below 8 values, eight running
+/// sums combined pairwise up to 128, and halves (at a multiple of 8) beyond.
+pub(super) fn numpy_sum(a: &[f64]) -> f64 {
+    let n = a.len();
+    if n == 0 {
+        return 0.0;
+    }
+    if n < 8 {
+        return a[1..].iter().fold(a[0], |s, x| s + x);
+    }
+    if n <= 128 {
+        let mut r = [0.0; 8];
+        r.copy_from_slice(&a[..8]);
+        let full = n - n % 8;
+        let mut i = 8;
+        while i < full {
+            for (j, rj) in r.iter_mut().enumerate() {
+                *rj += a[i + j];
+            }
+            i += 8;
+        }
+        let mut res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for x in &a[full..] {
+            res += x;
+        }
+        return res;
+    }
+    let mut half = n / 2;
+    half -= half % 8;
+    numpy_sum(&a[..half]) + numpy_sum(&a[half..])
+}
+
+/// Whether two circles overlap: distance < sum of radii (strict), as every scenario's
+/// `is_collision`.
+#[inline]
+pub(super) fn overlap(a: [f64; 2], b: [f64; 2], size_a: f64, size_b: f64) -> bool {
+    crate::world::dist(a, b) < size_a + size_b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numpy_sum_orders() {
+        // values whose sum depends on the order: 1e16 absorbs the 1.0s added one at a time
+        let mut a = vec![1.0; 16];
+        a[0] = 1e16;
+        // eight running sums: r0 = 1e16 + 1 (rounds to 1e16), r1..r7 = 2; pairwise: 1e16 + 14
+        assert_eq!(numpy_sum(&a), 1e16 + 14.0);
+        assert_eq!(numpy_sum(&a[..7]), 1e16);
+        assert_eq!(numpy_sum(&[0.5, 0.25, 0.125]), 0.875);
+        let long: Vec<f64> = (0..300).map(|k| f64::from(k) * 0.1).collect();
+        let exact = (0..300).map(f64::from).sum::<f64>() * 0.1;
+        assert!((numpy_sum(&long) - exact).abs() < 1e-9);
+    }
+
+    #[test]
+    fn blas_norm_is_fused() {
+        // x = 1 + 2^-30: x·x rounds away 2^-60, which the fused form keeps
+        let x = 1.0 + 2f64.powi(-30);
+        let fused = x.mul_add(x, x * x).sqrt();
+        assert_eq!(blas_norm([x, x]), fused);
+        assert_eq!(blas_norm([3.0, 4.0]), 5.0);
+    }
 }

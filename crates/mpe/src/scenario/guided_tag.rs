@@ -4,7 +4,7 @@
 //! They are simple_tag without obstacles, with distance shaping and a larger catch reward,
 //! and they end agents that leave the arena ([`Scenario::default_arena_exit`]). Only their
 //! `make` lives here: it resolves the variant into team sizes and the catch reward and
-//! yields `Kind::Tag { catch, shaping: true }`, so reset, observation and rewards are
+//! yields `Kind::Tag { catch, shaping: true, .. }`, so reset, observation and rewards are
 //! simple_tag's (one copy of that code, no drift between the two).
 //!
 //! [`Scenario::default_arena_exit`]: super::Scenario::default_arena_exit
@@ -20,5 +20,5 @@ pub(super) fn make(legacy_names: bool, variant: GuidedVariant) -> (Vec<AgentBody
         GuidedVariant::TwoVsOne => (1, 2, 100.0),
     };
     let (agents, landmarks) = simple_tag::bodies(legacy_names, adv, good, 0);
-    (agents, landmarks, Built { kind: Kind::Tag { catch, shaping: true }, num_adv: adv, dim_c: 2 })
+    (agents, landmarks, Built { kind: Kind::Tag { catch, shaping: true, terminate: false }, num_adv: adv, dim_c: 2 })
 }

@@ -13,13 +13,21 @@ use serde::{Deserialize, Serialize};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World};
 
+mod assignment;
+mod collect_treasure;
 mod common;
 mod guided_tag;
 mod simple;
 mod simple_adversary;
+mod simple_crypto;
+mod simple_formation;
+mod simple_line;
 mod simple_push;
+mod simple_reference;
+mod simple_speaker_listener;
 mod simple_spread;
 mod simple_tag;
+mod simple_world_comm;
 
 use common::Writer;
 pub(crate) use simple_push::push_color_for_goal;
@@ -61,6 +69,12 @@ fn two() -> usize {
 fn one() -> usize {
     1
 }
+fn four() -> usize {
+    4
+}
+fn six() -> usize {
+    6
+}
 fn half() -> f64 {
     0.5
 }
@@ -85,6 +99,10 @@ pub enum Scenario {
         /// Modern or original reward.
         #[serde(default)]
         reward: RewardVariant,
+        /// End the episode (every agent terminated) once every landmark has an agent within
+        /// 0.1 (mpe2's `terminate_on_success`).
+        #[serde(default)]
+        terminate_on_success: bool,
     },
     /// One adversary, N good agents, N landmarks, one secret goal (mpe.md §5.2).
     SimpleAdversary {
@@ -108,20 +126,117 @@ pub enum Scenario {
         /// Number of obstacles.
         #[serde(default = "two")]
         num_obstacles: usize,
+        /// End the episode once every prey touches a predator (mpe2's `terminate_on_success`).
+        #[serde(default)]
+        terminate_on_success: bool,
     },
     /// The paper's guided tag scenarios (mpe-legacy.md §5).
     GuidedTag {
         /// 1v1, 1v2 or 2v1.
         variant: GuidedVariant,
     },
+    /// Two agents, each speaking the goal of the other (mpe2 `simple_reference_v3`).
+    SimpleReference {
+        /// Weight of each agent's own distance against the team's mean.
+        #[serde(default = "half")]
+        local_ratio: f64,
+    },
+    /// An immovable speaker tells a silent listener its goal (mpe2 `simple_speaker_listener_v4`).
+    SimpleSpeakerListener {},
+    /// Alice encrypts one word for Bob with a shared key; Eve listens (mpe2 `simple_crypto_v3`).
+    SimpleCrypto {},
+    /// Predators with a speaking leader hunt prey that eat food and hide in forests (mpe2
+    /// `simple_world_comm_v3`).
+    SimpleWorldComm {
+        /// Number of prey.
+        #[serde(default = "two")]
+        num_good: usize,
+        /// Number of predators, the leader included.
+        #[serde(default = "four")]
+        num_adversaries: usize,
+        /// Number of obstacles.
+        #[serde(default = "one")]
+        num_obstacles: usize,
+        /// Number of food landmarks (at least 1).
+        #[serde(default = "two")]
+        num_food: usize,
+        /// Number of forests.
+        #[serde(default = "two")]
+        num_forests: usize,
+    },
+    /// Collectors carry treasures to the deposit of their type (mpe2 `collect_treasure_v1`).
+    CollectTreasure {
+        /// Number of collectors.
+        #[serde(default = "six")]
+        num_collectors: usize,
+        /// Number of deposits, one per treasure type (1 to 6).
+        #[serde(default = "two")]
+        num_deposits: usize,
+        /// Number of treasures.
+        #[serde(default = "six")]
+        num_treasures: usize,
+    },
+    /// N agents form a circle of radius 0.5 around a landmark (mpe2 `simple_formation_v1`).
+    SimpleFormation {
+        /// Number of agents.
+        #[serde(default = "four")]
+        n: usize,
+        /// End the episode once every agent is within 0.05 of its assigned place.
+        #[serde(default)]
+        terminate_on_success: bool,
+    },
+    /// N agents spread evenly on the segment between two landmarks (mpe2 `simple_line_v1`).
+    SimpleLine {
+        /// Number of agents.
+        #[serde(default = "four")]
+        n: usize,
+        /// End the episode once every agent is within 0.05 of its assigned place.
+        #[serde(default)]
+        terminate_on_success: bool,
+    },
 }
 
-/// Per-episode randomness a scenario keeps (the goal landmark).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct EpisodeDraws {
-    /// The shared goal landmark (simple_adversary, simple_push).
-    pub goal: Option<usize>,
+/// The hidden state of collect_treasure: what each collector holds and each treasure's type
+/// and liveness.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TreasureState {
+    /// The treasure type each agent holds (always `None` for deposits).
+    pub holding: Vec<Option<usize>>,
+    /// Whether each treasure is in the world (a picked-up one respawns the next step).
+    pub alive: Vec<bool>,
+    /// Each treasure's type (the deposit that accepts it).
+    pub kind: Vec<usize>,
+    /// This step's pickup reward (+5 each), shared by every agent.
+    pub collected: f64,
+    /// This step's delivery reward (+5 each), shared by every agent.
+    pub delivered: f64,
 }
+
+/// Per-episode draws and hidden state a scenario keeps between steps.
+#[derive(Clone, Debug, Default)]
+pub struct EpisodeDraws {
+    /// The shared goal landmark (simple_adversary, simple_push, simple_speaker_listener,
+    /// simple_crypto).
+    pub goal: Option<usize>,
+    /// Each agent's goal landmark, which the other agent sees (simple_reference).
+    pub agent_goals: Vec<usize>,
+    /// The landmark whose one-hot colour is the key (simple_crypto).
+    pub key: Option<usize>,
+    /// collect_treasure's holdings and treasures.
+    pub treasure: TreasureState,
+    /// The ideal places of simple_line (fixed at reset).
+    pub targets: Vec<[f64; 2]>,
+    /// Each agent's distance to its assigned place after the last step (formation, line).
+    pub matched: Vec<f64>,
+    /// The stream collect_treasure's respawns draw from: a copy of the reset stream taken
+    /// before the reset's own draws, as mpe2 keeps one.
+    pub step_rng: Option<ResetRng>,
+    /// Scratch of the assignment solver (formation, line).
+    pub assignment: assignment::Solver,
+}
+
+/// Scratch space of the observations that sort entities by distance (collect_treasure).
+pub(crate) type SortScratch = Vec<(f64, usize)>;
 
 /// A scenario with its team layout resolved.
 #[derive(Clone, Debug)]
@@ -130,7 +245,7 @@ pub(crate) struct Built {
     pub kind: Kind,
     /// Number of adversaries (they come first in world order).
     pub num_adv: usize,
-    /// dim_c of the world (2 everywhere but `simple`).
+    /// dim_c of the world.
     pub dim_c: usize,
 }
 
@@ -145,6 +260,8 @@ pub(crate) enum Kind {
         local_ratio: f64,
         /// Modern or original reward.
         reward: RewardVariant,
+        /// mpe2's `terminate_on_success`.
+        terminate: bool,
     },
     /// `simple_adversary`.
     Adversary {
@@ -159,6 +276,37 @@ pub(crate) enum Kind {
         catch: f64,
         /// Whether the distance shaping terms of the guided scenarios are added.
         shaping: bool,
+        /// mpe2's `terminate_on_success`.
+        terminate: bool,
+    },
+    /// `simple_reference`.
+    Reference {
+        /// Weight of the agent's own term.
+        local_ratio: f64,
+    },
+    /// `simple_speaker_listener`.
+    SpeakerListener,
+    /// `simple_crypto`.
+    Crypto,
+    /// `simple_world_comm`.
+    WorldComm {
+        /// Obstacles, food and forests, in world order.
+        layout: simple_world_comm::Layout,
+    },
+    /// `collect_treasure`.
+    Treasure {
+        /// Number of collectors (they come first, then the deposits).
+        collectors: usize,
+    },
+    /// `simple_formation`.
+    Formation {
+        /// mpe2's `terminate_on_success`.
+        terminate: bool,
+    },
+    /// `simple_line`.
+    Line {
+        /// mpe2's `terminate_on_success`.
+        terminate: bool,
     },
 }
 
@@ -168,29 +316,58 @@ pub const MAX_ENTITIES: usize = 256;
 impl Scenario {
     /// Check the parameters (counts ≥ 1 where needed, finite ratios).
     pub fn validate(&self) -> Result<(), String> {
+        let ratio = |name: &str, r: f64| {
+            if (0.0..=1.0).contains(&r) { Ok(()) } else { Err(format!("{name}: local_ratio = {r} is outside [0, 1]")) }
+        };
         match *self {
             Scenario::SimpleSpread { n, local_ratio, .. } => {
                 if n == 0 {
                     return Err("simple_spread: n must be at least 1".into());
                 }
-                if !(0.0..=1.0).contains(&local_ratio) {
-                    return Err(format!("simple_spread: local_ratio = {local_ratio} is outside [0, 1]"));
-                }
+                ratio("simple_spread", local_ratio)?;
             }
+            Scenario::SimpleReference { local_ratio } => ratio("simple_reference", local_ratio)?,
             Scenario::SimpleAdversary { n: 0, .. } => {
                 return Err("simple_adversary: n must be at least 1".into());
             }
             Scenario::SimpleTag { num_good, num_adversaries, .. } if num_good == 0 || num_adversaries == 0 => {
                 return Err("simple_tag: num_good and num_adversaries must be at least 1".into());
             }
+            Scenario::SimpleWorldComm { num_good, num_adversaries, num_food, .. }
+                if num_good == 0 || num_adversaries == 0 || num_food == 0 =>
+            {
+                return Err("simple_world_comm: num_good, num_adversaries and num_food must be at least 1".into());
+            }
+            Scenario::CollectTreasure { num_collectors, num_deposits, num_treasures } => {
+                if num_collectors == 0 || num_treasures == 0 {
+                    return Err("collect_treasure: num_collectors and num_treasures must be at least 1".into());
+                }
+                if !(1..=collect_treasure::MAX_TYPES).contains(&num_deposits) {
+                    return Err(format!(
+                        "collect_treasure: num_deposits = {num_deposits}; it must be 1 to {} (one colour per type)",
+                        collect_treasure::MAX_TYPES
+                    ));
+                }
+            }
+            Scenario::SimpleFormation { n: 0, .. } | Scenario::SimpleLine { n: 0, .. } => {
+                return Err("simple_formation / simple_line: n must be at least 1".into());
+            }
             _ => {}
         }
         let (agents, landmarks) = match *self {
             Scenario::SimpleSpread { n, .. } => (n, n),
             Scenario::SimpleAdversary { n, .. } => (n + 1, n),
-            Scenario::SimpleTag { num_good, num_adversaries, num_obstacles } => {
+            Scenario::SimpleTag { num_good, num_adversaries, num_obstacles, .. } => {
                 (num_good.saturating_add(num_adversaries), num_obstacles)
             }
+            Scenario::SimpleWorldComm { num_good, num_adversaries, num_obstacles, num_food, num_forests } => (
+                num_good.saturating_add(num_adversaries),
+                num_obstacles.saturating_add(num_food).saturating_add(num_forests),
+            ),
+            Scenario::CollectTreasure { num_collectors, num_deposits, num_treasures } => {
+                (num_collectors.saturating_add(num_deposits), num_treasures)
+            }
+            Scenario::SimpleFormation { n, .. } | Scenario::SimpleLine { n, .. } => (n, 2),
             _ => (0, 0),
         };
         if agents > MAX_ENTITIES || landmarks > MAX_ENTITIES {
@@ -206,25 +383,72 @@ impl Scenario {
         matches!(self, Scenario::GuidedTag { .. })
     }
 
+    /// Whether the scenario exists in the original openai core as well as in mpe2 (the
+    /// scenarios the legacy core reproduces).
+    pub fn has_legacy_form(&self) -> bool {
+        matches!(
+            self,
+            Scenario::Simple {}
+                | Scenario::SimpleSpread { terminate_on_success: false, .. }
+                | Scenario::SimpleAdversary { .. }
+                | Scenario::SimplePush {}
+                | Scenario::SimpleTag { terminate_on_success: false, .. }
+                | Scenario::GuidedTag { .. }
+        )
+    }
+
+    /// The mpe2 module name of the scenario (`simple_spread_v3`); the guided tag scenarios
+    /// give their original names.
+    pub fn module_name(&self) -> &'static str {
+        match self {
+            Scenario::Simple {} => "simple_v3",
+            Scenario::SimpleSpread { .. } => "simple_spread_v3",
+            Scenario::SimpleAdversary { .. } => "simple_adversary_v3",
+            Scenario::SimplePush {} => "simple_push_v3",
+            Scenario::SimpleTag { .. } => "simple_tag_v3",
+            Scenario::GuidedTag { variant: GuidedVariant::OneVsOne } => "simple_tag_guided",
+            Scenario::GuidedTag { variant: GuidedVariant::OneVsTwo } => "simple_tag_guided_1v2",
+            Scenario::GuidedTag { variant: GuidedVariant::TwoVsOne } => "simple_tag_guided_2v1",
+            Scenario::SimpleReference { .. } => "simple_reference_v3",
+            Scenario::SimpleSpeakerListener {} => "simple_speaker_listener_v4",
+            Scenario::SimpleCrypto {} => "simple_crypto_v3",
+            Scenario::SimpleWorldComm { .. } => "simple_world_comm_v3",
+            Scenario::CollectTreasure { .. } => "collect_treasure_v1",
+            Scenario::SimpleFormation { .. } => "simple_formation_v1",
+            Scenario::SimpleLine { .. } => "simple_line_v1",
+        }
+    }
+
     /// The bodies of the world, in world order, and the resolved layout (the scenario's `make`).
     pub(crate) fn build(&self, legacy_names: bool) -> (Vec<AgentBody>, Vec<LandmarkBody>, Built) {
         match *self {
             Scenario::Simple {} => simple::make(legacy_names),
-            Scenario::SimpleSpread { n, local_ratio, reward } => {
-                simple_spread::make(legacy_names, n, local_ratio, reward)
+            Scenario::SimpleSpread { n, local_ratio, reward, terminate_on_success } => {
+                simple_spread::make(legacy_names, n, local_ratio, reward, terminate_on_success)
             }
             Scenario::SimpleAdversary { n, reward } => simple_adversary::make(legacy_names, n, reward),
             Scenario::SimplePush {} => simple_push::make(legacy_names),
-            Scenario::SimpleTag { num_good, num_adversaries, num_obstacles } => {
-                simple_tag::make(legacy_names, num_good, num_adversaries, num_obstacles)
+            Scenario::SimpleTag { num_good, num_adversaries, num_obstacles, terminate_on_success } => {
+                simple_tag::make(legacy_names, num_good, num_adversaries, num_obstacles, terminate_on_success)
             }
             Scenario::GuidedTag { variant } => guided_tag::make(legacy_names, variant),
+            Scenario::SimpleReference { local_ratio } => simple_reference::make(local_ratio),
+            Scenario::SimpleSpeakerListener {} => simple_speaker_listener::make(),
+            Scenario::SimpleCrypto {} => simple_crypto::make(),
+            Scenario::SimpleWorldComm { num_good, num_adversaries, num_obstacles, num_food, num_forests } => {
+                simple_world_comm::make(num_good, num_adversaries, num_obstacles, num_food, num_forests)
+            }
+            Scenario::CollectTreasure { num_collectors, num_deposits, num_treasures } => {
+                collect_treasure::make(num_collectors, num_deposits, num_treasures)
+            }
+            Scenario::SimpleFormation { n, terminate_on_success } => simple_formation::make(n, terminate_on_success),
+            Scenario::SimpleLine { n, terminate_on_success } => simple_line::make(n, terminate_on_success),
         }
     }
 }
 
 impl Built {
-    /// Draw the initial state (mpe.md §5 reset orders).
+    /// Draw the initial state (mpe.md §5 reset orders; the mpe2 scenario files for the rest).
     pub fn reset(&self, world: &mut World, rng: &mut ResetRng) -> EpisodeDraws {
         match self.kind {
             Kind::Simple => simple::reset(world, rng),
@@ -232,6 +456,13 @@ impl Built {
             Kind::Adversary { .. } => simple_adversary::reset(world, rng),
             Kind::Push => simple_push::reset(world, rng),
             Kind::Tag { .. } => simple_tag::reset(world, rng),
+            Kind::Reference { .. } => simple_reference::reset(world, rng),
+            Kind::SpeakerListener => simple_speaker_listener::reset(world, rng),
+            Kind::Crypto => simple_crypto::reset(world, rng),
+            Kind::WorldComm { layout } => simple_world_comm::reset(world, layout, rng),
+            Kind::Treasure { collectors } => collect_treasure::reset(world, collectors, rng),
+            Kind::Formation { .. } => simple_formation::reset(world, rng),
+            Kind::Line { .. } => simple_line::reset(world, rng),
         }
     }
 
@@ -243,11 +474,17 @@ impl Built {
             Kind::Adversary { .. } => simple_adversary::obs_dim(world, self.num_adv, i),
             Kind::Push => simple_push::obs_dim(world, self.num_adv, i),
             Kind::Tag { .. } => simple_tag::obs_dim(world, self.num_adv, i),
+            Kind::Reference { .. } => simple_reference::obs_dim(world),
+            Kind::SpeakerListener => simple_speaker_listener::obs_dim(world, i),
+            Kind::Crypto => simple_crypto::obs_dim(world, i),
+            Kind::WorldComm { layout } => simple_world_comm::obs_dim(world, layout, self.num_adv, i),
+            Kind::Treasure { collectors } => collect_treasure::obs_dim(world, collectors, i),
+            Kind::Formation { .. } | Kind::Line { .. } => 4 + 2 * world.landmarks.len(),
         }
     }
 
     /// Write agent `i`'s observation into `out` (its length is [`Built::obs_dim`]).
-    pub fn observe(&self, world: &World, draws: EpisodeDraws, i: usize, out: &mut [f64]) {
+    pub fn observe(&self, world: &World, draws: &EpisodeDraws, i: usize, out: &mut [f64], scratch: &mut SortScratch) {
         let mut w = Writer { out, at: 0 };
         match self.kind {
             Kind::Simple => simple::observation(world, i, &mut w),
@@ -255,18 +492,51 @@ impl Built {
             Kind::Adversary { .. } => simple_adversary::observation(world, draws, self.num_adv, i, &mut w),
             Kind::Push => simple_push::observation(world, draws, self.num_adv, i, &mut w),
             Kind::Tag { .. } => simple_tag::observation(world, self.num_adv, i, &mut w),
+            Kind::Reference { .. } => simple_reference::observation(world, draws, i, &mut w),
+            Kind::SpeakerListener => simple_speaker_listener::observation(world, draws, i, &mut w),
+            Kind::Crypto => simple_crypto::observation(world, draws, i, &mut w),
+            Kind::WorldComm { layout } => simple_world_comm::observation(world, layout, self.num_adv, i, &mut w),
+            Kind::Treasure { collectors } => {
+                collect_treasure::observation(world, draws, collectors, i, &mut w, scratch);
+            }
+            Kind::Formation { .. } | Kind::Line { .. } => simple_formation::observation(world, i, &mut w),
         }
         debug_assert_eq!(w.at, w.out.len());
     }
 
+    /// Scenario logic between the physics step and the rewards (collect_treasure's pickups,
+    /// deliveries and respawns).
+    pub fn post_step(&self, world: &mut World, draws: &mut EpisodeDraws) {
+        if let Kind::Treasure { collectors } = self.kind {
+            collect_treasure::post_step(world, draws, collectors);
+        }
+    }
+
     /// Every agent's reward for the current (post-step) state.
-    pub fn rewards(&self, world: &World, draws: EpisodeDraws, out: &mut [f64]) {
+    pub fn rewards(&self, world: &World, draws: &mut EpisodeDraws, out: &mut [f64]) {
         match self.kind {
             Kind::Simple => simple::rewards(world, out),
-            Kind::Spread { local_ratio, reward } => simple_spread::rewards(world, local_ratio, reward, out),
+            Kind::Spread { local_ratio, reward, .. } => simple_spread::rewards(world, local_ratio, reward, out),
             Kind::Adversary { reward } => simple_adversary::rewards(world, draws, self.num_adv, reward, out),
             Kind::Push => simple_push::rewards(world, draws, self.num_adv, out),
-            Kind::Tag { catch, shaping } => simple_tag::rewards(world, self.num_adv, catch, shaping, out),
+            Kind::Tag { catch, shaping, .. } => simple_tag::rewards(world, self.num_adv, catch, shaping, out),
+            Kind::Reference { local_ratio } => simple_reference::rewards(world, draws, local_ratio, out),
+            Kind::SpeakerListener => simple_speaker_listener::rewards(world, draws, out),
+            Kind::Crypto => simple_crypto::rewards(world, draws, out),
+            Kind::WorldComm { layout } => simple_world_comm::rewards(world, layout, self.num_adv, out),
+            Kind::Treasure { collectors } => collect_treasure::rewards(world, draws, collectors, out),
+            Kind::Formation { .. } => simple_formation::rewards(world, draws, out),
+            Kind::Line { .. } => simple_line::rewards(world, draws, out),
+        }
+    }
+
+    /// mpe2's `is_terminal` after the rewards of a step: the `terminate_on_success` rules.
+    pub fn is_terminal(&self, world: &World, draws: &EpisodeDraws) -> bool {
+        match self.kind {
+            Kind::Spread { terminate: true, .. } => simple_spread::all_covered(world),
+            Kind::Tag { terminate: true, .. } => simple_tag::all_caught(world, self.num_adv),
+            Kind::Formation { terminate: true } | Kind::Line { terminate: true } => simple_formation::all_placed(draws),
+            _ => false,
         }
     }
 

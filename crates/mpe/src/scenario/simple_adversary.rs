@@ -30,7 +30,7 @@ pub(super) fn make(legacy_names: bool, n: usize, reward: RewardVariant) -> (Vec<
 pub(super) fn reset(world: &mut World, rng: &mut ResetRng) -> EpisodeDraws {
     let goal = Some(rng.choose(world.landmarks.len()));
     reset_positions(world, rng, 1.0);
-    EpisodeDraws { goal }
+    EpisodeDraws { goal, ..Default::default() }
 }
 
 /// Every landmark and every other agent; good agents also see the goal.
@@ -41,7 +41,7 @@ pub(super) fn obs_dim(world: &World, num_adv: usize, i: usize) -> usize {
 }
 
 /// `[goal − pos (good agents only), landmarks − pos, other agents − pos]` of agent `i`.
-pub(super) fn observation(world: &World, draws: EpisodeDraws, num_adv: usize, i: usize, w: &mut Writer<'_>) {
+pub(super) fn observation(world: &World, draws: &EpisodeDraws, num_adv: usize, i: usize, w: &mut Writer<'_>) {
     let st = &world.state;
     let me = st.agents[i];
     if i >= num_adv {
@@ -60,7 +60,7 @@ pub(super) fn observation(world: &World, draws: EpisodeDraws, num_adv: usize, i:
 
 /// Adversary: −distance to the goal (original: −squared distance). Good agents (shared):
 /// −(closest good agent's distance to the goal) + Σ adversaries' distances to it.
-pub(super) fn rewards(world: &World, draws: EpisodeDraws, num_adv: usize, reward: RewardVariant, out: &mut [f64]) {
+pub(super) fn rewards(world: &World, draws: &EpisodeDraws, num_adv: usize, reward: RewardVariant, out: &mut [f64]) {
     let st = &world.state;
     let n = st.agents.len();
     let goal = st.landmarks[draws.goal.unwrap_or(0)].p_pos;

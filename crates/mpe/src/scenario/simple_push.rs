@@ -28,7 +28,7 @@ pub(super) fn make(legacy_names: bool) -> (Vec<AgentBody>, Vec<LandmarkBody>, Bu
 pub(super) fn reset(world: &mut World, rng: &mut ResetRng) -> EpisodeDraws {
     let goal = Some(rng.choose(world.landmarks.len()));
     reset_positions(world, rng, 1.0);
-    EpisodeDraws { goal }
+    EpisodeDraws { goal, ..Default::default() }
 }
 
 /// Velocity, landmarks and other agents; the good agent also sees the goal, its own colour
@@ -41,7 +41,7 @@ pub(super) fn obs_dim(world: &World, num_adv: usize, i: usize) -> usize {
 
 /// Adversary: `[vel, landmarks − pos, other agents − pos]`; good agent: `[vel, goal − pos,
 /// own colour, landmarks − pos, landmark colours, other agents − pos]`.
-pub(super) fn observation(world: &World, draws: EpisodeDraws, num_adv: usize, i: usize, w: &mut Writer<'_>) {
+pub(super) fn observation(world: &World, draws: &EpisodeDraws, num_adv: usize, i: usize, w: &mut Writer<'_>) {
     let st = &world.state;
     let me = st.agents[i];
     w.put2(me.p_vel);
@@ -69,7 +69,7 @@ pub(super) fn observation(world: &World, draws: EpisodeDraws, num_adv: usize, i:
 
 /// Good agent: −distance to the goal. Adversary: (closest good agent's distance to the
 /// goal) − its own distance to the goal.
-pub(super) fn rewards(world: &World, draws: EpisodeDraws, num_adv: usize, out: &mut [f64]) {
+pub(super) fn rewards(world: &World, draws: &EpisodeDraws, num_adv: usize, out: &mut [f64]) {
     let st = &world.state;
     let n = st.agents.len();
     let goal = st.landmarks[draws.goal.unwrap_or(0)].p_pos;

@@ -15,6 +15,7 @@ pub(super) fn make(
     n: usize,
     local_ratio: f64,
     reward: RewardVariant,
+    terminate: bool,
 ) -> (Vec<AgentBody>, Vec<LandmarkBody>, Built) {
     let mut agents = Vec::new();
     let mut landmarks = Vec::new();
@@ -24,7 +25,7 @@ pub(super) fn make(
     for j in 0..n {
         landmarks.push(landmark(j, 0.05, false, LANDMARK_COLOR));
     }
-    (agents, landmarks, Built { kind: Kind::Spread { local_ratio, reward }, num_adv: 0, dim_c: 2 })
+    (agents, landmarks, Built { kind: Kind::Spread { local_ratio, reward, terminate }, num_adv: 0, dim_c: 2 })
 }
 
 /// Agents and landmarks uniform in [−1, 1]², at rest.
@@ -97,4 +98,10 @@ pub(super) fn rewards(world: &World, local_ratio: f64, reward: RewardVariant, ou
             out[..n].fill(total);
         }
     }
+}
+
+/// `terminate_on_success`: every landmark has an agent closer than 0.1.
+pub(super) fn all_covered(world: &World) -> bool {
+    let st = &world.state;
+    st.landmarks.iter().all(|l| st.agents.iter().map(|a| dist(a.p_pos, l.p_pos)).fold(f64::INFINITY, f64::min) < 0.1)
 }

@@ -17,9 +17,11 @@ pub(super) fn make(
     num_good: usize,
     num_adversaries: usize,
     num_obstacles: usize,
+    terminate: bool,
 ) -> (Vec<AgentBody>, Vec<LandmarkBody>, Built) {
     let (agents, landmarks) = bodies(legacy_names, num_adversaries, num_good, num_obstacles);
-    (agents, landmarks, Built { kind: Kind::Tag { catch: 10.0, shaping: false }, num_adv: num_adversaries, dim_c: 2 })
+    let kind = Kind::Tag { catch: 10.0, shaping: false, terminate };
+    (agents, landmarks, Built { kind, num_adv: num_adversaries, dim_c: 2 })
 }
 
 /// The bodies of a tag world: `num_adv` red predators (radius 0.075, accel 3, max speed 1),
@@ -145,4 +147,10 @@ fn bound(x: f64) -> f64 {
     } else {
         (2.0 * x - 2.0).exp().min(10.0)
     }
+}
+
+/// `terminate_on_success`: every prey touches at least one predator.
+pub(super) fn all_caught(world: &World, num_adv: usize) -> bool {
+    let n = world.agents.len();
+    (num_adv..n).all(|g| (0..num_adv).any(|a| world.agents_touch(g, a)))
 }
