@@ -4,7 +4,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use makrl_mpe::{Env, EnvConfig, MpeAction, Scenario};
+use makrl_mpe::{Env, EnvConfig, MpeAction, Scenario, VecActions, VecEnv};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 
@@ -73,5 +73,37 @@ fn batch_rayon(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, single_thread, batch_rayon);
+/// `VecEnv::step` for simple_spread N = 3 (issue target: ≥ 8 M env-steps/s at 1024
+/// environments on 2 cores), auto-reset included; the actions cycle through 16 pre-drawn
+/// random batches, so drawing them is not timed.
+fn vec_env(c: &mut Criterion) {
+    let mut group = c.benchmark_group("vec_env_step");
+    let scenario =
+        Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false };
+    for num_envs in [64usize, 256, 1024, 4096] {
+        group.throughput(Throughput::Elements(num_envs as u64));
+        let mut vec = VecEnv::new(EnvConfig::mpe2(scenario.clone()), num_envs).expect("vec env");
+        vec.reset(Some(0));
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let batches: Vec<Vec<Vec<u32>>> = (0..16)
+            .map(|_| {
+                (0..3)
+                    .map(|_| (0..num_envs).map(|_| ((u128::from(rng.next_u64()) * 5) >> 64) as u32).collect())
+                    .collect()
+            })
+            .collect();
+        let refs: Vec<Vec<&[u32]>> = batches.iter().map(|b| b.iter().map(Vec::as_slice).collect()).collect();
+        let mut t = 0;
+        group.bench_function(format!("simple_spread_N3/{num_envs}"), |b| {
+            b.iter(|| {
+                t = (t + 1) % refs.len();
+                vec.step(VecActions::Discrete(&refs[t])).expect("step");
+                black_box(vec.rewards(0)[0])
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, single_thread, batch_rayon, vec_env);
 criterion_main!(benches);

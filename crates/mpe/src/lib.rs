@@ -25,10 +25,12 @@ mod env;
 pub mod render;
 pub mod rng;
 mod scenario;
+mod vec_env;
 mod world;
 
 pub use env::{
     ActionSpace, BoxAction, Core, DoneRule, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError, StepOutput,
 };
 pub use scenario::{GuidedVariant, MAX_ENTITIES, RewardVariant, Scenario};
+pub use vec_env::{VecActions, VecEnv, VecEnvError};
 pub use world::{AgentBody, EntityState, Integrator, LandmarkBody, Physics, World, WorldState, dist};

@@ -105,14 +105,26 @@ impl Default for Physics {
 }
 
 /// numpy's `logaddexp(0, v)`, evaluated with the same branches.
+///
+/// Two shortcuts give the same bits and skip most of the work for entities far apart (the
+/// common case): `exp(v)` is exactly 0 below −746, and `ln_1p(x)` returns `x` itself for
+/// `x < 2⁻⁵⁴` (glibc's `log1p` does, and the correctly rounded value is `x` there too).
 #[inline]
 fn softplus(v: f64) -> f64 {
+    const TINY: f64 = 5.551_115_123_125_783e-17; // 2^-54
+    let log1p_exp = |w: f64| {
+        if w < -746.0 {
+            return 0.0;
+        }
+        let e = w.exp();
+        if e < TINY { e } else { e.ln_1p() }
+    };
     if v == 0.0 {
         std::f64::consts::LN_2
     } else if v > 0.0 {
-        v + (-v).exp().ln_1p()
+        v + log1p_exp(-v)
     } else {
-        v.exp().ln_1p()
+        log1p_exp(v)
     }
 }
 
@@ -261,6 +273,21 @@ fn clamp_speed(v: &mut [f64; 2], max_speed: Option<f64>) {
         let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
         if speed > max {
             *v = [(v[0] / speed) * max, (v[1] / speed) * max];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn softplus_shortcuts_give_the_same_bits() {
+        let reference = |v: f64| if v > 0.0 { v + (-v).exp().ln_1p() } else { v.exp().ln_1p() };
+        let mut v = -800.0;
+        while v < 40.0 {
+            if v != 0.0 {
+                assert_eq!(super::softplus(v).to_bits(), reference(v).to_bits(), "v = {v}");
+            }
+            v += 0.012_345_678_9;
         }
     }
 }

@@ -1,0 +1,483 @@
+//! [`VecEnv`]: N environments of one scenario stepped together on rayon, with mpe2-style
+//! auto-reset and flat buffers ready for a zero-copy hand-off to numpy, JAX or PyTorch.
+//!
+//! Layout: for every agent `a`, observations are one row-major `f32` buffer of shape
+//! `[num_envs, obs_dim(a)]` (agents' sizes differ, so there is one buffer per agent), and
+//! rewards (`f64`, as mpe2 returns them), terminations and truncations one `[num_envs]` buffer
+//! each. Actions come in the same per-agent layout: `[num_envs]` indices, or
+//! `[num_envs, action_dim(a)]` f32 entries.
+//!
+//! Seeds follow Gymnasium's vector environments: `reset(seed)` seeds sub-environment `k`
+//! with `seed + k`. When a sub-environment's episode ends, [`VecEnv::step`] reports that
+//! step's rewards and flags, copies its final observations into [`VecEnv::final_observations`],
+//! marks it in [`VecEnv::ended`], and resets it at once from its own reset stream (as
+//! `reset()` without a seed would), so [`VecEnv::observations`] hold the first observations
+//! of its next episode (Gymnasium's "same-step" auto-reset). Each sub-environment owns its
+//! streams, so results do not depend on the number of threads.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+
+use thiserror::Error;
+
+use crate::env::{ActionSpace, BoxAction, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError};
+
+/// Sub-environments per unit of work shared between threads.
+const CHUNK: usize = 256;
+
+/// Errors of [`VecEnv`].
+#[derive(Debug, Error, PartialEq)]
+pub enum VecEnvError {
+    /// `num_envs` is zero.
+    #[error("num_envs must be at least 1")]
+    NoEnvironments,
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(MpeError),
+    /// An action buffer has the wrong number of agents or the wrong length.
+    #[error("actions of agent {agent}: expected {expected} values ({what}), got {got}")]
+    ActionBuffer {
+        /// The agent.
+        agent: usize,
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+        /// What the length is made of.
+        what: &'static str,
+    },
+    /// One sub-environment refused its actions (nothing was stepped).
+    #[error("sub-environment {env}: {source}")]
+    Action {
+        /// The sub-environment.
+        env: usize,
+        /// Why.
+        source: MpeError,
+    },
+    /// `step` before `reset`.
+    #[error("step called before reset")]
+    NotReset,
+    /// The worker threads could not be started.
+    #[error("could not start the worker threads: {0}")]
+    Threads(String),
+}
+
+/// One sub-environment and its action scratch.
+#[derive(Clone, Debug)]
+struct Slot {
+    env: Env,
+    actions: Vec<MpeAction>,
+    /// Length of the episode that ended in the last step (0 if none ended).
+    ended_length: usize,
+}
+
+/// The per-agent buffers of a [`VecEnv`].
+#[derive(Clone, Debug, Default)]
+struct Buffers {
+    obs: Vec<Vec<f32>>,
+    final_obs: Vec<Vec<f32>>,
+    rewards: Vec<Vec<f64>>,
+    terminations: Vec<Vec<bool>>,
+    truncations: Vec<Vec<bool>>,
+}
+
+/// The output rows of one chunk of sub-environments (disjoint borrows of [`Buffers`]).
+struct ChunkRows<'a> {
+    obs: Vec<&'a mut [f32]>,
+    final_obs: Vec<&'a mut [f32]>,
+    rewards: Vec<&'a mut [f64]>,
+    terminations: Vec<&'a mut [bool]>,
+    truncations: Vec<&'a mut [bool]>,
+    ended: &'a mut [bool],
+}
+
+/// The actions of one step for every sub-environment, per agent.
+#[derive(Clone, Copy, Debug)]
+pub enum VecActions<'a> {
+    /// `[num_envs]` discrete indices per agent.
+    Discrete(&'a [&'a [u32]]),
+    /// `[num_envs, action_dim(a)]` f32 entries per agent (mpe2's Box layout).
+    Continuous(&'a [&'a [f32]]),
+}
+
+/// N environments of one scenario (module docs).
+#[derive(Clone, Debug)]
+pub struct VecEnv {
+    slots: Vec<Slot>,
+    obs_dims: Vec<usize>,
+    spaces: Vec<ActionSpace>,
+    buffers: Buffers,
+    ended: Vec<bool>,
+    started: bool,
+    /// `threads − 1` workers that help the calling thread (none with one thread).
+    pool: Option<Arc<rayon::ThreadPool>>,
+}
+
+impl VecEnv {
+    /// `num_envs` environments of `config` (not yet reset), stepped on as many threads as
+    /// the global rayon pool has (`RAYON_NUM_THREADS`, else the number of cores).
+    pub fn new(config: EnvConfig, num_envs: usize) -> Result<Self, VecEnvError> {
+        Self::with_threads(config, num_envs, rayon::current_num_threads())
+    }
+
+    /// `num_envs` environments of `config` stepped on `threads` threads: the caller's and a
+    /// private rayon pool of `threads − 1` workers. Results do not depend on `threads`.
+    pub fn with_threads(config: EnvConfig, num_envs: usize, threads: usize) -> Result<Self, VecEnvError> {
+        if num_envs == 0 {
+            return Err(VecEnvError::NoEnvironments);
+        }
+        let pool = if threads > 1 {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads - 1)
+                .thread_name(|i| format!("makrl-vec-env-{i}"))
+                .build()
+                .map_err(|e| VecEnvError::Threads(e.to_string()))?;
+            Some(Arc::new(pool))
+        } else {
+            None
+        };
+        let env = Env::new(config).map_err(VecEnvError::Config)?;
+        let n = env.num_agents();
+        let obs_dims = env.obs_dims();
+        let spaces = env.action_spaces().to_vec();
+        let slot = Slot { env, actions: vec![MpeAction::Discrete(0); n], ended_length: 0 };
+        let per_agent_f32 = |d: &usize| vec![0.0f32; num_envs * d];
+        let buffers = Buffers {
+            obs: obs_dims.iter().map(per_agent_f32).collect(),
+            final_obs: obs_dims.iter().map(per_agent_f32).collect(),
+            rewards: vec![vec![0.0; num_envs]; n],
+            terminations: vec![vec![false; num_envs]; n],
+            truncations: vec![vec![false; num_envs]; n],
+        };
+        Ok(Self {
+            slots: vec![slot; num_envs],
+            obs_dims,
+            spaces,
+            buffers,
+            ended: vec![false; num_envs],
+            started: false,
+            pool,
+        })
+    }
+
+    /// Number of sub-environments.
+    pub fn num_envs(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// Number of agents per sub-environment.
+    pub fn num_agents(&self) -> usize {
+        self.obs_dims.len()
+    }
+
+    /// Agent names, in world order.
+    pub fn agent_names(&self) -> impl Iterator<Item = &str> {
+        self.slots[0].env.agent_names()
+    }
+
+    /// Observation length of every agent.
+    pub fn obs_dims(&self) -> &[usize] {
+        &self.obs_dims
+    }
+
+    /// Every agent's action space.
+    pub fn action_spaces(&self) -> &[ActionSpace] {
+        &self.spaces
+    }
+
+    /// One sub-environment, read-only (its state, its world).
+    pub fn env(&self, k: usize) -> &Env {
+        &self.slots[k].env
+    }
+
+    /// Agent `a`'s observations, `[num_envs, obs_dim(a)]` row-major.
+    pub fn observations(&self, a: usize) -> &[f32] {
+        &self.buffers.obs[a]
+    }
+
+    /// Agent `a`'s last observations of the episodes that ended in the last step (rows of
+    /// other sub-environments are stale).
+    pub fn final_observations(&self, a: usize) -> &[f32] {
+        &self.buffers.final_obs[a]
+    }
+
+    /// Agent `a`'s rewards of the last step, `[num_envs]`.
+    pub fn rewards(&self, a: usize) -> &[f64] {
+        &self.buffers.rewards[a]
+    }
+
+    /// Agent `a`'s termination flags of the last step.
+    pub fn terminations(&self, a: usize) -> &[bool] {
+        &self.buffers.terminations[a]
+    }
+
+    /// Agent `a`'s truncation flags of the last step.
+    pub fn truncations(&self, a: usize) -> &[bool] {
+        &self.buffers.truncations[a]
+    }
+
+    /// Which sub-environments ended an episode in the last step (and were reset).
+    pub fn ended(&self) -> &[bool] {
+        &self.ended
+    }
+
+    /// Length of the episode sub-environment `k` ended in the last step (0 if it did not).
+    pub fn ended_length(&self, k: usize) -> usize {
+        self.slots[k].ended_length
+    }
+
+    /// Split the buffers into the rows of each chunk of sub-environments.
+    fn chunk_rows<'a>(
+        buffers: &'a mut Buffers,
+        ended: &'a mut [bool],
+        dims: &[usize],
+        chunk: usize,
+    ) -> Vec<ChunkRows<'a>> {
+        let chunks = ended.len().div_ceil(chunk);
+        let mut rows: Vec<ChunkRows<'a>> = ended
+            .chunks_mut(chunk)
+            .map(|e| ChunkRows {
+                obs: Vec::with_capacity(dims.len()),
+                final_obs: Vec::with_capacity(dims.len()),
+                rewards: Vec::with_capacity(dims.len()),
+                terminations: Vec::with_capacity(dims.len()),
+                truncations: Vec::with_capacity(dims.len()),
+                ended: e,
+            })
+            .collect();
+        debug_assert_eq!(rows.len(), chunks);
+        let Buffers { obs, final_obs, rewards, terminations, truncations } = buffers;
+        for (buf, &d) in obs.iter_mut().zip(dims) {
+            for (r, part) in rows.iter_mut().zip(buf.chunks_mut(chunk * d.max(1))) {
+                r.obs.push(part);
+            }
+        }
+        for (buf, &d) in final_obs.iter_mut().zip(dims) {
+            for (r, part) in rows.iter_mut().zip(buf.chunks_mut(chunk * d.max(1))) {
+                r.final_obs.push(part);
+            }
+        }
+        for buf in rewards.iter_mut() {
+            for (r, part) in rows.iter_mut().zip(buf.chunks_mut(chunk)) {
+                r.rewards.push(part);
+            }
+        }
+        for buf in terminations.iter_mut() {
+            for (r, part) in rows.iter_mut().zip(buf.chunks_mut(chunk)) {
+                r.terminations.push(part);
+            }
+        }
+        for buf in truncations.iter_mut() {
+            for (r, part) in rows.iter_mut().zip(buf.chunks_mut(chunk)) {
+                r.truncations.push(part);
+            }
+        }
+        rows
+    }
+
+    /// Run `work` on every chunk of [`CHUNK`] sub-environments: the calling thread starts
+    /// at once and the pool's `threads − 1` workers join as they wake, each claiming the next
+    /// unclaimed chunk, so the wake-up latency of the pool overlaps useful work and no idle
+    /// worker competes with the caller for a core.
+    fn for_each_block<F>(&mut self, work: F) -> Result<(), VecEnvError>
+    where
+        F: Fn(usize, &mut [Slot], &mut ChunkRows<'_>) -> Result<(), VecEnvError> + Sync,
+    {
+        let dims = &self.obs_dims;
+        let rows = Self::chunk_rows(&mut self.buffers, &mut self.ended, dims, CHUNK);
+        let chunks: Vec<Mutex<(usize, &mut [Slot], ChunkRows<'_>)>> = self
+            .slots
+            .chunks_mut(CHUNK)
+            .zip(rows)
+            .enumerate()
+            .map(|(b, (slots, rows))| Mutex::new((b * CHUNK, slots, rows)))
+            .collect();
+        let next = AtomicUsize::new(0);
+        let failure: Mutex<Option<VecEnvError>> = Mutex::new(None);
+        let drain = || {
+            loop {
+                let c = next.fetch_add(1, Ordering::Relaxed);
+                let Some(cell) = chunks.get(c) else { break };
+                // each chunk is claimed once, so the lock is never contended
+                let mut guard = cell.lock().unwrap_or_else(PoisonError::into_inner);
+                let (first, slots, rows) = &mut *guard;
+                if let Err(e) = work(*first, slots, rows) {
+                    let mut f = failure.lock().unwrap_or_else(PoisonError::into_inner);
+                    if f.as_ref().is_none_or(|old| error_env(old) > error_env(&e)) {
+                        *f = Some(e);
+                    }
+                }
+            }
+        };
+        match &self.pool {
+            Some(pool) if chunks.len() > 1 => pool.in_place_scope(|scope| {
+                for _ in 0..pool.current_num_threads().min(chunks.len() - 1) {
+                    scope.spawn(|_| drain());
+                }
+                drain();
+            }),
+            _ => drain(),
+        }
+        match failure.into_inner().unwrap_or_else(PoisonError::into_inner) {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+
+    /// Reset every sub-environment: `k` from `seed + k`, or, without a seed, each from its
+    /// own stream. Observations land in [`VecEnv::observations`].
+    pub fn reset(&mut self, seed: Option<u64>) {
+        let dims = self.obs_dims.clone();
+        let outcome = self.for_each_block(|first, slots, rows| {
+            for (j, slot) in slots.iter_mut().enumerate() {
+                slot.env.reset(seed.map(|s| s.wrapping_add((first + j) as u64)));
+                slot.ended_length = 0;
+                write_observations(&slot.env, &mut rows.obs, &dims, j);
+                rows.ended[j] = false;
+                for a in 0..dims.len() {
+                    rows.rewards[a][j] = 0.0;
+                    rows.terminations[a][j] = false;
+                    rows.truncations[a][j] = false;
+                }
+            }
+            Ok(())
+        });
+        debug_assert!(outcome.is_ok(), "resets cannot fail");
+        self.started = true;
+    }
+
+    /// Check the shape of `actions` (per agent: `num_envs` indices or `num_envs × dim`
+    /// entries).
+    fn check_buffers(&self, actions: VecActions<'_>) -> Result<(), VecEnvError> {
+        let m = self.num_envs();
+        let n = self.num_agents();
+        let (count, lens): (usize, Vec<(usize, usize, &'static str)>) = match actions {
+            VecActions::Discrete(a) => (a.len(), a.iter().map(|x| (x.len(), m, "num_envs")).collect()),
+            VecActions::Continuous(a) => (
+                a.len(),
+                a.iter()
+                    .zip(&self.spaces)
+                    .map(|(x, s)| (x.len(), m * s.continuous(), "num_envs × action_dim"))
+                    .collect(),
+            ),
+        };
+        if count != n {
+            return Err(VecEnvError::ActionBuffer { agent: count.min(n), expected: n, got: count, what: "agents" });
+        }
+        for (agent, (got, expected, what)) in lens.into_iter().enumerate() {
+            if got != expected {
+                return Err(VecEnvError::ActionBuffer { agent, expected, got, what });
+            }
+        }
+        Ok(())
+    }
+
+    /// Check every action value (indices in range; Box entries finite and in [0, 1]) before
+    /// anything steps: one pass over the flat buffers.
+    fn check_values(&self, actions: VecActions<'_>) -> Result<(), VecEnvError> {
+        let name = |a: usize| self.slots[0].env.agent_names().nth(a).unwrap_or_default().to_string();
+        for (a, space) in self.spaces.iter().enumerate() {
+            match actions {
+                VecActions::Discrete(buf) => {
+                    let n = space.discrete();
+                    if let Some(k) = buf[a].iter().position(|x| *x as usize >= n) {
+                        let source =
+                            MpeError::ActionOutOfRange { agent: a, name: name(a), action: buf[a][k] as usize, n };
+                        return Err(VecEnvError::Action { env: k, source });
+                    }
+                }
+                VecActions::Continuous(buf) => {
+                    let d = space.continuous();
+                    if d > MAX_ACTION_DIM {
+                        return Err(VecEnvError::ActionBuffer {
+                            agent: a,
+                            expected: MAX_ACTION_DIM,
+                            got: d,
+                            what: "action_dim",
+                        });
+                    }
+                    if let Some(at) = buf[a].iter().position(|v| !(0.0..=1.0).contains(v)) {
+                        let source = MpeError::InvalidContinuousAction {
+                            agent: a,
+                            name: name(a),
+                            component: at % d,
+                            value: f64::from(buf[a][at]),
+                            why: "outside [0, 1] or not finite",
+                        };
+                        return Err(VecEnvError::Action { env: at / d, source });
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Step every sub-environment once, auto-resetting the ones whose episode ends (module
+    /// docs). If any sub-environment refuses its actions, nothing is stepped and the first
+    /// such refusal is returned.
+    pub fn step(&mut self, actions: VecActions<'_>) -> Result<(), VecEnvError> {
+        if !self.started {
+            return Err(VecEnvError::NotReset);
+        }
+        self.check_buffers(actions)?;
+        self.check_values(actions)?;
+        // one parallel pass: actions, step, rows, auto-reset
+        let dims = self.obs_dims.clone();
+        let spaces = self.spaces.clone();
+        self.for_each_block(|first, slots, rows| {
+            for (j, slot) in slots.iter_mut().enumerate() {
+                let k = first + j;
+                fill_actions(slot, &spaces, actions, k);
+                let over = {
+                    let out = slot.env.step(&slot.actions).map_err(|source| VecEnvError::Action { env: k, source })?;
+                    for a in 0..dims.len() {
+                        rows.rewards[a][j] = out.rewards[a];
+                        rows.terminations[a][j] = out.terminations[a];
+                        rows.truncations[a][j] = out.truncations[a];
+                    }
+                    out.episode_over
+                };
+                rows.ended[j] = over;
+                if over {
+                    slot.ended_length = slot.env.steps();
+                    write_observations(&slot.env, &mut rows.final_obs, &dims, j);
+                    slot.env.reset(None);
+                } else {
+                    slot.ended_length = 0;
+                }
+                write_observations(&slot.env, &mut rows.obs, &dims, j);
+            }
+            Ok(())
+        })
+    }
+}
+
+/// The sub-environment an error is about (for reporting the first one).
+fn error_env(e: &VecEnvError) -> usize {
+    match e {
+        VecEnvError::Action { env, .. } => *env,
+        _ => 0,
+    }
+}
+
+/// Write `env`'s observations as f32 into row `j` of every agent's chunk.
+fn write_observations(env: &Env, out: &mut [&mut [f32]], dims: &[usize], j: usize) {
+    for (a, &d) in dims.iter().enumerate() {
+        env.observation_f32(a, &mut out[a][j * d..(j + 1) * d]);
+    }
+}
+
+/// Sub-environment `k`'s actions from the buffers (already checked by
+/// [`VecEnv::check_values`]).
+fn fill_actions(slot: &mut Slot, spaces: &[ActionSpace], actions: VecActions<'_>, k: usize) {
+    for (a, space) in spaces.iter().enumerate() {
+        slot.actions[a] = match actions {
+            VecActions::Discrete(buf) => MpeAction::Discrete(buf[a][k] as usize),
+            VecActions::Continuous(buf) => {
+                let d = space.continuous();
+                // d ≤ MAX_ACTION_DIM in every scenario (5 moves + at most 10 words)
+                BoxAction::new(&buf[a][k * d..(k + 1) * d]).map_or(MpeAction::Discrete(0), MpeAction::Box)
+            }
+        };
+    }
+}
