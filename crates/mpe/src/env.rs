@@ -333,6 +333,8 @@ pub struct Env {
     spaces: Vec<ActionSpace>,
     words: Vec<f64>,
     scratch: SortScratch,
+    /// The camera range at the episode's start (mpe2's `original_cam_range`).
+    original_cam_range: f64,
     steps: usize,
     started: bool,
     over: bool,
@@ -374,6 +376,7 @@ impl Env {
             spaces,
             words: Vec::new(),
             scratch: SortScratch::new(),
+            original_cam_range: 1.0,
             steps: 0,
             started: false,
             over: false,
@@ -446,7 +449,17 @@ impl Env {
         &self.obs
     }
 
+    /// An RGB frame of the current state in the look of mpe2's pygame renderer, with its
+    /// dynamic rescaling ([`crate::render::render_rgb`]): `width × height × 3` bytes.
+    pub fn render_rgb(&self, width: u32, height: u32) -> Vec<u8> {
+        let alive = &self.draws.treasure.alive;
+        let visible = (!alive.is_empty()).then_some(alive.as_slice());
+        crate::render::render_rgb(&self.world, &self.world.state, visible, Some(self.original_cam_range), width, height)
+    }
+
     fn begin_episode(&mut self) {
+        let st = &self.world.state;
+        self.original_cam_range = crate::render::camera_range(st.agents.iter().chain(&st.landmarks).map(|e| e.p_pos));
         if let (Kind::Push, Some(goal)) = (self.built.kind, self.draws.goal) {
             self.world.agents[1].color = push_color_for_goal(goal);
         }

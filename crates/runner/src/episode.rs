@@ -293,15 +293,14 @@ pub fn run_repeat_observed(
     drive(scenario, algorithm, repeat, on_episode, None).map(|(r, _)| r)
 }
 
-/// The SVG frames of episode `episode` of one repeat (training episodes count from 0, test
-/// episodes follow them), rendered with makrl-mpe's renderer. The repeat runs exactly as in
-/// [`run_repeat`] up to that episode, so the frames show what the results describe.
-pub fn render_episode(
+/// The states of one episode of one repeat (training episodes first, then test), replayed
+/// from the repeat's seed, and the environment whose bodies they belong to.
+pub fn episode_states(
     scenario: &crate::Scenario,
     algorithm: &str,
     repeat: usize,
     episode: usize,
-) -> Result<Vec<String>, crate::RunnerError> {
+) -> Result<(Env, Vec<WorldState>), crate::RunnerError> {
     let p = &scenario.file.protocol;
     if repeat >= p.repeats {
         return Err(crate::RunnerError::Argument {
@@ -329,7 +328,18 @@ pub fn render_episode(
         repeat,
         source,
     })?;
-    let phase = if episode < p.train_episodes { "training" } else { "test" };
+    Ok((env, frames))
+}
+
+/// SVG frames of one episode of one repeat, each with the trail so far and a caption.
+pub fn render_episode(
+    scenario: &crate::Scenario,
+    algorithm: &str,
+    repeat: usize,
+    episode: usize,
+) -> Result<Vec<String>, crate::RunnerError> {
+    let (env, frames) = episode_states(scenario, algorithm, repeat, episode)?;
+    let phase = if episode < scenario.file.protocol.train_episodes { "training" } else { "test" };
     Ok((0..frames.len())
         .map(|k| {
             let caption =
@@ -337,6 +347,45 @@ pub fn render_episode(
             makrl_mpe::render::render_svg(env.world(), &frames[k], &frames[..k], Some(&caption), Default::default())
         })
         .collect())
+}
+
+/// An animated GIF (10 frames per second, `size × size` pixels) of one episode of one repeat,
+/// in the look of mpe2's renderer ([`makrl_mpe::render::render_rgb`], its camera fitted per
+/// frame and its radii rescaled against the episode's first frame). Landmarks parked at
+/// (−999, −999), collect_treasure's picked-up treasures, are hidden.
+pub fn render_episode_gif(
+    scenario: &crate::Scenario,
+    algorithm: &str,
+    repeat: usize,
+    episode: usize,
+    size: u16,
+) -> Result<Vec<u8>, crate::RunnerError> {
+    if size < 16 {
+        return Err(crate::RunnerError::Argument {
+            argument: "--size".into(),
+            message: format!("{size} pixels is too small (at least 16)"),
+        });
+    }
+    let (env, frames) = episode_states(scenario, algorithm, repeat, episode)?;
+    let first = frames
+        .first()
+        .map_or(1.0, |st| makrl_mpe::render::camera_range(st.agents.iter().chain(&st.landmarks).map(|e| e.p_pos)));
+    let rgb: Vec<Vec<u8>> = frames
+        .iter()
+        .map(|st| {
+            let visible: Vec<bool> = st.landmarks.iter().map(|l| l.p_pos != [-999.0, -999.0]).collect();
+            makrl_mpe::render::render_rgb(
+                env.world(),
+                st,
+                Some(&visible),
+                Some(first),
+                u32::from(size),
+                u32::from(size),
+            )
+        })
+        .collect();
+    makrl_mpe::render::encode_gif(&rgb, size, size, 10)
+        .map_err(|message| crate::RunnerError::Argument { argument: "--gif".into(), message })
 }
 
 /// The repeat's loop; with `record = Some(k)` it stops after episode k and returns its states.

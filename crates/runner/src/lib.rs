@@ -28,7 +28,10 @@ pub use algorithms::{
     PresetName, ReplayOverrides, SrOverrides, TdOverrides, replay_warm_up,
 };
 pub use config::{Protocol, Scenario, ScenarioFile};
-pub use episode::{EpisodeRecord, EvalPoint, RepeatResult, render_episode, run_repeat, run_repeat_observed};
+pub use episode::{
+    EpisodeRecord, EvalPoint, RepeatResult, episode_states, render_episode, render_episode_gif, run_repeat,
+    run_repeat_observed,
+};
 pub use experiment::{
     PaperValues, Progress, RunOptions, Shard, Summary, check_results, collect_results, paper_tables, run_experiment,
     run_experiments, summarise, summary_markdown, work_list, write_atomic,

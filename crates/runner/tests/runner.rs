@@ -290,6 +290,41 @@ fn render_writes_one_frame_per_state_of_the_recorded_episode() {
     assert!(err.contains("no such algorithm"), "{err}");
 }
 
+/// `makrl render --gif`: one GIF frame per state, each equal (exact palette) to the raster
+/// frame of that state, and the command writes the file.
+#[test]
+fn render_gif_has_one_raster_frame_per_state() {
+    let s = tiny();
+    let (env, states) = makrl_runner::episode_states(&s, "dqn", 1, 2).unwrap();
+    let bytes = makrl_runner::render_episode_gif(&s, "dqn", 1, 2, 64).unwrap();
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::RGBA);
+    let mut decoder = options.read_info(bytes.as_slice()).unwrap();
+    assert_eq!((decoder.width(), decoder.height()), (64, 64));
+    let first = makrl_mpe::render::camera_range(states[0].agents.iter().chain(&states[0].landmarks).map(|e| e.p_pos));
+    let mut k = 0;
+    while let Some(frame) = decoder.read_next_frame().unwrap() {
+        let want = makrl_mpe::render::render_rgb(env.world(), &states[k], None, Some(first), 64, 64);
+        let got: Vec<u8> = frame.buffer.chunks(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        assert_eq!(got, want, "frame {k}");
+        assert_eq!(frame.delay, 10);
+        k += 1;
+    }
+    assert_eq!(k, states.len());
+    assert!(makrl_runner::render_episode_gif(&s, "dqn", 1, 2, 8).unwrap_err().to_string().contains("--size"));
+    let dir = scratch("render-gif");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("tiny.toml"), TINY).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_makrl"))
+        .args(["render", &dir.join("tiny.toml").to_string_lossy(), "--episode", "1", "--gif", "--size", "48", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let written = std::fs::read(dir.join("episode_1.gif")).unwrap();
+    assert!(written.starts_with(b"GIF89a"));
+}
+
 /// An override reaches the learner (fewer RBFs: a smaller state) and changes the config hash
 /// of that algorithm only.
 #[test]

@@ -117,7 +117,8 @@ enum Command {
         /// The scenario file.
         scenario: PathBuf,
     },
-    /// Write SVG frames of one episode of one repeat (training episodes first, then test).
+    /// Write SVG frames, or with `--gif` an animated GIF, of one episode of one repeat
+    /// (training episodes first, then test).
     Render {
         /// The scenario file.
         scenario: PathBuf,
@@ -136,6 +137,13 @@ enum Command {
         /// Use the `--quick` form of the scenario.
         #[arg(long)]
         quick: bool,
+        /// Write `<out>/episode_<episode>.gif` (mpe2's look, 10 frames per second) instead of
+        /// SVG frames.
+        #[arg(long)]
+        gif: bool,
+        /// Width and height of the GIF in pixels.
+        #[arg(long, default_value_t = 480)]
+        size: u16,
     },
 }
 
@@ -406,12 +414,19 @@ fn execute(command: Command) -> Result<(), Failure> {
             reporter.log(&format!("merged {} folders into {}", dirs.len(), out.display()));
             write_outputs(&envs, &loaded, &tables, quick, if suite { Pages::Suite } else { Pages::Paper }, &reporter)?;
         }
-        Command::Render { scenario, episode, algorithm, repeat, out, quick } => {
+        Command::Render { scenario, episode, algorithm, repeat, out, quick, gif, size } => {
             let s = load(&scenario, quick)?;
             let algorithm = match algorithm {
                 Some(a) => a,
                 None => s.file.algorithms.keys().next().cloned().unwrap_or_default(),
             };
+            if gif {
+                let bytes = makrl_runner::render_episode_gif(&s, &algorithm, repeat, episode, size)?;
+                let path = out.join(format!("episode_{episode}.gif"));
+                write_atomic(&path, &bytes)?;
+                reporter.log(&format!("wrote {} ({} bytes)", path.display(), bytes.len()));
+                return Ok(());
+            }
             let frames = makrl_runner::render_episode(&s, &algorithm, repeat, episode)?;
             for (k, svg) in frames.iter().enumerate() {
                 write_atomic(&out.join(format!("frame_{k:04}.svg")), svg.as_bytes())?;
