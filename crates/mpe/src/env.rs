@@ -582,7 +582,21 @@ impl Env {
 
     /// Agent `i`'s scaled action force, and its word written into `word` (mpe2's
     /// `_set_action`; the word stays zero for a silent agent).
-    fn apply_action(&self, i: usize, action: &MpeAction, word: &mut [f64]) -> Result<[f64; 2], MpeError> {
+    fn apply_action(
+        &self,
+        i: usize,
+        action: &MpeAction,
+        word: &mut [f64],
+        force: &mut [f64; 2],
+    ) -> Result<(), MpeError> {
+        *force = self.action_force(i, action, word)?;
+        Ok(())
+    }
+
+    /// The force of [`Env::apply_action`] (kept apart so that the caller receives it through
+    /// its own buffer rather than through a large `Result`).
+    #[inline(always)]
+    fn action_force(&self, i: usize, action: &MpeAction, word: &mut [f64]) -> Result<[f64; 2], MpeError> {
         let s = self.world.sensitivity(i);
         let space = self.spaces[i];
         word.fill(0.0);
@@ -680,16 +694,16 @@ impl Env {
         // the words go into a buffer first: a bad action later in the list changes nothing
         let dim_c = self.world.dim_c;
         let mut words = std::mem::take(&mut self.words);
+        let mut forces = std::mem::take(&mut self.forces);
         words.resize(n * dim_c, 0.0);
         for (i, a) in actions.iter().enumerate() {
-            match self.apply_action(i, a, &mut words[i * dim_c..(i + 1) * dim_c]) {
-                Ok(f) => self.forces[i] = f,
-                Err(e) => {
-                    self.words = words;
-                    return Err(e);
-                }
+            if let Err(e) = self.apply_action(i, a, &mut words[i * dim_c..(i + 1) * dim_c], &mut forces[i]) {
+                self.words = words;
+                self.forces = forces;
+                return Err(e);
             }
         }
+        self.forces = forces;
         self.world.step(&self.forces);
         // mpe2's update_agent_state: the utterance is the word (zero for silent agents)
         self.world.state.comm.copy_from_slice(&words);

@@ -22,8 +22,17 @@ use thiserror::Error;
 
 use crate::env::{ActionSpace, BoxAction, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError};
 
-/// Sub-environments per unit of work shared between threads.
+/// Sub-environments per unit of work shared between threads (large enough that two threads
+/// rarely write the same cache line of the output buffers).
 const CHUNK: usize = 256;
+
+/// Fewest environments for which [`VecEnv::new`] uses more than one thread. Waking a
+/// parked worker costs about 70 µs on the 2-core machine of docs/benchmarks.md (a rayon
+/// `in_place_scope` with no work takes 26 µs, one splitting 2 × 25 µs of work 96 µs), so a
+/// batch must take well over 100 µs on one thread before a second one pays: measured there,
+/// 512 simple_spread environments step faster on one thread, 1024 on two
+/// ([`VecEnv::with_threads`] chooses explicitly).
+pub const PARALLEL_MIN_ENVS: usize = 1024;
 
 /// Errors of [`VecEnv`].
 #[derive(Debug, Error, PartialEq)]
@@ -114,10 +123,12 @@ pub struct VecEnv {
 }
 
 impl VecEnv {
-    /// `num_envs` environments of `config` (not yet reset), stepped on as many threads as
-    /// the global rayon pool has (`RAYON_NUM_THREADS`, else the number of cores).
+    /// `num_envs` environments of `config` (not yet reset): on one thread below
+    /// [`PARALLEL_MIN_ENVS`] environments, else on as many threads as the global rayon pool
+    /// has (`RAYON_NUM_THREADS`, else the number of cores).
     pub fn new(config: EnvConfig, num_envs: usize) -> Result<Self, VecEnvError> {
-        Self::with_threads(config, num_envs, rayon::current_num_threads())
+        let threads = if num_envs < PARALLEL_MIN_ENVS { 1 } else { rayon::current_num_threads() };
+        Self::with_threads(config, num_envs, threads)
     }
 
     /// `num_envs` environments of `config` stepped on `threads` threads: the caller's and a

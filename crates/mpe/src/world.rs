@@ -221,6 +221,11 @@ impl World {
             let delta = [pa[0] - pb[0], pa[1] - pb[1]];
             let d = (delta[0] * delta[0] + delta[1] * delta[1]).sqrt();
             let dmin = self.size(a) + self.size(b);
+            // Far apart, −(d − dmin)/k < −746: the penetration is exactly 0, so is the force
+            // (±0), and adding ±0 leaves every force unchanged (none is ever −0).
+            if d - dmin > 750.0 * k {
+                continue;
+            }
             let penetration = softplus(-(d - dmin) / k) * k;
             let cf = self.physics.contact_force;
             let fx = ((cf * delta[0]) / d) * penetration;
