@@ -25,6 +25,7 @@ CASES = [
     ("simple_tag_default", "simple_tag_v3", {}, 1, 12),
     ("simple_world_comm_default", "simple_world_comm_v3", {}, 0, 8),
     ("collect_treasure_default", "collect_treasure_v1", {}, 2, 6),
+    ("simple_tag_fixed_size", "simple_tag_v3", {"dynamic_rescaling": False}, 1, 12),
 ]
 
 

@@ -449,12 +449,15 @@ impl Env {
         &self.obs
     }
 
-    /// An RGB frame of the current state in the look of mpe2's pygame renderer, with its
-    /// dynamic rescaling ([`crate::render::render_rgb`]): `width × height × 3` bytes.
-    pub fn render_rgb(&self, width: u32, height: u32) -> Vec<u8> {
+    /// An RGB frame of the current state in the look of mpe2's pygame renderer
+    /// ([`crate::render::render_rgb`]): `width × height × 3` bytes. `dynamic_rescaling` is
+    /// mpe2's option of that name (on by default there): radii shrink as the camera zooms out
+    /// from the episode's first frame.
+    pub fn render_rgb(&self, width: u32, height: u32, dynamic_rescaling: bool) -> Vec<u8> {
         let alive = &self.draws.treasure.alive;
         let visible = (!alive.is_empty()).then_some(alive.as_slice());
-        crate::render::render_rgb(&self.world, &self.world.state, visible, Some(self.original_cam_range), width, height)
+        let original = dynamic_rescaling.then_some(self.original_cam_range);
+        crate::render::render_rgb(&self.world, &self.world.state, visible, original, width, height)
     }
 
     fn begin_episode(&mut self) {

@@ -123,7 +123,7 @@ pub fn render_episode(world: &World, states: &[WorldState], opts: RenderOptions)
 /// "agent sends word" captions are not drawn (no font rasteriser here).
 ///
 /// `visible_landmarks` hides landmarks (collect_treasure's picked-up treasures); `None`
-/// shows all. Returns `width × height × 3` bytes, row-major from the top-left corner.
+/// shows all. `original_cam_range = None` turns the rescaling off (radius = size × 350). Returns `width × height × 3` bytes, row-major from the top-left corner.
 pub fn render_rgb(
     world: &World,
     state: &WorldState,

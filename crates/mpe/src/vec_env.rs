@@ -14,6 +14,20 @@
 //! `reset()` without a seed would), so [`VecEnv::observations`] hold the first observations
 //! of its next episode (Gymnasium's "same-step" auto-reset). Each sub-environment owns its
 //! streams, so results do not depend on the number of threads.
+//!
+//! ```
+//! use makrl_mpe::{EnvConfig, Scenario, VecActions, VecEnv};
+//! let spread = Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false };
+//! let mut vec = VecEnv::new(EnvConfig::mpe2(spread), 64).unwrap();
+//! vec.reset(Some(0));
+//! let actions = vec![vec![1u32; 64]; 3]; // per agent, one index per environment
+//! let refs: Vec<&[u32]> = actions.iter().map(Vec::as_slice).collect();
+//! for _ in 0..25 {
+//!     vec.step(VecActions::Discrete(&refs)).unwrap();
+//! }
+//! assert_eq!(vec.observations(0).len(), 64 * 18);
+//! assert!(vec.ended().iter().all(|e| *e)); // 25-step episodes: all ended and restarted
+//! ```
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};

@@ -1,6 +1,6 @@
 //! Raster frames against mpe2 1.1.1's pygame renderer: tests/golden/frames/*.png were
 //! recorded by tools/golden/record_frames.py (pygame-ce 2.5.8, 700 × 700, dynamic rescaling
-//! on) after a seeded reset and a fixed action sequence, which this test replays.
+//! on, and off in one case) after a seeded reset and a fixed action sequence, which this test replays.
 //!
 //! Tolerance: every pixel equal, except in the bottom 8 % of the frame where mpe2 writes its
 //! "agent sends word" captions (not drawn here): there, only the frames with no speaking
@@ -38,7 +38,7 @@ fn frames_match_mpe2_pygame_renderer() {
     let index: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("frames.json")).expect("index")).expect("json");
     let cases = index.as_object().expect("cases");
-    assert!(cases.len() >= 4);
+    assert!(cases.len() >= 5);
     for (name, case) in cases {
         let module = case["env"].as_str().expect("env");
         let mut env = Env::new(EnvConfig::mpe2(scenario_of(module))).expect("env");
@@ -49,7 +49,8 @@ fn frames_match_mpe2_pygame_renderer() {
             env.step(&actions).expect("step");
         }
         let (w, h, want) = decode_png(&dir.join(format!("{name}.png")));
-        let got = env.render_rgb(w, h);
+        let dynamic = case["env_kwargs"].get("dynamic_rescaling").and_then(Value::as_bool).unwrap_or(true);
+        let got = env.render_rgb(w, h, dynamic);
         assert_eq!(got.len(), want.len());
         let speaks = env.action_spaces().iter().any(|s| s.words > 0);
         let caption_rows = (f64::from(h) * 0.92) as usize;

@@ -69,6 +69,11 @@ fn two() -> usize {
 fn one() -> usize {
     1
 }
+/// Options that default to off are left out when a scenario is written, so a file or a
+/// config hash from before the option existed stays the same.
+fn is_false(b: &bool) -> bool {
+    !*b
+}
 fn four() -> usize {
     4
 }
@@ -101,7 +106,7 @@ pub enum Scenario {
         reward: RewardVariant,
         /// End the episode (every agent terminated) once every landmark has an agent within
         /// 0.1 (mpe2's `terminate_on_success`).
-        #[serde(default)]
+        #[serde(default, skip_serializing_if = "is_false")]
         terminate_on_success: bool,
     },
     /// One adversary, N good agents, N landmarks, one secret goal (mpe.md §5.2).
@@ -127,7 +132,7 @@ pub enum Scenario {
         #[serde(default = "two")]
         num_obstacles: usize,
         /// End the episode once every prey touches a predator (mpe2's `terminate_on_success`).
-        #[serde(default)]
+        #[serde(default, skip_serializing_if = "is_false")]
         terminate_on_success: bool,
     },
     /// The paper's guided tag scenarios (mpe-legacy.md §5).
@@ -182,7 +187,7 @@ pub enum Scenario {
         #[serde(default = "four")]
         n: usize,
         /// End the episode once every agent is within 0.05 of its assigned place.
-        #[serde(default)]
+        #[serde(default, skip_serializing_if = "is_false")]
         terminate_on_success: bool,
     },
     /// N agents spread evenly on the segment between two landmarks (mpe2 `simple_line_v1`).
@@ -191,7 +196,7 @@ pub enum Scenario {
         #[serde(default = "four")]
         n: usize,
         /// End the episode once every agent is within 0.05 of its assigned place.
-        #[serde(default)]
+        #[serde(default, skip_serializing_if = "is_false")]
         terminate_on_success: bool,
     },
 }
