@@ -5,9 +5,54 @@
 //! * `benchmark-suite [--quick] ...`: the benchmark suite (`configs/suite/`) → results in
 //!   `results-suite/`, `docs/results/suite.md` and its figures; the arguments go to `makrl suite`.
 //! * `bench [criterion args]`: every criterion benchmark of the workspace, in release mode.
+//! * `test`: the README's test command: `cargo test --workspace`, then `python-test`.
+//! * `python-test`: build the `makrl` wheel (maturin) into a venv under `target/venv-py`
+//!   (created, with python/requirements-test.txt, if missing) and run pytest on python/tests.
 //! * `ci`: the checks of `.ci/run` (fmt, clippy, tests, benches in test mode, rustdoc).
 
+use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
+
+/// Run a program to completion; an error names it and its status.
+fn program(name: &Path, args: &[&str]) -> Result<(), String> {
+    eprintln!("$ {} {}", name.display(), args.join(" "));
+    let status = Command::new(name)
+        .args(args)
+        .current_dir(root())
+        .status()
+        .map_err(|e| format!("could not start {}: {e}", name.display()))?;
+    if status.success() { Ok(()) } else { Err(format!("`{} {}` failed ({status})", name.display(), args.join(" "))) }
+}
+
+/// The workspace root (xtask lives one folder below it).
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+}
+
+/// Build the wheel into target/venv-py and run the Python tests there.
+fn python_tests() -> Result<(), String> {
+    let root = root();
+    let venv = root.join("target/venv-py");
+    let python = venv.join("bin/python");
+    if !python.exists() {
+        let base = std::env::var("MAKRL_PYTHON").unwrap_or_else(|_| "python3".into());
+        program(Path::new(&base), &["-m", "venv", &venv.to_string_lossy()])?;
+    }
+    let requirements = root.join("python/requirements-test.txt");
+    program(&python, &["-m", "pip", "install", "-q", "-r", &requirements.to_string_lossy()])?;
+    let wheels = root.join("target/wheels");
+    let _ = std::fs::remove_dir_all(&wheels);
+    // pyproject.toml at the root names the crate (crates/py) and the Python sources (python/)
+    let maturin = venv.join("bin/maturin");
+    program(&maturin, &["build", "--release", "-q", "-i", &python.to_string_lossy(), "-o", &wheels.to_string_lossy()])?;
+    let wheel = std::fs::read_dir(&wheels)
+        .map_err(|e| format!("{}: {e}", wheels.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "whl"))
+        .ok_or_else(|| format!("maturin wrote no wheel into {}", wheels.display()))?;
+    program(&python, &["-m", "pip", "install", "-q", "--force-reinstall", "--no-deps", &wheel.to_string_lossy()])?;
+    program(&python, &["-m", "pytest", "-q", "-p", "no:cacheprovider", &root.join("python/tests").to_string_lossy()])
+}
 
 fn cargo(args: &[&str]) -> Result<(), String> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
@@ -39,6 +84,8 @@ fn usage() -> &'static str {
      reproduce-tables [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]\n                    run the four paper environments; write docs/results/tables.md, .csv, report.md, figures/\n                    (--quick: a smoke run into target/quick/, never over a full run)\n  \
      benchmark-suite [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]\n                    run configs/suite/ (results-suite/); write docs/results/suite.md, suite-figures/\n  \
      bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
+     test           cargo test --workspace, then python-test (the README's test command)\n  \
+     python-test    build the makrl wheel into target/venv-py and run pytest on python/tests\n  \
      ci             fmt --check, clippy -D warnings, tests, benches in test mode, rustdoc"
 }
 
@@ -66,6 +113,11 @@ fn run(args: &[String]) -> Result<(), String> {
             a.extend(args[1..].iter().map(String::as_str));
             cargo(&a)
         }
+        Some("test") => {
+            cargo(&["test", "--workspace"])?;
+            python_tests()
+        }
+        Some("python-test") => python_tests(),
         Some("ci") => {
             cargo(&["fmt", "--all", "--check"])?;
             cargo(&["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"])?;

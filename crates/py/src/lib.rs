@@ -1,0 +1,285 @@
+//! `makrl._native`: the Rust side of the `makrl` Python package (python/makrl).
+//!
+//! Thin classes over makrl-mpe: [`PyEnv`] (one environment; the PettingZoo layer in
+//! `makrl.mpe` is built on it) and [`PyVecEnv`] (a batch, stepped with the GIL released).
+//! Arrays cross the boundary as little-endian `bytes` that the Python side views with
+//! `numpy.frombuffer`: one copy per buffer, no Python object per environment or per agent
+//! value. Scenarios arrive as the JSON of makrl-mpe's `Scenario` (`{"name": "simple_spread",
+//! "n": 3}`), so a wrong key is refused by the same code as in a TOML file.
+
+use makrl_mpe::{BoxAction, Env, EnvConfig, MpeAction, Scenario, VecActions, VecEnv};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyBytes;
+
+/// An environment configuration from a scenario's JSON and mpe2's `max_cycles`.
+fn config(scenario_json: &str, max_cycles: usize) -> PyResult<EnvConfig> {
+    let scenario: Scenario =
+        serde_json::from_str(scenario_json).map_err(|e| PyValueError::new_err(format!("scenario: {e}")))?;
+    let mut config = EnvConfig::mpe2(scenario);
+    config.max_cycles = Some(max_cycles);
+    config.validate().map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(config)
+}
+
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Little-endian bytes of a slice of numbers.
+fn f32_bytes<'py>(py: Python<'py>, v: &[f32]) -> Bound<'py, PyBytes> {
+    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+    PyBytes::new(py, &bytes)
+}
+
+fn f64_bytes<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyBytes> {
+    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+    PyBytes::new(py, &bytes)
+}
+
+fn bool_bytes<'py>(py: Python<'py>, v: &[bool]) -> Bound<'py, PyBytes> {
+    let bytes: Vec<u8> = v.iter().map(|b| u8::from(*b)).collect();
+    PyBytes::new(py, &bytes)
+}
+
+/// One MPE environment (makrl-mpe's `Env` with mpe2's semantics).
+#[pyclass(name = "Env", module = "makrl._native")]
+struct PyEnv {
+    env: Env,
+    actions: Vec<MpeAction>,
+    obs: Vec<f32>,
+    rewards: Vec<f64>,
+    terminations: Vec<bool>,
+    truncations: Vec<bool>,
+}
+
+#[pymethods]
+impl PyEnv {
+    /// `Env(scenario_json, max_cycles)`.
+    #[new]
+    fn new(scenario_json: &str, max_cycles: usize) -> PyResult<Self> {
+        let env = Env::new(config(scenario_json, max_cycles)?).map_err(value_error)?;
+        let n = env.num_agents();
+        Ok(Self {
+            env,
+            actions: vec![MpeAction::Discrete(0); n],
+            obs: Vec::new(),
+            rewards: vec![0.0; n],
+            terminations: vec![false; n],
+            truncations: vec![false; n],
+        })
+    }
+
+    /// Agent names in world order.
+    fn agent_names(&self) -> Vec<String> {
+        self.env.agent_names().map(str::to_string).collect()
+    }
+
+    /// Observation length of every agent.
+    fn obs_dims(&self) -> Vec<usize> {
+        self.env.obs_dims()
+    }
+
+    /// `(discrete size, continuous length)` of every agent's action space.
+    fn action_sizes(&self) -> Vec<(usize, usize)> {
+        self.env.action_spaces().iter().map(|s| (s.discrete(), s.continuous())).collect()
+    }
+
+    /// Whether each agent speaks (has a word channel).
+    fn speaks(&self) -> Vec<bool> {
+        self.env.action_spaces().iter().map(|s| s.words > 0).collect()
+    }
+
+    /// Reset (seeded like mpe2's `reset(seed=…)`, else continuing the stream).
+    #[pyo3(signature = (seed=None))]
+    fn reset(&mut self, seed: Option<u64>) {
+        self.env.reset(seed);
+        self.rewards.fill(0.0);
+        self.terminations.fill(false);
+        self.truncations.fill(false);
+    }
+
+    /// Step with one action per agent in world order: an `int` (discrete) or `bytes` of
+    /// little-endian f32 (continuous, mpe2's Box layout).
+    fn step(&mut self, actions: Vec<Bound<'_, PyAny>>) -> PyResult<bool> {
+        if actions.len() != self.actions.len() {
+            return Err(PyValueError::new_err(format!(
+                "expected {} actions, got {}",
+                self.actions.len(),
+                actions.len()
+            )));
+        }
+        for (slot, a) in self.actions.iter_mut().zip(&actions) {
+            *slot = if let Ok(k) = a.extract::<usize>() {
+                MpeAction::Discrete(k)
+            } else {
+                let bytes: Vec<u8> = a.extract()?;
+                let values: Vec<f32> =
+                    bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+                MpeAction::Box(BoxAction::new(&values).ok_or_else(|| PyValueError::new_err("too many action entries"))?)
+            };
+        }
+        let out = self.env.step(&self.actions).map_err(value_error)?;
+        self.rewards.copy_from_slice(out.rewards);
+        self.terminations.copy_from_slice(out.terminations);
+        self.truncations.copy_from_slice(out.truncations);
+        Ok(out.episode_over)
+    }
+
+    /// Termination flags of the last step.
+    fn terminations(&self) -> Vec<bool> {
+        self.terminations.clone()
+    }
+
+    /// Truncation flags of the last step.
+    fn truncations(&self) -> Vec<bool> {
+        self.truncations.clone()
+    }
+
+    /// Agent `i`'s observation, f32 bytes.
+    fn observation<'py>(&mut self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyBytes>> {
+        let d = *self.env.obs_dims().get(i).ok_or_else(|| PyValueError::new_err("no such agent"))?;
+        self.obs.resize(d, 0.0);
+        self.env.observation_f32(i, &mut self.obs);
+        Ok(f32_bytes(py, &self.obs))
+    }
+
+    /// Rewards of the last step.
+    fn rewards(&self) -> Vec<f64> {
+        self.rewards.clone()
+    }
+
+    /// Steps taken in this episode.
+    fn steps(&self) -> usize {
+        self.env.steps()
+    }
+
+    /// An RGB frame, `height × width × 3` bytes.
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        width: u32,
+        height: u32,
+        dynamic_rescaling: bool,
+    ) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.env.render_rgb(width, height, dynamic_rescaling))
+    }
+}
+
+/// A batch of environments (makrl-mpe's `VecEnv`).
+#[pyclass(name = "VecEnv", module = "makrl._native")]
+struct PyVecEnv {
+    vec: VecEnv,
+    discrete: Vec<Vec<u32>>,
+    continuous: Vec<Vec<f32>>,
+}
+
+#[pymethods]
+impl PyVecEnv {
+    /// `VecEnv(scenario_json, max_cycles, num_envs, threads=None)`.
+    #[new]
+    #[pyo3(signature = (scenario_json, max_cycles, num_envs, threads=None))]
+    fn new(scenario_json: &str, max_cycles: usize, num_envs: usize, threads: Option<usize>) -> PyResult<Self> {
+        let config = config(scenario_json, max_cycles)?;
+        let vec = match threads {
+            Some(t) => VecEnv::with_threads(config, num_envs, t.max(1)),
+            None => VecEnv::new(config, num_envs),
+        }
+        .map_err(value_error)?;
+        let n = vec.num_agents();
+        Ok(Self { vec, discrete: vec![Vec::new(); n], continuous: vec![Vec::new(); n] })
+    }
+
+    /// Agent names in world order.
+    fn agent_names(&self) -> Vec<String> {
+        self.vec.agent_names().map(str::to_string).collect()
+    }
+
+    /// Observation length of every agent.
+    fn obs_dims(&self) -> Vec<usize> {
+        self.vec.obs_dims().to_vec()
+    }
+
+    /// `(discrete size, continuous length)` of every agent's action space.
+    fn action_sizes(&self) -> Vec<(usize, usize)> {
+        self.vec.action_spaces().iter().map(|s| (s.discrete(), s.continuous())).collect()
+    }
+
+    /// Reset every environment (`k` from `seed + k`).
+    #[pyo3(signature = (seed=None))]
+    fn reset(&mut self, py: Python<'_>, seed: Option<u64>) {
+        let vec = &mut self.vec;
+        py.detach(|| vec.reset(seed));
+    }
+
+    /// Step every environment: per agent, `bytes` of little-endian u32 indices
+    /// (`continuous=False`) or f32 entries `[num_envs, action_dim]` (`continuous=True`).
+    /// The GIL is released while the environments step.
+    fn step(&mut self, py: Python<'_>, actions: Vec<Vec<u8>>, continuous: bool) -> PyResult<()> {
+        if actions.len() != self.discrete.len() {
+            return Err(PyValueError::new_err(format!(
+                "expected one action buffer per agent ({}), got {}",
+                self.discrete.len(),
+                actions.len()
+            )));
+        }
+        for (a, bytes) in actions.iter().enumerate() {
+            if continuous {
+                self.continuous[a].clear();
+                self.continuous[a].extend(bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+            } else {
+                self.discrete[a].clear();
+                self.discrete[a].extend(bytes.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+            }
+        }
+        let (vec, discrete, boxes) = (&mut self.vec, &self.discrete, &self.continuous);
+        py.detach(|| {
+            if continuous {
+                let refs: Vec<&[f32]> = boxes.iter().map(Vec::as_slice).collect();
+                vec.step(VecActions::Continuous(&refs))
+            } else {
+                let refs: Vec<&[u32]> = discrete.iter().map(Vec::as_slice).collect();
+                vec.step(VecActions::Discrete(&refs))
+            }
+        })
+        .map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// Agent `a`'s observations, f32 bytes `[num_envs, obs_dim]`.
+    fn observations<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
+        f32_bytes(py, self.vec.observations(a))
+    }
+
+    /// Agent `a`'s final observations of the episodes that ended in the last step.
+    fn final_observations<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
+        f32_bytes(py, self.vec.final_observations(a))
+    }
+
+    /// Agent `a`'s rewards, f64 bytes `[num_envs]`.
+    fn rewards<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
+        f64_bytes(py, self.vec.rewards(a))
+    }
+
+    /// Agent `a`'s termination flags, one byte per environment.
+    fn terminations<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
+        bool_bytes(py, self.vec.terminations(a))
+    }
+
+    /// Agent `a`'s truncation flags, one byte per environment.
+    fn truncations<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
+        bool_bytes(py, self.vec.truncations(a))
+    }
+
+    /// Which environments ended an episode in the last step, one byte each.
+    fn ended<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        bool_bytes(py, self.vec.ended())
+    }
+}
+
+/// The `makrl._native` module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyEnv>()?;
+    m.add_class::<PyVecEnv>()?;
+    Ok(())
+}

@@ -1,0 +1,10 @@
+"""makrl: Kalman-filter multi-agent reinforcement learning and a bit-exact, fast MPE.
+
+``makrl.mpe`` holds PettingZoo environments with mpe2 1.1.1's names, keyword arguments and
+numbers (``makrl.mpe.simple_spread_v3.parallel_env(N=3)``) and a batched
+``makrl.mpe.vector_env``.
+"""
+
+from makrl import mpe
+
+__all__ = ["mpe"]

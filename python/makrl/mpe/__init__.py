@@ -1,0 +1,41 @@
+"""The Multi-Agent Particle Environments, bit-exact with mpe2 1.1.1, stepped in Rust.
+
+Every mpe2 module is here under its name: ``makrl.mpe.simple_spread_v3.parallel_env(N=3)``,
+``.env()`` (AEC), ``.raw_env()``. ``vector_env(name, num_envs, seed, **kwargs)`` gives a
+batch of environments stepped together with numpy arrays in and out.
+"""
+
+from makrl.mpe import (
+    collect_treasure_v1,
+    simple_adversary_v3,
+    simple_crypto_v3,
+    simple_formation_v1,
+    simple_line_v1,
+    simple_push_v3,
+    simple_reference_v3,
+    simple_speaker_listener_v4,
+    simple_spread_v3,
+    simple_tag_v3,
+    simple_v3,
+    simple_world_comm_v3,
+)
+from makrl.mpe._env import MpeParallelEnv
+from makrl.mpe._vector import VectorEnv, vector_env
+
+__all__ = [
+    "MpeParallelEnv",
+    "VectorEnv",
+    "collect_treasure_v1",
+    "simple_adversary_v3",
+    "simple_crypto_v3",
+    "simple_formation_v1",
+    "simple_line_v1",
+    "simple_push_v3",
+    "simple_reference_v3",
+    "simple_speaker_listener_v4",
+    "simple_spread_v3",
+    "simple_tag_v3",
+    "simple_v3",
+    "simple_world_comm_v3",
+    "vector_env",
+]

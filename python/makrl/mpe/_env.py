@@ -1,0 +1,200 @@
+"""The PettingZoo environments of ``makrl.mpe`` (one class for every scenario)."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import wrappers
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+
+from makrl import _native
+
+#: mpe2's frame size (it renders 700 x 700 whatever the display).
+FRAME_SIZE = 700
+
+
+class MpeParallelEnv(ParallelEnv):
+    """An mpe2 scenario in PettingZoo's Parallel API, stepped by makrl-mpe in Rust.
+
+    Observations, rewards, terminations and truncations equal mpe2 1.1.1's for the same
+    seed and actions (tests/test_mpe2_parity.py). Discrete actions are ints in the agent's
+    ``Discrete(n)`` (``move + 5 * word`` for an agent that moves and speaks, as in mpe2);
+    continuous ones are float32 vectors in ``Box(0, 1, (k,))``, clipped to the box as mpe2's
+    ``ClipOutOfBoundsWrapper`` does.
+    """
+
+    metadata: dict[str, Any] = {
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 10,
+    }
+
+    def __init__(
+        self,
+        name: str,
+        scenario: dict[str, Any],
+        max_cycles: int = 25,
+        continuous_actions: bool = False,
+        render_mode: str | None = None,
+        dynamic_rescaling: bool = True,
+    ) -> None:
+        super().__init__()
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.metadata = dict(self.metadata, name=name)
+        self.render_mode = render_mode
+        self.max_cycles = max_cycles
+        self.continuous_actions = continuous_actions
+        self.dynamic_rescaling = dynamic_rescaling
+        self._native = _native.Env(json.dumps(scenario), max_cycles)
+        self.possible_agents = list(self._native.agent_names())
+        self.agents: list[str] = []
+        dims = self._native.obs_dims()
+        sizes = self._native.action_sizes()
+        self._dims = dict(zip(self.possible_agents, dims))
+        self.observation_spaces = {
+            a: spaces.Box(low=-np.float32(np.inf), high=+np.float32(np.inf), shape=(d,), dtype=np.float32)
+            for a, d in zip(self.possible_agents, dims)
+        }
+        if continuous_actions:
+            self.action_spaces = {
+                a: spaces.Box(low=0, high=1, shape=(k,)) for a, (_, k) in zip(self.possible_agents, sizes)
+            }
+        else:
+            self.action_spaces = {a: spaces.Discrete(n) for a, (n, _) in zip(self.possible_agents, sizes)}
+        self.state_space = spaces.Box(
+            low=-np.float32(np.inf), high=+np.float32(np.inf), shape=(sum(dims),), dtype=np.float32
+        )
+        self._screen = None
+        self._clock = None
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    def _observe(self, i: int) -> np.ndarray:
+        return np.frombuffer(self._native.observation(i), dtype=np.float32).copy()
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        return {a: self._observe(i) for i, a in enumerate(self.possible_agents)}
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self._native.reset(seed)
+        self.agents = self.possible_agents[:]
+        if self.render_mode == "human":
+            self.render()
+        return self._observations(), {a: {} for a in self.agents}
+
+    def _action(self, agent: str, action: Any):
+        space = self.action_spaces[agent]
+        if self.continuous_actions:
+            a = np.asarray(action, dtype=np.float32)
+            if a.shape != space.shape:
+                raise ValueError(f"{agent}: expected a continuous action of shape {space.shape}, got {a.shape}")
+            if not space.contains(a):
+                warnings.warn(f"[makrl] {agent}: action {a} is outside {space}; it is clipped (as mpe2 does)")
+                a = np.clip(a, space.low, space.high)
+            return a.astype("<f4").tobytes()
+        if not space.contains(action):
+            raise AssertionError(f"{agent}: action {action!r} is not in {space}")
+        return int(action)
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended; call reset() first")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise KeyError(f"no action for {missing}")
+        over = self._native.step([self._action(a, actions[a]) for a in self.possible_agents])
+        obs = self._observations()
+        rewards = dict(zip(self.possible_agents, self._native.rewards()))
+        terminations = dict(zip(self.possible_agents, self._native.terminations()))
+        truncations = dict(zip(self.possible_agents, self._native.truncations()))
+        infos = {a: {} for a in self.possible_agents}
+        if over:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([self._observe(i) for i in range(len(self.possible_agents))])
+
+    def render(self):
+        if self.render_mode is None:
+            warnings.warn("You are calling render method without specifying any render mode.")
+            return None
+        frame = np.frombuffer(
+            self._native.render_rgb(FRAME_SIZE, FRAME_SIZE, self.dynamic_rescaling), dtype=np.uint8
+        ).reshape(FRAME_SIZE, FRAME_SIZE, 3)
+        if self.render_mode == "rgb_array":
+            return frame.copy()
+        import pygame  # human mode only: a window needs pygame and a display
+
+        if self._screen is None:
+            pygame.display.init()
+            self._screen = pygame.display.set_mode((FRAME_SIZE, FRAME_SIZE))
+            self._clock = pygame.time.Clock()
+        pygame.surfarray.blit_array(self._screen, np.transpose(frame, (1, 0, 2)))
+        pygame.event.pump()
+        pygame.display.flip()
+        self._clock.tick(self.metadata["render_fps"])
+        return None
+
+    def close(self) -> None:
+        if self._screen is not None:
+            import pygame
+
+            pygame.display.quit()
+            self._screen = None
+
+
+def make_functions(name: str, scenario_of):
+    """``parallel_env``, ``env`` and ``raw_env`` for one scenario module.
+
+    ``scenario_of(**kwargs)`` turns mpe2's scenario keyword arguments into makrl-mpe's
+    scenario dict; the common ones (``max_cycles``, ``continuous_actions``, ``render_mode``,
+    ``dynamic_rescaling``, ``benchmark_data``) are handled here.
+    """
+
+    def parallel_env(
+        max_cycles: int = 25,
+        continuous_actions: bool = False,
+        render_mode: str | None = None,
+        dynamic_rescaling: bool = True,
+        benchmark_data: bool = False,
+        **kwargs: Any,
+    ) -> MpeParallelEnv:
+        if benchmark_data:
+            raise NotImplementedError("benchmark_data is not supported by makrl.mpe")
+        return MpeParallelEnv(
+            name,
+            scenario_of(**kwargs),
+            max_cycles=max_cycles,
+            continuous_actions=continuous_actions,
+            render_mode=render_mode,
+            dynamic_rescaling=dynamic_rescaling,
+        )
+
+    def raw_env(**kwargs: Any):
+        return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+    def env(**kwargs: Any):
+        aec = raw_env(**kwargs)
+        if kwargs.get("continuous_actions", False):
+            aec = wrappers.ClipOutOfBoundsWrapper(aec)
+        else:
+            aec = wrappers.AssertOutOfBoundsWrapper(aec)
+        return wrappers.OrderEnforcingWrapper(aec)
+
+    parallel_env.__doc__ = f"mpe2's ``{name}.parallel_env`` in makrl (keyword arguments as mpe2's)."
+    env.__doc__ = f"mpe2's ``{name}.env`` (the AEC form) in makrl."
+    raw_env.__doc__ = f"mpe2's ``{name}.raw_env`` in makrl (AEC, no wrappers)."
+    return parallel_env, env, raw_env

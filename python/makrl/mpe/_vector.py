@@ -1,0 +1,83 @@
+"""``vector_env``: a batch of one scenario's environments, numpy arrays in and out."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from makrl import _native
+from makrl.mpe._scenarios import MODULES
+
+
+class VectorEnv:
+    """``num_envs`` environments of one scenario, stepped together in Rust with the GIL released.
+
+    Per agent: observations ``(num_envs, obs_dim)`` float32, rewards ``(num_envs,)`` float64,
+    terminations / truncations ``(num_envs,)`` bool. Environment ``k`` is seeded with
+    ``seed + k``; an environment whose episode ends is reset at once (same-step auto-reset),
+    its last observations reported in ``infos["final_observation"]`` and the rows in
+    ``infos["_final_observation"]``.
+    """
+
+    def __init__(self, name: str, num_envs: int, seed: int | None = 0, max_cycles: int = 25,
+                 continuous_actions: bool = False, threads: int | None = None, **kwargs: Any) -> None:
+        if name not in MODULES:
+            raise ValueError(f"unknown scenario {name!r}; one of {sorted(MODULES)}")
+        self.name = name
+        self.num_envs = int(num_envs)
+        self.continuous_actions = continuous_actions
+        self._native = _native.VecEnv(json.dumps(MODULES[name](**kwargs)), max_cycles, self.num_envs, threads)
+        self.agents = list(self._native.agent_names())
+        dims = self._native.obs_dims()
+        sizes = self._native.action_sizes()
+        self._dims = dict(zip(self.agents, dims))
+        self._act_dims = dict(zip(self.agents, (k for _, k in sizes)))
+        self.single_observation_spaces = {
+            a: spaces.Box(-np.float32(np.inf), np.float32(np.inf), (d,), np.float32) for a, d in zip(self.agents, dims)
+        }
+        self.single_action_spaces = {
+            a: (spaces.Box(0, 1, (k,)) if continuous_actions else spaces.Discrete(n))
+            for a, (n, k) in zip(self.agents, sizes)
+        }
+        self._seed = seed
+
+    def _obs(self, final: bool = False) -> dict[str, np.ndarray]:
+        get = self._native.final_observations if final else self._native.observations
+        return {a: np.frombuffer(get(i), dtype=np.float32).reshape(self.num_envs, self._dims[a])
+                for i, a in enumerate(self.agents)}
+
+    def reset(self, seed: int | None = None):
+        """Reset every environment (``k`` from ``seed + k``); returns ``(observations, infos)``."""
+        self._native.reset(self._seed if seed is None else seed)
+        return self._obs(), {}
+
+    def step(self, actions: dict[str, np.ndarray]):
+        """Step all environments; ``actions[agent]`` is ``(num_envs,)`` ints or ``(num_envs, k)`` floats."""
+        buffers = []
+        for a in self.agents:
+            x = np.asarray(actions[a])
+            if self.continuous_actions:
+                x = np.clip(np.asarray(x, dtype=np.float32), 0.0, 1.0).reshape(self.num_envs, self._act_dims[a])
+                buffers.append(np.ascontiguousarray(x, dtype="<f4").tobytes())
+            else:
+                if x.shape != (self.num_envs,):
+                    raise ValueError(f"{a}: expected actions of shape ({self.num_envs},), got {x.shape}")
+                n = self.single_action_spaces[a].n
+                if x.min(initial=0) < 0 or x.max(initial=0) >= n:
+                    raise ValueError(f"{a}: actions must be in 0..{n}")
+                buffers.append(np.ascontiguousarray(x, dtype="<u4").tobytes())
+        self._native.step(buffers, self.continuous_actions)
+        rewards = {a: np.frombuffer(self._native.rewards(i), dtype=np.float64) for i, a in enumerate(self.agents)}
+        terms = {a: np.frombuffer(self._native.terminations(i), dtype=np.bool_) for i, a in enumerate(self.agents)}
+        truncs = {a: np.frombuffer(self._native.truncations(i), dtype=np.bool_) for i, a in enumerate(self.agents)}
+        ended = np.frombuffer(self._native.ended(), dtype=np.bool_)
+        infos = {"_final_observation": ended, "final_observation": self._obs(final=True)}
+        return self._obs(), rewards, terms, truncs, infos
+
+
+def vector_env(name: str, num_envs: int = 1024, seed: int | None = 0, **kwargs: Any) -> VectorEnv:
+    """``num_envs`` environments of mpe2's scenario ``name`` (e.g. ``"simple_spread_v3"``)."""
+    return VectorEnv(name, num_envs, seed=seed, **kwargs)

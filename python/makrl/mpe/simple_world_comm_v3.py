@@ -1,0 +1,8 @@
+"""mpe2's `simple_world_comm_v3` in makrl: `parallel_env(**kwargs)`, `env(**kwargs)`, `raw_env(**kwargs)`."""
+
+from makrl.mpe._env import make_functions
+from makrl.mpe._scenarios import MODULES
+
+parallel_env, env, raw_env = make_functions("simple_world_comm_v3", MODULES["simple_world_comm_v3"])
+
+__all__ = ["env", "parallel_env", "raw_env"]

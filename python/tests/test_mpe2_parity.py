@@ -1,0 +1,67 @@
+"""makrl.mpe against mpe2 1.1.1 itself: every scenario, discrete and continuous actions,
+20 seeds x 100 random steps (episodes of 25 steps, reset without a seed in between).
+
+Observations, terminations and truncations must be identical; rewards too, except where
+numpy's SIMD exp / arctan2 round differently from the platform libm (the boundary penalties
+of simple_tag / simple_world_comm and simple_formation's angles): there they may differ by at
+most 1e-15 × max(1, |reward|) (a few ulps), and we count how often.
+"""
+
+import importlib
+
+import numpy as np
+import pytest
+
+from makrl.mpe._scenarios import MODULES
+
+NAMES = sorted(MODULES)
+SEEDS = range(20)
+STEPS = 100
+
+
+def run_pair(name, continuous, seed):
+    ours = importlib.import_module(f"makrl.mpe.{name}").parallel_env(continuous_actions=continuous)
+    ref = importlib.import_module(f"mpe2.{name}").parallel_env(continuous_actions=continuous)
+    rng = np.random.default_rng(1000 + seed)
+    o1, _ = ours.reset(seed=seed)
+    o2, _ = ref.reset(seed=seed)
+    not_bitwise = 0
+    for a in ref.possible_agents:
+        assert np.array_equal(o1[a], o2[a]), f"{name} seed {seed}: reset observation of {a}"
+        assert o1[a].dtype == o2[a].dtype == np.float32
+    for t in range(STEPS):
+        if not ref.agents:
+            assert not ours.agents
+            o1, _ = ours.reset()
+            o2, _ = ref.reset()
+            for a in ref.possible_agents:
+                assert np.array_equal(o1[a], o2[a]), f"{name} seed {seed} t={t}: unseeded reset of {a}"
+        actions = {}
+        for a in ref.agents:
+            space = ref.action_space(a)
+            if continuous:
+                actions[a] = rng.random(space.shape, dtype=np.float32)
+            else:
+                actions[a] = int(rng.integers(space.n))
+        r1 = ours.step(actions)
+        r2 = ref.step(actions)
+        for a in ref.possible_agents:
+            assert np.array_equal(r1[0][a], r2[0][a]), f"{name} seed {seed} t={t}: observation of {a}"
+            tolerance = 1e-15 * max(1.0, abs(r2[1][a]))
+            assert abs(r1[1][a] - r2[1][a]) <= tolerance, f"{name} seed {seed} t={t}: reward of {a}"
+            not_bitwise += r1[1][a] != r2[1][a]
+            assert r1[2][a] == r2[2][a] and r1[3][a] == r2[3][a], f"{name} seed {seed} t={t}: flags of {a}"
+        assert ours.agents == ref.agents
+    return not_bitwise
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("continuous", [False, True])
+def test_equal_to_mpe2(name, continuous):
+    not_bitwise = sum(run_pair(name, continuous, seed) for seed in SEEDS)
+    # last-bit reward differences only where numpy's exp / arctan2 enter (module docs):
+    # measured, at most 2.4 % of simple_formation's rewards, a few in the tag-like scenarios
+    limit = {"simple_formation_v1": 0.05, "simple_tag_v3": 0.01, "simple_world_comm_v3": 0.01}.get(name, 0.0)
+    rewards = len(SEEDS) * STEPS * len(importlib.import_module(f"mpe2.{name}").parallel_env().possible_agents)
+    print(f"{name} continuous={continuous}: {not_bitwise} of {rewards} rewards differ in the last bits")
+    assert not_bitwise <= limit * rewards, not_bitwise

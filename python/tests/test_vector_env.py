@@ -1,0 +1,50 @@
+"""makrl.mpe.vector_env equals independent environments, with same-step auto-reset."""
+
+import numpy as np
+import pytest
+
+import makrl.mpe
+from makrl.mpe import simple_spread_v3, simple_world_comm_v3
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_vector_env_equals_single_envs(continuous, threads):
+    B = 7
+    vec = makrl.mpe.vector_env("simple_world_comm_v3", num_envs=B, seed=5, max_cycles=10,
+                               continuous_actions=continuous, threads=threads)
+    singles = [simple_world_comm_v3.parallel_env(max_cycles=10, continuous_actions=continuous) for _ in range(B)]
+    obs, _ = vec.reset()
+    for k, e in enumerate(singles):
+        o, _ = e.reset(seed=5 + k)
+        for a in vec.agents:
+            assert np.array_equal(obs[a][k], o[a])
+    rng = np.random.default_rng(0)
+    for t in range(25):
+        if continuous:
+            acts = {a: rng.random((B, vec.single_action_spaces[a].shape[0]), dtype=np.float32) for a in vec.agents}
+        else:
+            acts = {a: rng.integers(0, vec.single_action_spaces[a].n, size=B) for a in vec.agents}
+        obs, rew, term, trunc, infos = vec.step(acts)
+        for k, e in enumerate(singles):
+            o, r, te, tr, _ = e.step({a: acts[a][k] if continuous else int(acts[a][k]) for a in vec.agents})
+            for a in vec.agents:
+                assert rew[a][k] == r[a] and term[a][k] == te[a] and trunc[a][k] == tr[a]
+            assert infos["_final_observation"][k] == (not e.agents)
+            if not e.agents:
+                for a in vec.agents:
+                    assert np.array_equal(infos["final_observation"][a][k], o[a])
+                o, _ = e.reset()
+            for a in vec.agents:
+                assert np.array_equal(obs[a][k], o[a]), (t, k, a)
+
+
+def test_vector_env_shapes_and_errors():
+    vec = makrl.mpe.vector_env("simple_spread_v3", num_envs=16, seed=0)
+    obs, _ = vec.reset()
+    assert obs["agent_0"].shape == (16, 18) and obs["agent_0"].dtype == np.float32
+    with pytest.raises(ValueError):
+        vec.step({a: np.full(16, 7) for a in vec.agents})
+    with pytest.raises(ValueError):
+        makrl.mpe.vector_env("no_such_env", num_envs=2)
+    assert simple_spread_v3.parallel_env().metadata["name"] == "simple_spread_v3"
