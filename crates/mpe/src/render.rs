@@ -177,9 +177,9 @@ pub fn camera_range(positions: impl Iterator<Item = [f64; 2]>) -> f64 {
     if m > 0.0 { m } else { 1.0 }
 }
 
-/// Horizontal spans `(x0, x1, y)` of a filled disc by the midpoint rule (pygame's filled
-/// circle).
-fn midpoint_disc(x0: i64, y0: i64, radius: i64, mut span: impl FnMut(i64, i64, i64)) {
+/// Walk pygame's integer midpoint circle of `radius`: one call per step with the octant
+/// point `(x, y)` and whether the decision variable is non-negative after the step.
+fn midpoint_steps(radius: i64, mut step: impl FnMut(i64, i64, bool)) {
     let (mut f, mut dd_x, mut dd_y, mut x, mut y) = (1 - radius, 0, -2 * radius, 0, radius);
     while x < y {
         if f >= 0 {
@@ -190,27 +190,26 @@ fn midpoint_disc(x0: i64, y0: i64, radius: i64, mut span: impl FnMut(i64, i64, i
         x += 1;
         dd_x += 2;
         f += dd_x + 1;
-        if f >= 0 {
+        step(x, y, f >= 0);
+    }
+}
+
+/// Horizontal spans `(x0, x1, y)` of a filled disc (pygame's filled circle: a row is drawn
+/// only where the outer octant is about to step in).
+fn midpoint_disc(x0: i64, y0: i64, radius: i64, mut span: impl FnMut(i64, i64, i64)) {
+    midpoint_steps(radius, |x, y, stepping| {
+        if stepping {
             span(x0 - x, x0 + x - 1, y0 + y - 1);
             span(x0 - x, x0 + x - 1, y0 - y);
         }
         span(x0 - y, x0 + y - 1, y0 + x - 1);
         span(x0 - y, x0 + y - 1, y0 - x);
-    }
+    });
 }
 
-/// The pixels of a one-pixel circle by the midpoint rule (pygame's thin circle).
+/// The pixels of a one-pixel circle (pygame's thin circle: the eight octant points).
 fn midpoint_ring(x0: i64, y0: i64, radius: i64, mut dot: impl FnMut(i64, i64)) {
-    let (mut f, mut dd_x, mut dd_y, mut x, mut y) = (1 - radius, 0, -2 * radius, 0, radius);
-    while x < y {
-        if f >= 0 {
-            y -= 1;
-            dd_y += 2;
-            f += dd_y;
-        }
-        x += 1;
-        dd_x += 2;
-        f += dd_x + 1;
+    midpoint_steps(radius, |x, y, _| {
         for (px, py) in [
             (x0 + x - 1, y0 + y - 1),
             (x0 - x, y0 + y - 1),
@@ -223,7 +222,7 @@ fn midpoint_ring(x0: i64, y0: i64, radius: i64, mut dot: impl FnMut(i64, i64)) {
         ] {
             dot(px, py);
         }
-    }
+    });
 }
 
 /// Encode RGB frames (`width × height × 3` bytes each, as [`render_rgb`] draws them) as an

@@ -1,30 +1,16 @@
 //! Replay every golden trajectory recorded from the reference Python packages
 //! (tests/golden/mpe: mpe2 1.1.1; tests/golden/mpe-legacy: the original core and the fork).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use makrl_mpe::{
     Core, EntityState, Env, EnvConfig, GuidedVariant, MpeAction, MpeError, RewardVariant, Scenario, WorldState,
 };
 use serde_json::Value;
 
-fn golden_dir(sub: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/golden").join(sub)
-}
+mod common;
 
-fn files(sub: &str) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(golden_dir(sub))
-        .expect("golden directory")
-        .map(|e| e.expect("entry").path())
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .collect();
-    v.sort();
-    v
-}
-
-fn f(v: &Value) -> f64 {
-    v.as_f64().expect("number")
-}
+use common::{f, golden_files as files};
 
 fn pair(v: &Value) -> [f64; 2] {
     [f(&v[0]), f(&v[1])]

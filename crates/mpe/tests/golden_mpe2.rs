@@ -10,25 +10,14 @@
 //! boundary penalties of tag-like scenarios and simple_formation's angles); termination and
 //! truncation flags equal.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use makrl_mpe::{BoxAction, Env, EnvConfig, MpeAction, RewardVariant, Scenario, WorldState};
 use serde_json::Value;
 
-fn golden_files() -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/golden/mpe2");
-    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| e.expect("entry").path())
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .collect();
-    v.sort();
-    v
-}
+mod common;
 
-fn f(v: &Value) -> f64 {
-    v.as_f64().expect("number")
-}
+use common::{f, golden_files};
 
 fn kw_usize(kw: &Value, key: &str, default: usize) -> usize {
     kw.get(key).and_then(Value::as_u64).map_or(default, |x| x as usize)
@@ -211,7 +200,7 @@ fn replay(path: &Path, t: &mut Tally) {
 
 #[test]
 fn every_mpe2_scenario_replays_its_goldens() {
-    let files = golden_files();
+    let files = golden_files("mpe2");
     assert!(files.len() >= 60, "expected the recorded goldens, found {}", files.len());
     let mut covered = std::collections::BTreeSet::new();
     let mut tally = Tally::default();

@@ -100,6 +100,40 @@ impl Writer<'_> {
     }
 }
 
+/// The opening of most observations: agent `i`'s velocity and position, then every landmark
+/// relative to it (`[vel, pos, landmarks − pos]`).
+pub(super) fn put_self_and_landmarks(world: &World, i: usize, w: &mut Writer<'_>) {
+    let me = world.state.agents[i];
+    w.put2(me.p_vel);
+    w.put2(me.p_pos);
+    for l in &world.state.landmarks {
+        w.put2(rel(l.p_pos, me.p_pos));
+    }
+}
+
+/// Every other agent's position relative to agent `i`, in world order.
+pub(super) fn put_others(world: &World, i: usize, w: &mut Writer<'_>) {
+    let me = world.state.agents[i].p_pos;
+    for (k, a) in world.state.agents.iter().enumerate() {
+        if k != i {
+            w.put2(rel(a.p_pos, me));
+        }
+    }
+}
+
+/// The boundary penalty of the tag-like scenarios' prey for one coordinate's magnitude `x`:
+/// 0 inside 0.9, linear up to 1, then exponential capped at 10.
+#[inline]
+pub(super) fn boundary_penalty(x: f64) -> f64 {
+    if x < 0.9 {
+        0.0
+    } else if x < 1.0 {
+        (x - 0.9) * 10.0
+    } else {
+        (2.0 * x - 2.0).exp().min(10.0)
+    }
+}
+
 /// `a − b`, componentwise (the position of `a` relative to `b`).
 #[inline]
 pub(super) fn rel(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {

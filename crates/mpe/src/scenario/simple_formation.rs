@@ -6,7 +6,7 @@
 //! minimum-cost assignment of distances, and everyone shares −mean(clip(distance, 0, 2)).
 //! simple_line shares the observation and the matching ([`shared_reward`]).
 
-use super::common::{Writer, blas_norm, body, landmark, numpy_sum, rel, reset_agents};
+use super::common::{Writer, blas_norm, body, landmark, numpy_sum, put_self_and_landmarks, rel, reset_agents};
 use super::{Built, EpisodeDraws, Kind};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World};
@@ -37,13 +37,7 @@ pub(super) fn reset(world: &mut World, rng: &mut ResetRng) -> EpisodeDraws {
 
 /// `[vel, pos, landmarks − pos]` (formation and line).
 pub(super) fn observation(world: &World, i: usize, w: &mut Writer<'_>) {
-    let st = &world.state;
-    let me = st.agents[i];
-    w.put2(me.p_vel);
-    w.put2(me.p_pos);
-    for l in &st.landmarks {
-        w.put2(rel(l.p_pos, me.p_pos));
-    }
+    put_self_and_landmarks(world, i, w);
 }
 
 /// Match agents to `places`, keep each agent's distance in `draws.matched`, and return

@@ -4,7 +4,10 @@
 //! global term) and penalised for touching other agents (the local term). The original
 //! repository's reward differs (mpe-legacy.md §8, [`RewardVariant::Original`]).
 
-use super::common::{LANDMARK_COLOR, SPREAD_COLOR, Writer, agent_name, body, landmark, rel, reset_positions};
+use super::common::{
+    LANDMARK_COLOR, SPREAD_COLOR, Writer, agent_name, body, landmark, put_others, put_self_and_landmarks,
+    reset_positions,
+};
 use super::{Built, EpisodeDraws, Kind, RewardVariant};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
@@ -43,20 +46,10 @@ pub(super) fn obs_dim(world: &World, dim_c: usize) -> usize {
 
 /// `[vel, pos, landmarks − pos, other agents − pos, comm]` of agent `i`.
 pub(super) fn observation(world: &World, dim_c: usize, i: usize, w: &mut Writer<'_>) {
-    let st = &world.state;
-    let me = st.agents[i];
-    w.put2(me.p_vel);
-    w.put2(me.p_pos);
-    for l in &st.landmarks {
-        w.put2(rel(l.p_pos, me.p_pos));
-    }
-    for (k, a) in st.agents.iter().enumerate() {
-        if k != i {
-            w.put2(rel(a.p_pos, me.p_pos));
-        }
-    }
+    put_self_and_landmarks(world, i, w);
+    put_others(world, i, w);
     // silent agents: every comm slot is zero
-    for _ in 0..(st.agents.len() - 1) * dim_c {
+    for _ in 0..(world.state.agents.len() - 1) * dim_c {
         w.put(&[0.0]);
     }
 }

@@ -1,12 +1,15 @@
 //! `simple_tag`: predators chase prey around obstacles (mpe.md §5.4).
 //!
 //! Adversaries (predators, slower and larger) share a reward for every contact with a prey;
-//! the prey are penalised for contacts and for leaving the arena ([`bound`]). The guided tag
+//! the prey are penalised for contacts and for leaving the arena (`boundary_penalty`). The guided tag
 //! scenarios (mpe-legacy.md §5) are this scenario with distance shaping, other catch rewards
 //! and no obstacles: their bodies are made in `guided_tag.rs`, and their reset, observation
 //! and rewards are the ones here, selected by `Kind::Tag { catch, shaping }`.
 
-use super::common::{ADV_COLOR, GOOD_COLOR, LANDMARK_COLOR, Writer, agent_name, body, landmark, rel, reset_positions};
+use super::common::{
+    ADV_COLOR, GOOD_COLOR, LANDMARK_COLOR, Writer, agent_name, body, boundary_penalty, landmark, put_others,
+    put_self_and_landmarks, reset_positions,
+};
 use super::{Built, EpisodeDraws, Kind};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
@@ -72,19 +75,9 @@ pub(super) fn obs_dim(world: &World, num_adv: usize, i: usize) -> usize {
 
 /// `[vel, pos, obstacles − pos, other agents − pos, other prey's vel]` of agent `i`.
 pub(super) fn observation(world: &World, num_adv: usize, i: usize, w: &mut Writer<'_>) {
-    let st = &world.state;
-    let me = st.agents[i];
-    w.put2(me.p_vel);
-    w.put2(me.p_pos);
-    for l in &st.landmarks {
-        w.put2(rel(l.p_pos, me.p_pos));
-    }
-    for (k, a) in st.agents.iter().enumerate() {
-        if k != i {
-            w.put2(rel(a.p_pos, me.p_pos));
-        }
-    }
-    for (k, a) in st.agents.iter().enumerate() {
+    put_self_and_landmarks(world, i, w);
+    put_others(world, i, w);
+    for (k, a) in world.state.agents.iter().enumerate() {
         if k != i && k >= num_adv {
             w.put2(a.p_vel);
         }
@@ -130,25 +123,11 @@ pub(super) fn rewards(world: &World, num_adv: usize, catch: f64, shaping: bool, 
             }
         }
         for p in 0..2 {
-            rew -= bound(st.agents[i].p_pos[p].abs());
+            rew -= boundary_penalty(st.agents[i].p_pos[p].abs());
         }
         *r = rew;
     }
 }
-
-/// The boundary penalty of simple_tag's prey for one coordinate's magnitude `x`: 0 inside
-/// 0.9, linear up to 1, then exponential capped at 10.
-#[inline]
-fn bound(x: f64) -> f64 {
-    if x < 0.9 {
-        0.0
-    } else if x < 1.0 {
-        (x - 0.9) * 10.0
-    } else {
-        (2.0 * x - 2.0).exp().min(10.0)
-    }
-}
-
 /// `terminate_on_success`: every prey touches at least one predator.
 pub(super) fn all_caught(world: &World, num_adv: usize) -> bool {
     let n = world.agents.len();

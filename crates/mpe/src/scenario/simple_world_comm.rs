@@ -8,7 +8,9 @@
 //! leader; otherwise it sees zeros in those slots. Every observation also says which forests
 //! the agent itself is in (±1) and, for predators, the leader's word.
 
-use super::common::{Writer, body, landmark, overlap, rel, reset_agents, reset_landmarks};
+use super::common::{
+    Writer, body, boundary_penalty, landmark, overlap, put_self_and_landmarks, rel, reset_agents, reset_landmarks,
+};
 use super::{Built, EpisodeDraws, Kind};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
@@ -122,11 +124,7 @@ fn sees(world: &World, layout: Layout, i: usize, k: usize) -> bool {
 pub(super) fn observation(world: &World, layout: Layout, num_adv: usize, i: usize, w: &mut Writer<'_>) {
     let st = &world.state;
     let me = st.agents[i];
-    w.put2(me.p_vel);
-    w.put2(me.p_pos);
-    for l in &st.landmarks {
-        w.put2(rel(l.p_pos, me.p_pos));
-    }
+    put_self_and_landmarks(world, i, w);
     for (k, a) in st.agents.iter().enumerate() {
         if k != i {
             w.put2(if sees(world, layout, i, k) { rel(a.p_pos, me.p_pos) } else { [0.0, 0.0] });
@@ -151,18 +149,6 @@ pub(super) fn observation(world: &World, layout: Layout, num_adv: usize, i: usiz
     } else {
         forests(w);
         prey_velocities(w);
-    }
-}
-
-/// simple_tag's boundary penalty for one coordinate's magnitude.
-#[inline]
-fn bound(x: f64) -> f64 {
-    if x < 0.9 {
-        0.0
-    } else if x < 1.0 {
-        (x - 0.9) * 10.0
-    } else {
-        (2.0 * x - 2.0).exp().min(10.0)
     }
 }
 
@@ -201,7 +187,7 @@ pub(super) fn rewards(world: &World, layout: Layout, num_adv: usize, out: &mut [
             }
         }
         for x in me {
-            rew -= 2.0 * bound(x.abs());
+            rew -= 2.0 * boundary_penalty(x.abs());
         }
         for f in layout.food() {
             if overlap(me, st.landmarks[f].p_pos, world.agents[i].size, world.landmarks[f].size) {
