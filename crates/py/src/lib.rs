@@ -10,7 +10,7 @@
 use makrl_mpe::{BoxAction, Env, EnvConfig, MpeAction, Scenario, VecActions, VecEnv};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyBytes;
+use pyo3::types::{PyByteArray, PyBytes};
 
 /// An environment configuration from a scenario's JSON and mpe2's `max_cycles`.
 fn config(scenario_json: &str, max_cycles: usize) -> PyResult<EnvConfig> {
@@ -134,6 +134,34 @@ impl PyEnv {
     /// Truncation flags of the last step.
     fn truncations(&self) -> Vec<bool> {
         self.truncations.clone()
+    }
+
+    /// Every agent's observation, concatenated in agent order, f32 in a fresh `bytearray`
+    /// (so that numpy views it writable without another copy).
+    fn observations<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyByteArray> {
+        let dims = self.env.obs_dims();
+        self.obs.resize(dims.iter().sum(), 0.0);
+        let mut at = 0;
+        for (i, d) in dims.iter().enumerate() {
+            self.env.observation_f32(i, &mut self.obs[at..at + d]);
+            at += d;
+        }
+        let bytes: Vec<u8> = self.obs.iter().flat_map(|x| x.to_le_bytes()).collect();
+        PyByteArray::new(py, &bytes)
+    }
+
+    /// Step (as [`PyEnv::step`]) and return `(episode_over, rewards, terminations,
+    /// truncations, observations)` in one call, the observations as
+    /// [`PyEnv::observations`] gives them.
+    #[allow(clippy::type_complexity)]
+    fn step_all<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: Vec<Bound<'py, PyAny>>,
+    ) -> PyResult<(bool, Vec<f64>, Vec<bool>, Vec<bool>, Bound<'py, PyByteArray>)> {
+        let over = self.step(actions)?;
+        let obs = self.observations(py);
+        Ok((over, self.rewards.clone(), self.terminations.clone(), self.truncations.clone(), obs))
     }
 
     /// Agent `i`'s observation, f32 bytes.

@@ -82,8 +82,17 @@ class MpeParallelEnv(ParallelEnv):
     def _observe(self, i: int) -> np.ndarray:
         return np.frombuffer(self._native.observation(i), dtype=np.float32).copy()
 
+    def _split(self, flat: bytearray) -> dict[str, np.ndarray]:
+        values = np.frombuffer(flat, dtype=np.float32)
+        out, at = {}, 0
+        for a in self.possible_agents:
+            d = self._dims[a]
+            out[a] = values[at : at + d]
+            at += d
+        return out
+
     def _observations(self) -> dict[str, np.ndarray]:
-        return {a: self._observe(i) for i, a in enumerate(self.possible_agents)}
+        return self._split(self._native.observations())
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         self._native.reset(seed)
@@ -102,22 +111,23 @@ class MpeParallelEnv(ParallelEnv):
                 warnings.warn(f"[makrl] {agent}: action {a} is outside {space}; it is clipped (as mpe2 does)")
                 a = np.clip(a, space.low, space.high)
             return a.astype("<f4").tobytes()
-        if not space.contains(action):
-            raise AssertionError(f"{agent}: action {action!r} is not in {space}")
-        return int(action)
+        if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
+            if 0 <= action < space.n:
+                return int(action)
+        elif space.contains(action):
+            return int(action)
+        raise AssertionError(f"{agent}: action {action!r} is not in {space}")
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise KeyError(f"no action for {missing}")
-        over = self._native.step([self._action(a, actions[a]) for a in self.possible_agents])
-        obs = self._observations()
-        rewards = dict(zip(self.possible_agents, self._native.rewards()))
-        terminations = dict(zip(self.possible_agents, self._native.terminations()))
-        truncations = dict(zip(self.possible_agents, self._native.truncations()))
-        infos = {a: {} for a in self.possible_agents}
+        over, rew, term, trunc, flat = self._native.step_all([self._action(a, actions[a]) for a in self.possible_agents])
+        obs = self._split(flat)
+        agents = self.possible_agents
+        rewards = dict(zip(agents, rew))
+        terminations = dict(zip(agents, term))
+        truncations = dict(zip(agents, trunc))
+        infos = {a: {} for a in agents}
         if over:
             self.agents = []
         if self.render_mode == "human":
