@@ -60,3 +60,25 @@ def test_bad_actions_and_options_are_refused():
         module("simple_spread_v3").parallel_env(num_agent_neighbors=2)
     with pytest.raises(AssertionError):
         module("simple_reference_v3").parallel_env(local_ratio=1.5)
+
+
+@pytest.mark.parametrize("variant", ["1v1", "1v2", "2v1"])
+@pytest.mark.parametrize("core", ["legacy", "modern"])
+def test_guided_tag(variant, core):
+    from makrl.mpe import guided_tag_v0
+
+    parallel_api_test(guided_tag_v0.parallel_env(variant=variant, core=core, max_cycles=50), num_cycles=60)
+    api_test(guided_tag_v0.env(variant=variant, core=core, max_cycles=50), num_cycles=60)
+    env = guided_tag_v0.parallel_env(variant=variant, core=core)
+    env.reset(seed=0)
+    names = {"legacy": "agent 0", "modern": "adversary_0"}[core]
+    assert env.possible_agents[0] == names
+    # an agent driven out of the arena ends the episode with the paper's -50
+    for _ in range(200):
+        obs, rew, term, trunc, _ = env.step({a: 1 for a in env.agents})
+        if any(term.values()):
+            assert min(rew.values()) <= -50.0 + 1e-9 or any(r < -40 for r in rew.values())
+            break
+    else:
+        raise AssertionError("nobody left the arena in 200 steps of constant pushing")
+    assert not env.agents

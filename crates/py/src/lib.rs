@@ -58,7 +58,18 @@ impl PyEnv {
     /// `Env(scenario_json, max_cycles)`.
     #[new]
     fn new(scenario_json: &str, max_cycles: usize) -> PyResult<Self> {
-        let env = Env::new(config(scenario_json, max_cycles)?).map_err(value_error)?;
+        let config = config(scenario_json, max_cycles)?;
+        Self::from_config(&serde_json::to_string(&config).map_err(value_error)?)
+    }
+
+    /// An environment from the JSON of a whole makrl-mpe `EnvConfig` (`{"scenario": {...},
+    /// "core": "legacy", "done_penalty": -50.0, "max_cycles": null}`): the original core and
+    /// the paper's options, which mpe2's keyword arguments cannot express.
+    #[staticmethod]
+    fn from_config(config_json: &str) -> PyResult<Self> {
+        let config: EnvConfig =
+            serde_json::from_str(config_json).map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
+        let env = Env::new(config).map_err(value_error)?;
         let n = env.num_agents();
         Ok(Self {
             env,

@@ -2,11 +2,13 @@
 
 Every mpe2 module is here under its name: ``makrl.mpe.simple_spread_v3.parallel_env(N=3)``,
 ``.env()`` (AEC), ``.raw_env()``. ``vector_env(name, num_envs, seed, **kwargs)`` gives a
-batch of environments stepped together with numpy arrays in and out.
+batch of environments stepped together with numpy arrays in and out. ``guided_tag_v0`` is the
+MAK-TD / MAK-SR paper's predator-prey, on the original openai core by default.
 """
 
 from makrl.mpe import (
     collect_treasure_v1,
+    guided_tag_v0,
     simple_adversary_v3,
     simple_crypto_v3,
     simple_formation_v1,
@@ -26,6 +28,7 @@ __all__ = [
     "MpeParallelEnv",
     "VectorEnv",
     "collect_treasure_v1",
+    "guided_tag_v0",
     "simple_adversary_v3",
     "simple_crypto_v3",
     "simple_formation_v1",

@@ -42,6 +42,7 @@ class MpeParallelEnv(ParallelEnv):
         continuous_actions: bool = False,
         render_mode: str | None = None,
         dynamic_rescaling: bool = True,
+        config: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -51,7 +52,10 @@ class MpeParallelEnv(ParallelEnv):
         self.max_cycles = max_cycles
         self.continuous_actions = continuous_actions
         self.dynamic_rescaling = dynamic_rescaling
-        self._native = _native.Env(json.dumps(scenario), max_cycles)
+        if config is None:
+            self._native = _native.Env(json.dumps(scenario), max_cycles)
+        else:
+            self._native = _native.Env.from_config(json.dumps(config))
         self.possible_agents = list(self._native.agent_names())
         self.agents: list[str] = []
         dims = self._native.obs_dims()
@@ -129,6 +133,11 @@ class MpeParallelEnv(ParallelEnv):
         truncations = dict(zip(agents, trunc))
         infos = {a: {} for a in agents}
         if over:
+            # the episode ends for everyone (guided tag ends it when one agent leaves the
+            # arena): the agents that did not end it themselves are truncated
+            for a in agents:
+                if not (terminations[a] or truncations[a]):
+                    truncations[a] = True
             self.agents = []
         if self.render_mode == "human":
             self.render()
@@ -207,4 +216,50 @@ def make_functions(name: str, scenario_of):
     parallel_env.__doc__ = f"mpe2's ``{name}.parallel_env`` in makrl (keyword arguments as mpe2's)."
     env.__doc__ = f"mpe2's ``{name}.env`` (the AEC form) in makrl."
     raw_env.__doc__ = f"mpe2's ``{name}.raw_env`` in makrl (AEC, no wrappers)."
+    return parallel_env, env, raw_env
+
+
+def guided_tag_functions():
+    """``parallel_env``, ``env`` and ``raw_env`` of the paper's guided tag scenarios."""
+
+    def parallel_env(
+        variant: str = "2v1",
+        core: str = "legacy",
+        done_penalty: float = -50.0,
+        max_cycles: int | None = None,
+        continuous_actions: bool = False,
+        render_mode: str | None = None,
+        dynamic_rescaling: bool = True,
+    ) -> MpeParallelEnv:
+        if variant not in ("1v1", "1v2", "2v1"):
+            raise ValueError(f"variant must be '1v1', '1v2' or '2v1', got {variant!r}")
+        config = {
+            "scenario": {"name": "guided_tag", "variant": variant},
+            "core": core,
+            "max_cycles": max_cycles,
+            "done_penalty": float(done_penalty),
+            # the paper's DQN scales adversary one-hot actions by 0.9 on the original core
+            "adversary_action_scale": 0.9 if core == "legacy" else 1.0,
+        }
+        return MpeParallelEnv(
+            "guided_tag_v0",
+            config["scenario"],
+            max_cycles=max_cycles or 0,
+            continuous_actions=continuous_actions,
+            render_mode=render_mode,
+            dynamic_rescaling=dynamic_rescaling,
+            config=config,
+        )
+
+    def raw_env(**kwargs: Any):
+        return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+    def env(**kwargs: Any):
+        aec = raw_env(**kwargs)
+        if kwargs.get("continuous_actions", False):
+            aec = wrappers.ClipOutOfBoundsWrapper(aec)
+        else:
+            aec = wrappers.AssertOutOfBoundsWrapper(aec)
+        return wrappers.OrderEnforcingWrapper(aec)
+
     return parallel_env, env, raw_env
