@@ -3,7 +3,10 @@
 * PettingZoo Parallel API, one environment: ``makrl.mpe.simple_spread_v3.parallel_env()``
   and ``mpe2.simple_spread_v3.parallel_env()`` stepped by the same loop (a dict of random
   discrete actions per step, reset when the episode ends);
-* ``makrl.mpe.vector_env("simple_spread_v3", num_envs=1024)`` with random numpy actions.
+* ``makrl.mpe.vector_env("simple_spread_v3", num_envs=1024)`` with random numpy actions,
+  against JaxMARL 0.2.0's MPE on CPU at the same batch, ``jit(vmap(env.step))`` called once per
+  step with numpy actions and its observations handed to numpy every step (both sides pay for
+  the hand-off); JaxMARL runs from target/venv-jaxmarl (created from PyPI if missing).
 
 Run in the venv that ``cargo xtask python-test`` builds (it holds the makrl wheel and mpe2):
 
@@ -11,7 +14,12 @@ Run in the venv that ``cargo xtask python-test`` builds (it holds the makrl whee
 """
 
 import argparse
+import json
+import os
 import statistics
+import subprocess
+import sys
+import textwrap
 import time
 
 import numpy as np
@@ -45,6 +53,45 @@ def vector_loop(num_envs, seconds):
     return calls * num_envs / (time.perf_counter() - start)
 
 
+JAXMARL_STEP_LOOP = textwrap.dedent(
+    """
+    import json, sys, time
+    import numpy as np
+    import jax, jax.numpy as jnp
+    from jaxmarl import make
+    seconds, batch = float(sys.argv[1]), int(sys.argv[2])
+    env = make("MPE_simple_spread_v3")
+    step = jax.jit(jax.vmap(env.step))
+    key = jax.random.PRNGKey(0)
+    obs, state = jax.vmap(env.reset)(jax.random.split(key, batch))
+    rng = np.random.default_rng(1)
+    def one(state, key):
+        acts = {a: jnp.asarray(rng.integers(0, 5, size=batch)) for a in env.agents}
+        key, sub = jax.random.split(key)
+        obs, state, rew, done, info = step(jax.random.split(sub, batch), state, acts)
+        host = {a: np.asarray(obs[a]) for a in env.agents}
+        return state, key, host
+    state, key, _ = one(state, key)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        state, key, _ = one(state, key)
+        steps += 1
+    print(json.dumps({"steps_per_s": steps * batch / (time.perf_counter() - start)}))
+    """
+)
+
+
+def jaxmarl_step_loop(seconds, batch):
+    root = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+    python = os.path.join(root, "target", "venv-jaxmarl", "bin", "python")
+    if not os.path.exists(python):
+        subprocess.run([sys.executable, "-m", "venv", os.path.dirname(os.path.dirname(python))], check=True)
+        subprocess.run([python, "-m", "pip", "install", "-q", "jaxmarl==0.2.0"], check=True)
+    out = subprocess.run([python, "-c", JAXMARL_STEP_LOOP, str(seconds), str(batch)], check=True,
+                         capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])["steps_per_s"]
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=2.0)
@@ -53,17 +100,19 @@ def main():
     import mpe2.simple_spread_v3
     import makrl.mpe.simple_spread_v3
 
-    rows = {"makrl": [], "mpe2": [], "vec": []}
+    rows = {"makrl": [], "mpe2": [], "vec": [], "jax": []}
     for _ in range(args.rounds):
         rows["makrl"].append(parallel_loop(makrl.mpe.simple_spread_v3.parallel_env, args.seconds))
         rows["mpe2"].append(parallel_loop(mpe2.simple_spread_v3.parallel_env, args.seconds))
         rows["vec"].append(vector_loop(1024, args.seconds))
+        rows["jax"].append(jaxmarl_step_loop(args.seconds, 1024))
     m = {k: statistics.median(v) for k, v in rows.items()}
     print(f"simple_spread N=3, random discrete actions, medians of {args.rounds} rounds of {args.seconds} s\n")
-    print("| loop | makrl (k steps/s) | mpe2 1.1.1 (k steps/s) | ratio |")
-    print("|---|---|---|---|")
-    print(f"| PettingZoo `parallel_env`, one env | {m['makrl'] / 1e3:.1f} | {m['mpe2'] / 1e3:.2f} | {m['makrl'] / m['mpe2']:.1f}× |")
-    print(f"| `vector_env`, 1024 envs (numpy actions in, arrays out) | {m['vec'] / 1e3:.0f} | {m['mpe2'] / 1e3:.2f} (one env) | {m['vec'] / m['mpe2']:.0f}× |")
+    print("| loop | makrl (k steps/s) | peer | peer (k steps/s) | ratio |")
+    print("|---|---|---|---|---|")
+    print(f"| PettingZoo `parallel_env`, one env | {m['makrl'] / 1e3:.1f} | mpe2 1.1.1, same loop | {m['mpe2'] / 1e3:.2f} | {m['makrl'] / m['mpe2']:.1f}× |")
+    print(f"| `vector_env`, 1024 envs, numpy in and out every step | {m['vec'] / 1e3:.0f} | JaxMARL 0.2.0 CPU `jit(vmap(step))`, numpy in and out every step | {m['jax'] / 1e3:.0f} | {m['vec'] / m['jax']:.1f}× |")
+    print(f"| `vector_env`, 1024 envs | {m['vec'] / 1e3:.0f} | mpe2 1.1.1, one env | {m['mpe2'] / 1e3:.2f} | {m['vec'] / m['mpe2']:.0f}× |")
 
 
 if __name__ == "__main__":
