@@ -2,9 +2,10 @@
 
 ``makrl.mpe`` holds PettingZoo environments with mpe2 1.1.1's names, keyword arguments and
 numbers (``makrl.mpe.simple_spread_v3.parallel_env(N=3)``) and a batched
-``makrl.mpe.vector_env``.
+``makrl.mpe.vector_env``; ``makrl.agents`` the MAK-TD, MAK-SR and DQN learners for a loop of
+your own (``MakTd(obs_dim, n_actions).act(obs)`` / ``.learn(...)``).
 """
 
-from makrl import mpe
+from makrl import agents, mpe
 
-__all__ = ["mpe"]
+__all__ = ["agents", "mpe"]

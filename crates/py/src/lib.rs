@@ -1,13 +1,18 @@
 //! `makrl._native`: the Rust side of the `makrl` Python package (python/makrl).
 //!
-//! Thin classes over makrl-mpe: [`PyEnv`] (one environment; the PettingZoo layer in
-//! `makrl.mpe` is built on it) and [`PyVecEnv`] (a batch, stepped with the GIL released).
+//! Thin classes over makrl-mpe: `Env` (one environment; the PettingZoo layer in
+//! `makrl.mpe` is built on it) and `VecEnv` (a batch, stepped with the GIL released); and
+//! `Agent`, one MAK-TD, MAK-SR or DQN learner for `makrl.agents`.
 //! Arrays cross the boundary as little-endian `bytes` that the Python side views with
 //! `numpy.frombuffer`: one copy per buffer, no Python object per environment or per agent
 //! value. Scenarios arrive as the JSON of makrl-mpe's `Scenario` (`{"name": "simple_spread",
 //! "n": 3}`), so a wrong key is refused by the same code as in a TOML file.
 
+use makrl_baselines::{Dqn, DqnParams};
+use makrl_core::{ActContext, Action, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
 use makrl_mpe::{BoxAction, Env, EnvConfig, MpeAction, Scenario, VecActions, VecEnv};
+use makrl_sr::{MakSr, MakSrParams};
+use makrl_td::{MakTd, MakTdParams};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyBytes};
@@ -161,9 +166,9 @@ impl PyEnv {
         PyByteArray::new(py, &bytes)
     }
 
-    /// Step (as [`PyEnv::step`]) and return `(episode_over, rewards, terminations,
+    /// Step (as `step`) and return `(episode_over, rewards, terminations,
     /// truncations, observations)` in one call, the observations as
-    /// [`PyEnv::observations`] gives them.
+    /// `observations` gives them.
     #[allow(clippy::type_complexity)]
     fn step_all<'py>(
         &mut self,
@@ -315,10 +320,141 @@ impl PyVecEnv {
     }
 }
 
+/// One learner of any family, as the agent interface sees it.
+type Learner = Box<dyn AgentLearner + Send>;
+
+/// A learner of `family` ("mak-td", "mak-sr", "dqn") and `preset` for a discrete action space.
+fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u64) -> PyResult<Learner> {
+    let seed = SeedTree::new(seed);
+    let unknown =
+        |what: &str, known: &str| PyValueError::new_err(format!("unknown {what} {preset:?} (one of {known})"));
+    Ok(match family {
+        "mak-td" => {
+            let builder = match preset {
+                "principled" => MakTdParams::principled(),
+                "principled-lstd" => MakTdParams::principled_lstd(),
+                "principled-kalman" => MakTdParams::principled_kalman(),
+                "faithful" => MakTdParams::faithful(),
+                _ => return Err(unknown("MAK-TD preset", "principled, principled-lstd, principled-kalman, faithful")),
+            };
+            let params = builder.check().map_err(value_error)?;
+            Box::new(MakTd::new(params, n_actions, obs_dim, seed).map_err(value_error)?)
+        }
+        "mak-sr" => {
+            let builder = match preset {
+                "principled" => MakSrParams::principled(),
+                "principled-lstd" => MakSrParams::principled_lstd(),
+                "principled-kalman" => MakSrParams::principled_kalman(),
+                "faithful" => MakSrParams::faithful(),
+                _ => return Err(unknown("MAK-SR preset", "principled, principled-lstd, principled-kalman, faithful")),
+            };
+            let params = builder.check().map_err(value_error)?;
+            Box::new(MakSr::new(params, n_actions, obs_dim, seed).map_err(value_error)?)
+        }
+        "dqn" => {
+            let params = match preset {
+                "paper-lineage" => DqnParams::paper_lineage(),
+                "openai-maddpg" => DqnParams::openai_maddpg(),
+                _ => return Err(unknown("DQN preset", "paper-lineage, openai-maddpg")),
+            };
+            Box::new(Dqn::new(params, n_actions, obs_dim, seed).map_err(value_error)?)
+        }
+        other => return Err(PyValueError::new_err(format!("unknown learner {other:?} (mak-td, mak-sr, dqn)"))),
+    })
+}
+
+/// A single-agent learner over a discrete action space (the agents of `makrl.agents`).
+#[pyclass(name = "Agent", module = "makrl._native")]
+struct PyAgent {
+    /// Behind a lock because Python objects may be shared between threads (free-threaded
+    /// builds); the learner itself is single-threaded.
+    learner: std::sync::Mutex<Learner>,
+    obs_dim: usize,
+    n_actions: usize,
+    episode_start: bool,
+    diagnostics: StepDiagnostics,
+}
+
+#[pymethods]
+impl PyAgent {
+    /// `Agent(family, preset, obs_dim, n_actions, seed)`.
+    #[new]
+    fn new(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u64) -> PyResult<Self> {
+        if obs_dim == 0 || n_actions == 0 {
+            return Err(PyValueError::new_err("obs_dim and n_actions must be at least 1"));
+        }
+        Ok(Self {
+            learner: std::sync::Mutex::new(learner(family, preset, obs_dim, n_actions, seed)?),
+            obs_dim,
+            n_actions,
+            episode_start: true,
+            diagnostics: StepDiagnostics::default(),
+        })
+    }
+
+    /// An action for `observation`: the exploration rule with `explore`, else greedy.
+    #[pyo3(signature = (observation, explore=true))]
+    fn act(&mut self, observation: Vec<f64>, explore: bool) -> PyResult<usize> {
+        if observation.len() != self.obs_dim {
+            return Err(PyValueError::new_err(format!(
+                "observation of length {}, expected {}",
+                observation.len(),
+                self.obs_dim
+            )));
+        }
+        let mode = if explore { Mode::Train } else { Mode::Test };
+        let learner = self.learner.get_mut().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if self.episode_start {
+            learner.begin_episode(mode);
+            self.episode_start = false;
+        }
+        match learner.act(&observation, mode, ActContext { agent: 0, lookahead: None }).map_err(value_error)? {
+            Action::Discrete(k) => Ok(k),
+            Action::Continuous(_) => Err(PyRuntimeError::new_err("the learner chose a continuous action")),
+        }
+    }
+
+    /// Learn from one transition; `terminated or truncated` starts a new episode at the next
+    /// `act`. Returns the step's squared TD error, if the learner reports one.
+    fn learn(
+        &mut self,
+        observation: Vec<f64>,
+        action: usize,
+        reward: f64,
+        next_observation: Vec<f64>,
+        terminated: bool,
+        truncated: bool,
+    ) -> PyResult<Option<f64>> {
+        if observation.len() != self.obs_dim || next_observation.len() != self.obs_dim {
+            return Err(PyValueError::new_err(format!("observations must have length {}", self.obs_dim)));
+        }
+        if action >= self.n_actions {
+            return Err(PyValueError::new_err(format!("action {action} is outside 0..{}", self.n_actions)));
+        }
+        let transition = AgentTransition {
+            agent: 0,
+            observation: &observation,
+            action: Action::Discrete(action),
+            reward,
+            next_observation: &next_observation,
+            terminal: terminated,
+            episode_end: terminated || truncated,
+        };
+        self.diagnostics = StepDiagnostics::default();
+        let learner = self.learner.get_mut().unwrap_or_else(std::sync::PoisonError::into_inner);
+        learner.learn(&transition, &mut self.diagnostics).map_err(value_error)?;
+        if terminated || truncated {
+            self.episode_start = true;
+        }
+        Ok(self.diagnostics.td_sq_error)
+    }
+}
+
 /// The `makrl._native` module.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
     m.add_class::<PyVecEnv>()?;
+    m.add_class::<PyAgent>()?;
     Ok(())
 }
