@@ -61,6 +61,9 @@ class MpeParallelEnv(ParallelEnv):
         dims = self._native.obs_dims()
         sizes = self._native.action_sizes()
         self._dims = dict(zip(self.possible_agents, dims))
+        ends = np.cumsum(dims)
+        self._slices = [(a, int(e - d), int(e)) for a, d, e in zip(self.possible_agents, dims, ends)]
+        self._discrete_n = [(a, n) for a, (n, _) in zip(self.possible_agents, sizes)]
         self.observation_spaces = {
             a: spaces.Box(low=-np.float32(np.inf), high=+np.float32(np.inf), shape=(d,), dtype=np.float32)
             for a, d in zip(self.possible_agents, dims)
@@ -88,12 +91,7 @@ class MpeParallelEnv(ParallelEnv):
 
     def _split(self, flat: bytearray) -> dict[str, np.ndarray]:
         values = np.frombuffer(flat, dtype=np.float32)
-        out, at = {}, 0
-        for a in self.possible_agents:
-            d = self._dims[a]
-            out[a] = values[at : at + d]
-            at += d
-        return out
+        return {a: values[lo:hi] for a, lo, hi in self._slices}
 
     def _observations(self) -> dict[str, np.ndarray]:
         return self._split(self._native.observations())
@@ -125,7 +123,18 @@ class MpeParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if not self.agents:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        over, rew, term, trunc, flat = self._native.step_all([self._action(a, actions[a]) for a in self.possible_agents])
+        if self.continuous_actions:
+            native_actions = [self._action(a, actions[a]) for a in self.possible_agents]
+        else:
+            native_actions = []
+            for a, n in self._discrete_n:
+                x = actions[a]
+                # the common case inline: a Python or numpy integer in range
+                if type(x) is int and 0 <= x < n:
+                    native_actions.append(x)
+                else:
+                    native_actions.append(self._action(a, x))
+        over, rew, term, trunc, flat = self._native.step_all(native_actions)
         obs = self._split(flat)
         agents = self.possible_agents
         rewards = dict(zip(agents, rew))
