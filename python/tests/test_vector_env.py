@@ -35,6 +35,8 @@ def test_vector_env_equals_single_envs(continuous, threads):
                 for a in vec.agents:
                     assert np.array_equal(infos["final_observation"][a][k], o[a])
                 o, _ = e.reset()
+            elif not infos["_final_observation"].any():
+                assert "final_observation" not in infos
             for a in vec.agents:
                 assert np.array_equal(obs[a][k], o[a]), (t, k, a)
 

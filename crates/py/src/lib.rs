@@ -31,15 +31,24 @@ fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-/// Little-endian bytes of a slice of numbers.
-fn f32_bytes<'py>(py: Python<'py>, v: &[f32]) -> Bound<'py, PyBytes> {
-    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-    PyBytes::new(py, &bytes)
+/// Little-endian bytes of a slice of f32, written straight into the new `bytes` object.
+fn f32_bytes<'py>(py: Python<'py>, v: &[f32]) -> PyResult<Bound<'py, PyBytes>> {
+    PyBytes::new_with(py, v.len() * 4, |buf| {
+        for (out, x) in buf.chunks_exact_mut(4).zip(v) {
+            out.copy_from_slice(&x.to_le_bytes());
+        }
+        Ok(())
+    })
 }
 
-fn f64_bytes<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyBytes> {
-    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-    PyBytes::new(py, &bytes)
+/// Little-endian bytes of a slice of f64, written straight into the new `bytes` object.
+fn f64_bytes<'py>(py: Python<'py>, v: &[f64]) -> PyResult<Bound<'py, PyBytes>> {
+    PyBytes::new_with(py, v.len() * 8, |buf| {
+        for (out, x) in buf.chunks_exact_mut(8).zip(v) {
+            out.copy_from_slice(&x.to_le_bytes());
+        }
+        Ok(())
+    })
 }
 
 fn bool_bytes<'py>(py: Python<'py>, v: &[bool]) -> Bound<'py, PyBytes> {
@@ -129,7 +138,10 @@ impl PyEnv {
             *slot = if let Ok(k) = a.extract::<usize>() {
                 MpeAction::Discrete(k)
             } else {
-                let bytes: Vec<u8> = a.extract()?;
+                let bytes = a
+                    .cast::<PyBytes>()
+                    .map_err(|_| PyValueError::new_err("an action must be an int or bytes of f32"))?
+                    .as_bytes();
                 let values: Vec<f32> =
                     bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
                 MpeAction::Box(BoxAction::new(&values).ok_or_else(|| PyValueError::new_err("too many action entries"))?)
@@ -185,7 +197,7 @@ impl PyEnv {
         let d = *self.env.obs_dims().get(i).ok_or_else(|| PyValueError::new_err("no such agent"))?;
         self.obs.resize(d, 0.0);
         self.env.observation_f32(i, &mut self.obs);
-        Ok(f32_bytes(py, &self.obs))
+        f32_bytes(py, &self.obs)
     }
 
     /// Rewards of the last step.
@@ -259,7 +271,7 @@ impl PyVecEnv {
     /// Step every environment: per agent, `bytes` of little-endian u32 indices
     /// (`continuous=False`) or f32 entries `[num_envs, action_dim]` (`continuous=True`).
     /// The GIL is released while the environments step.
-    fn step(&mut self, py: Python<'_>, actions: Vec<Vec<u8>>, continuous: bool) -> PyResult<()> {
+    fn step(&mut self, py: Python<'_>, actions: Vec<Bound<'_, PyBytes>>, continuous: bool) -> PyResult<()> {
         if actions.len() != self.discrete.len() {
             return Err(PyValueError::new_err(format!(
                 "expected one action buffer per agent ({}), got {}",
@@ -267,7 +279,9 @@ impl PyVecEnv {
                 actions.len()
             )));
         }
-        for (a, bytes) in actions.iter().enumerate() {
+        for (a, buffer) in actions.iter().enumerate() {
+            // read the bytes object in place (a Vec<u8> extraction would go element by element)
+            let bytes = buffer.as_bytes();
             if continuous {
                 self.continuous[a].clear();
                 self.continuous[a].extend(bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
@@ -290,17 +304,17 @@ impl PyVecEnv {
     }
 
     /// Agent `a`'s observations, f32 bytes `[num_envs, obs_dim]`.
-    fn observations<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
+    fn observations<'py>(&self, py: Python<'py>, a: usize) -> PyResult<Bound<'py, PyBytes>> {
         f32_bytes(py, self.vec.observations(a))
     }
 
     /// Agent `a`'s final observations of the episodes that ended in the last step.
-    fn final_observations<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
+    fn final_observations<'py>(&self, py: Python<'py>, a: usize) -> PyResult<Bound<'py, PyBytes>> {
         f32_bytes(py, self.vec.final_observations(a))
     }
 
     /// Agent `a`'s rewards, f64 bytes `[num_envs]`.
-    fn rewards<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
+    fn rewards<'py>(&self, py: Python<'py>, a: usize) -> PyResult<Bound<'py, PyBytes>> {
         f64_bytes(py, self.vec.rewards(a))
     }
 

@@ -18,8 +18,8 @@ class VectorEnv:
     Per agent: observations ``(num_envs, obs_dim)`` float32, rewards ``(num_envs,)`` float64,
     terminations / truncations ``(num_envs,)`` bool. Environment ``k`` is seeded with
     ``seed + k``; an environment whose episode ends is reset at once (same-step auto-reset),
-    its last observations reported in ``infos["final_observation"]`` and the rows in
-    ``infos["_final_observation"]``.
+    its last observations reported in ``infos["final_observation"]`` (present in the steps where
+    some episode ended) and the rows in ``infos["_final_observation"]``.
     """
 
     def __init__(self, name: str, num_envs: int, seed: int | None = 0, max_cycles: int = 25,
@@ -74,7 +74,10 @@ class VectorEnv:
         terms = {a: np.frombuffer(self._native.terminations(i), dtype=np.bool_) for i, a in enumerate(self.agents)}
         truncs = {a: np.frombuffer(self._native.truncations(i), dtype=np.bool_) for i, a in enumerate(self.agents)}
         ended = np.frombuffer(self._native.ended(), dtype=np.bool_)
-        infos = {"_final_observation": ended, "final_observation": self._obs(final=True)}
+        infos: dict[str, Any] = {"_final_observation": ended}
+        if ended.any():
+            # only when an episode ended: copying the final rows costs as much as the observations
+            infos["final_observation"] = self._obs(final=True)
         return self._obs(), rewards, terms, truncs, infos
 
 
