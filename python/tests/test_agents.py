@@ -1,28 +1,17 @@
 """makrl.agents: MAK-TD learns CartPole-v1 (python/examples/cartpole_mak_td.py; 150 training
 episodes, chosen on seed 0, checked here on seeds 1-3), and every learner keeps the interface."""
 
-import importlib.util
-import pathlib
-
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import load_example
 
 from makrl.agents import Dqn, MakSr, MakTd
-
-EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "examples" / "cartpole_mak_td.py"
-
-
-def example():
-    spec = importlib.util.spec_from_file_location("cartpole_mak_td", EXAMPLE)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_mak_td_beats_random_on_cartpole(seed):
-    greedy, random = example().train_and_evaluate(episodes=150, seed=seed)
+    greedy, random = load_example("cartpole_mak_td").train_and_evaluate(episodes=150, seed=seed)
     # measured: 95 / 59 / 142 greedy steps against 22 / 23 / 26 for the random policy
     assert greedy >= 2.0 * random, (greedy, random)
 

@@ -184,6 +184,24 @@ class MpeParallelEnv(ParallelEnv):
             self._screen = None
 
 
+def aec_functions(parallel_env):
+    """The AEC forms of a ``parallel_env`` function: ``env`` (with mpe2's wrappers: clip or
+    assert the action bounds, enforce the call order) and ``raw_env`` (no wrappers)."""
+
+    def raw_env(**kwargs: Any):
+        return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+    def env(**kwargs: Any):
+        aec = raw_env(**kwargs)
+        if kwargs.get("continuous_actions", False):
+            aec = wrappers.ClipOutOfBoundsWrapper(aec)
+        else:
+            aec = wrappers.AssertOutOfBoundsWrapper(aec)
+        return wrappers.OrderEnforcingWrapper(aec)
+
+    return env, raw_env
+
+
 def make_functions(name: str, scenario_of):
     """``parallel_env``, ``env`` and ``raw_env`` for one scenario module.
 
@@ -211,17 +229,7 @@ def make_functions(name: str, scenario_of):
             dynamic_rescaling=dynamic_rescaling,
         )
 
-    def raw_env(**kwargs: Any):
-        return parallel_to_aec_wrapper(parallel_env(**kwargs))
-
-    def env(**kwargs: Any):
-        aec = raw_env(**kwargs)
-        if kwargs.get("continuous_actions", False):
-            aec = wrappers.ClipOutOfBoundsWrapper(aec)
-        else:
-            aec = wrappers.AssertOutOfBoundsWrapper(aec)
-        return wrappers.OrderEnforcingWrapper(aec)
-
+    env, raw_env = aec_functions(parallel_env)
     parallel_env.__doc__ = f"mpe2's ``{name}.parallel_env`` in makrl (keyword arguments as mpe2's)."
     env.__doc__ = f"mpe2's ``{name}.env`` (the AEC form) in makrl."
     raw_env.__doc__ = f"mpe2's ``{name}.raw_env`` in makrl (AEC, no wrappers)."
@@ -260,15 +268,5 @@ def guided_tag_functions():
             config=config,
         )
 
-    def raw_env(**kwargs: Any):
-        return parallel_to_aec_wrapper(parallel_env(**kwargs))
-
-    def env(**kwargs: Any):
-        aec = raw_env(**kwargs)
-        if kwargs.get("continuous_actions", False):
-            aec = wrappers.ClipOutOfBoundsWrapper(aec)
-        else:
-            aec = wrappers.AssertOutOfBoundsWrapper(aec)
-        return wrappers.OrderEnforcingWrapper(aec)
-
+    env, raw_env = aec_functions(parallel_env)
     return parallel_env, env, raw_env
