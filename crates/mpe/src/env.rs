@@ -585,20 +585,6 @@ impl Env {
 
     /// Agent `i`'s scaled action force, and its word written into `word` (mpe2's
     /// `_set_action`; the word stays zero for a silent agent).
-    fn apply_action(
-        &self,
-        i: usize,
-        action: &MpeAction,
-        word: &mut [f64],
-        force: &mut [f64; 2],
-    ) -> Result<(), MpeError> {
-        *force = self.action_force(i, action, word)?;
-        Ok(())
-    }
-
-    /// The force of [`Env::apply_action`] (kept apart so that the caller receives it through
-    /// its own buffer rather than through a large `Result`).
-    #[inline(always)]
     fn action_force(&self, i: usize, action: &MpeAction, word: &mut [f64]) -> Result<[f64; 2], MpeError> {
         let s = self.world.sensitivity(i);
         let space = self.spaces[i];
@@ -700,10 +686,13 @@ impl Env {
         let mut forces = std::mem::take(&mut self.forces);
         words.resize(n * dim_c, 0.0);
         for (i, a) in actions.iter().enumerate() {
-            if let Err(e) = self.apply_action(i, a, &mut words[i * dim_c..(i + 1) * dim_c], &mut forces[i]) {
-                self.words = words;
-                self.forces = forces;
-                return Err(e);
+            match self.action_force(i, a, &mut words[i * dim_c..(i + 1) * dim_c]) {
+                Ok(f) => forces[i] = f,
+                Err(e) => {
+                    self.words = words;
+                    self.forces = forces;
+                    return Err(e);
+                }
             }
         }
         self.forces = forces;

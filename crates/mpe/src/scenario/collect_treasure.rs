@@ -131,18 +131,13 @@ pub(super) fn post_step(world: &mut World, draws: &mut EpisodeDraws, collectors:
     for c in 0..collectors {
         if let Some(held) = ts.holding[c] {
             let deposit = collectors + held;
-            if deposit < n && world_touch(world, c, deposit) {
+            if deposit < n && world.agents_touch(c, deposit) {
                 ts.delivered += 5.0;
                 ts.holding[c] = None;
                 world.agents[c].color = EMPTY;
             }
         }
     }
-}
-
-#[inline]
-fn world_touch(world: &World, i: usize, j: usize) -> bool {
-    overlap(world.state.agents[i].p_pos, world.state.agents[j].p_pos, world.agents[i].size, world.agents[j].size)
 }
 
 /// Collectors: position, velocity, holding (one-hot); everyone: the other agents nearest
@@ -221,7 +216,7 @@ pub(super) fn rewards(world: &World, draws: &EpisodeDraws, collectors: usize, ou
         let mut rew = 0.0;
         if i < collectors {
             for c in 0..collectors {
-                if c != i && world_touch(world, i, c) {
+                if c != i && world.agents_touch(i, c) {
                     rew -= 5.0;
                 }
             }
