@@ -16,7 +16,7 @@ pub(crate) fn layer_sizes(input: usize, hidden: &[usize], output: usize) -> Vec<
 }
 
 /// An actor, a critic, their targets (initialised as copies) and their optimisers.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub(crate) struct ActorCritic {
     pub actor: Mlp,
     pub actor_target: Mlp,

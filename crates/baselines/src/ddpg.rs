@@ -13,7 +13,7 @@ use crate::noise::{Noise, NoiseKind};
 use crate::replay::{Replay, check_hidden, check_replay};
 
 /// DDPG hyper-parameters.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DdpgParams {
     /// Actor hidden widths (ReLU), tanh output.
     pub actor_hidden: Vec<usize>,
@@ -103,7 +103,7 @@ impl DdpgParams {
 }
 
 /// One agent's DDPG.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Ddpg {
     params: DdpgParams,
     act_dim: usize,

@@ -12,7 +12,7 @@ use crate::mlp::{Activation, Adam, Cache, Grads, Mlp, huber, mse};
 use crate::replay::{Replay, check_hidden, check_replay};
 
 /// The TD loss.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum TdLossKind {
     /// ½ mean squared TD error.
     Mse,
@@ -21,7 +21,7 @@ pub enum TdLossKind {
 }
 
 /// DQN hyper-parameters.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DqnParams {
     /// Hidden layer widths (ReLU).
     pub hidden: Vec<usize>,
@@ -107,7 +107,7 @@ impl DqnParams {
 }
 
 /// One agent's DQN.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Dqn {
     params: DqnParams,
     n_actions: usize,

@@ -14,7 +14,7 @@ use crate::noise::{Noise, NoiseKind};
 use crate::replay::{Replay, check_hidden, check_replay};
 
 /// How an actor's output becomes the action vector.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum ActorOutput {
     /// tanh × bound, plus exploration noise clipped to ±clip (the paper's lineage).
     Tanh {
@@ -32,7 +32,7 @@ pub enum ActorOutput {
 }
 
 /// MADDPG hyper-parameters.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MaddpgParams {
     /// Actor hidden widths (ReLU).
     pub actor_hidden: Vec<usize>,
@@ -115,6 +115,7 @@ impl MaddpgParams {
     }
 }
 
+#[derive(serde::Serialize, serde::Deserialize)]
 struct AgentNets {
     nets: ActorCritic,
     noise: Noise,
@@ -122,6 +123,7 @@ struct AgentNets {
 }
 
 /// MADDPG over all agents of an environment.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct Maddpg {
     params: MaddpgParams,
     act_dim: usize,

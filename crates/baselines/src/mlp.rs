@@ -8,7 +8,7 @@ use faer::{Accum, Mat, Par};
 use rand::{Rng, RngExt};
 
 /// Element-wise activation of a layer.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Activation {
     /// f(z) = z.
     Identity,
@@ -46,9 +46,10 @@ impl Activation {
 }
 
 /// One dense layer y = f(W x + b).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Layer {
     /// Weights, `out × in`.
+    #[serde(with = "makrl_snapshot::mat")]
     pub w: Mat<f64>,
     /// Biases, length `out`.
     pub b: Vec<f64>,
@@ -57,10 +58,13 @@ pub struct Layer {
 }
 
 /// Per-layer values a backward pass needs: pre-activations and outputs.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Cache {
+    #[serde(with = "makrl_snapshot::mat")]
     input: Mat<f64>,
+    #[serde(with = "makrl_snapshot::mat_vec")]
     pre: Vec<Mat<f64>>,
+    #[serde(with = "makrl_snapshot::mat_vec")]
     out: Vec<Mat<f64>>,
 }
 
@@ -78,9 +82,10 @@ impl Cache {
 }
 
 /// Gradients (or any per-parameter quantity) with the network's shapes.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Grads {
     /// ∂/∂W per layer.
+    #[serde(with = "makrl_snapshot::mat_vec")]
     pub w: Vec<Mat<f64>>,
     /// ∂/∂b per layer.
     pub b: Vec<Vec<f64>>,
@@ -132,7 +137,7 @@ impl Grads {
 }
 
 /// A multi-layer perceptron.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Mlp {
     /// The layers, input first.
     pub layers: Vec<Layer>,
@@ -264,7 +269,7 @@ impl Mlp {
 }
 
 /// Adam (Kingma & Ba 2015) with bias correction.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Adam {
     /// Step size.
     pub lr: f64,

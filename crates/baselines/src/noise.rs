@@ -3,7 +3,7 @@
 use makrl_core::{MakrlRng, standard_normal};
 
 /// The noise process added to the actor's output in training.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum NoiseKind {
     /// Ornstein–Uhlenbeck: x += θ(μ − x)dt + σ√dt·N(0, 1) (the paper's lineage: μ 0, σ 0.3,
     /// θ 0.15, dt 0.01).
@@ -25,7 +25,7 @@ pub enum NoiseKind {
 }
 
 /// A noise process of a fixed dimension.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Noise {
     kind: NoiseKind,
     state: Vec<f64>,

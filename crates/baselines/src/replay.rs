@@ -50,7 +50,11 @@ pub const MAX_LAYERS: usize = 16;
 pub const MAX_WIDTH: usize = 4096;
 
 /// A ring buffer of (s, a, r, s', terminal) with flat storage.
-#[derive(Clone, Debug)]
+///
+/// A snapshot stores the filled transitions only (the ring fills `0..len` before it wraps, so
+/// they are the prefix), and a loaded memory is padded back to its capacity.
+#[derive(Clone, Debug, serde::Deserialize)]
+#[serde(try_from = "StoredReplay<'static>")]
 pub struct Replay {
     obs_dim: usize,
     act_dim: usize,
@@ -62,6 +66,75 @@ pub struct Replay {
     actions: Vec<f64>,
     rewards: Vec<f64>,
     terminals: Vec<bool>,
+}
+
+/// [`Replay`] as a snapshot stores it: the filled prefix of each array.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct StoredReplay<'a> {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    next: usize,
+    obs: std::borrow::Cow<'a, [f64]>,
+    next_obs: std::borrow::Cow<'a, [f64]>,
+    actions: std::borrow::Cow<'a, [f64]>,
+    rewards: std::borrow::Cow<'a, [f64]>,
+    terminals: std::borrow::Cow<'a, [bool]>,
+}
+
+impl serde::Serialize for Replay {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use std::borrow::Cow::Borrowed;
+        let len = self.len;
+        StoredReplay {
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            capacity: self.capacity,
+            next: self.next,
+            obs: Borrowed(&self.obs[..len * self.obs_dim]),
+            next_obs: Borrowed(&self.next_obs[..len * self.obs_dim]),
+            actions: Borrowed(&self.actions[..len * self.act_dim]),
+            rewards: Borrowed(&self.rewards[..len]),
+            terminals: Borrowed(&self.terminals[..len]),
+        }
+        .serialize(s)
+    }
+}
+
+impl TryFrom<StoredReplay<'static>> for Replay {
+    type Error = String;
+
+    fn try_from(s: StoredReplay<'static>) -> Result<Self, String> {
+        let len = s.rewards.len();
+        let consistent = s.capacity <= MAX_REPLAY
+            && len <= s.capacity
+            && (s.next == len % s.capacity.max(1) || (len == s.capacity && s.next < s.capacity))
+            && s.terminals.len() == len
+            && Some(s.obs.len()) == len.checked_mul(s.obs_dim)
+            && s.next_obs.len() == s.obs.len()
+            && Some(s.actions.len()) == len.checked_mul(s.act_dim);
+        if !consistent {
+            return Err(format!(
+                "inconsistent replay memory: capacity {}, next {}, {len} rewards, {} terminals, {} observation values of dimension {}, {} action values of dimension {}",
+                s.capacity,
+                s.next,
+                s.terminals.len(),
+                s.obs.len(),
+                s.obs_dim,
+                s.actions.len(),
+                s.act_dim
+            ));
+        }
+        let mut r = Replay::new(s.capacity, s.obs_dim, s.act_dim);
+        r.len = len;
+        r.next = s.next;
+        r.obs[..s.obs.len()].copy_from_slice(&s.obs);
+        r.next_obs[..s.next_obs.len()].copy_from_slice(&s.next_obs);
+        r.actions[..s.actions.len()].copy_from_slice(&s.actions);
+        r.rewards[..len].copy_from_slice(&s.rewards);
+        r.terminals[..len].copy_from_slice(&s.terminals);
+        Ok(r)
+    }
 }
 
 impl Replay {

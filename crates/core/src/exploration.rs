@@ -271,7 +271,7 @@ pub trait ValueModel {
 
 /// A learner's exploration state: the rule, its random stream, the paper rule's tie count
 /// (item 2 F) and the rule's scratch.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Explorer {
     rule: ActionRule,
     rng: MakrlRng,

@@ -198,7 +198,7 @@ pub trait MultiAgentLearner {
 ///
 /// Fully decentralised (ambiguities.md items 32–33): agent i's learner only ever sees
 /// agent i's observation, action and reward.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Independent<L> {
     agents: Vec<L>,
 }

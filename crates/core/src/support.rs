@@ -114,7 +114,7 @@ macro_rules! builder_setters {
 
 /// What a TD-style target does at a transition after which the agent is done
 /// (docs/ambiguities.md item 7).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Terminal {
     /// Always bootstrap from the next state: φ(s,a) − γφ(s',a') (item 7 F, the authors' code).
     Bootstrap,
@@ -123,7 +123,7 @@ pub enum Terminal {
 }
 
 /// Initial weights θ̂₀ of a linear learner (docs/ambiguities.md item 27).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Theta0 {
     /// θ̂₀ ~ N(0, p₀ I), seeded (item 27 F: "sample from N(θ₀, P_θ,0)").
     SampleFromPrior,

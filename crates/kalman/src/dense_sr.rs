@@ -17,7 +17,7 @@ pub fn kron_gt_identity(g: &[f64]) -> Mat<f64> {
 }
 
 /// The dense SR filter: vec(M) ~ N(m, P) with P of size L² × L².
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct DenseSrReference {
     l: usize,
     state: Gaussian,

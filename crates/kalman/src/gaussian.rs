@@ -18,7 +18,7 @@ pub fn gaussian_log_likelihood(e: f64, s: f64) -> f64 {
 }
 
 /// How the posterior covariance of an update is computed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum CovarianceForm {
     /// P − K S Kᵀ (scalar case: P − uuᵀ/s).
     Standard,
@@ -30,14 +30,14 @@ pub enum CovarianceForm {
 }
 
 /// Process noise Q added by a predict step.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum ProcessNoise {
     /// Q = q·I.
     Isotropic(f64),
     /// Q = diag(q).
     Diagonal(Vec<f64>),
     /// A full symmetric Q.
-    Full(Mat<f64>),
+    Full(#[serde(with = "makrl_snapshot::mat")] Mat<f64>),
 }
 
 impl ProcessNoise {
@@ -95,14 +95,14 @@ impl ProcessNoise {
 }
 
 /// The state transition F of a predict step.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Transition {
     /// F = I (MAK-TD and MAK-SR in the paper).
     Identity,
     /// F = a·I (AKF-SR's forgetting, a = 0.9).
     Scaled(f64),
     /// A general square F.
-    Dense(Mat<f64>),
+    Dense(#[serde(with = "makrl_snapshot::mat")] Mat<f64>),
 }
 
 pub(crate) fn check_square(a: &Mat<f64>, n: usize, what: &'static str) -> Result<(), KalmanError> {
@@ -165,15 +165,17 @@ pub struct VectorUpdate {
 
 /// A Gaussian state N(x, P) in `f64`, with preallocated scratch so the scalar path never
 /// allocates.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Gaussian {
     mean: Vec<f64>,
+    #[serde(with = "makrl_snapshot::mat")]
     cov: Mat<f64>,
     /// u = P h of the last projection.
     u: Vec<f64>,
     /// the gain of the last scalar update.
     k: Vec<f64>,
     /// scratch for a dense transition.
+    #[serde(with = "makrl_snapshot::mat_option")]
     tmp: Option<Mat<f64>>,
 }
 

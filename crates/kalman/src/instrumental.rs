@@ -6,8 +6,9 @@ use crate::KalmanError;
 use crate::gaussian::check_noise;
 
 /// The gain recursion both instrumental estimators share: P, and the scratch one step needs.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 struct IvGain {
+    #[serde(with = "makrl_snapshot::mat")]
     p: Mat<f64>,
     // scratch, sized once: P z, Pᵀh, and the non-zero indices of z and h
     pz: Vec<f64>,
@@ -146,7 +147,7 @@ pub(crate) fn check_pair(n: usize, z: &[f64], h: &[f64]) -> Result<(), KalmanErr
 /// instead minimises the Bellman residual, which is biased towards flat values when the
 /// features cannot represent the value exactly (docs/algorithms.md). P is not a covariance
 /// (it is not symmetric), so this estimator offers no posterior uncertainty.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct InstrumentalRls {
     mean: Vec<f64>,
     gain: IvGain,
@@ -239,8 +240,9 @@ impl InstrumentalRls {
 /// M₀ = 0) is exactly the LSTD solution for the fitted rewards φᵀθ: the successor-feature
 /// decomposition of recursive LSTD (docs/algorithms.md). M is a point estimate: P is not a
 /// covariance.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct InstrumentalSr {
+    #[serde(with = "makrl_snapshot::mat")]
     m: Mat<f64>,
     gain: IvGain,
     // scratch: e = φ − M g and the gain column P z / (r + gᵀPz)

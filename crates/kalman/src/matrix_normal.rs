@@ -53,8 +53,9 @@ pub struct SrProjection {
 
 /// Matrix-normal state MN(M, I_L, S) of an L×L successor matrix, i.e. vec(M) ~ N(vec M, S ⊗ I_L).
 /// S is stored packed (its lower triangle): exactly symmetric, half the memory.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct MatrixNormal {
+    #[serde(with = "makrl_snapshot::mat")]
     m: Mat<f64>,
     s: PackedSym,
     u: Vec<f64>,

@@ -13,7 +13,7 @@ fn tri(i: usize) -> usize {
 }
 
 /// A symmetric n×n matrix stored as its packed lower triangle.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PackedSym {
     n: usize,
     data: Vec<f64>,

@@ -41,8 +41,9 @@ use crate::kernels::{all_finite, mat_all_finite, matvec};
 
 /// The meat C = A₀ + Σ wₜ zₜ zₜᵀ of the sandwich Σ = P C Pᵀ, as C = s · R Rᵀ with R lower
 /// triangular (see the module docs).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SandwichMeat {
+    #[serde(with = "makrl_snapshot::mat")]
     factor: Mat<f64>,
     scale: f64,
     // scratch: the rank-one update's working vector, Pᵀx and R ξ
@@ -227,7 +228,7 @@ pub enum PosteriorStep {
 /// The posterior N(θ̂, Σ) of a weight vector at the TD fixed point: θ̂ the recursive LSTD
 /// solution ([`InstrumentalRls`] with one noise `r`), Σ = P C Pᵀ its sandwich covariance
 /// (module docs), with forgetting factor β.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct LstdPosterior {
     estimate: InstrumentalRls,
     meat: SandwichMeat,

@@ -9,7 +9,7 @@ const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
 /// Weights over candidate noise variances R_j, updated from innovations e with predicted
 /// variance c + R_j: w_j ∝ (prior)·N(e; 0, c + R_j) under the [`WeightRule`].
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct NoiseBank {
     candidates: Vec<f64>,
     rule: WeightRule,
@@ -82,7 +82,7 @@ pub enum PosteriorNoise {
 }
 
 /// The running noise estimate of a [`PosteriorNoise`].
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub enum NoiseEstimate {
     /// v̂² = e².
     Robust,

@@ -19,7 +19,7 @@ pub enum MmaeError {
 }
 
 /// How the merged posterior is computed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Implementation {
     /// The exact single rank-one update (default; O(L²)).
     #[default]
@@ -45,7 +45,7 @@ pub struct MmaeUpdate {
 }
 
 /// A bank of M scalar-measurement filters sharing one prior, merged every step.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct ScalarBank {
     noise: NoiseBank,
     implementation: Implementation,

@@ -39,7 +39,7 @@ fn sr_log_likelihoods(l: usize, c: f64, e2: f64, r: &[f64], log_l: &mut [f64], p
 
 /// Merged bank (§3a): all filters share (M⁻, S⁻); the merged covariance is projected on
 /// {X ⊗ I_L} by the KL-optimal partial trace, S′ = S⁻ − (E_w[1/s] − (‖e‖²/L) V_w[1/s]) uuᵀ.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SrMergedBank {
     candidates: Vec<f64>,
     rule: WeightRule,
@@ -81,7 +81,7 @@ impl SrMergedBank {
 
 /// Static bank (§3b): each filter keeps its own (M_j, S_j) with its own r_j; recursive weights;
 /// nothing is approximated.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SrStaticBank {
     candidates: Vec<f64>,
     filters: Vec<MatrixNormal>,

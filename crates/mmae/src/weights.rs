@@ -4,7 +4,7 @@
 pub const PAPER_R_CANDIDATES: [f64; 8] = [0.01, 0.1, 0.5, 1.0, 5.0, 10.0, 50.0, 100.0];
 
 /// How the bank's weights are formed from the innovations (ambiguities.md items 20, 21).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum WeightRule {
     /// Paper Eq. 25: w_j ∝ exp(−e²/(2 s_j)) per step, without (2π s_j)^(−1/2). Monotone in R_j
     /// for every e (the documented flaw: a small R can never be preferred).
@@ -40,7 +40,7 @@ impl WeightRule {
 }
 
 /// Normalised weights of a bank, kept with their logs.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Weights {
     log_w: Vec<f64>,
     w: Vec<f64>,

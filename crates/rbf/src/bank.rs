@@ -32,7 +32,7 @@ pub enum RbfError {
 }
 
 /// Full or diagonal covariances.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum CovarianceKind {
     /// Full SPD Σ_n (paper).
     #[default]
@@ -76,7 +76,7 @@ fn tri(i: usize) -> usize {
 /// reciprocal diagonals, so an evaluation never divides and a bank of 9 RBFs in 12 dimensions
 /// holds 6.5 KB instead of 21 KB. Restricted-gradient steps shrink Σ_n by rank-one terms and
 /// are applied to L_n by rank-one downdates in O(d²) (no refactorisation).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct RbfBank {
     d: usize,
     kind: CovarianceKind,

@@ -17,7 +17,7 @@ fn block_dot(block: &[f64], action: usize, theta: &[f64]) -> f64 {
 
 /// The two non-zero blocks of h = φ(s, a) − γ φ(s', a'): φ(s, a)'s block (the *current* one)
 /// and φ(s', a')'s (the *next* one).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TdBlocks {
     current: Vec<f64>,
     action: usize,
@@ -123,7 +123,7 @@ impl TdBlocks {
 }
 
 /// Every action's block at one observation, kept until the features change.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BlockCache {
     obs: Vec<f64>,
     blocks: Vec<f64>,

@@ -5,7 +5,7 @@ use rand::Rng;
 use crate::{CovarianceKind, Features, RbfBank, RbfError, Sharing};
 
 /// How RBF widths are initialised (ambiguities.md item 16).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum WidthInit {
     /// Σ_n = σ₀² I (the paper: σ₀² = 1).
     Fixed(f64),
@@ -15,7 +15,7 @@ pub enum WidthInit {
 }
 
 /// Where the RBFs sit and how wide they start (ambiguities.md item 16).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Layout {
     /// `n_rbf` centres ~ N(0, I) clipped to `centre_range`, Σ from `width` (the paper's layout,
     /// item 16 F).
@@ -62,7 +62,7 @@ impl Layout {
 }
 
 /// Settings of a state-action RBF feature map.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RbfConfig {
     /// RBFs per bank N_b (paper: 9, plus a bias per block).
     pub n_rbf: usize,

@@ -4,7 +4,7 @@ use crate::bank::{MAX_DIM, RbfBank, RbfError};
 
 /// Whether all actions share one RBF bank (default) or each has its own (ambiguities.md
 /// item 14).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Sharing {
     /// One bank φ(s), placed in the block of the action (Eq. 30n, AKF-SR, R1).
     #[default]
@@ -76,7 +76,7 @@ pub struct RbfGradient {
 }
 
 /// The state-action feature map φ(s, a) ∈ ℝ^L, L = D·(N_b + 1).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Features {
     n_actions: usize,
     sharing: Sharing,
@@ -87,7 +87,7 @@ pub struct Features {
 
 /// The per-term pieces of one RBF's gradient: the vectors v_k = Σ_n⁻¹(x̃_k − μ_n) (d each)
 /// and the weights c_k = coef_k θ_n φ_n(x̃_k); the covariance gradient is Σ_k c_k v_k v_kᵀ.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub(crate) struct RgdScratch {
     pub(crate) vs: Vec<f64>,
     pub(crate) cs: Vec<f64>,

@@ -5,7 +5,7 @@ use crate::bank::MAX_DIM;
 use crate::features::{Features, GradTerm};
 
 /// The scalar in the paper-mode step (item 11 F).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum PaperCoefficient {
     /// The only dimensionally valid literal reading of Eq. 37/38: 2λ·√ℒ·Q with Q = θᵀφ(s,a).
     #[default]
@@ -15,7 +15,7 @@ pub enum PaperCoefficient {
 }
 
 /// How the step is chosen.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum RgdMode {
     /// Items 11 F, 12 F, 13 F: one global test c > 0 (c the paper coefficient); if it holds
     /// every Σ_n takes Eq. 38's step, otherwise every μ_n takes Eq. 37's step; a Σ step that
@@ -39,7 +39,7 @@ pub enum RgdMode {
 }
 
 /// Learning rates and mode (item 15: the paper gives no rates; R1 uses 100 / 200).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RgdParams {
     /// Step rule.
     pub mode: RgdMode,

@@ -8,7 +8,7 @@ use crate::{Features, RbfError};
 /// The alive flags of every RBF of a feature map (bank-major: bank b's unit n is at
 /// `b · N_b + n`), accumulated over the states passed to [`AliveTracker::visit`] since the last
 /// [`AliveTracker::reset`].
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AliveTracker {
     threshold: f64,
     alive: Vec<bool>,

@@ -451,15 +451,15 @@ fn drive(
         (None, Some(e)) => env_err(e),
         (None, None) => learner_err(makrl_core::LearnerError::Unsupported("unknown failure".into())),
     };
-    evaluate(learner.as_mut(), 0, 0).map_err(failure)?;
+    evaluate(&mut learner, 0, 0).map_err(failure)?;
     for k in 0..p.train_episodes + p.test_episodes {
         let mode = if k < p.train_episodes { Mode::Train } else { Mode::Test };
         let watch = (record == Some(k)).then_some(&mut frames);
-        let rec = run_episode(&mut env, learner.as_mut(), mode, watch).map_err(failure)?;
+        let rec = run_episode(&mut env, &mut learner, mode, watch).map_err(failure)?;
         if mode == Mode::Train {
             env_steps += rec.steps as u64;
             train.push(rec);
-            evaluate(learner.as_mut(), k + 1, env_steps).map_err(failure)?;
+            evaluate(&mut learner, k + 1, env_steps).map_err(failure)?;
         } else {
             test.push(rec)
         }

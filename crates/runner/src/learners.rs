@@ -1,12 +1,208 @@
 //! Learners for an environment from an algorithm entry's resolved parameters.
 
+use std::path::Path;
+
 use makrl_baselines::{Ddpg, Dqn, Maddpg};
-use makrl_core::{Independent, LearnerError, MultiAgentLearner, SeedTree};
+use makrl_core::{
+    Action, FeatureUsage, Independent, JointTransition, LearnerError, Lookahead, Mode, MultiAgentLearner, SeedTree,
+    StepDiagnostics,
+};
 use makrl_mpe::Env;
 use makrl_sr::MakSr;
 use makrl_td::MakTd;
 
+use crate::RunnerError;
 use crate::algorithms::{AlgorithmConfig, BaselinePreset, LearnerParams, PresetName};
+use crate::reference::Reference;
+
+/// The learners of one repeat: one per agent (MAK-TD, MAK-SR, DQN, DDPG), one joint learner
+/// (MADDPG) or a reference policy. What [`build_learner`] makes, what the runner drives and
+/// what an agents file ([`AgentsFile`]) holds: every parameter, filter, MMAE bank, RBF bank,
+/// network, optimiser moment, replay memory, exploration state and random stream, so that a
+/// loaded set acts and continues learning exactly as the saved one would have.
+#[derive(serde::Serialize, serde::Deserialize)]
+pub struct Learners(Family);
+
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(tag = "family", content = "state", rename_all = "kebab-case")]
+enum Family {
+    MakTd(Independent<MakTd>),
+    MakSr(Independent<MakSr>),
+    Dqn(Independent<Dqn>),
+    Ddpg(Independent<Ddpg>),
+    Maddpg(Box<Maddpg>),
+    Reference(Reference),
+}
+
+impl Learners {
+    fn inner(&self) -> &dyn MultiAgentLearner {
+        match &self.0 {
+            Family::MakTd(l) => l,
+            Family::MakSr(l) => l,
+            Family::Dqn(l) => l,
+            Family::Ddpg(l) => l,
+            Family::Maddpg(l) => l.as_ref(),
+            Family::Reference(l) => l,
+        }
+    }
+
+    fn inner_mut(&mut self) -> &mut dyn MultiAgentLearner {
+        match &mut self.0 {
+            Family::MakTd(l) => l,
+            Family::MakSr(l) => l,
+            Family::Dqn(l) => l,
+            Family::Ddpg(l) => l,
+            Family::Maddpg(l) => l.as_mut(),
+            Family::Reference(l) => l,
+        }
+    }
+
+    /// The family's name as agents files write it (`mak-td`, `mak-sr`, `dqn`, `ddpg`,
+    /// `maddpg`, `reference`).
+    pub fn family(&self) -> &'static str {
+        match self.0 {
+            Family::MakTd(_) => "mak-td",
+            Family::MakSr(_) => "mak-sr",
+            Family::Dqn(_) => "dqn",
+            Family::Ddpg(_) => "ddpg",
+            Family::Maddpg(_) => "maddpg",
+            Family::Reference(_) => "reference",
+        }
+    }
+}
+
+impl MultiAgentLearner for Learners {
+    fn num_agents(&self) -> usize {
+        self.inner().num_agents()
+    }
+
+    fn act(
+        &mut self,
+        observations: &[Vec<f64>],
+        mode: Mode,
+        lookahead: Option<&mut dyn Lookahead>,
+        actions: &mut [Action],
+    ) -> Result<(), LearnerError> {
+        self.inner_mut().act(observations, mode, lookahead, actions)
+    }
+
+    fn learn(
+        &mut self,
+        transition: &JointTransition<'_>,
+        diagnostics: &mut [StepDiagnostics],
+    ) -> Result<(), LearnerError> {
+        self.inner_mut().learn(transition, diagnostics)
+    }
+
+    fn begin_episode(&mut self, mode: Mode) {
+        self.inner_mut().begin_episode(mode)
+    }
+
+    fn named_vector(&self, agent: usize, name: &str) -> Option<&[f64]> {
+        self.inner().named_vector(agent, name)
+    }
+
+    fn feature_usage(&self, agent: usize) -> Option<FeatureUsage> {
+        self.inner().feature_usage(agent)
+    }
+
+    fn memory_bytes(&self, agent: usize) -> usize {
+        self.inner().memory_bytes(agent)
+    }
+}
+
+/// What a saved-agents file says about its agents besides their state (the snapshot's
+/// metadata, readable with `head -2 <file>`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentsFile {
+    /// The scenario (file stem) the agents were trained on.
+    pub scenario: String,
+    /// The algorithm entry of that scenario file.
+    pub algorithm: String,
+    /// The learner family (`mak-td`, `mak-sr`, `dqn`, `ddpg`, `maddpg`, `reference`).
+    pub family: String,
+    /// The repeat.
+    pub repeat: usize,
+    /// The config hash of (scenario, algorithm) the agents were trained under.
+    pub config_hash: String,
+    /// FNV-1a 64 of the environment's configuration (its JSON form).
+    pub environment_hash: String,
+    /// Training episodes behind the agents.
+    pub train_episodes: usize,
+    /// Training environment steps behind the agents.
+    pub env_steps: u64,
+    /// Per agent: the observation length.
+    pub obs_dims: Vec<usize>,
+    /// Per agent: the number of discrete actions.
+    pub action_counts: Vec<usize>,
+    /// The makrl version that wrote the file.
+    pub makrl_version: String,
+}
+
+/// The snapshot kind of an agents file.
+pub const AGENTS_KIND: &str = "makrl-runner/learners";
+
+/// The layout version of [`Learners`] this build writes and reads; raised whenever a learner's
+/// stored fields change.
+pub const AGENTS_SCHEMA: u32 = 1;
+
+/// FNV-1a 64 of an environment's configuration.
+pub(crate) fn environment_hash(env: &Env) -> String {
+    format!("{:016x}", crate::fnv1a(&serde_json::to_vec(env.config()).unwrap_or_default()))
+}
+
+impl AgentsFile {
+    /// The metadata of agents for `env` (shapes and environment hash filled in).
+    pub fn describe(env: &Env, learners: &Learners) -> Self {
+        let n = env.num_agents();
+        Self {
+            scenario: String::new(),
+            algorithm: String::new(),
+            family: learners.family().to_string(),
+            repeat: 0,
+            config_hash: String::new(),
+            environment_hash: environment_hash(env),
+            train_episodes: 0,
+            env_steps: 0,
+            obs_dims: env.obs_dims(),
+            action_counts: (0..n).map(|i| env.action_count(i)).collect(),
+            makrl_version: env!("CARGO_PKG_VERSION").to_string(),
+        }
+    }
+
+    /// The bytes of an agents file holding `learners` with this metadata.
+    pub fn encode(&self, learners: &Learners) -> Result<Vec<u8>, makrl_snapshot::SnapshotError> {
+        makrl_snapshot::write(AGENTS_KIND, AGENTS_SCHEMA, self, learners)
+    }
+
+    /// Read the agents file at `path`, checking that they fit `env` (agent count, observation
+    /// lengths, action counts). The metadata says what the agents were trained on; an
+    /// environment configured otherwise (e.g. another episode length) is allowed, and
+    /// [`AgentsFile::environment_hash`] tells it apart.
+    pub fn load(path: &Path, env: &Env) -> Result<(Self, Learners), RunnerError> {
+        let err = |message: String| RunnerError::Agents { path: path.to_path_buf(), message };
+        let bytes = std::fs::read(path).map_err(|source| RunnerError::Io { path: path.to_path_buf(), source })?;
+        let (meta, learners): (Self, Learners) =
+            makrl_snapshot::read(&bytes, AGENTS_KIND, AGENTS_SCHEMA).map_err(|e| err(e.to_string()))?;
+        let n = env.num_agents();
+        let action_counts: Vec<usize> = (0..n).map(|i| env.action_count(i)).collect();
+        if meta.obs_dims != env.obs_dims() || meta.action_counts != action_counts || learners.num_agents() != n {
+            return Err(err(format!(
+                "the agents were trained on {} agents with observation lengths {:?} and action counts {:?}; this environment has {n} agents with {:?} and {:?}",
+                meta.obs_dims.len(),
+                meta.obs_dims,
+                meta.action_counts,
+                env.obs_dims(),
+                action_counts
+            )));
+        }
+        if meta.family != learners.family() {
+            return Err(err(format!("its header says {:?}, its state holds {:?}", meta.family, learners.family())));
+        }
+        Ok((meta, learners))
+    }
+}
 
 fn param_error(e: impl std::fmt::Display) -> LearnerError {
     LearnerError::Unsupported(e.to_string())
@@ -16,11 +212,7 @@ fn param_error(e: impl std::fmt::Display) -> LearnerError {
 /// entry (its preset with the overrides applied).
 ///
 /// DDPG and MADDPG in the paper-lineage preset bound adversary actions to 0.8 (the lineage).
-pub fn build_learner(
-    cfg: &AlgorithmConfig,
-    env: &Env,
-    seed: SeedTree,
-) -> Result<Box<dyn MultiAgentLearner>, LearnerError> {
+pub fn build_learner(cfg: &AlgorithmConfig, env: &Env, seed: SeedTree) -> Result<Learners, LearnerError> {
     let params = cfg.resolve().map_err(|(key, message)| param_error(format!("`{key}`: {message}")))?;
     let dims = env.obs_dims();
     // agents that speak have `move + 5 · word` discrete actions (mpe2's layout)
@@ -28,32 +220,32 @@ pub fn build_learner(
     let agent_seed = |i: usize| seed.labelled("agent", i as u64);
     let lineage = cfg.preset() == PresetName::Baseline(BaselinePreset::PaperLineage);
     let bounds: Vec<f64> = (0..dims.len()).map(|i| if lineage && env.is_adversary(i) { 0.8 } else { 1.0 }).collect();
-    Ok(match params {
+    Ok(Learners(match params {
         LearnerParams::Td(p) => {
             let agents = (0..dims.len())
                 .map(|i| MakTd::new(p.clone(), n_actions[i], dims[i], agent_seed(i)).map_err(param_error))
                 .collect::<Result<Vec<_>, _>>()?;
-            Box::new(Independent::new(agents))
+            Family::MakTd(Independent::new(agents))
         }
         LearnerParams::Sr(p) => {
             let agents = (0..dims.len())
                 .map(|i| MakSr::new(p.clone(), n_actions[i], dims[i], agent_seed(i)).map_err(param_error))
                 .collect::<Result<Vec<_>, _>>()?;
-            Box::new(Independent::new(agents))
+            Family::MakSr(Independent::new(agents))
         }
         LearnerParams::Dqn(p) => {
             let agents = (0..dims.len())
                 .map(|i| Dqn::new(p.clone(), n_actions[i], dims[i], agent_seed(i)))
                 .collect::<Result<Vec<_>, _>>()?;
-            Box::new(Independent::new(agents))
+            Family::Dqn(Independent::new(agents))
         }
         LearnerParams::Ddpg(p) => {
             let agents = (0..dims.len())
                 .map(|i| Ddpg::new(p.clone(), dims[i], 5, bounds[i], agent_seed(i)))
                 .collect::<Result<Vec<_>, _>>()?;
-            Box::new(Independent::new(agents))
+            Family::Ddpg(Independent::new(agents))
         }
-        LearnerParams::Maddpg(p) => Box::new(Maddpg::new(p, &dims, 5, &bounds, seed)?),
-        LearnerParams::Reference(policy) => Box::new(crate::reference::Reference::new(policy, env, seed)),
-    })
+        LearnerParams::Maddpg(p) => Family::Maddpg(Box::new(Maddpg::new(p, &dims, 5, &bounds, seed)?)),
+        LearnerParams::Reference(policy) => Family::Reference(Reference::new(policy, env, seed)),
+    }))
 }

@@ -19,9 +19,7 @@ pub(crate) mod reference;
 use std::path::PathBuf;
 
 /// FNV-1a, 64 bits: the resume hash and the result checksums.
-pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3))
-}
+pub(crate) use makrl_snapshot::fnv1a64 as fnv1a;
 
 pub use algorithms::{
     AlgorithmConfig, BaselinePreset, EstimatorOverride, GridOverride, KalmanPreset, LearnerKind, LearnerParams,
@@ -29,15 +27,15 @@ pub use algorithms::{
 };
 pub use config::{Protocol, Scenario, ScenarioFile};
 pub use episode::{
-    EpisodeRecord, EvalPoint, RepeatResult, episode_states, render_episode, render_episode_gif, run_repeat,
-    run_repeat_observed,
+    EpisodeRecord, EvalPoint, RepeatResult, episode_states, render_episode, render_episode_gif, run_episode,
+    run_repeat, run_repeat_observed,
 };
 pub use experiment::{
     PaperValues, Progress, RunOptions, Shard, Summary, check_results, collect_results, paper_tables, run_experiment,
     run_experiments, summarise, summary_markdown, work_list, write_atomic,
 };
 pub use figures::{write_figures, write_learning_curves};
-pub use learners::build_learner;
+pub use learners::{AgentsFile, Learners, build_learner};
 pub use pages::{paper_report, suite_page, write_suite_figures};
 pub use reference::ReferencePolicy;
 
@@ -88,6 +86,14 @@ pub enum RunnerError {
         /// The cause.
         #[source]
         source: makrl_core::LearnerError,
+    },
+    /// A saved-agents file cannot be read, is damaged, or does not fit the environment.
+    #[error("{}: {message}", path.display())]
+    Agents {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
     },
     /// The environment refused a step.
     #[error("algorithm `{algorithm}`, repeat {repeat}: environment: {source}")]

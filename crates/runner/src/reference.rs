@@ -34,6 +34,7 @@ pub(crate) fn observes_position(scenario: &makrl_mpe::Scenario) -> bool {
 }
 
 /// A reference policy for every agent of an environment.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub(crate) struct Reference {
     policy: ReferencePolicy,
     n_agents: usize,

@@ -18,7 +18,7 @@ use crate::{M0, MakSrParams, SrError, SrEstimator, SrTarget};
 
 /// Which Kalman filter holds M: the exact structured one, or the dense reference (tests only).
 /// The instrumental estimator ([`SrEstimator::Instrumental`]) has one form and needs `Structured`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum SrBackend {
     /// The Kronecker-structured filter, O(L²) per step (algorithms.md §1).
     Structured,
@@ -26,7 +26,7 @@ pub enum SrBackend {
     Dense,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 enum SrFilter {
     Structured(MatrixNormal),
     Dense(Box<DenseSrReference>),
@@ -92,7 +92,7 @@ fn transpose_times(m: &Mat<f64>, theta: &[f64], out: &mut [f64]) {
 /// Q(s, a) = θ̂ᵀM̂φ(s, a) = wᵀφ(s, a) (Eq. Q_estimation): the reward weights' posterior
 /// N(θ̂, P_θ), the successor matrix's estimate and w = M̂ᵀθ̂, with the feature views an
 /// update needs.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SuccessorQ {
     features: Features,
     /// reward weights θ, P_θ (Alg. 2 l.2)
@@ -260,7 +260,7 @@ impl ValueModel for SuccessorQ {
 }
 
 /// One agent's MAK-SR learner.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct MakSr {
     params: MakSrParams,
     n_actions: usize,

@@ -8,7 +8,7 @@ use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 use crate::SrError;
 
 /// Which next action a' enters g = φ(s,a) − γφ(s',a') (ambiguities.md item 8).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum SrTarget {
     /// The next action actually taken (Eq. TD_SR2, SARSA-like): the SR update of a step waits
     /// for the next step's action (item 8 F); at the end of an episode a' is greedy.
@@ -18,7 +18,7 @@ pub enum SrTarget {
 }
 
 /// How the successor matrix M is estimated from φ = M g + n.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum SrEstimator {
     /// The Kronecker-structured Kalman filter (Alg. 2 l.13, Eq. 11, Kronecker, SSpace) with
     /// `r_m` or the `sr_bank`. It treats g as an exact regressor, so it minimises the residual
@@ -49,7 +49,7 @@ pub enum SrEstimator {
 }
 
 /// Initial successor matrix (ambiguities.md item 26).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum M0 {
     /// M̂₀ = 0 (item 26 F).
     Zero,
@@ -58,7 +58,7 @@ pub enum M0 {
 }
 
 /// Validated MAK-SR parameters.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MakSrParams {
     /// Discount γ (0.95).
     pub gamma: f64,

@@ -15,7 +15,7 @@ use makrl_rbf::{AliveTracker, BlockCache, Features, GradTerm, TdBlocks, rgd_step
 use crate::{Estimator, MakTdParams, TdError, TdLoss};
 
 /// θ̂ and how it is estimated (see [`Estimator`]).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub enum ThetaEstimate {
     /// The Kalman posterior N(θ̂, P_θ) (Alg. 1).
     Kalman(Gaussian),
@@ -122,7 +122,7 @@ fn num(e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
 
 /// Q(s, a) = φ(s, a)ᵀθ̂ (Eq. 7) on the adaptive RBF features, with θ's estimate, and the
 /// feature views an update needs.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct QFunction {
     features: Features,
     /// θ and P_θ (Alg. 1 l.2).
@@ -246,7 +246,7 @@ impl ValueModel for QFunction {
 }
 
 /// One agent's MAK-TD learner.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct MakTd {
     params: MakTdParams,
     n_actions: usize,

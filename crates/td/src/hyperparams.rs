@@ -8,7 +8,7 @@ use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 use crate::TdError;
 
 /// How θ is estimated from the TD measurement r = hᵀθ + v.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Estimator {
     /// The Kalman update with h as the regressor and MMAE over the R candidates (Alg. 1
     /// l.11–20, Eq. 18–28). It minimises the Bellman residual ‖r − hᵀθ‖², which with
@@ -37,7 +37,7 @@ pub enum Estimator {
 }
 
 /// The loss RGD descends (ambiguities.md item 9).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum TdLoss {
     /// Paper Eq. 30: (φ(s,a)ᵀθ − r)² (item 9 F).
     RewardEq30,
@@ -49,7 +49,7 @@ pub enum TdLoss {
 
 /// Validated MAK-TD parameters. Build with [`MakTdParams::faithful`] or
 /// [`MakTdParams::principled`], override fields on the builder, then `check()`.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MakTdParams {
     /// Discount γ (0.95; item 42).
     pub gamma: f64,
