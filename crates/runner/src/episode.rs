@@ -273,6 +273,180 @@ pub fn run_episode(
     })
 }
 
+/// Where a repeat's side outputs go. None of them changes the repeat's result.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RepeatOutputs<'a> {
+    /// Append one JSON line per episode and per learning-curve point to this file (created or
+    /// emptied when the repeat starts), each line written through at once, so that `tail -f`
+    /// follows the run and a crash keeps every line written before it.
+    pub metrics: Option<&'a std::path::Path>,
+    /// Write TensorBoard scalars to a new event file in this folder (older makrl event files
+    /// there, of an earlier attempt at the repeat, are removed when it starts).
+    pub tensorboard: Option<&'a std::path::Path>,
+    /// Save the agents, as training left them, to this file; see [`RepeatOutputs::save_every`].
+    pub agents: Option<&'a std::path::Path>,
+    /// With [`RepeatOutputs::agents`], also save them every this many training episodes, beside
+    /// it as `<stem>.episode_<k>.agents` (k training episodes behind them, five digits).
+    pub save_every: Option<usize>,
+}
+
+/// One line of a repeat's metrics file (`repeat_<r>.metrics.jsonl`): a training or test
+/// episode (its [`EpisodeRecord`] fields, flattened, and the MMAE weights' entropy) or a point
+/// of the learning curve (an [`EvalPoint`]'s fields).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "phase", rename_all = "kebab-case")]
+pub enum MetricsLine {
+    /// A training episode.
+    Train {
+        /// Its index among the training episodes.
+        episode: usize,
+        /// Training environment steps up to and including it.
+        env_steps: u64,
+        /// Per agent: the entropy −Σ w ln w of the MMAE weights at its end (MAK-*).
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        mmae_entropy: Vec<Option<f64>>,
+        /// The episode's record.
+        #[serde(flatten)]
+        record: EpisodeRecord,
+    },
+    /// A greedy evaluation (a point of the learning curve).
+    Evaluation(EvalPoint),
+    /// A test episode.
+    Test {
+        /// Its index among the test episodes.
+        episode: usize,
+        /// The episode's record.
+        #[serde(flatten)]
+        record: EpisodeRecord,
+    },
+}
+
+/// The entropy −Σ w ln w (in nats) of each agent's MMAE weights in `record`.
+fn mmae_entropy(record: &EpisodeRecord) -> Vec<Option<f64>> {
+    record
+        .mmae_weights
+        .iter()
+        .map(|w| w.as_ref().map(|w| -w.iter().filter(|x| **x > 0.0).map(|x| x * x.ln()).sum::<f64>()))
+        .collect()
+}
+
+/// The open side outputs of a running repeat.
+struct Sinks<'a> {
+    outputs: RepeatOutputs<'a>,
+    metrics: Option<std::fs::File>,
+    events: Option<crate::tensorboard::EventWriter>,
+}
+
+impl<'a> Sinks<'a> {
+    fn open(outputs: RepeatOutputs<'a>) -> Result<Self, crate::RunnerError> {
+        fn io(path: &std::path::Path) -> impl Fn(std::io::Error) -> crate::RunnerError + '_ {
+            move |source| crate::RunnerError::Io { path: path.to_path_buf(), source }
+        }
+        let metrics = match outputs.metrics {
+            Some(path) => {
+                if let Some(dir) = path.parent() {
+                    std::fs::create_dir_all(dir).map_err(io(dir))?;
+                }
+                Some(std::fs::File::create(path).map_err(io(path))?)
+            }
+            None => None,
+        };
+        let events = match outputs.tensorboard {
+            Some(dir) => {
+                // an earlier attempt at this repeat (one that crashed) left its own file
+                if let Ok(entries) = std::fs::read_dir(dir) {
+                    for e in entries.flatten() {
+                        let name = e.file_name().to_string_lossy().into_owned();
+                        if name.starts_with("events.out.tfevents.") && name.contains(".makrl.") {
+                            let _ = std::fs::remove_file(e.path());
+                        }
+                    }
+                }
+                Some(crate::tensorboard::EventWriter::create(dir).map_err(io(dir))?)
+            }
+            None => None,
+        };
+        Ok(Self { outputs, metrics, events })
+    }
+
+    fn line(&mut self, line: &MetricsLine) -> Result<(), crate::RunnerError> {
+        use std::io::Write;
+        let (Some(file), Some(path)) = (self.metrics.as_mut(), self.outputs.metrics) else { return Ok(()) };
+        let mut text = serde_json::to_string(line).map_err(|e| crate::RunnerError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e.to_string()),
+        })?;
+        text.push('\n');
+        file.write_all(text.as_bytes()).map_err(|source| crate::RunnerError::Io { path: path.to_path_buf(), source })
+    }
+
+    fn scalars(&mut self, step: u64, scalars: &[(String, f64)]) -> Result<(), crate::RunnerError> {
+        let Some(w) = self.events.as_mut() else { return Ok(()) };
+        let tagged: Vec<(&str, f32)> = scalars.iter().map(|(t, v)| (t.as_str(), *v as f32)).collect();
+        let path = w.path().to_path_buf();
+        w.scalars(i64::try_from(step).unwrap_or(i64::MAX), &tagged)
+            .map_err(|source| crate::RunnerError::Io { path, source })
+    }
+
+    fn episode(&mut self, line: MetricsLine) -> Result<(), crate::RunnerError> {
+        if self.events.is_some() {
+            let (prefix, step, record, entropy) = match &line {
+                MetricsLine::Train { env_steps, record, mmae_entropy, .. } => {
+                    ("train", *env_steps, record, mmae_entropy.as_slice())
+                }
+                MetricsLine::Test { episode, record } => ("test", *episode as u64, record, &[][..]),
+                MetricsLine::Evaluation(p) => {
+                    let mut v: Vec<(String, f64)> =
+                        p.returns.iter().enumerate().map(|(i, r)| (format!("eval/return/agent_{i}"), *r)).collect();
+                    v.push(("eval/steps".into(), p.steps));
+                    let step = p.env_steps;
+                    self.scalars(step, &v)?;
+                    return self.line(&line);
+                }
+            };
+            let mut v = vec![(format!("{prefix}/steps"), record.steps as f64)];
+            for (i, r) in record.returns.iter().enumerate() {
+                v.push((format!("{prefix}/return/agent_{i}"), *r));
+            }
+            let per_agent = [("loss", &record.loss), ("td_sq_error", &record.td_sq_error)];
+            for (name, values) in per_agent {
+                for (i, x) in values.iter().enumerate() {
+                    if let Some(x) = x {
+                        v.push((format!("{prefix}/{name}/agent_{i}"), *x));
+                    }
+                }
+            }
+            for (i, h) in entropy.iter().enumerate() {
+                if let Some(h) = h {
+                    v.push((format!("{prefix}/mmae_entropy/agent_{i}"), *h));
+                }
+            }
+            self.scalars(step, &v)?;
+        }
+        self.line(&line)
+    }
+
+    /// Save `learner`'s agents to `path` atomically.
+    fn save(
+        &self,
+        path: &std::path::Path,
+        learner: &crate::Learners,
+        meta: crate::AgentsFile,
+    ) -> Result<(), crate::RunnerError> {
+        let bytes = meta
+            .encode(learner)
+            .map_err(|e| crate::RunnerError::Agents { path: path.to_path_buf(), message: e.to_string() })?;
+        crate::write_atomic(path, &bytes)
+    }
+}
+
+/// Where the agents of a repeat are saved every `every` episodes: `<stem>.episode_<k>.agents`.
+pub fn checkpoint_path(agents: &std::path::Path, train_episodes: usize) -> std::path::PathBuf {
+    let stem = agents.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = stem.strip_suffix(".agents").unwrap_or(&stem);
+    agents.with_file_name(format!("{stem}.episode_{train_episodes:05}.agents"))
+}
+
 /// One repeat of one algorithm on one scenario: training, then testing.
 pub fn run_repeat(
     scenario: &crate::Scenario,
@@ -290,7 +464,19 @@ pub fn run_repeat_observed(
     repeat: usize,
     on_episode: &(dyn Fn(usize) + Sync),
 ) -> Result<RepeatResult, crate::RunnerError> {
-    drive(scenario, algorithm, repeat, on_episode, None).map(|(r, _)| r)
+    drive(scenario, algorithm, repeat, on_episode, None, RepeatOutputs::default()).map(|(r, _)| r)
+}
+
+/// [`run_repeat_observed`] with side outputs: a metrics file, TensorBoard scalars, saved
+/// agents. The result is the same as without them.
+pub fn run_repeat_with_outputs(
+    scenario: &crate::Scenario,
+    algorithm: &str,
+    repeat: usize,
+    on_episode: &(dyn Fn(usize) + Sync),
+    outputs: RepeatOutputs<'_>,
+) -> Result<RepeatResult, crate::RunnerError> {
+    drive(scenario, algorithm, repeat, on_episode, None, outputs).map(|(r, _)| r)
 }
 
 /// The states of one episode of one repeat (training episodes first, then test), replayed
@@ -322,7 +508,7 @@ pub fn episode_states(
             ),
         });
     }
-    let (_, frames) = drive(scenario, algorithm, repeat, &|_| {}, Some(episode))?;
+    let (_, frames) = drive(scenario, algorithm, repeat, &|_| {}, Some(episode), RepeatOutputs::default())?;
     let env = Env::new(scenario.file.environment.clone()).map_err(|source| crate::RunnerError::Env {
         algorithm: algorithm.to_string(),
         repeat,
@@ -340,19 +526,26 @@ pub fn render_episode(
 ) -> Result<Vec<String>, crate::RunnerError> {
     let (env, frames) = episode_states(scenario, algorithm, repeat, episode)?;
     let phase = if episode < scenario.file.protocol.train_episodes { "training" } else { "test" };
-    Ok((0..frames.len())
-        .map(|k| {
-            let caption =
-                format!("{} · {algorithm} · repeat {repeat} · {phase} episode {episode} · step {k}", scenario.name);
-            makrl_mpe::render::render_svg(env.world(), &frames[k], &frames[..k], Some(&caption), Default::default())
-        })
-        .collect())
+    Ok(frames_svg(
+        &env,
+        &frames,
+        &format!("{} · {algorithm} · repeat {repeat} · {phase} episode {episode}", scenario.name),
+    ))
 }
 
-/// An animated GIF (10 frames per second, `size × size` pixels) of one episode of one repeat,
-/// in the look of mpe2's renderer ([`makrl_mpe::render::render_rgb`], its camera fitted per
-/// frame and its radii rescaled against the episode's first frame). Landmarks parked at
-/// (−999, −999), collect_treasure's picked-up treasures, are hidden.
+/// SVG frames of the states `frames` of `env`, each with the trail so far and the caption
+/// `<caption> · step <k>`.
+pub fn frames_svg(env: &Env, frames: &[WorldState], caption: &str) -> Vec<String> {
+    (0..frames.len())
+        .map(|k| {
+            let caption = format!("{caption} · step {k}");
+            makrl_mpe::render::render_svg(env.world(), &frames[k], &frames[..k], Some(&caption), Default::default())
+        })
+        .collect()
+}
+
+/// An animated GIF (10 frames per second, `size × size` pixels) of one episode of one repeat
+/// ([`frames_gif`]).
 pub fn render_episode_gif(
     scenario: &crate::Scenario,
     algorithm: &str,
@@ -360,13 +553,27 @@ pub fn render_episode_gif(
     episode: usize,
     size: u16,
 ) -> Result<Vec<u8>, crate::RunnerError> {
+    check_gif_size(size)?;
+    let (env, frames) = episode_states(scenario, algorithm, repeat, episode)?;
+    frames_gif(&env, &frames, size)
+}
+
+fn check_gif_size(size: u16) -> Result<(), crate::RunnerError> {
     if size < 16 {
         return Err(crate::RunnerError::Argument {
             argument: "--size".into(),
             message: format!("{size} pixels is too small (at least 16)"),
         });
     }
-    let (env, frames) = episode_states(scenario, algorithm, repeat, episode)?;
+    Ok(())
+}
+
+/// An animated GIF (10 frames per second, `size × size` pixels) of the states `frames` of
+/// `env`, in the look of mpe2's renderer ([`makrl_mpe::render::render_rgb`], its camera fitted
+/// per frame and its radii rescaled against the first frame). Landmarks parked at
+/// (−999, −999), collect_treasure's picked-up treasures, are hidden.
+pub fn frames_gif(env: &Env, frames: &[WorldState], size: u16) -> Result<Vec<u8>, crate::RunnerError> {
+    check_gif_size(size)?;
     let first = frames
         .first()
         .map_or(1.0, |st| makrl_mpe::render::camera_range(st.agents.iter().chain(&st.landmarks).map(|e| e.p_pos)));
@@ -395,6 +602,7 @@ fn drive(
     repeat: usize,
     on_episode: &(dyn Fn(usize) + Sync),
     record: Option<usize>,
+    outputs: RepeatOutputs<'_>,
 ) -> Result<(RepeatResult, Vec<WorldState>), crate::RunnerError> {
     use makrl_core::SeedTree;
     let file = &scenario.file;
@@ -426,11 +634,23 @@ fn drive(
         _ => None,
     };
     let mut env_steps = 0u64;
+    let mut sinks = Sinks::open(outputs)?;
+    let base_meta = crate::AgentsFile::describe(&env, &learner);
+    let describe = |done: usize, env_steps: u64| crate::AgentsFile {
+        scenario: scenario.name.clone(),
+        algorithm: algorithm.to_string(),
+        repeat,
+        config_hash: scenario.config_hash(algorithm),
+        train_episodes: done,
+        env_steps,
+        evaluation_seed: eval_seed,
+        ..base_meta.clone()
+    };
     let mut evaluate = |learner: &mut dyn MultiAgentLearner, done: usize, env_steps: u64| {
-        let Some(eval_env) = eval_env.as_mut() else { return Ok(()) };
+        let Some(eval_env) = eval_env.as_mut() else { return Ok(None) };
         let due = p.eval_every.is_some_and(|k| done % k == 0) || done == p.train_episodes;
         if !due {
-            return Ok(());
+            return Ok(None);
         }
         eval_env.reset(Some(eval_seed));
         let n = eval_env.num_agents();
@@ -443,30 +663,51 @@ fn drive(
             }
             steps += rec.steps as f64 / p.eval_episodes as f64;
         }
-        evaluations.push(EvalPoint { train_episodes: done, env_steps, returns, reward_per_step: per_step, steps });
-        Ok(())
+        let point = EvalPoint { train_episodes: done, env_steps, returns, reward_per_step: per_step, steps };
+        evaluations.push(point.clone());
+        Ok(Some(point))
     };
     let failure = |(l, e): (Option<makrl_core::LearnerError>, Option<makrl_mpe::MpeError>)| match (l, e) {
         (Some(l), _) => learner_err(l),
         (None, Some(e)) => env_err(e),
         (None, None) => learner_err(makrl_core::LearnerError::Unsupported("unknown failure".into())),
     };
-    evaluate(&mut learner, 0, 0).map_err(failure)?;
+    if let Some(point) = evaluate(&mut learner, 0, 0).map_err(failure)? {
+        sinks.episode(MetricsLine::Evaluation(point))?;
+    }
     for k in 0..p.train_episodes + p.test_episodes {
         let mode = if k < p.train_episodes { Mode::Train } else { Mode::Test };
         let watch = (record == Some(k)).then_some(&mut frames);
         let rec = run_episode(&mut env, &mut learner, mode, watch).map_err(failure)?;
         if mode == Mode::Train {
             env_steps += rec.steps as u64;
+            let line =
+                MetricsLine::Train { episode: k, env_steps, mmae_entropy: mmae_entropy(&rec), record: rec.clone() };
             train.push(rec);
-            evaluate(&mut learner, k + 1, env_steps).map_err(failure)?;
+            sinks.episode(line)?;
+            if let Some(point) = evaluate(&mut learner, k + 1, env_steps).map_err(failure)? {
+                sinks.episode(MetricsLine::Evaluation(point))?;
+            }
+            if let Some(path) = outputs.agents {
+                let done = k + 1;
+                if outputs.save_every.is_some_and(|every| every > 0 && done % every == 0 && done < p.train_episodes) {
+                    sinks.save(&checkpoint_path(path, done), &learner, describe(done, env_steps))?;
+                }
+                if done == p.train_episodes {
+                    sinks.save(path, &learner, describe(done, env_steps))?;
+                }
+            }
         } else {
+            sinks.episode(MetricsLine::Test { episode: k - p.train_episodes, record: rec.clone() })?;
             test.push(rec)
         }
         on_episode(k);
         if record == Some(k) {
             break;
         }
+    }
+    if let (Some(path), 0) = (outputs.agents, p.train_episodes) {
+        sinks.save(path, &learner, describe(0, 0))?;
     }
     let result = RepeatResult {
         scenario: scenario.name.clone(),

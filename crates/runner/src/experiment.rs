@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::{LearnerKind, RepeatResult, RunnerError, Scenario, run_repeat_observed};
+use crate::{LearnerKind, RepeatOutputs, RepeatResult, RunnerError, Scenario, run_repeat_with_outputs};
 
 /// A deterministic slice of the work list for one job of a cluster array: shard `index` of
 /// `count` (1-based, as `--shard i/n` and Slurm's array ids) takes every `count`-th work item
@@ -61,17 +61,39 @@ pub struct RunOptions<'a> {
     pub shard: Option<Shard>,
     /// Where progress goes.
     pub progress: Option<&'a dyn Progress>,
+    /// Save each computed repeat's agents, as training left them, to
+    /// `<out>/<scenario>/<algorithm>/repeat_<r>.agents`.
+    pub save_agents: bool,
+    /// With `save_agents`, also save them every this many training episodes
+    /// ([`crate::checkpoint_path`]).
+    pub save_every: Option<usize>,
+    /// Write each computed repeat's TensorBoard scalars under
+    /// `<dir>/<scenario>/<algorithm>/repeat_<r>/`.
+    pub tensorboard: Option<PathBuf>,
 }
 
 impl RunOptions<'_> {
     /// All work, `jobs` threads, no progress reports.
     pub fn new(out: impl Into<PathBuf>, jobs: usize) -> Self {
-        Self { out: out.into(), jobs, shard: None, progress: None }
+        Self {
+            out: out.into(),
+            jobs,
+            shard: None,
+            progress: None,
+            save_agents: false,
+            save_every: None,
+            tensorboard: None,
+        }
     }
 }
 
 fn result_path(out: &Path, scenario: &str, algorithm: &str, repeat: usize) -> PathBuf {
     out.join(scenario).join(algorithm).join(format!("repeat_{repeat:03}.json"))
+}
+
+/// A repeat's file beside its result: `repeat_<r>.<suffix>`.
+fn beside_result(out: &Path, scenario: &str, algorithm: &str, repeat: usize, suffix: &str) -> PathBuf {
+    out.join(scenario).join(algorithm).join(format!("repeat_{repeat:03}.{suffix}"))
 }
 
 /// Write `bytes` to `path` atomically: a temporary file in the same folder, then a rename.
@@ -366,7 +388,17 @@ pub fn run_experiments(
                     }
                 };
                 let started = std::time::Instant::now();
-                let result = run_repeat_observed(scenario, algorithm, *repeat, &report)?;
+                let metrics = beside_result(&opts.out, name, algorithm, *repeat, "metrics.jsonl");
+                let agents = beside_result(&opts.out, name, algorithm, *repeat, "agents");
+                let tensorboard =
+                    opts.tensorboard.as_ref().map(|d| d.join(name).join(algorithm).join(format!("repeat_{repeat:03}")));
+                let outputs = RepeatOutputs {
+                    metrics: Some(&metrics),
+                    tensorboard: tensorboard.as_deref(),
+                    agents: opts.save_agents.then_some(agents.as_path()),
+                    save_every: opts.save_every,
+                };
+                let result = run_repeat_with_outputs(scenario, algorithm, *repeat, &report, outputs)?;
                 let json = serde_json::to_vec_pretty(&result).map_err(|e| RunnerError::Io {
                     path: path.clone(),
                     source: std::io::Error::other(e.to_string()),

@@ -132,6 +132,9 @@ pub struct AgentsFile {
     pub train_episodes: usize,
     /// Training environment steps behind the agents.
     pub env_steps: u64,
+    /// The seed of the repeat's learning-curve evaluations: `makrl evaluate --seed` with it and
+    /// the protocol's `eval_episodes` reproduces the curve's point of these agents.
+    pub evaluation_seed: u64,
     /// Per agent: the observation length.
     pub obs_dims: Vec<usize>,
     /// Per agent: the number of discrete actions.
@@ -165,6 +168,7 @@ impl AgentsFile {
             environment_hash: environment_hash(env),
             train_episodes: 0,
             env_steps: 0,
+            evaluation_seed: 0,
             obs_dims: env.obs_dims(),
             action_counts: (0..n).map(|i| env.action_count(i)).collect(),
             makrl_version: env!("CARGO_PKG_VERSION").to_string(),

@@ -10,11 +10,13 @@ mod algorithms;
 mod analysis;
 mod config;
 mod episode;
+mod evaluate;
 mod experiment;
 mod figures;
 mod learners;
 mod pages;
 pub(crate) mod reference;
+pub mod tensorboard;
 
 use std::path::PathBuf;
 
@@ -27,9 +29,11 @@ pub use algorithms::{
 };
 pub use config::{Protocol, Scenario, ScenarioFile};
 pub use episode::{
-    EpisodeRecord, EvalPoint, RepeatResult, episode_states, render_episode, render_episode_gif, run_episode,
-    run_repeat, run_repeat_observed,
+    EpisodeRecord, EvalPoint, MetricsLine, RepeatOutputs, RepeatResult, checkpoint_path, episode_states, frames_gif,
+    frames_svg, render_episode, render_episode_gif, run_episode, run_repeat, run_repeat_observed,
+    run_repeat_with_outputs,
 };
+pub use evaluate::{AgentStats, AgentsEvaluation, agents_episode_states, evaluate_agents};
 pub use experiment::{
     PaperValues, Progress, RunOptions, Shard, Summary, check_results, collect_results, paper_tables, run_experiment,
     run_experiments, summarise, summary_markdown, work_list, write_atomic,

@@ -209,3 +209,219 @@ fn damaged_and_mismatched_files_are_typed_errors() {
     assert!(matches!(AgentsFile::load(&missing, &env), Err(RunnerError::Io { path, .. }) if path == missing));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A small run with a learning curve, three families.
+const RUN: &str = r#"
+[environment]
+scenario = { name = "guided_tag", variant = "2v1" }
+core = "legacy"
+max_cycles = 30
+done_penalty = -50.0
+adversary_action_scale = 0.9
+
+[protocol]
+train_episodes = 6
+test_episodes = 2
+repeats = 2
+base_seed = 21
+eval_every = 3
+eval_episodes = 2
+
+[algorithms.mak-sr]
+learner = "mak-sr"
+preset = "principled"
+
+[algorithms.dqn]
+learner = "dqn"
+preset = "paper-lineage"
+overrides = { learning_starts = 16, batch_size = 8 }
+
+[algorithms.maddpg]
+learner = "maddpg"
+preset = "paper-lineage"
+overrides = { learning_starts = 16, batch_size = 8 }
+"#;
+
+fn makrl(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_makrl")).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "makrl {args:?}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn files(dir: &Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// `run --save-agents --save-every --tensorboard` writes the agents, metrics and event files
+/// and the same results as a plain run, byte for byte; `evaluate` on a saved agent reproduces
+/// the repeat's last learning-curve point; `render --agents --gif` draws its greedy episode;
+/// the metrics lines and the TensorBoard scalars read back as the results say.
+#[test]
+fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
+    use makrl_runner::{MetricsLine, RepeatResult};
+    let dir = scratch("real-run");
+    let toml = dir.join("tiny.toml");
+    std::fs::write(&toml, RUN).unwrap();
+    let (plain, full, tb) = (dir.join("plain"), dir.join("full"), dir.join("tb"));
+    let o = |p: &Path| p.as_os_str().to_owned();
+    makrl(&["run".as_ref(), toml.as_os_str(), "--out".as_ref(), &o(&plain), "--jobs".as_ref(), "1".as_ref()]);
+    makrl(&[
+        "run".as_ref(),
+        toml.as_os_str(),
+        "--out".as_ref(),
+        &o(&full),
+        "--jobs".as_ref(),
+        "2".as_ref(),
+        "--save-agents".as_ref(),
+        "--save-every".as_ref(),
+        "4".as_ref(),
+        "--tensorboard".as_ref(),
+        &o(&tb),
+    ]);
+    // results and metrics are the same with every option on as with none (any jobs)
+    let (a, b) = (files(&plain), files(&full));
+    let results_and_metrics = |v: &[(std::path::PathBuf, Vec<u8>)]| {
+        v.iter()
+            .filter(|(p, _)| p.to_string_lossy().ends_with(".json") || p.to_string_lossy().ends_with(".jsonl"))
+            .cloned()
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(results_and_metrics(&a).len(), 2 * 3 * 2, "a result and a metrics file per repeat");
+    assert_eq!(results_and_metrics(&a), results_and_metrics(&b));
+    let saved: Vec<String> =
+        b.iter().map(|(p, _)| p.to_string_lossy().into_owned()).filter(|p| p.ends_with(".agents")).collect();
+    assert_eq!(saved.len(), 3 * 2 * 2, "final agents and one checkpoint per repeat: {saved:?}");
+    assert!(saved.iter().any(|p| p.ends_with("dqn/repeat_001.episode_00004.agents")), "{saved:?}");
+    for algorithm in ["mak-sr", "dqn", "maddpg"] {
+        let folder = full.join("tiny").join(algorithm);
+        let result: RepeatResult =
+            serde_json::from_slice(&std::fs::read(folder.join("repeat_001.json")).unwrap()).unwrap();
+        // the metrics lines: every training episode, learning-curve point and test episode
+        let text = std::fs::read_to_string(folder.join("repeat_001.metrics.jsonl")).unwrap();
+        let lines: Vec<MetricsLine> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(lines.len(), 6 + 3 + 2, "{algorithm}");
+        let train: Vec<_> = lines
+            .iter()
+            .filter_map(|l| {
+                if let MetricsLine::Train { record, env_steps, .. } = l { Some((record, *env_steps)) } else { None }
+            })
+            .collect();
+        assert_eq!(train.iter().map(|t| t.0.clone()).collect::<Vec<_>>(), result.train, "{algorithm}");
+        let points: Vec<_> = lines
+            .iter()
+            .filter_map(|l| if let MetricsLine::Evaluation(p) = l { Some(p.clone()) } else { None })
+            .collect();
+        assert_eq!(points, result.evaluations, "{algorithm}");
+        if algorithm == "mak-sr" {
+            assert!(lines.iter().any(|l| matches!(l, MetricsLine::Train { mmae_entropy, .. } if mmae_entropy.iter().all(|h| h.is_some_and(|h| h >= 0.0)) && !mmae_entropy.is_empty())));
+        }
+        // the TensorBoard scalars
+        let run_dir = tb.join("tiny").join(algorithm).join("repeat_001");
+        let events: Vec<_> = std::fs::read_dir(&run_dir).unwrap().map(|e| e.unwrap().path()).collect();
+        assert_eq!(events.len(), 1, "{events:?}");
+        let scalars = makrl_runner::tensorboard::read_scalars(&events[0]).unwrap();
+        for (record, env_steps) in &train {
+            for (i, r) in record.returns.iter().enumerate() {
+                let tag = format!("train/return/agent_{i}");
+                let got: Vec<f32> =
+                    scalars.iter().filter(|s| s.tag == tag && s.step == *env_steps as i64).map(|s| s.value).collect();
+                assert_eq!(got, [*r as f32], "{algorithm} {tag} at {env_steps}");
+            }
+            if let Some(loss) = record.loss[0] {
+                assert!(
+                    scalars.iter().any(|s| s.tag == "train/loss/agent_0"
+                        && s.step == *env_steps as i64
+                        && s.value == loss as f32)
+                );
+            }
+        }
+        let last = result.evaluations.last().unwrap();
+        let eval_tags = scalars.iter().filter(|s| s.tag == "eval/return/agent_0").count();
+        assert_eq!(eval_tags, 3, "{algorithm}");
+        assert!(scalars.iter().any(|s| s.tag == "eval/return/agent_0"
+            && s.step == last.env_steps as i64
+            && s.value == last.returns[0] as f32));
+        // `evaluate` with the file's evaluation seed reproduces the last learning-curve point
+        let agents = folder.join("repeat_001.agents");
+        let head = std::fs::read(&agents).unwrap();
+        let header: String =
+            String::from_utf8_lossy(&head[..head.iter().skip(17).position(|b| *b == b'\n').unwrap() + 17]).into_owned();
+        let seed = header.split("\"evaluation_seed\":").nth(1).unwrap().split(',').next().unwrap().to_string();
+        let out = makrl(&[
+            "evaluate".as_ref(),
+            toml.as_os_str(),
+            "--agents".as_ref(),
+            agents.as_os_str(),
+            "--episodes".as_ref(),
+            "2".as_ref(),
+            "--seed".as_ref(),
+            seed.as_ref(),
+            "--json".as_ref(),
+        ]);
+        let evaluation: makrl_runner::AgentsEvaluation = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(evaluation.agents.train_episodes, 6);
+        assert!(evaluation.same_environment);
+        for i in 0..last.returns.len() {
+            let mean: f64 = evaluation.episodes.iter().map(|e| e.returns[i] / 2.0).sum();
+            assert_eq!(mean, last.returns[i], "{algorithm} agent {i}: evaluate differs from the curve's last point");
+        }
+        // the table form names the agents
+        let table = makrl(&["evaluate".as_ref(), toml.as_os_str(), "--agents".as_ref(), agents.as_os_str()]);
+        let table = String::from_utf8_lossy(&table.stdout);
+        assert!(table.contains(&format!("tiny · {algorithm} repeat 1 after 6 training episodes")), "{table}");
+        assert_eq!(
+            table
+                .lines()
+                .filter(|l| l.starts_with("| 0 |") || l.starts_with("| 1 |") || l.starts_with("| 2 |"))
+                .count(),
+            3
+        );
+        // `render --agents --gif`: one frame per state of the greedy episode
+        let frames = dir.join(format!("frames-{algorithm}"));
+        makrl(&[
+            "render".as_ref(),
+            toml.as_os_str(),
+            "--agents".as_ref(),
+            agents.as_os_str(),
+            "--seed".as_ref(),
+            seed.as_ref(),
+            "--gif".as_ref(),
+            "--size".as_ref(),
+            "64".as_ref(),
+            "--out".as_ref(),
+            frames.as_os_str(),
+        ]);
+        let gif = std::fs::File::open(frames.join("episode_0.gif")).unwrap();
+        let mut options = gif::DecodeOptions::new();
+        options.set_color_output(gif::ColorOutput::RGBA);
+        let mut decoder = options.read_info(gif).unwrap();
+        let mut n = 0;
+        while decoder.read_next_frame().unwrap().is_some() {
+            n += 1;
+        }
+        assert_eq!(n, evaluation.episodes[0].steps + 1, "{algorithm}: one frame per state");
+    }
+    // a checkpoint loads and says how far training had gone
+    let env = Env::new(scenario(RUN).file.environment).unwrap();
+    let (meta, _) = AgentsFile::load(&full.join("tiny/dqn/repeat_001.episode_00004.agents"), &env).unwrap();
+    assert_eq!((meta.train_episodes, meta.repeat, meta.algorithm.as_str()), (4, 1, "dqn"));
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -1,4 +1,5 @@
-//! The `makrl` command line: `run`, `tables`, `aggregate`, `validate` and `render`.
+//! The `makrl` command line: `run`, `tables`, `suite`, `aggregate`, `validate`, `evaluate` and
+//! `render`.
 //!
 //! Exit codes: 0 success, 1 a run failed, 2 bad input (a scenario file, an argument).
 
@@ -42,6 +43,18 @@ struct RunArgs {
     /// folders with `makrl aggregate`.
     #[arg(long)]
     shard: Option<String>,
+    /// Save each computed repeat's agents, as training left them, beside its result
+    /// (`repeat_<r>.agents`; `makrl evaluate` and `makrl render --agents` read them).
+    #[arg(long)]
+    save_agents: bool,
+    /// With `--save-agents`, also save them every K training episodes
+    /// (`repeat_<r>.episode_<k>.agents`).
+    #[arg(long, value_name = "K", requires = "save_agents")]
+    save_every: Option<usize>,
+    /// Write TensorBoard scalars of each computed repeat under
+    /// `<DIR>/<scenario>/<algorithm>/repeat_<r>/` (`tensorboard --logdir DIR`).
+    #[arg(long, value_name = "DIR")]
+    tensorboard: Option<PathBuf>,
 }
 
 /// Where tables and figures go.
@@ -117,20 +130,51 @@ enum Command {
         /// The scenario file.
         scenario: PathBuf,
     },
+    /// Run greedy episodes of saved agents (`run --save-agents`) on a scenario file's
+    /// environment and print their statistics per agent.
+    Evaluate {
+        /// The scenario file (its environment is used; it need not be the training one, but its
+        /// agents must have the same observation lengths and action counts).
+        scenario: PathBuf,
+        /// The agents file.
+        #[arg(long)]
+        agents: PathBuf,
+        /// Greedy episodes to run.
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Seed of the first reset (the file's `evaluation_seed` with the protocol's
+        /// `eval_episodes` reproduces the repeat's last learning-curve point).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Use the `--quick` form of the scenario.
+        #[arg(long)]
+        quick: bool,
+        /// Print the statistics and every episode's record as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Write SVG frames, or with `--gif` an animated GIF, of one episode of one repeat
-    /// (training episodes first, then test).
+    /// (training episodes first, then test), replayed from its seed; or with `--agents`, of
+    /// one greedy episode of saved agents, without any training.
     Render {
         /// The scenario file.
         scenario: PathBuf,
-        /// The episode (0-based, over training then test episodes).
+        /// The episode (0-based, over training then test episodes; with `--agents`, over the
+        /// greedy episodes from `--seed`, default 0).
         #[arg(long)]
-        episode: usize,
+        episode: Option<usize>,
+        /// Render this saved agents file's greedy policy instead of replaying a repeat.
+        #[arg(long, conflicts_with_all = ["algorithm", "repeat"])]
+        agents: Option<PathBuf>,
+        /// With `--agents`: the seed of the first reset.
+        #[arg(long, default_value_t = 0, requires = "agents")]
+        seed: u64,
         /// The algorithm (default: the first in the file).
         #[arg(long)]
         algorithm: Option<String>,
-        /// The repeat.
-        #[arg(long, default_value_t = 0)]
-        repeat: usize,
+        /// The repeat (default 0).
+        #[arg(long)]
+        repeat: Option<usize>,
         /// Output folder for the frames.
         #[arg(long, default_value = "frames")]
         out: PathBuf,
@@ -267,7 +311,20 @@ fn options<'a>(run: &RunArgs, progress: &'a Reporter) -> Result<RunOptions<'a>, 
         .into());
     }
     let shard = run.shard.as_deref().map(Shard::parse).transpose()?;
-    Ok(RunOptions { out: results_dir(run.out.as_ref(), run.quick), jobs, shard, progress: Some(progress) })
+    if run.save_every == Some(0) {
+        return Err(
+            RunnerError::Argument { argument: "--save-every".into(), message: "must be at least 1".into() }.into()
+        );
+    }
+    Ok(RunOptions {
+        out: results_dir(run.out.as_ref(), run.quick),
+        jobs,
+        shard,
+        progress: Some(progress),
+        save_agents: run.save_agents,
+        save_every: run.save_every,
+        tensorboard: run.tensorboard.clone(),
+    })
 }
 
 /// Where results go: as given, else `results` (a smoke run: `target/quick/results`).
@@ -414,24 +471,62 @@ fn execute(command: Command) -> Result<(), Failure> {
             reporter.log(&format!("merged {} folders into {}", dirs.len(), out.display()));
             write_outputs(&envs, &loaded, &tables, quick, if suite { Pages::Suite } else { Pages::Paper }, &reporter)?;
         }
-        Command::Render { scenario, episode, algorithm, repeat, out, quick, gif, size } => {
+        Command::Evaluate { scenario, agents, episodes, seed, quick, json } => {
             let s = load(&scenario, quick)?;
-            let algorithm = match algorithm {
-                Some(a) => a,
-                None => s.file.algorithms.keys().next().cloned().unwrap_or_default(),
+            let evaluation = makrl_runner::evaluate_agents(&s, &agents, episodes, seed)?;
+            if json {
+                let text = serde_json::to_string_pretty(&evaluation)
+                    .map_err(|e| Failure { code: 1, message: format!("cannot write the evaluation: {e}") })?;
+                println!("{text}");
+            } else {
+                print!("{}", evaluation.markdown());
+            }
+        }
+        Command::Render { scenario, episode, agents, seed, algorithm, repeat, out, quick, gif, size } => {
+            let s = load(&scenario, quick)?;
+            let (env, frames, caption, episode) = match agents {
+                Some(agents) => {
+                    let episode = episode.unwrap_or(0);
+                    let (env, frames) = makrl_runner::agents_episode_states(&s, &agents, seed, episode)?;
+                    let caption = format!(
+                        "{} · {} · greedy episode {episode} from seed {seed}",
+                        s.name,
+                        agents.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+                    );
+                    (env, frames, caption, episode)
+                }
+                None => {
+                    let episode = episode.ok_or_else(|| RunnerError::Argument {
+                        argument: "--episode".into(),
+                        message: "name the episode to render (or render saved agents with --agents)".into(),
+                    })?;
+                    let algorithm = match algorithm {
+                        Some(a) => a,
+                        None => s.file.algorithms.keys().next().cloned().unwrap_or_default(),
+                    };
+                    let repeat = repeat.unwrap_or(0);
+                    let (env, frames) = makrl_runner::episode_states(&s, &algorithm, repeat, episode)?;
+                    let phase = if episode < s.file.protocol.train_episodes { "training" } else { "test" };
+                    (
+                        env,
+                        frames,
+                        format!("{} · {algorithm} · repeat {repeat} · {phase} episode {episode}", s.name),
+                        episode,
+                    )
+                }
             };
             if gif {
-                let bytes = makrl_runner::render_episode_gif(&s, &algorithm, repeat, episode, size)?;
+                let bytes = makrl_runner::frames_gif(&env, &frames, size)?;
                 let path = out.join(format!("episode_{episode}.gif"));
                 write_atomic(&path, &bytes)?;
                 reporter.log(&format!("wrote {} ({} bytes)", path.display(), bytes.len()));
                 return Ok(());
             }
-            let frames = makrl_runner::render_episode(&s, &algorithm, repeat, episode)?;
-            for (k, svg) in frames.iter().enumerate() {
+            let svgs = makrl_runner::frames_svg(&env, &frames, &caption);
+            for (k, svg) in svgs.iter().enumerate() {
                 write_atomic(&out.join(format!("frame_{k:04}.svg")), svg.as_bytes())?;
             }
-            reporter.log(&format!("wrote {} SVG frames of episode {episode} to {}", frames.len(), out.display()));
+            reporter.log(&format!("wrote {} SVG frames of episode {episode} to {}", svgs.len(), out.display()));
         }
     }
     Ok(())
