@@ -10,11 +10,18 @@ preset="paper-lineage")`` share one interface::
 Presets are the Rust crates' (``principled``, ``principled-lstd``, ``principled-kalman``,
 ``faithful`` for MAK-TD and MAK-SR; ``paper-lineage`` and ``openai-maddpg`` for DQN). A learner
 starts a new episode at the first ``act`` after a ``learn`` with ``terminated or truncated``.
-Saving and loading a learner is not available yet.
+
+``agent.save(path)`` writes the learner's whole state (filters, MMAE bank, RBF banks, networks,
+optimiser moments, replay memory, exploration state, random streams) as a makrl snapshot, and
+``makrl.agents.load(path)`` (or ``MakTd.load(path)``) gives back an agent that acts and learns
+bit-identically to the saved one. Agents also pickle (``copy.deepcopy``, ``multiprocessing``)
+through the same snapshot. ``head -2 <file>`` shows what a snapshot holds.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 from typing import Any
 
 import numpy as np
@@ -54,6 +61,58 @@ class _Agent:
             bool(truncated),
         )
 
+    def to_bytes(self) -> bytes:
+        """The agent's whole state as a makrl snapshot."""
+        return self._native.to_bytes()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> "_Agent":
+        """An agent from :meth:`to_bytes`; raises ``ValueError`` on a damaged snapshot, one of
+        another kind or layout version, or (called on a subclass) one of another family."""
+        native = _native.Agent.from_bytes(bytes(data))
+        family, preset, obs_dim, n_actions, seed = native.describe()
+        kind = _FAMILIES[family]
+        if cls is not _Agent and kind is not cls:
+            raise ValueError(f"the snapshot holds a {kind.__name__} agent, not {cls.__name__}")
+        agent = kind.__new__(kind)
+        agent.obs_dim, agent.n_actions, agent.preset, agent.seed = obs_dim, n_actions, preset, seed
+        agent._native = native
+        return agent
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the snapshot to ``path`` atomically (a temporary file in the same folder, then
+        a rename): a crash never leaves a half-written file there."""
+        path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=os.path.basename(path) + ".", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(self.to_bytes())
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> "_Agent":
+        """The agent saved at ``path`` (see :meth:`from_bytes`)."""
+        with open(path, "rb") as f:
+            data = f.read()
+        try:
+            return cls.from_bytes(data)
+        except ValueError as e:
+            raise ValueError(f"{os.fspath(path)}: {e}") from None
+
+    def __getstate__(self) -> bytes:
+        return self.to_bytes()
+
+    def __setstate__(self, state: bytes) -> None:
+        other = type(self).from_bytes(state)
+        self.__dict__.update(other.__dict__)
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(obs_dim={self.obs_dim}, n_actions={self.n_actions}, preset={self.preset!r}, seed={self.seed})"
 
@@ -79,4 +138,12 @@ class Dqn(_Agent):
     default_preset = "paper-lineage"
 
 
-__all__ = ["Dqn", "MakSr", "MakTd"]
+_FAMILIES: dict[str, type[_Agent]] = {"mak-td": MakTd, "mak-sr": MakSr, "dqn": Dqn}
+
+
+def load(path: str | os.PathLike[str]) -> _Agent:
+    """The agent (of whichever family) saved at ``path`` with :meth:`MakTd.save` and the like."""
+    return _Agent.load(path)
+
+
+__all__ = ["Dqn", "MakSr", "MakTd", "load"]

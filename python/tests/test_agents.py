@@ -44,3 +44,66 @@ def test_interface_and_determinism(cls):
         agent.learn(np.zeros(4), 2, 0.0, np.zeros(4), False, False)
     with pytest.raises(ValueError):
         cls(obs_dim=4, n_actions=2, preset="no-such-preset")
+
+
+def _run(agent, env, steps, seed):
+    """``steps`` steps of acting and learning from ``env.reset(seed=seed)``: the actions and
+    the reported TD errors."""
+    obs, _ = env.reset(seed=seed)
+    out = []
+    for _ in range(steps):
+        a = agent.act(obs)
+        nxt, r, term, trunc, _ = env.step(a)
+        out.append((a, agent.learn(obs, a, r, nxt, term, trunc)))
+        obs = nxt
+        if term or trunc:
+            obs, _ = env.reset()
+    out.append(agent.act(obs, explore=False))
+    return out
+
+
+@pytest.mark.parametrize("cls,preset", [(MakTd, "principled"), (MakTd, "principled-lstd"), (MakSr, "principled"),
+                                        (MakSr, "principled-kalman"), (Dqn, "paper-lineage")])
+def test_save_load_acts_and_learns_identically(cls, preset, tmp_path):
+    import copy
+    import pickle
+
+    from makrl import agents
+
+    env = gym.make("CartPole-v1")
+    agent = cls(obs_dim=4, n_actions=2, preset=preset, seed=7)
+    # past DQN's paper-lineage warm-up of 1280 transitions, so that its networks, targets and
+    # Adam moments have moved before the save
+    _run(agent, env, 1400, seed=1)
+    path = tmp_path / "agent.makrl"
+    agent.save(path)
+    assert path.read_bytes().startswith(b"makrl-snapshot 1\n{\"kind\":\"makrl-py/agent\"")
+    loaded = agents.load(path)
+    assert type(loaded) is cls and loaded.preset == preset and loaded.seed == 7
+    assert cls.load(path).to_bytes() == agent.to_bytes()
+    clone = pickle.loads(pickle.dumps(agent))
+    deep = copy.deepcopy(agent)
+    # the original and every copy continue alike: actions, TD errors, final state bytes
+    runs = [_run(a, env, 200, seed=2) for a in (agent, loaded, clone, deep)]
+    assert all(r == runs[0] for r in runs[1:])
+    assert any(td is not None for _, td in runs[0][:-1])
+    assert len({a.to_bytes() for a in (agent, loaded, clone, deep)}) == 1
+    # a fresh agent of the same settings has not learned the same
+    assert _run(cls(obs_dim=4, n_actions=2, preset=preset, seed=7), env, 200, seed=2) != runs[0]
+
+
+def test_damaged_and_foreign_snapshots_raise_value_error(tmp_path):
+    from makrl import agents
+
+    agent = MakTd(obs_dim=4, n_actions=2)
+    data = agent.to_bytes()
+    path = tmp_path / "a.makrl"
+    for bad, fragment in [(data[:-5], "truncated"), (data[:-1] + bytes([data[-1] ^ 1]), "checksum"),
+                          (b"not a snapshot\n", "not a makrl snapshot"),
+                          (data.replace(b"makrl-py/agent", b"makrl-py/other", 1), "checksum")]:
+        path.write_bytes(bad)
+        with pytest.raises(ValueError, match=fragment) as e:
+            agents.load(path)
+        assert str(path) in str(e.value)
+    with pytest.raises(ValueError, match="holds a MakTd agent, not Dqn"):
+        Dqn.from_bytes(data)

@@ -334,8 +334,52 @@ impl PyVecEnv {
     }
 }
 
-/// One learner of any family, as the agent interface sees it.
-type Learner = Box<dyn AgentLearner + Send>;
+/// One learner of any family the agent interface offers; serialisable whole (the snapshot of
+/// `Agent.to_bytes`).
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(tag = "family", content = "state", rename_all = "kebab-case")]
+enum Learner {
+    MakTd(Box<MakTd>),
+    MakSr(Box<MakSr>),
+    Dqn(Box<Dqn>),
+}
+
+impl Learner {
+    fn get_mut(&mut self) -> &mut dyn AgentLearner {
+        match self {
+            Learner::MakTd(l) => l.as_mut(),
+            Learner::MakSr(l) => l.as_mut(),
+            Learner::Dqn(l) => l.as_mut(),
+        }
+    }
+
+    fn family(&self) -> &'static str {
+        match self {
+            Learner::MakTd(_) => "mak-td",
+            Learner::MakSr(_) => "mak-sr",
+            Learner::Dqn(_) => "dqn",
+        }
+    }
+}
+
+/// What an agent snapshot says besides the learner's state (readable with `head -2 <file>`).
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AgentMeta {
+    family: String,
+    preset: String,
+    obs_dim: usize,
+    n_actions: usize,
+    seed: u64,
+    /// Whether the next `act` begins an episode.
+    episode_start: bool,
+    makrl_version: String,
+}
+
+/// The snapshot kind of a Python agent.
+const AGENT_KIND: &str = "makrl-py/agent";
+/// The layout version of [`Learner`] and [`AgentMeta`].
+const AGENT_SCHEMA: u32 = 1;
 
 /// A learner of `family` ("mak-td", "mak-sr", "dqn") and `preset` for a discrete action space.
 fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u64) -> PyResult<Learner> {
@@ -352,7 +396,7 @@ fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u
                 _ => return Err(unknown("MAK-TD preset", "principled, principled-lstd, principled-kalman, faithful")),
             };
             let params = builder.check().map_err(value_error)?;
-            Box::new(MakTd::new(params, n_actions, obs_dim, seed).map_err(value_error)?)
+            Learner::MakTd(Box::new(MakTd::new(params, n_actions, obs_dim, seed).map_err(value_error)?))
         }
         "mak-sr" => {
             let builder = match preset {
@@ -363,7 +407,7 @@ fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u
                 _ => return Err(unknown("MAK-SR preset", "principled, principled-lstd, principled-kalman, faithful")),
             };
             let params = builder.check().map_err(value_error)?;
-            Box::new(MakSr::new(params, n_actions, obs_dim, seed).map_err(value_error)?)
+            Learner::MakSr(Box::new(MakSr::new(params, n_actions, obs_dim, seed).map_err(value_error)?))
         }
         "dqn" => {
             let params = match preset {
@@ -371,7 +415,7 @@ fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u
                 "openai-maddpg" => DqnParams::openai_maddpg(),
                 _ => return Err(unknown("DQN preset", "paper-lineage, openai-maddpg")),
             };
-            Box::new(Dqn::new(params, n_actions, obs_dim, seed).map_err(value_error)?)
+            Learner::Dqn(Box::new(Dqn::new(params, n_actions, obs_dim, seed).map_err(value_error)?))
         }
         other => return Err(PyValueError::new_err(format!("unknown learner {other:?} (mak-td, mak-sr, dqn)"))),
     })
@@ -383,6 +427,8 @@ struct PyAgent {
     /// Behind a lock because Python objects may be shared between threads (free-threaded
     /// builds); the learner itself is single-threaded.
     learner: std::sync::Mutex<Learner>,
+    preset: String,
+    seed: u64,
     obs_dim: usize,
     n_actions: usize,
     episode_start: bool,
@@ -399,6 +445,8 @@ impl PyAgent {
         }
         Ok(Self {
             learner: std::sync::Mutex::new(learner(family, preset, obs_dim, n_actions, seed)?),
+            preset: preset.to_string(),
+            seed,
             obs_dim,
             n_actions,
             episode_start: true,
@@ -417,7 +465,7 @@ impl PyAgent {
             )));
         }
         let mode = if explore { Mode::Train } else { Mode::Test };
-        let learner = self.learner.get_mut().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let learner = self.learner.get_mut().unwrap_or_else(std::sync::PoisonError::into_inner).get_mut();
         if self.episode_start {
             learner.begin_episode(mode);
             self.episode_start = false;
@@ -455,12 +503,61 @@ impl PyAgent {
             episode_end: terminated || truncated,
         };
         self.diagnostics = StepDiagnostics::default();
-        let learner = self.learner.get_mut().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let learner = self.learner.get_mut().unwrap_or_else(std::sync::PoisonError::into_inner).get_mut();
         learner.learn(&transition, &mut self.diagnostics).map_err(value_error)?;
         if terminated || truncated {
             self.episode_start = true;
         }
         Ok(self.diagnostics.td_sq_error)
+    }
+
+    /// The agent's whole state as a makrl snapshot (a `makrl-snapshot 1` line, a JSON header
+    /// line, a checksum line and a CBOR body): filters, MMAE bank, RBF banks, networks,
+    /// optimiser moments, replay memory, exploration state and random streams.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let guard = self.learner.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let learner = &*guard;
+        let meta = AgentMeta {
+            family: learner.family().to_string(),
+            preset: self.preset.clone(),
+            obs_dim: self.obs_dim,
+            n_actions: self.n_actions,
+            seed: self.seed,
+            episode_start: self.episode_start,
+            makrl_version: env!("CARGO_PKG_VERSION").to_string(),
+        };
+        let bytes = makrl_snapshot::write(AGENT_KIND, AGENT_SCHEMA, &meta, learner).map_err(value_error)?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// An agent from the bytes of [`PyAgent::to_bytes`]; a damaged snapshot, one of another
+    /// kind or of another layout version raises `ValueError`.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        let (meta, learner): (AgentMeta, Learner) =
+            makrl_snapshot::read(data, AGENT_KIND, AGENT_SCHEMA).map_err(value_error)?;
+        if meta.family != learner.family() {
+            return Err(PyValueError::new_err(format!(
+                "the snapshot's header says {:?}, its state holds {:?}",
+                meta.family,
+                learner.family()
+            )));
+        }
+        Ok(Self {
+            learner: std::sync::Mutex::new(learner),
+            preset: meta.preset,
+            seed: meta.seed,
+            obs_dim: meta.obs_dim,
+            n_actions: meta.n_actions,
+            episode_start: meta.episode_start,
+            diagnostics: StepDiagnostics::default(),
+        })
+    }
+
+    /// (family, preset, obs_dim, n_actions, seed) of the agent.
+    fn describe(&self) -> (String, String, usize, usize, u64) {
+        let learner = self.learner.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        (learner.family().to_string(), self.preset.clone(), self.obs_dim, self.n_actions, self.seed)
     }
 }
 

@@ -453,14 +453,45 @@ pub fn collect_results(scenario: &Scenario, dirs: &[PathBuf], out: &Path) -> Res
     // everything is verified before anything is written: a failed merge leaves `out` as it was
     let found = gather_results(scenario, dirs)?;
     let mut results = Vec::with_capacity(found.len());
-    for (r, bytes) in found {
+    for (r, bytes, source) in found {
         let target = result_path(out, &scenario.name, &r.algorithm, r.repeat);
         if std::fs::read(&target).ok().as_deref() != Some(&bytes[..]) {
             write_atomic(&target, &bytes)?;
         }
+        // the repeat's metrics and saved agents go with it
+        for companion in companions(&source, r.repeat)? {
+            let name = companion.file_name().unwrap_or_default();
+            let target = target.with_file_name(name);
+            if target != companion {
+                let bytes =
+                    std::fs::read(&companion).map_err(|source| RunnerError::Io { path: companion.clone(), source })?;
+                if std::fs::read(&target).ok().as_deref() != Some(&bytes[..]) {
+                    write_atomic(&target, &bytes)?;
+                }
+            }
+        }
         results.push(r);
     }
     Ok(results)
+}
+
+/// The files beside the result file `result` of repeat `repeat` that belong to it: its metrics
+/// (`repeat_<r>.metrics.jsonl`) and its saved agents (`repeat_<r>.agents`,
+/// `repeat_<r>.episode_<k>.agents`).
+fn companions(result: &Path, repeat: usize) -> Result<Vec<PathBuf>, RunnerError> {
+    let Some(dir) = result.parent() else { return Ok(Vec::new()) };
+    let prefix = format!("repeat_{repeat:03}.");
+    let entries = std::fs::read_dir(dir).map_err(|source| RunnerError::Io { path: dir.to_path_buf(), source })?;
+    let mut out: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            name.starts_with(&prefix) && (name.ends_with(".metrics.jsonl") || name.ends_with(".agents"))
+        })
+        .collect();
+    out.sort();
+    Ok(out)
 }
 
 /// Check that `dirs` hold every repeat of `scenario`, verified, without writing anything (what
@@ -471,7 +502,7 @@ pub fn check_results(scenario: &Scenario, dirs: &[PathBuf]) -> Result<(), Runner
 
 /// Every repeat of `scenario` from the first of `dirs` that holds it, verified, with the file's
 /// bytes; an error lists the missing repeats or the files that do not match their place.
-fn gather_results(scenario: &Scenario, dirs: &[PathBuf]) -> Result<Vec<(RepeatResult, Vec<u8>)>, RunnerError> {
+fn gather_results(scenario: &Scenario, dirs: &[PathBuf]) -> Result<Vec<(RepeatResult, Vec<u8>, PathBuf)>, RunnerError> {
     let mut results = Vec::new();
     let mut missing = Vec::new();
     let mut foreign = Vec::new();
@@ -480,7 +511,7 @@ fn gather_results(scenario: &Scenario, dirs: &[PathBuf]) -> Result<Vec<(RepeatRe
         let found = dirs.iter().find_map(|d| {
             let path = result_path(d, &scenario.name, &algorithm, repeat);
             match load_stored(&path, &scenario.name, &algorithm, repeat, &hash) {
-                Stored::Finished(r) => Some((*r, std::fs::read(&path).ok()?)),
+                Stored::Finished(r) => Some((*r, std::fs::read(&path).ok()?, path)),
                 Stored::Foreign(why) => {
                     foreign.push((path, why));
                     None

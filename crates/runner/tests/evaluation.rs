@@ -296,7 +296,7 @@ fn quick_never_clobbers_a_full_run() {
     assert!(full.status.success(), "{}", String::from_utf8_lossy(&full.stderr));
     let (results, pages) = (root.join("results"), root.join("docs/results"));
     let before = (snapshot(&results), snapshot(&pages));
-    assert_eq!(before.0.len(), 4, "2 algorithms × 2 repeats");
+    assert_eq!(before.0.len(), 8, "2 algorithms × 2 repeats, a result and a metrics file each");
     assert!(before.1.iter().any(|(p, _)| p.ends_with("report.md")));
     assert!(before.1.iter().any(|(p, _)| p.ends_with("tag_greedy_steps.png")));
     let quick = makrl(&["--quick"]);

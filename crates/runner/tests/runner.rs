@@ -142,7 +142,7 @@ fn results_are_byte_identical_for_any_number_of_jobs() {
     assert_eq!((ca, cb), (9, 9));
     assert_eq!(ra, rb);
     let (fa, fb) = (files(&a), files(&b));
-    assert_eq!(fa.len(), 9);
+    assert_eq!(fa.len(), 2 * 9, "a result and a metrics file per repeat");
     assert!(fa == fb, "result files differ between --jobs 1 and --jobs 2");
     // different repeats really are different runs
     assert_ne!(ra[0].test, ra[1].test);
@@ -213,7 +213,7 @@ fn two_shards_and_aggregate_equal_one_unsharded_run() {
     }
     assert!(!root.join("unused").exists(), "a shard must not write tables");
     let (s1, s2) = (files(&root.join("shard1")), files(&root.join("shard2")));
-    assert_eq!((s1.len(), s2.len()), (5, 4), "9 work items split round-robin");
+    assert_eq!((s1.len(), s2.len()), (2 * 5, 2 * 4), "9 work items split round-robin, a result and metrics each");
     assert!(s1.iter().all(|f| !s2.iter().any(|g| g.0 == f.0)), "shards overlap");
     makrl(&[
         "aggregate",
