@@ -81,7 +81,8 @@ const SUITE_CONFIGS: [&str; 5] = [
 fn usage() -> &'static str {
     "usage: cargo xtask <command>\n\n\
      commands:\n  \
-     reproduce-tables [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]\n                    run the four paper environments; write docs/results/tables.md, .csv, report.md, figures/\n                    (--quick: a smoke run into target/quick/, never over a full run)\n  \
+     reproduce-tables [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
+                    [--save-agents [--save-every K]] [--tensorboard DIR]\n                    run the four paper environments; write docs/results/tables.md, .csv, report.md, figures/\n                    (--quick: a smoke run into target/quick/, never over a full run)\n  \
      benchmark-suite [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]\n                    run configs/suite/ (results-suite/); write docs/results/suite.md, suite-figures/\n  \
      bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
      test           cargo test --workspace, then python-test (the README's test command)\n  \

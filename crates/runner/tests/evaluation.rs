@@ -1,20 +1,13 @@
 //! Evaluation: learning curves, reference policies, per-episode diagnostics, the suite and
 //! report pages, warm-ups of the shipped configs, and smoke runs that never clobber a full run.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::{files, scratch, workspace};
+
+use std::path::Path;
 use std::process::Command;
 
 use makrl_runner::{RepeatResult, RunOptions, Scenario, replay_warm_up, run_experiment, run_repeat, suite_page};
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("makrl-eval-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 const TAG: &str = r#"
 [environment]
@@ -251,24 +244,6 @@ fn every_shipped_config_lets_its_learners_start_learning() {
     assert!(replay_warm_up(&openai.file.algorithms["m"]).unwrap() > 1000 * 25);
 }
 
-fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        let Ok(entries) = std::fs::read_dir(&d) else { continue };
-        for e in entries {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push((p.clone(), std::fs::read(&p).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
 /// A full run, then `--quick` runs: the full run's results and pages are untouched byte for
 /// byte, the smoke run writes under target/quick/, and a smoke run pointed at the full run's
 /// folders is refused (exit code 2) before any work.
@@ -295,7 +270,7 @@ fn quick_never_clobbers_a_full_run() {
     let full = makrl(&[]);
     assert!(full.status.success(), "{}", String::from_utf8_lossy(&full.stderr));
     let (results, pages) = (root.join("results"), root.join("docs/results"));
-    let before = (snapshot(&results), snapshot(&pages));
+    let before = (files(&results), files(&pages));
     assert_eq!(before.0.len(), 8, "2 algorithms × 2 repeats, a result and a metrics file each");
     assert!(before.1.iter().any(|(p, _)| p.ends_with("report.md")));
     assert!(before.1.iter().any(|(p, _)| p.ends_with("tag_greedy_steps.png")));
@@ -305,13 +280,13 @@ fn quick_never_clobbers_a_full_run() {
     assert!(
         std::fs::read_to_string(root.join("target/quick/tables/tables.md")).unwrap().starts_with("<!-- makrl --quick")
     );
-    assert_eq!((snapshot(&results), snapshot(&pages)), before, "the smoke run changed the full run's files");
+    assert_eq!((files(&results), files(&pages)), before, "the smoke run changed the full run's files");
     for args in [&["--quick", "--out", "results"][..], &["--quick", "--tables", "docs/results"][..]] {
         let refused = makrl(args);
         let stderr = String::from_utf8_lossy(&refused.stderr);
         assert_eq!(refused.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.contains("never writes over"), "{stderr}");
-        assert_eq!((snapshot(&results), snapshot(&pages)), before, "{args:?} changed the full run's files");
+        assert_eq!((files(&results), files(&pages)), before, "{args:?} changed the full run's files");
     }
     let _ = std::fs::remove_dir_all(root);
 }

@@ -1,13 +1,12 @@
 //! The runner: malformed scenario files, determinism across thread counts, resume.
 
+mod common;
+use common::{files, scratch, workspace};
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use makrl_runner::{RunOptions, Scenario, run_experiment};
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 /// Every file in tests/bad_configs is rejected by `makrl validate` with exit code 2, a message
 /// that names the file and contains the expected fragment, and no panic.
@@ -108,29 +107,6 @@ fn tiny() -> Scenario {
 fn tiny_with_td_overrides(lines: &str) -> Scenario {
     let table = format!("[algorithms.mak-td.overrides]\n{lines}\n\n[algorithms.dqn]");
     Scenario::parse(Path::new("tiny.toml"), &TINY.replace("[algorithms.dqn]", &table)).unwrap()
-}
-
-fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push((p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("makrl-runner-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
 }
 
 #[test]

@@ -1,6 +1,9 @@
 //! Saved agents: every learner family saves and loads its whole state, so that a loaded set
 //! acts and continues learning bit-identically; damaged and mismatched files are typed errors.
 
+mod common;
+use common::{files, scratch};
+
 use std::path::Path;
 
 use makrl_core::{Mode, SeedTree};
@@ -96,19 +99,13 @@ fn encode(env: &Env, l: &Learners) -> Vec<u8> {
     meta.encode(l).unwrap()
 }
 
-fn scratch(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("makrl-saved-agents-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 /// Train four episodes, save, load; then the saved and the loaded learners each run two more
 /// training episodes and a test episode on clones of one environment: every record (actions
 /// enter through the rewards and states) and the final state bytes are identical.
 fn check_round_trip(text: &str, label: &str) -> usize {
     let s = scenario(text);
     let dir = scratch(label);
+    std::fs::create_dir_all(&dir).unwrap();
     let mut checked = 0;
     for algorithm in s.file.algorithms.keys() {
         let mut env = Env::new(s.file.environment.clone()).unwrap();
@@ -175,6 +172,7 @@ fn heterogeneous_agents_round_trip() {
 fn damaged_and_mismatched_files_are_typed_errors() {
     let s = scenario(ALL);
     let dir = scratch("damaged");
+    std::fs::create_dir_all(&dir).unwrap();
     let mut env = Env::new(s.file.environment.clone()).unwrap();
     env.reset(Some(1));
     let mut l = learners(&s, "mak-sr-principled", &env);
@@ -253,23 +251,6 @@ fn makrl(args: &[&std::ffi::OsStr]) -> std::process::Output {
     out
 }
 
-fn files(dir: &Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push((p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
 /// `run --save-agents --save-every --tensorboard` writes the agents, metrics and event files
 /// and the same results as a plain run, byte for byte; `evaluate` on a saved agent reproduces
 /// the repeat's last learning-curve point; `render --agents --gif` draws its greedy episode;
@@ -278,6 +259,7 @@ fn files(dir: &Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
 fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
     use makrl_runner::{MetricsLine, RepeatResult};
     let dir = scratch("real-run");
+    std::fs::create_dir_all(&dir).unwrap();
     let toml = dir.join("tiny.toml");
     std::fs::write(&toml, RUN).unwrap();
     let (plain, full, tb) = (dir.join("plain"), dir.join("full"), dir.join("tb"));
