@@ -6,7 +6,14 @@
 * ``makrl.mpe.vector_env("simple_spread_v3", num_envs=1024)`` with random numpy actions,
   against JaxMARL 0.2.0's MPE on CPU at the same batch, ``jit(vmap(env.step))`` called once per
   step with numpy actions and its observations handed to numpy every step (both sides pay for
-  the hand-off); JaxMARL runs from target/venv-jaxmarl (created from PyPI if missing).
+  the hand-off); JaxMARL runs from target/venv-jaxmarl (created from PyPI if missing);
+* the same ``vector_env`` against VMAS 1.5.2's ``simple_spread`` on CPU (torch, all cores) at
+  the same batch: random discrete actions from numpy every step, observations handed to numpy
+  every step, finished environments reset (all at once when all are done, as they are every 25
+  steps here, else one by one with ``reset_at``). VMAS runs from target/venv-vmas (created from
+  PyPI if missing; torch from PyPI is a 5 GB install). Its discrete spread has 9 actions (with
+  diagonals) and 14-value observations, so this compares the cost of a step of each library's
+  own spread, not bit-equal tasks.
 
 Run in the venv that ``cargo xtask python-test`` builds (it holds the makrl wheel and mpe2):
 
@@ -81,15 +88,54 @@ JAXMARL_STEP_LOOP = textwrap.dedent(
 )
 
 
-def jaxmarl_step_loop(seconds, batch):
+VMAS_STEP_LOOP = textwrap.dedent(
+    """
+    import json, sys, time
+    import numpy as np
+    import torch, vmas
+    seconds, batch = float(sys.argv[1]), int(sys.argv[2])
+    env = vmas.make_env(scenario="simple_spread", num_envs=batch, device="cpu", continuous_actions=False,
+                        n_agents=3, seed=0, max_steps=25)
+    env.reset()
+    n_actions = [space.n for space in env.action_space]
+    rng = np.random.default_rng(1)
+    def one():
+        acts = [torch.from_numpy(rng.integers(0, n, size=(batch, 1))) for n in n_actions]
+        obs, rews, dones, info = env.step(acts)
+        host = [o.numpy() for o in obs]
+        if bool(dones.all()):
+            env.reset()
+        elif bool(dones.any()):
+            for i in torch.nonzero(dones).flatten().tolist():
+                env.reset_at(i)
+        return host
+    one()
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        one()
+        steps += 1
+    print(json.dumps({"steps_per_s": steps * batch / (time.perf_counter() - start), "threads": torch.get_num_threads()}))
+    """
+)
+
+
+def peer_loop(venv, requirement, program, seconds, batch):
     root = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
-    python = os.path.join(root, "target", "venv-jaxmarl", "bin", "python")
+    python = os.path.join(root, "target", venv, "bin", "python")
     if not os.path.exists(python):
         subprocess.run([sys.executable, "-m", "venv", os.path.dirname(os.path.dirname(python))], check=True)
-        subprocess.run([python, "-m", "pip", "install", "-q", "jaxmarl==0.2.0"], check=True)
-    out = subprocess.run([python, "-c", JAXMARL_STEP_LOOP, str(seconds), str(batch)], check=True,
+        subprocess.run([python, "-m", "pip", "install", "-q", requirement], check=True)
+    out = subprocess.run([python, "-c", program, str(seconds), str(batch)], check=True,
                          capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])["steps_per_s"]
+
+
+def jaxmarl_step_loop(seconds, batch):
+    return peer_loop("venv-jaxmarl", "jaxmarl==0.2.0", JAXMARL_STEP_LOOP, seconds, batch)
+
+
+def vmas_step_loop(seconds, batch):
+    return peer_loop("venv-vmas", "vmas==1.5.2", VMAS_STEP_LOOP, seconds, batch)
 
 
 def main():
@@ -100,18 +146,20 @@ def main():
     import mpe2.simple_spread_v3
     import makrl.mpe.simple_spread_v3
 
-    rows = {"makrl": [], "mpe2": [], "vec": [], "jax": []}
+    rows = {"makrl": [], "mpe2": [], "vec": [], "jax": [], "vmas": []}
     for _ in range(args.rounds):
         rows["makrl"].append(parallel_loop(makrl.mpe.simple_spread_v3.parallel_env, args.seconds))
         rows["mpe2"].append(parallel_loop(mpe2.simple_spread_v3.parallel_env, args.seconds))
         rows["vec"].append(vector_loop(1024, args.seconds))
         rows["jax"].append(jaxmarl_step_loop(args.seconds, 1024))
+        rows["vmas"].append(vmas_step_loop(args.seconds, 1024))
     m = {k: statistics.median(v) for k, v in rows.items()}
     print(f"simple_spread N=3, random discrete actions, medians of {args.rounds} rounds of {args.seconds} s\n")
     print("| loop | makrl (k steps/s) | peer | peer (k steps/s) | ratio |")
     print("|---|---|---|---|---|")
     print(f"| PettingZoo `parallel_env`, one env | {m['makrl'] / 1e3:.1f} | mpe2 1.1.1, same loop | {m['mpe2'] / 1e3:.2f} | {m['makrl'] / m['mpe2']:.1f}× |")
     print(f"| `vector_env`, 1024 envs, numpy in and out every step | {m['vec'] / 1e3:.0f} | JaxMARL 0.2.0 CPU `jit(vmap(step))`, numpy in and out every step | {m['jax'] / 1e3:.0f} | {m['vec'] / m['jax']:.1f}× |")
+    print(f"| `vector_env`, 1024 envs, numpy in and out every step | {m['vec'] / 1e3:.0f} | VMAS 1.5.2 CPU (torch), numpy in and out every step | {m['vmas'] / 1e3:.0f} | {m['vec'] / m['vmas']:.1f}× |")
     print(f"| `vector_env`, 1024 envs | {m['vec'] / 1e3:.0f} | mpe2 1.1.1, one env | {m['mpe2'] / 1e3:.2f} | {m['vec'] / m['mpe2']:.0f}× |")
 
 

@@ -561,9 +561,76 @@ impl PyAgent {
     }
 }
 
+/// A runner error as the Python exception that fits it: `ValueError` for a bad scenario file or
+/// argument, `OSError` for a file that cannot be read or written, `RuntimeError` otherwise.
+fn runner_error(e: makrl_runner::RunnerError) -> PyErr {
+    use makrl_runner::RunnerError as E;
+    match e {
+        E::Config { .. } | E::Argument { .. } | E::Agents { .. } => PyValueError::new_err(e.to_string()),
+        E::Io { .. } => pyo3::exceptions::PyOSError::new_err(e.to_string()),
+        _ => PyRuntimeError::new_err(e.to_string()),
+    }
+}
+
+fn load_scenario(path: &std::path::Path, quick: bool) -> PyResult<makrl_runner::Scenario> {
+    let s = makrl_runner::Scenario::load(path).map_err(runner_error)?;
+    Ok(if quick { s.quick() } else { s })
+}
+
+/// Run every algorithm and repeat of a scenario file (finished repeats are resumed), with the
+/// GIL released; returns (the results as JSON, how many repeats were computed, the summary
+/// table in markdown).
+#[pyfunction]
+#[pyo3(signature = (scenario, out, jobs, quick=false, save_agents=false, save_every=None, tensorboard=None))]
+#[allow(clippy::too_many_arguments)]
+fn run(
+    py: Python<'_>,
+    scenario: std::path::PathBuf,
+    out: std::path::PathBuf,
+    jobs: usize,
+    quick: bool,
+    save_agents: bool,
+    save_every: Option<usize>,
+    tensorboard: Option<std::path::PathBuf>,
+) -> PyResult<(String, usize, String)> {
+    if jobs == 0 {
+        return Err(PyValueError::new_err("jobs must be at least 1"));
+    }
+    if save_every == Some(0) {
+        return Err(PyValueError::new_err("save_every must be at least 1"));
+    }
+    let s = load_scenario(&scenario, quick)?;
+    let mut opts = makrl_runner::RunOptions::new(out, jobs);
+    opts.save_agents = save_agents;
+    opts.save_every = save_every;
+    opts.tensorboard = tensorboard;
+    let (results, computed) = py.detach(|| makrl_runner::run_experiment(&s, &opts)).map_err(runner_error)?;
+    let json = serde_json::to_string(&results).map_err(value_error)?;
+    Ok((json, computed, makrl_runner::summary_markdown(&s.name, &results)))
+}
+
+/// Greedy episodes of saved runner agents on a scenario file's environment (`makrl evaluate`),
+/// with the GIL released; returns the evaluation as JSON.
+#[pyfunction]
+#[pyo3(signature = (scenario, agents, episodes, seed, quick=false))]
+fn evaluate(
+    py: Python<'_>,
+    scenario: std::path::PathBuf,
+    agents: std::path::PathBuf,
+    episodes: usize,
+    seed: u64,
+    quick: bool,
+) -> PyResult<String> {
+    let s = load_scenario(&scenario, quick)?;
+    let evaluation = py.detach(|| makrl_runner::evaluate_agents(&s, &agents, episodes, seed)).map_err(runner_error)?;
+    serde_json::to_string(&evaluation).map_err(value_error)
+}
+
 /// The `makrl._native` module.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_class::<PyEnv>()?;
     m.add_class::<PyVecEnv>()?;
     m.add_class::<PyAgent>()?;
