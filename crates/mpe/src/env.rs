@@ -585,7 +585,13 @@ impl Env {
 
     /// Agent `i`'s scaled action force, and its word written into `word` (mpe2's
     /// `_set_action`; the word stays zero for a silent agent).
-    fn action_force(&self, i: usize, action: &MpeAction, word: &mut [f64]) -> Result<[f64; 2], MpeError> {
+    fn action_force(
+        &self,
+        i: usize,
+        action: &MpeAction,
+        word: &mut [f64],
+        force: &mut [f64; 2],
+    ) -> Result<(), MpeError> {
         let s = self.world.sensitivity(i);
         let space = self.spaces[i];
         word.fill(0.0);
@@ -602,7 +608,8 @@ impl Env {
                     word[said] = 1.0;
                 }
                 if !space.movable {
-                    return Ok([0.0, 0.0]);
+                    *force = [0.0, 0.0];
+                    return Ok(());
                 }
                 let mut u = [0.0f64; 2];
                 match movement {
@@ -612,12 +619,14 @@ impl Env {
                     4 => u[1] = 1.0,
                     _ => {}
                 }
-                Ok([u[0] * s, u[1] * s])
+                *force = [u[0] * s, u[1] * s];
+                Ok(())
             }
             (Core::Legacy, MpeAction::Discrete(a)) => {
                 let mut v = [0.0f64; 5];
                 v[*a] = if self.world.agents[i].adversary { self.config.adversary_action_scale } else { 1.0 };
-                Ok(legacy_vector_force(&v, s))
+                *force = legacy_vector_force(&v, s);
+                Ok(())
             }
             (core, MpeAction::Vector(v)) => {
                 if !space.movable || space.words > 0 {
@@ -629,10 +638,11 @@ impl Env {
                 for (c, x) in v.iter().enumerate() {
                     self.check_entry(i, c, *x)?;
                 }
-                Ok(match core {
+                *force = match core {
                     Core::Modern => [(0.0 + (v[2] - v[1])) * s, (0.0 + (v[4] - v[3])) * s],
                     Core::Legacy => legacy_vector_force(v, s),
-                })
+                };
+                Ok(())
             }
             (core, MpeAction::Box(b)) => {
                 let v = b.as_slice();
@@ -651,9 +661,10 @@ impl Env {
                     *w = f64::from(*x + 0.0);
                 }
                 if !space.movable {
-                    return Ok([0.0, 0.0]);
+                    *force = [0.0, 0.0];
+                    return Ok(());
                 }
-                Ok(match core {
+                *force = match core {
                     // the differences are taken in f32, as numpy does on PettingZoo's f32 actions
                     Core::Modern => [
                         (0.0 + f64::from(movement[2] - movement[1])) * s,
@@ -663,7 +674,8 @@ impl Env {
                         let w: [f64; 5] = std::array::from_fn(|k| f64::from(movement[k]));
                         legacy_vector_force(&w, s)
                     }
-                })
+                };
+                Ok(())
             }
         }
     }
@@ -686,13 +698,12 @@ impl Env {
         let mut forces = std::mem::take(&mut self.forces);
         words.resize(n * dim_c, 0.0);
         for (i, a) in actions.iter().enumerate() {
-            match self.action_force(i, a, &mut words[i * dim_c..(i + 1) * dim_c]) {
-                Ok(f) => forces[i] = f,
-                Err(e) => {
-                    self.words = words;
-                    self.forces = forces;
-                    return Err(e);
-                }
+            // written into the caller's slot: a returned Result<[f64; 2]> went through the stack
+            // and cost a store-forwarding stall per agent
+            if let Err(e) = self.action_force(i, a, &mut words[i * dim_c..(i + 1) * dim_c], &mut forces[i]) {
+                self.words = words;
+                self.forces = forces;
+                return Err(e);
             }
         }
         self.forces = forces;
