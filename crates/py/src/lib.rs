@@ -2,7 +2,9 @@
 //!
 //! Thin classes over makrl-mpe: `Env` (one environment; the PettingZoo layer in
 //! `makrl.mpe` is built on it) and `VecEnv` (a batch, stepped with the GIL released); and
-//! `Agent`, one MAK-TD, MAK-SR or DQN learner for `makrl.agents`.
+//! `Agent`, one MAK-TD, MAK-SR or DQN learner for `makrl.agents` (whole state to and from a
+//! makrl snapshot); and `run` / `evaluate`, the runner on scenario files for `makrl.run` and
+//! `makrl.evaluate`.
 //! Arrays cross the boundary as little-endian `bytes` that the Python side views with
 //! `numpy.frombuffer`: one copy per buffer, no Python object per environment or per agent
 //! value. Scenarios arrive as the JSON of makrl-mpe's `Scenario` (`{"name": "simple_spread",
