@@ -401,6 +401,20 @@ fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
         }
         assert_eq!(n, evaluation.episodes[0].steps + 1, "{algorithm}: one frame per state");
     }
+    // a damaged agents file is bad input: exit code 2, the file named, no panic
+    let damaged = dir.join("damaged.agents");
+    let bytes = std::fs::read(full.join("tiny/dqn/repeat_001.agents")).unwrap();
+    std::fs::write(&damaged, &bytes[..bytes.len() - 10]).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_makrl"))
+        .args(["evaluate".as_ref(), toml.as_os_str(), "--agents".as_ref(), damaged.as_os_str()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("damaged.agents") && stderr.contains("truncated") && !stderr.contains("panicked"),
+        "{stderr}"
+    );
     // a checkpoint loads and says how far training had gone
     let env = Env::new(scenario(RUN).file.environment).unwrap();
     let (meta, _) = AgentsFile::load(&full.join("tiny/dqn/repeat_001.episode_00004.agents"), &env).unwrap();

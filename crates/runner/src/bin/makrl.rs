@@ -200,7 +200,10 @@ struct Failure {
 impl From<RunnerError> for Failure {
     fn from(e: RunnerError) -> Self {
         let code = match e {
-            RunnerError::Config { .. } | RunnerError::Argument { .. } | RunnerError::Incomplete { .. } => 2,
+            RunnerError::Config { .. }
+            | RunnerError::Argument { .. }
+            | RunnerError::Incomplete { .. }
+            | RunnerError::Agents { .. } => 2,
             _ => 1,
         };
         Self { code, message: e.to_string() }
