@@ -130,5 +130,29 @@ fn matvec_choice(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, scalar_update, sr_step, sr_structured_vs_dense, matvec_choice);
+/// The memory-bound limit of the large-L updates (docs/benchmarks.md, the kernel table): one
+/// dense rank-one update A += x yᵀ (`kernels::rank1_add`, every column: each entry read and
+/// written once, 16 L² bytes) of an L × L matrix at L = 485, cycling through three matrices as
+/// the principled MAK-SR step does with P, M and the sandwich factor (5.6 MB together, more
+/// than a core's 2 MB L2); and one matrix alone, which stays in L2.
+fn memory_limit(c: &mut Criterion) {
+    let l = 485;
+    let mut rng = Pcg64::seed_from_u64(9);
+    let x = dense_vec(&mut rng, l);
+    let y = dense_vec(&mut rng, l);
+    let mut group = c.benchmark_group("memory_limit_rank1_L485");
+    group.throughput(criterion::Throughput::Bytes((16 * l * l) as u64));
+    let mut mats: Vec<Mat<f64>> = (0..3).map(|k| Mat::from_fn(l, l, |i, j| ((i + j + k) % 7) as f64)).collect();
+    let mut turn = 0;
+    group.bench_function("three_matrices_in_turn", |b| {
+        b.iter(|| {
+            turn = (turn + 1) % 3;
+            kernels::rank1_add(&mut mats[turn], &x, black_box(&y));
+        })
+    });
+    group.bench_function("one_matrix", |b| b.iter(|| kernels::rank1_add(&mut mats[0], &x, black_box(&y))));
+    group.finish();
+}
+
+criterion_group!(benches, scalar_update, sr_step, sr_structured_vs_dense, matvec_choice, memory_limit);
 criterion_main!(benches);
