@@ -69,10 +69,7 @@ impl IvGain {
             }
         }
         // Pᵀh: entry j is column j of P against h's non-zero entries
-        for j in 0..n {
-            let col = self.p.col_as_slice(j);
-            self.pth[j] = self.nz_h.iter().map(|&i| col[i] * h[i]).sum();
-        }
+        crate::kernels::transpose_matvec_rows(&self.p, &self.nz_h, h, &mut self.pth);
         let denominator = r + self.nz_h.iter().map(|&i| h[i] * self.pz[i]).sum::<f64>();
         if !(denominator > 0.0 && denominator.is_finite()) {
             return Err(KalmanError::NonPositiveInnovationVariance { s: denominator });
@@ -334,9 +331,7 @@ impl InstrumentalSr {
 
     /// w = M̂ᵀθ into `out` (Q(s,a) = θᵀM̂φ(s,a) = wᵀφ(s,a)).
     pub fn transpose_times(&self, theta: &[f64], out: &mut [f64]) {
-        for (j, o) in out.iter_mut().enumerate() {
-            *o = crate::kernels::dot(self.m.col_as_slice(j), theta);
-        }
+        crate::kernels::dot_columns(&self.m, theta, out);
     }
 
     /// Every entry of M̂ and P finite.

@@ -20,6 +20,63 @@ pub fn matvec(a: &Mat<f64>, x: &[f64], out: &mut [f64]) {
     }
 }
 
+/// Columns of `a` that [`transpose_matvec_rows`] and [`transpose_matvec_block`] take at once:
+/// eight independent addition chains cover the adder's latency on two ports.
+const LANES: usize = 8;
+
+/// out_j = Σ_{i ∈ rows} a_ij x_i for every column j of `a`, each sum over `rows` in their
+/// order from −0.0: bit for bit what `rows.iter().map(|&i| a[(i, j)] * x[i]).sum::<f64>()`
+/// gives (an ordered floating-point sum cannot be vectorised along i). [`LANES`] columns go at
+/// once, each with its own accumulator, so that their chains overlap instead of each waiting ≈ 4
+/// cycles per entry for the one before.
+pub fn transpose_matvec_rows(a: &Mat<f64>, rows: &[usize], x: &[f64], out: &mut [f64]) {
+    debug_assert_eq!(a.ncols(), out.len());
+    let n = a.ncols();
+    let mut j = 0;
+    while j + LANES <= n {
+        let cols: [&[f64]; LANES] = std::array::from_fn(|k| a.col_as_slice(j + k));
+        let mut acc = [-0.0f64; LANES];
+        for &i in rows {
+            let xi = x[i];
+            for k in 0..LANES {
+                acc[k] += cols[k][i] * xi;
+            }
+        }
+        out[j..j + LANES].copy_from_slice(&acc);
+        j += LANES;
+    }
+    for (jj, o) in out.iter_mut().enumerate().skip(j) {
+        let col = a.col_as_slice(jj);
+        *o = rows.iter().map(|&i| col[i] * x[i]).sum();
+    }
+}
+
+/// out_j = Σ_k a_{off+k, j} x_k for every column j of `a` (an x that is zero outside rows
+/// off..off + x.len()), each sum in ascending k from −0.0: bit for bit
+/// `a.col(j)[off..].iter().zip(x).map(|(a, b)| a * b).sum::<f64>()`, [`LANES`] columns at once
+/// as in [`transpose_matvec_rows`].
+pub fn transpose_matvec_block(a: &Mat<f64>, off: usize, x: &[f64], out: &mut [f64]) {
+    debug_assert_eq!(a.ncols(), out.len());
+    let n = a.ncols();
+    let len = x.len();
+    let mut j = 0;
+    while j + LANES <= n {
+        let cols: [&[f64]; LANES] = std::array::from_fn(|k| &a.col_as_slice(j + k)[off..off + len]);
+        let mut acc = [-0.0f64; LANES];
+        for (i, &xi) in x.iter().enumerate() {
+            for k in 0..LANES {
+                acc[k] += cols[k][i] * xi;
+            }
+        }
+        out[j..j + LANES].copy_from_slice(&acc);
+        j += LANES;
+    }
+    for (jj, o) in out.iter_mut().enumerate().skip(j) {
+        let col = &a.col_as_slice(jj)[off..off + len];
+        *o = col.iter().zip(x).map(|(c, b)| c * b).sum();
+    }
+}
+
 /// y += alpha x.
 #[inline]
 pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
@@ -44,6 +101,43 @@ pub fn dot(x: &[f64], y: &[f64]) -> f64 {
         tail += x[i] * y[i];
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// out_j = [`dot`]`(a.col(j), x)` for every column j, bit for bit, four columns at a time: each
+/// column keeps `dot`'s own four accumulators and their order, and the four columns' sixteen
+/// chains overlap (one `dot` at a time waits on its four).
+pub fn dot_columns(a: &Mat<f64>, x: &[f64], out: &mut [f64]) {
+    debug_assert_eq!(a.ncols(), out.len());
+    debug_assert_eq!(a.nrows(), x.len());
+    const COLS: usize = 4;
+    let n = a.ncols();
+    let chunks = x.len() / 4;
+    let mut j = 0;
+    while j + COLS <= n {
+        let cols: [&[f64]; COLS] = std::array::from_fn(|k| a.col_as_slice(j + k));
+        let mut acc = [[0.0f64; 4]; COLS];
+        for c in 0..chunks {
+            let xs = &x[4 * c..4 * c + 4];
+            for (acc_k, col) in acc.iter_mut().zip(&cols) {
+                let ys = &col[4 * c..4 * c + 4];
+                for m in 0..4 {
+                    acc_k[m] += ys[m] * xs[m];
+                }
+            }
+        }
+        for (k, col) in cols.iter().enumerate() {
+            let mut tail = 0.0;
+            for i in 4 * chunks..x.len() {
+                tail += col[i] * x[i];
+            }
+            let a = &acc[k];
+            out[j + k] = (a[0] + a[1]) + (a[2] + a[3]) + tail;
+        }
+        j += COLS;
+    }
+    for (jj, o) in out.iter_mut().enumerate().skip(j) {
+        *o = dot(a.col_as_slice(jj), x);
+    }
 }
 
 /// A -= alpha u uᵀ (exactly symmetric in floating point if A is).
@@ -125,4 +219,62 @@ pub fn all_finite(x: &[f64]) -> bool {
 /// True if every entry of the matrix is finite.
 pub fn mat_all_finite(a: &Mat<f64>) -> bool {
     (0..a.ncols()).all(|j| all_finite(a.col_as_slice(j)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// Entries with zeros and negative zeros among them, so that the sign of a zero sum counts.
+    fn entry(rng: &mut rand_pcg::Pcg64) -> f64 {
+        match rng.random_range(0..6) {
+            0 => 0.0,
+            1 => -0.0,
+            _ => rng.random_range(-1.0..1.0),
+        }
+    }
+
+    #[test]
+    fn interleaved_transpose_products_equal_the_column_loop_bit_for_bit() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(17);
+        for (rows, cols) in [(37, 29), (8, 8), (5, 3), (485, 485), (1, 17)] {
+            let a = Mat::from_fn(rows, cols, |_, _| entry(&mut rng));
+            let x: Vec<f64> = (0..rows).map(|_| entry(&mut rng)).collect();
+            let nz: Vec<usize> = (0..rows).filter(|&i| rng.random_range(0..3) > 0).collect();
+            let mut got = vec![f64::NAN; cols];
+            transpose_matvec_rows(&a, &nz, &x, &mut got);
+            for (j, g) in got.iter().enumerate() {
+                let col = a.col_as_slice(j);
+                let want: f64 = nz.iter().map(|&i| col[i] * x[i]).sum();
+                assert_eq!(g.to_bits(), want.to_bits(), "rows: {rows} × {cols}, column {j}");
+            }
+            let off = rows / 3;
+            let block = &x[off..rows - rows / 4];
+            transpose_matvec_block(&a, off, block, &mut got);
+            for (j, g) in got.iter().enumerate() {
+                let col = &a.col_as_slice(j)[off..off + block.len()];
+                let want: f64 = col.iter().zip(block).map(|(c, b)| c * b).sum();
+                assert_eq!(g.to_bits(), want.to_bits(), "block: {rows} × {cols}, column {j}");
+            }
+        }
+        for (rows, cols) in [(37, 29), (485, 485), (3, 5), (4, 4)] {
+            let a = Mat::from_fn(rows, cols, |_, _| entry(&mut rng));
+            let x: Vec<f64> = (0..rows).map(|_| entry(&mut rng)).collect();
+            let mut got = vec![f64::NAN; cols];
+            dot_columns(&a, &x, &mut got);
+            for (j, g) in got.iter().enumerate() {
+                assert_eq!(
+                    g.to_bits(),
+                    dot(a.col_as_slice(j), &x).to_bits(),
+                    "dot_columns: {rows} × {cols}, column {j}"
+                );
+            }
+        }
+        // an empty row set gives the empty sum, −0.0, as the iterator does
+        let a = Mat::from_fn(4, 9, |i, j| (i + j) as f64);
+        let mut out = vec![1.0; 9];
+        transpose_matvec_rows(&a, &[], &[0.0; 4], &mut out);
+        assert!(out.iter().all(|v| v.to_bits() == (-0.0f64).to_bits()));
+    }
 }

@@ -169,10 +169,7 @@ impl SandwichMeat {
 
     /// xᵀΣx = s ‖Rᵀ(Pᵀx)‖² for an x that is zero outside `block` at offset `off`.
     pub fn block_variance(&mut self, p: &Mat<f64>, off: usize, block: &[f64]) -> f64 {
-        for (j, u) in self.pt_x.iter_mut().enumerate() {
-            let col = &p.col_as_slice(j)[off..off + block.len()];
-            *u = col.iter().zip(block).map(|(a, b)| a * b).sum();
-        }
+        crate::kernels::transpose_matvec_block(p, off, block, &mut self.pt_x);
         self.factor_quadratic()
     }
 
