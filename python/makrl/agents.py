@@ -29,6 +29,9 @@ import numpy as np
 from makrl import _native
 
 
+_OWN_FIELDS = frozenset({"obs_dim", "n_actions", "preset", "seed", "_native"})
+
+
 class _Agent:
     family = ""
     default_preset = ""
@@ -72,9 +75,11 @@ class _Agent:
         native = _native.Agent.from_bytes(bytes(data))
         family, preset, obs_dim, n_actions, seed = native.describe()
         kind = _FAMILIES[family]
-        if cls is not _Agent and kind is not cls:
+        if cls is _Agent:
+            cls = kind
+        elif not issubclass(cls, kind):
             raise ValueError(f"the snapshot holds a {kind.__name__} agent, not {cls.__name__}")
-        agent = kind.__new__(kind)
+        agent = cls.__new__(cls)
         agent.obs_dim, agent.n_actions, agent.preset, agent.seed = obs_dim, n_actions, preset, seed
         agent._native = native
         return agent
@@ -91,6 +96,13 @@ class _Agent:
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, path)
+            # the rename is durable once the folder is
+            if hasattr(os, "O_DIRECTORY"):
+                dir_fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+                try:
+                    os.fsync(dir_fd)
+                finally:
+                    os.close(dir_fd)
         except BaseException:
             if os.path.exists(tmp):
                 os.unlink(tmp)
@@ -106,12 +118,16 @@ class _Agent:
         except ValueError as e:
             raise ValueError(f"{os.fspath(path)}: {e}") from None
 
-    def __getstate__(self) -> bytes:
-        return self.to_bytes()
+    def __getstate__(self) -> tuple[bytes, dict[str, Any]]:
+        # the learner through its snapshot, and whatever else a subclass keeps
+        extra = {k: v for k, v in self.__dict__.items() if k not in _OWN_FIELDS}
+        return self.to_bytes(), extra
 
-    def __setstate__(self, state: bytes) -> None:
-        other = type(self).from_bytes(state)
+    def __setstate__(self, state: tuple[bytes, dict[str, Any]]) -> None:
+        data, extra = state
+        other = type(self).from_bytes(data)
         self.__dict__.update(other.__dict__)
+        self.__dict__.update(extra)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(obs_dim={self.obs_dim}, n_actions={self.n_actions}, preset={self.preset!r}, seed={self.seed})"

@@ -107,3 +107,19 @@ def test_damaged_and_foreign_snapshots_raise_value_error(tmp_path):
         assert str(path) in str(e.value)
     with pytest.raises(ValueError, match="holds a MakTd agent, not Dqn"):
         Dqn.from_bytes(data)
+
+
+class Tagged(MakTd):
+    """A user's subclass (at module level, as pickle needs)."""
+
+
+def test_subclasses_save_load_and_pickle_with_their_own_fields(tmp_path):
+    import pickle
+
+    agent = Tagged(obs_dim=4, n_actions=2, seed=3)
+    agent.note = "kept"
+    agent.save(tmp_path / "t.makrl")
+    loaded = Tagged.load(tmp_path / "t.makrl")
+    assert type(loaded) is Tagged and loaded.to_bytes() == agent.to_bytes()
+    clone = pickle.loads(pickle.dumps(agent))
+    assert type(clone) is Tagged and clone.note == "kept" and clone.to_bytes() == agent.to_bytes()

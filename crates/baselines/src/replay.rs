@@ -106,7 +106,14 @@ impl TryFrom<StoredReplay<'static>> for Replay {
 
     fn try_from(s: StoredReplay<'static>) -> Result<Self, String> {
         let len = s.rewards.len();
-        let consistent = s.capacity <= MAX_REPLAY
+        // bounds that keep the padded arrays' sizes from overflowing (a damaged or hand-made file)
+        const MAX_DIM: usize = 1 << 24;
+        let sized = |dim: usize| s.capacity.checked_mul(dim).is_some_and(|v| v <= 1 << 34);
+        let consistent = (1..=MAX_REPLAY).contains(&s.capacity)
+            && (1..=MAX_DIM).contains(&s.obs_dim)
+            && (1..=MAX_DIM).contains(&s.act_dim)
+            && sized(s.obs_dim)
+            && sized(s.act_dim)
             && len <= s.capacity
             && (s.next == len % s.capacity.max(1) || (len == s.capacity && s.next < s.capacity))
             && s.terminals.len() == len
@@ -210,5 +217,63 @@ impl Replay {
     /// Bytes held (allocated capacity).
     pub fn memory_bytes(&self) -> usize {
         (self.obs.len() + self.next_obs.len() + self.actions.len() + self.rewards.len()) * 8 + self.terminals.len()
+    }
+}
+
+#[cfg(test)]
+mod snapshot_tests {
+    use super::*;
+
+    /// The stored form with every field free, to write what a damaged or hand-made file holds.
+    #[derive(serde::Serialize)]
+    struct Raw {
+        obs_dim: usize,
+        act_dim: usize,
+        capacity: usize,
+        next: usize,
+        obs: Vec<f64>,
+        next_obs: Vec<f64>,
+        actions: Vec<f64>,
+        rewards: Vec<f64>,
+        terminals: Vec<bool>,
+    }
+
+    fn load(raw: &Raw) -> Result<Replay, makrl_snapshot::SnapshotError> {
+        let bytes = makrl_snapshot::write("t", 1, &(), raw).unwrap();
+        makrl_snapshot::read::<(), Replay>(&bytes, "t", 1).map(|(_, r)| r)
+    }
+
+    fn raw(capacity: usize, obs_dim: usize, len: usize, next: usize) -> Raw {
+        Raw {
+            obs_dim,
+            act_dim: 1,
+            capacity,
+            next,
+            obs: vec![0.5; len * obs_dim],
+            next_obs: vec![0.5; len * obs_dim],
+            actions: vec![1.0; len],
+            rewards: vec![-1.0; len],
+            terminals: vec![false; len],
+        }
+    }
+
+    #[test]
+    fn a_stored_memory_round_trips_and_a_bad_one_is_refused() {
+        let mut r = Replay::new(4, 2, 1);
+        for k in 0..6 {
+            r.push(&[k as f64, 1.0], &[1.0], -(k as f64), &[0.0, 0.0], k == 5);
+        }
+        let bytes = makrl_snapshot::write("t", 1, &(), &r).unwrap();
+        let (_, back): ((), Replay) = makrl_snapshot::read(&bytes, "t", 1).unwrap();
+        assert_eq!(makrl_snapshot::write("t", 1, &(), &back).unwrap(), bytes);
+        assert!(load(&raw(4, 2, 3, 3)).is_ok());
+        for (what, bad) in [
+            ("capacity 0", raw(0, 2, 0, 0)),
+            ("observations of 2^40 values each", raw(4, 1 << 40, 0, 0)),
+            ("more transitions than room", raw(2, 2, 3, 1)),
+            ("next past the filled part", raw(4, 2, 2, 3)),
+        ] {
+            assert!(matches!(load(&bad), Err(makrl_snapshot::SnapshotError::Body(_))), "{what}");
+        }
     }
 }

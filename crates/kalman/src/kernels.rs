@@ -241,7 +241,7 @@ mod tests {
         for (rows, cols) in [(37, 29), (8, 8), (5, 3), (485, 485), (1, 17)] {
             let a = Mat::from_fn(rows, cols, |_, _| entry(&mut rng));
             let x: Vec<f64> = (0..rows).map(|_| entry(&mut rng)).collect();
-            let nz: Vec<usize> = (0..rows).filter(|&i| rng.random_range(0..3) > 0).collect();
+            let nz: Vec<usize> = (0..rows).filter(|_| rng.random_range(0..3) > 0).collect();
             let mut got = vec![f64::NAN; cols];
             transpose_matvec_rows(&a, &nz, &x, &mut got);
             for (j, g) in got.iter().enumerate() {

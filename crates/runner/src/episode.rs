@@ -366,6 +366,10 @@ impl<'a> Sinks<'a> {
             }
             None => None,
         };
+        // an earlier attempt's agents belong to its result, not to this one
+        if let Some(agents) = outputs.agents.or(outputs.metrics) {
+            remove_saved_agents(agents);
+        }
         Ok(Self { outputs, metrics, events })
     }
 
@@ -437,6 +441,22 @@ impl<'a> Sinks<'a> {
             .encode(learner)
             .map_err(|e| crate::RunnerError::Agents { path: path.to_path_buf(), message: e.to_string() })?;
         crate::write_atomic(path, &bytes)
+    }
+}
+
+/// Remove the saved agents (`repeat_<r>.agents`, `repeat_<r>.episode_<k>.agents`) of the repeat
+/// whose agents or metrics file is `beside`: a repeat that starts again replaces its result, and
+/// agents of the replaced run would no longer belong to it.
+fn remove_saved_agents(beside: &std::path::Path) {
+    let Some(name) = beside.file_name().map(|n| n.to_string_lossy().into_owned()) else { return };
+    let Some(stem) = name.split('.').next().filter(|s| s.starts_with("repeat_")) else { return };
+    let Some(dir) = beside.parent() else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        if file.starts_with(&format!("{stem}.")) && file.ends_with(".agents") {
+            let _ = std::fs::remove_file(e.path());
+        }
     }
 }
 
@@ -675,6 +695,10 @@ fn drive(
     if let Some(point) = evaluate(&mut learner, 0, 0).map_err(failure)? {
         sinks.episode(MetricsLine::Evaluation(point))?;
     }
+    // without training, the agents are saved as built (before the test episodes, as always)
+    if let (Some(path), 0) = (outputs.agents, p.train_episodes) {
+        sinks.save(path, &learner, describe(0, 0))?;
+    }
     for k in 0..p.train_episodes + p.test_episodes {
         let mode = if k < p.train_episodes { Mode::Train } else { Mode::Test };
         let watch = (record == Some(k)).then_some(&mut frames);
@@ -705,9 +729,6 @@ fn drive(
         if record == Some(k) {
             break;
         }
-    }
-    if let (Some(path), 0) = (outputs.agents, p.train_episodes) {
-        sinks.save(path, &learner, describe(0, 0))?;
     }
     let result = RepeatResult {
         scenario: scenario.name.clone(),

@@ -54,16 +54,21 @@ fn environment(scenario: &Scenario) -> Result<Env, RunnerError> {
     })
 }
 
+/// A failure of loaded agents or of their environment, named by the agents' algorithm and repeat.
 fn failure(
-    path: &Path,
+    meta: &AgentsFile,
 ) -> impl Fn((Option<makrl_core::LearnerError>, Option<makrl_mpe::MpeError>)) -> RunnerError + '_ {
-    move |(l, e)| RunnerError::Agents {
-        path: path.to_path_buf(),
-        message: match (l, e) {
-            (Some(l), _) => format!("the agents failed: {l}"),
-            (None, Some(e)) => format!("the environment refused their step: {e}"),
-            (None, None) => "unknown failure".into(),
-        },
+    move |(l, e)| {
+        let (algorithm, repeat) = (format!("{} (saved agents)", meta.algorithm), meta.repeat);
+        match (l, e) {
+            (Some(source), _) => RunnerError::Learner { algorithm, repeat, source },
+            (None, Some(source)) => RunnerError::Env { algorithm, repeat, source },
+            (None, None) => RunnerError::Learner {
+                algorithm,
+                repeat,
+                source: makrl_core::LearnerError::Unsupported("unknown failure".into()),
+            },
+        }
     }
 }
 
@@ -82,7 +87,7 @@ pub fn evaluate_agents(
     let (meta, mut learners) = AgentsFile::load(agents, &env)?;
     env.reset(Some(seed));
     let records = (0..episodes)
-        .map(|_| run_episode(&mut env, &mut learners, Mode::Test, None).map_err(failure(agents)))
+        .map(|_| run_episode(&mut env, &mut learners, Mode::Test, None).map_err(failure(&meta)))
         .collect::<Result<Vec<_>, _>>()?;
     let n = env.num_agents();
     let per_agent = (0..n)
@@ -156,12 +161,12 @@ pub fn agents_episode_states(
     episode: usize,
 ) -> Result<(Env, Vec<WorldState>), RunnerError> {
     let mut env = environment(scenario)?;
-    let (_, mut learners) = AgentsFile::load(agents, &env)?;
+    let (meta, mut learners) = AgentsFile::load(agents, &env)?;
     env.reset(Some(seed));
     let mut frames = Vec::new();
     for k in 0..=episode {
         let watch = (k == episode).then_some(&mut frames);
-        run_episode(&mut env, &mut learners, Mode::Test, watch).map_err(failure(agents))?;
+        run_episode(&mut env, &mut learners, Mode::Test, watch).map_err(failure(&meta))?;
     }
     Ok((env, frames))
 }

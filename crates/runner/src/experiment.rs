@@ -398,7 +398,17 @@ pub fn run_experiments(
                     agents: opts.save_agents.then_some(agents.as_path()),
                     save_every: opts.save_every,
                 };
-                let result = run_repeat_with_outputs(scenario, algorithm, *repeat, &report, outputs)?;
+                let result = match run_repeat_with_outputs(scenario, algorithm, *repeat, &report, outputs) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        // a metrics, TensorBoard or agents file that cannot be written stops the
+                        // run like a result that cannot be written
+                        if matches!(e, RunnerError::Io { .. }) {
+                            write_failed.store(true, Ordering::Relaxed);
+                        }
+                        return Err(e);
+                    }
+                };
                 let json = serde_json::to_vec_pretty(&result).map_err(|e| RunnerError::Io {
                     path: path.clone(),
                     source: std::io::Error::other(e.to_string()),
@@ -452,25 +462,28 @@ pub fn run_experiments(
 pub fn collect_results(scenario: &Scenario, dirs: &[PathBuf], out: &Path) -> Result<Vec<RepeatResult>, RunnerError> {
     // everything is verified before anything is written: a failed merge leaves `out` as it was
     let found = gather_results(scenario, dirs)?;
+    // the repeats' metrics and saved agents go with them, read before anything is written
+    let mut extra = Vec::new();
+    for (r, _, source) in &found {
+        for companion in companions(source, r.repeat)? {
+            let bytes =
+                std::fs::read(&companion).map_err(|e| RunnerError::Io { path: companion.clone(), source: e })?;
+            extra.push((r.algorithm.clone(), companion, bytes));
+        }
+    }
     let mut results = Vec::with_capacity(found.len());
-    for (r, bytes, source) in found {
+    for (r, bytes, _) in found {
         let target = result_path(out, &scenario.name, &r.algorithm, r.repeat);
         if std::fs::read(&target).ok().as_deref() != Some(&bytes[..]) {
             write_atomic(&target, &bytes)?;
         }
-        // the repeat's metrics and saved agents go with it
-        for companion in companions(&source, r.repeat)? {
-            let name = companion.file_name().unwrap_or_default();
-            let target = target.with_file_name(name);
-            if target != companion {
-                let bytes =
-                    std::fs::read(&companion).map_err(|source| RunnerError::Io { path: companion.clone(), source })?;
-                if std::fs::read(&target).ok().as_deref() != Some(&bytes[..]) {
-                    write_atomic(&target, &bytes)?;
-                }
-            }
-        }
         results.push(r);
+    }
+    for (algorithm, companion, bytes) in extra {
+        let target = out.join(&scenario.name).join(algorithm).join(companion.file_name().unwrap_or_default());
+        if target != companion && std::fs::read(&target).ok().as_deref() != Some(&bytes[..]) {
+            write_atomic(&target, &bytes)?;
+        }
     }
     Ok(results)
 }

@@ -419,5 +419,11 @@ fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
     let env = Env::new(scenario(RUN).file.environment).unwrap();
     let (meta, _) = AgentsFile::load(&full.join("tiny/dqn/repeat_001.episode_00004.agents"), &env).unwrap();
     assert_eq!((meta.train_episodes, meta.repeat, meta.algorithm.as_str()), (4, 1, "dqn"));
+    // a repeat computed again replaces its result: the agents of the replaced run go
+    std::fs::remove_file(full.join("tiny/dqn/repeat_000.json")).unwrap();
+    makrl(&["run".as_ref(), toml.as_os_str(), "--out".as_ref(), &o(&full)]);
+    assert!(!full.join("tiny/dqn/repeat_000.agents").exists());
+    assert!(!full.join("tiny/dqn/repeat_000.episode_00004.agents").exists());
+    assert!(full.join("tiny/dqn/repeat_001.agents").exists(), "another repeat's agents stay");
     let _ = std::fs::remove_dir_all(dir);
 }

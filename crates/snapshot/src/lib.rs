@@ -189,6 +189,9 @@ pub fn read<M: DeserializeOwned, B: DeserializeOwned>(
     Ok((header.meta, state))
 }
 
+/// The most rows or columns a stored matrix may have.
+pub const MAX_MATRIX_SIDE: usize = 1 << 20;
+
 /// A matrix as snapshots store it: its shape and its entries in column-major order.
 #[derive(serde::Serialize, serde::Deserialize)]
 struct MatrixForm {
@@ -208,6 +211,13 @@ impl MatrixForm {
     }
 
     fn into_mat<E: serde::de::Error>(self) -> Result<faer::Mat<f64>, E> {
+        // each side bounded too: a 0 × 2⁶³ matrix has no entries but is no matrix a learner holds
+        if self.rows > MAX_MATRIX_SIDE || self.cols > MAX_MATRIX_SIDE {
+            return Err(E::custom(format!(
+                "a {} × {} matrix (at most {MAX_MATRIX_SIDE} rows and columns)",
+                self.rows, self.cols
+            )));
+        }
         if self.rows.checked_mul(self.cols) != Some(self.data.len()) {
             return Err(E::custom(format!("a {} × {} matrix with {} entries", self.rows, self.cols, self.data.len())));
         }
@@ -388,8 +398,10 @@ mod tests {
         let bytes = write("t", 1, &(), &BadHolder { _m: Bad { rows: 2, cols: 2, data: vec![1.0; 3] } }).unwrap();
         let err = read::<(), Holder>(&bytes, "t", 1).unwrap_err();
         assert!(matches!(&err, SnapshotError::Body(m) if m.contains("2 × 2 matrix with 3 entries")), "{err}");
-        let bytes = write("t", 1, &(), &BadHolder { _m: Bad { rows: usize::MAX, cols: 2, data: vec![] } }).unwrap();
-        assert!(matches!(read::<(), Holder>(&bytes, "t", 1), Err(SnapshotError::Body(_))));
+        for (rows, cols) in [(usize::MAX, 2), (usize::MAX, 0), (0, 1 << 40)] {
+            let bytes = write("t", 1, &(), &BadHolder { _m: Bad { rows, cols, data: vec![] } }).unwrap();
+            assert!(matches!(read::<(), Holder>(&bytes, "t", 1), Err(SnapshotError::Body(_))), "{rows} × {cols}");
+        }
         // a body of another type altogether
         let bytes = write("t", 1, &(), &vec![1u8, 2, 3]).unwrap();
         assert!(matches!(read::<(), Holder>(&bytes, "t", 1), Err(SnapshotError::Body(_))));

@@ -487,6 +487,14 @@ fn execute(command: Command) -> Result<(), Failure> {
         }
         Command::Render { scenario, episode, agents, seed, algorithm, repeat, out, quick, gif, size } => {
             let s = load(&scenario, quick)?;
+            if gif && size < 16 {
+                // refused before the episode is computed
+                return Err(RunnerError::Argument {
+                    argument: "--size".into(),
+                    message: format!("{size} pixels is too small (at least 16)"),
+                }
+                .into());
+            }
             let (env, frames, caption, episode) = match agents {
                 Some(agents) => {
                     let episode = episode.unwrap_or(0);
