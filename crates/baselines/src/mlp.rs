@@ -303,15 +303,17 @@ impl Adam {
             *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
         };
         for (k, layer) in net.layers.iter_mut().enumerate() {
+            // zipped slices, no index: the loop vectorises (square roots and divisions included)
             for j in 0..layer.w.ncols() {
                 let gw = g.w[k].col_as_slice(j);
                 let (mw, vw) = (self.m.w[k].col_as_slice_mut(j), self.v.w[k].col_as_slice_mut(j));
-                for (i, p) in layer.w.col_as_slice_mut(j).iter_mut().enumerate() {
-                    upd(p, gw[i], &mut mw[i], &mut vw[i]);
+                for (((p, &gi), m), v) in layer.w.col_as_slice_mut(j).iter_mut().zip(gw).zip(mw).zip(vw) {
+                    upd(p, gi, m, v);
                 }
             }
-            for (i, p) in layer.b.iter_mut().enumerate() {
-                upd(p, g.b[k][i], &mut self.m.b[k][i], &mut self.v.b[k][i]);
+            let (mb, vb) = (&mut self.m.b[k], &mut self.v.b[k]);
+            for (((p, &gi), m), v) in layer.b.iter_mut().zip(&g.b[k]).zip(mb.iter_mut()).zip(vb.iter_mut()) {
+                upd(p, gi, m, v);
             }
         }
     }
