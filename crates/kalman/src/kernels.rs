@@ -26,7 +26,7 @@ const LANES: usize = 8;
 
 /// out_j = Σ_{i ∈ rows} a_ij x_i for every column j of `a`, each sum over `rows` in their
 /// order from −0.0: bit for bit what `rows.iter().map(|&i| a[(i, j)] * x[i]).sum::<f64>()`
-/// gives (an ordered floating-point sum cannot be vectorised along i). [`LANES`] columns go at
+/// gives (an ordered floating-point sum cannot be vectorised along i). Eight columns go at
 /// once, each with its own accumulator, so that their chains overlap instead of each waiting ≈ 4
 /// cycles per entry for the one before.
 pub fn transpose_matvec_rows(a: &Mat<f64>, rows: &[usize], x: &[f64], out: &mut [f64]) {
@@ -53,7 +53,7 @@ pub fn transpose_matvec_rows(a: &Mat<f64>, rows: &[usize], x: &[f64], out: &mut 
 
 /// out_j = Σ_k a_{off+k, j} x_k for every column j of `a` (an x that is zero outside rows
 /// off..off + x.len()), each sum in ascending k from −0.0: bit for bit
-/// `a.col(j)[off..].iter().zip(x).map(|(a, b)| a * b).sum::<f64>()`, [`LANES`] columns at once
+/// `a.col(j)[off..].iter().zip(x).map(|(a, b)| a * b).sum::<f64>()`, eight columns at once
 /// as in [`transpose_matvec_rows`].
 pub fn transpose_matvec_block(a: &Mat<f64>, off: usize, x: &[f64], out: &mut [f64]) {
     debug_assert_eq!(a.ncols(), out.len());
