@@ -45,7 +45,7 @@ fn main() {
     let rate = steps as f64 / start.elapsed().as_secs_f64();
     println!(r#"{{"what": "single", "num_envs": 1, "threads": 1, "steps_per_s": {rate:.1}}}"#);
 
-    for num_envs in [64usize, 256, 512, 1024, 4096] {
+    for num_envs in [64usize, 128, 256, 512, 1024, 4096] {
         let config = EnvConfig::mpe2(scenario());
         let mut vec = match threads {
             Some(t) => VecEnv::with_threads(config, num_envs, t),

@@ -29,24 +29,32 @@
 //! assert!(vec.ended().iter().all(|e| *e)); // 25-step episodes: all ended and restarted
 //! ```
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
 
 use thiserror::Error;
 
 use crate::env::{ActionSpace, BoxAction, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError};
 
-/// Sub-environments per unit of work shared between threads (large enough that two threads
-/// rarely write the same cache line of the output buffers).
-const CHUNK: usize = 256;
+/// Shards of sub-environments are multiples of this many, so two threads never write the
+/// same cache line of an output buffer (16 bools, or 16 f32 rows of any length, span whole
+/// 64-byte lines only together; a multiple of 64 makes every boundary line-aligned).
+const SHARD_MULTIPLE: usize = 64;
 
-/// Fewest environments for which [`VecEnv::new`] uses more than one thread. Waking a
-/// parked worker costs about 70 µs on the 2-core machine of docs/benchmarks.md (a rayon
-/// `in_place_scope` with no work takes 26 µs, one splitting 2 × 25 µs of work 96 µs), so a
-/// batch must take well over 100 µs on one thread before a second one pays: measured there,
-/// 512 simple_spread environments step faster on one thread, 1024 on two
+/// Fewest environments for which [`VecEnv::new`] uses more than one thread. With the
+/// workers kept awake between batches and each thread keeping its own shard, two threads
+/// beat one from 128 simple_spread environments on (≈ 27 µs of work per batch) on the
+/// 2-core machine of docs/benchmarks.md; below that the hand-off costs more than it saves
 /// ([`VecEnv::with_threads`] chooses explicitly).
-pub const PARALLEL_MIN_ENVS: usize = 1024;
+pub const PARALLEL_MIN_ENVS: usize = 128;
+
+/// How long the workers of a multi-threaded [`VecEnv`] stay awake after a batch, spinning,
+/// unless [`VecEnv::set_keep_awake`] says otherwise. A parked worker takes about 70 µs to
+/// wake on the machine of docs/benchmarks.md, a quarter of a 1024-environment step; a loop
+/// that steps again within this window finds the workers awake. OpenMP runtimes do the same
+/// between parallel regions (libgomp's `GOMP_SPINCOUNT`, Intel's `KMP_BLOCKTIME`).
+pub const DEFAULT_KEEP_AWAKE: Duration = Duration::from_millis(1);
 
 /// Errors of [`VecEnv`].
 #[derive(Debug, Error, PartialEq)]
@@ -133,7 +141,48 @@ pub struct VecEnv {
     ended: Vec<bool>,
     started: bool,
     /// `threads − 1` workers that help the calling thread (none with one thread).
-    pool: Option<Arc<rayon::ThreadPool>>,
+    workers: Option<Arc<Workers>>,
+}
+
+/// The worker pool of a multi-threaded [`VecEnv`] and the signal that ends its keep-awake
+/// jobs.
+#[derive(Debug)]
+struct Workers {
+    pool: rayon::ThreadPool,
+    /// Counts batches; a keep-awake job returns as soon as a newer batch starts.
+    batch: Arc<AtomicU64>,
+    /// The keep-awake window in nanoseconds (0: workers park at once).
+    keep_awake_ns: AtomicU64,
+}
+
+impl Workers {
+    /// A new batch starts: keep-awake jobs of earlier batches return.
+    fn begin_batch(&self) {
+        self.batch.fetch_add(1, Ordering::AcqRel);
+    }
+
+    /// Keep every worker spinning until the next batch starts or the window passes.
+    fn keep_awake(&self) {
+        let window = Duration::from_nanos(self.keep_awake_ns.load(Ordering::Relaxed));
+        if window.is_zero() {
+            return;
+        }
+        let batch = Arc::clone(&self.batch);
+        let current = batch.load(Ordering::Acquire);
+        self.pool.spawn_broadcast(move |_| {
+            let start = Instant::now();
+            while batch.load(Ordering::Acquire) == current && start.elapsed() < window {
+                std::hint::spin_loop();
+            }
+        });
+    }
+}
+
+impl Drop for Workers {
+    fn drop(&mut self) {
+        // the spinning jobs return now instead of at the end of their window
+        self.begin_batch();
+    }
 }
 
 impl VecEnv {
@@ -151,13 +200,14 @@ impl VecEnv {
         if num_envs == 0 {
             return Err(VecEnvError::NoEnvironments);
         }
-        let pool = if threads > 1 {
+        let workers = if threads > 1 {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads - 1)
                 .thread_name(|i| format!("makrl-vec-env-{i}"))
                 .build()
                 .map_err(|e| VecEnvError::Threads(e.to_string()))?;
-            Some(Arc::new(pool))
+            let keep_awake_ns = AtomicU64::new(DEFAULT_KEEP_AWAKE.as_nanos() as u64);
+            Some(Arc::new(Workers { pool, batch: Arc::new(AtomicU64::new(0)), keep_awake_ns }))
         } else {
             None
         };
@@ -181,8 +231,24 @@ impl VecEnv {
             buffers,
             ended: vec![false; num_envs],
             started: false,
-            pool,
+            workers,
         })
+    }
+
+    /// How long the worker threads spin after a batch before they park
+    /// ([`DEFAULT_KEEP_AWAKE`]; zero parks them at once). Spinning spends the workers' cores
+    /// between calls; a loop that steps again within the window saves their wake-up.
+    /// Clones of this `VecEnv` share its workers and this setting.
+    pub fn set_keep_awake(&mut self, window: Duration) {
+        if let Some(w) = &self.workers {
+            let ns = u64::try_from(window.as_nanos()).unwrap_or(u64::MAX);
+            w.keep_awake_ns.store(ns, Ordering::Relaxed);
+        }
+    }
+
+    /// Number of threads that step the sub-environments (the caller's included).
+    pub fn threads(&self) -> usize {
+        self.workers.as_ref().map_or(1, |w| w.pool.current_num_threads() + 1)
     }
 
     /// Number of sub-environments.
@@ -300,48 +366,60 @@ impl VecEnv {
         rows
     }
 
-    /// Run `work` on every chunk of [`CHUNK`] sub-environments: the calling thread starts
-    /// at once and the pool's `threads − 1` workers join as they wake, each claiming the next
-    /// unclaimed chunk, so the wake-up latency of the pool overlaps useful work and no idle
-    /// worker competes with the caller for a core.
+    /// Run `work` on every shard of sub-environments: with `t` threads the environments are
+    /// split into `t` contiguous shards, and thread `i` always steps shard `i` (the caller
+    /// shard 0, pool worker `j` shard `j + 1`). A fixed assignment keeps each environment's
+    /// state in one core's cache from step to step; handing chunks to whichever thread is
+    /// free moved them between cores and cost more than it balanced (docs/benchmarks.md).
+    /// Afterwards the workers spin for the keep-awake window ([`VecEnv::set_keep_awake`]),
+    /// so the next batch needs no wake-up.
     fn for_each_block<F>(&mut self, work: F) -> Result<(), VecEnvError>
     where
         F: Fn(usize, &mut [Slot], &mut ChunkRows<'_>) -> Result<(), VecEnvError> + Sync,
     {
+        let threads = self.threads();
+        let shard = self.num_envs().div_ceil(threads).next_multiple_of(SHARD_MULTIPLE);
         let dims = &self.obs_dims;
-        let rows = Self::chunk_rows(&mut self.buffers, &mut self.ended, dims, CHUNK);
-        let chunks: Vec<Mutex<(usize, &mut [Slot], ChunkRows<'_>)>> = self
+        let rows = Self::chunk_rows(&mut self.buffers, &mut self.ended, dims, shard);
+        let shards: Vec<Mutex<(usize, &mut [Slot], ChunkRows<'_>)>> = self
             .slots
-            .chunks_mut(CHUNK)
+            .chunks_mut(shard)
             .zip(rows)
             .enumerate()
-            .map(|(b, (slots, rows))| Mutex::new((b * CHUNK, slots, rows)))
+            .map(|(b, (slots, rows))| Mutex::new((b * shard, slots, rows)))
             .collect();
-        let next = AtomicUsize::new(0);
         let failure: Mutex<Option<VecEnvError>> = Mutex::new(None);
-        let drain = || {
-            loop {
-                let c = next.fetch_add(1, Ordering::Relaxed);
-                let Some(cell) = chunks.get(c) else { break };
-                // each chunk is claimed once, so the lock is never contended
-                let mut guard = cell.lock().unwrap_or_else(PoisonError::into_inner);
-                let (first, slots, rows) = &mut *guard;
-                if let Err(e) = work(*first, slots, rows) {
-                    let mut f = failure.lock().unwrap_or_else(PoisonError::into_inner);
-                    if f.as_ref().is_none_or(|old| error_env(old) > error_env(&e)) {
-                        *f = Some(e);
-                    }
+        let finished = AtomicUsize::new(0);
+        let run = |i: usize| {
+            let _count = Finished(&finished);
+            let Some(cell) = shards.get(i) else { return };
+            // each shard belongs to one thread, so the lock is never contended
+            let mut guard = cell.lock().unwrap_or_else(PoisonError::into_inner);
+            let (first, slots, rows) = &mut *guard;
+            if let Err(e) = work(*first, slots, rows) {
+                let mut f = failure.lock().unwrap_or_else(PoisonError::into_inner);
+                if f.as_ref().is_none_or(|old| error_env(old) > error_env(&e)) {
+                    *f = Some(e);
                 }
             }
         };
-        match &self.pool {
-            Some(pool) if chunks.len() > 1 => pool.in_place_scope(|scope| {
-                for _ in 0..pool.current_num_threads().min(chunks.len() - 1) {
-                    scope.spawn(|_| drain());
-                }
-                drain();
-            }),
-            _ => drain(),
+        match &self.workers {
+            Some(workers) if shards.len() > 1 => {
+                workers.begin_batch();
+                let helpers = workers.pool.current_num_threads();
+                workers.pool.in_place_scope(|scope| {
+                    scope.spawn_broadcast(|_, ctx| run(ctx.index() + 1));
+                    run(0);
+                    // wait for the workers here, spinning: a caller outside the pool that
+                    // reaches the end of the scope first parks, and its wake-up costs as
+                    // much as a worker's
+                    while finished.load(Ordering::Acquire) < helpers + 1 {
+                        std::hint::spin_loop();
+                    }
+                });
+                workers.keep_awake();
+            }
+            _ => run(0),
         }
         match failure.into_inner().unwrap_or_else(PoisonError::into_inner) {
             Some(e) => Err(e),
@@ -474,6 +552,16 @@ impl VecEnv {
             }
             Ok(())
         })
+    }
+}
+
+/// Counts a thread's share of a batch as finished when dropped (also when the share panics,
+/// so the caller's wait ends).
+struct Finished<'a>(&'a AtomicUsize);
+
+impl Drop for Finished<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_add(1, Ordering::Release);
     }
 }
 

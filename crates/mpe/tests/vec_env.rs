@@ -1,7 +1,11 @@
 //! `VecEnv` equals N independent `Env`s step for step (auto-reset included), whatever the
 //! number of threads, and refuses bad action buffers without stepping anything.
 
-use makrl_mpe::{BoxAction, Env, EnvConfig, MpeAction, RewardVariant, Scenario, VecActions, VecEnv, VecEnvError};
+use std::time::Duration;
+
+use makrl_mpe::{
+    BoxAction, DEFAULT_KEEP_AWAKE, Env, EnvConfig, MpeAction, RewardVariant, Scenario, VecActions, VecEnv, VecEnvError,
+};
 use rand::{RngExt, SeedableRng};
 
 fn scenarios() -> Vec<(Scenario, bool)> {
@@ -48,10 +52,19 @@ fn draw_actions(rng: &mut rand_pcg::Pcg64Mcg, vec: &VecEnv, continuous: bool) ->
 }
 
 /// Run `vec` and independent environments side by side; return a digest of every buffer.
-fn run_side_by_side(scenario: &Scenario, continuous: bool, num_envs: usize, steps: usize, threads: usize) -> Vec<f64> {
+fn run_side_by_side(
+    scenario: &Scenario,
+    continuous: bool,
+    num_envs: usize,
+    steps: usize,
+    threads: usize,
+    keep_awake: Duration,
+) -> Vec<f64> {
     let mut config = EnvConfig::mpe2(scenario.clone());
     config.max_cycles = Some(13);
     let mut vec = VecEnv::with_threads(config.clone(), num_envs, threads).expect("vec env");
+    assert_eq!(vec.threads(), threads);
+    vec.set_keep_awake(keep_awake);
     let mut singles: Vec<Env> = (0..num_envs).map(|_| Env::new(config.clone()).expect("env")).collect();
     vec.reset(Some(100));
     for (k, e) in singles.iter_mut().enumerate() {
@@ -116,11 +129,16 @@ fn run_side_by_side(scenario: &Scenario, continuous: bool, num_envs: usize, step
 #[test]
 fn vec_env_equals_independent_envs_for_any_thread_count() {
     for (scenario, continuous) in scenarios() {
-        // 75 environments: two full chunks of 32 and a short one
-        let a = run_side_by_side(&scenario, continuous, 75, 30, 1);
-        let b = run_side_by_side(&scenario, continuous, 75, 30, 3);
-        assert_eq!(a.len(), b.len());
-        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "{scenario:?}: threads changed results");
+        // 150 environments on 3 threads: shards of 64, 64 and 22
+        let one = run_side_by_side(&scenario, continuous, 150, 30, 1, DEFAULT_KEEP_AWAKE);
+        let three = run_side_by_side(&scenario, continuous, 150, 30, 3, DEFAULT_KEEP_AWAKE);
+        // workers that park after every batch must give the same results
+        let parking = run_side_by_side(&scenario, continuous, 150, 30, 2, Duration::ZERO);
+        for other in [&three, &parking] {
+            assert_eq!(one.len(), other.len());
+            let same = one.iter().zip(other).all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(same, "{scenario:?}: threads changed results");
+        }
     }
 }
 

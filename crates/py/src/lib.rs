@@ -234,16 +234,25 @@ struct PyVecEnv {
 
 #[pymethods]
 impl PyVecEnv {
-    /// `VecEnv(scenario_json, max_cycles, num_envs, threads=None)`.
+    /// `VecEnv(scenario_json, max_cycles, num_envs, threads=None, keep_awake_us=None)`.
     #[new]
-    #[pyo3(signature = (scenario_json, max_cycles, num_envs, threads=None))]
-    fn new(scenario_json: &str, max_cycles: usize, num_envs: usize, threads: Option<usize>) -> PyResult<Self> {
+    #[pyo3(signature = (scenario_json, max_cycles, num_envs, threads=None, keep_awake_us=None))]
+    fn new(
+        scenario_json: &str,
+        max_cycles: usize,
+        num_envs: usize,
+        threads: Option<usize>,
+        keep_awake_us: Option<u64>,
+    ) -> PyResult<Self> {
         let config = config(scenario_json, max_cycles)?;
-        let vec = match threads {
+        let mut vec = match threads {
             Some(t) => VecEnv::with_threads(config, num_envs, t.max(1)),
             None => VecEnv::new(config, num_envs),
         }
         .map_err(value_error)?;
+        if let Some(us) = keep_awake_us {
+            vec.set_keep_awake(std::time::Duration::from_micros(us));
+        }
         let n = vec.num_agents();
         Ok(Self { vec, discrete: vec![Vec::new(); n], continuous: vec![Vec::new(); n] })
     }

@@ -20,16 +20,26 @@ class VectorEnv:
     ``seed + k``; an environment whose episode ends is reset at once (same-step auto-reset),
     its last observations reported in ``infos["final_observation"]`` (present in the steps where
     some episode ended) and the rows in ``infos["_final_observation"]``.
+
+    ``threads`` defaults to all cores from 128 environments on (one thread below).
+    Each thread keeps its own share of the environments. After a step the helper threads
+    spin for ``keep_awake_us`` microseconds (default 1000) before they sleep, so a loop that
+    steps again sooner does not wait for them to wake; ``keep_awake_us=0`` lets them sleep
+    at once, leaving the cores to other work between steps.
     """
 
     def __init__(self, name: str, num_envs: int, seed: int | None = 0, max_cycles: int = 25,
-                 continuous_actions: bool = False, threads: int | None = None, **kwargs: Any) -> None:
+                 continuous_actions: bool = False, threads: int | None = None, keep_awake_us: int | None = None,
+                 **kwargs: Any) -> None:
         if name not in MODULES:
             raise ValueError(f"unknown scenario {name!r}; one of {sorted(MODULES)}")
         self.name = name
         self.num_envs = int(num_envs)
         self.continuous_actions = continuous_actions
-        self._native = _native.VecEnv(json.dumps(MODULES[name](**kwargs)), max_cycles, self.num_envs, threads)
+        if keep_awake_us is not None and int(keep_awake_us) < 0:
+            raise ValueError(f"keep_awake_us must be >= 0, got {keep_awake_us}")
+        self._native = _native.VecEnv(json.dumps(MODULES[name](**kwargs)), max_cycles, self.num_envs, threads,
+                                      None if keep_awake_us is None else int(keep_awake_us))
         self.agents = list(self._native.agent_names())
         dims = self._native.obs_dims()
         sizes = self._native.action_sizes()
