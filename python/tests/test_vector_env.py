@@ -8,11 +8,12 @@ from makrl.mpe import simple_spread_v3, simple_world_comm_v3
 
 
 @pytest.mark.parametrize("continuous", [False, True])
-@pytest.mark.parametrize("threads", [1, 2])
-def test_vector_env_equals_single_envs(continuous, threads):
-    B = 7
+@pytest.mark.parametrize("threads, keep_awake_us", [(1, None), (2, None), (2, 0)])
+def test_vector_env_equals_single_envs(continuous, threads, keep_awake_us):
+    # 70 environments: on two threads, shards of 64 and 6
+    B = 70
     vec = makrl.mpe.vector_env("simple_world_comm_v3", num_envs=B, seed=5, max_cycles=10,
-                               continuous_actions=continuous, threads=threads)
+                               continuous_actions=continuous, threads=threads, keep_awake_us=keep_awake_us)
     singles = [simple_world_comm_v3.parallel_env(max_cycles=10, continuous_actions=continuous) for _ in range(B)]
     obs, _ = vec.reset()
     for k, e in enumerate(singles):
@@ -49,4 +50,6 @@ def test_vector_env_shapes_and_errors():
         vec.step({a: np.full(16, 7) for a in vec.agents})
     with pytest.raises(ValueError):
         makrl.mpe.vector_env("no_such_env", num_envs=2)
+    with pytest.raises(ValueError, match="keep_awake_us"):
+        makrl.mpe.vector_env("simple_spread_v3", num_envs=2, keep_awake_us=-1)
     assert simple_spread_v3.parallel_env().metadata["name"] == "simple_spread_v3"

@@ -367,8 +367,8 @@ impl<'a> Sinks<'a> {
             None => None,
         };
         // an earlier attempt's agents belong to its result, not to this one
-        if let Some(agents) = outputs.agents.or(outputs.metrics) {
-            remove_saved_agents(agents);
+        if let Some(beside) = outputs.agents.or(outputs.metrics) {
+            remove_saved_agents(beside);
         }
         Ok(Self { outputs, metrics, events })
     }
@@ -578,7 +578,8 @@ pub fn render_episode_gif(
     frames_gif(&env, &frames, size)
 }
 
-fn check_gif_size(size: u16) -> Result<(), crate::RunnerError> {
+/// Refuse a GIF side below 16 pixels (an `--size` argument error).
+pub fn check_gif_size(size: u16) -> Result<(), crate::RunnerError> {
     if size < 16 {
         return Err(crate::RunnerError::Argument {
             argument: "--size".into(),

@@ -487,53 +487,58 @@ fn execute(command: Command) -> Result<(), Failure> {
         }
         Command::Render { scenario, episode, agents, seed, algorithm, repeat, out, quick, gif, size } => {
             let s = load(&scenario, quick)?;
-            if gif && size < 16 {
+            if gif {
                 // refused before the episode is computed
-                return Err(RunnerError::Argument {
-                    argument: "--size".into(),
-                    message: format!("{size} pixels is too small (at least 16)"),
-                }
-                .into());
+                makrl_runner::check_gif_size(size)?;
             }
-            let (env, frames, caption, episode) = match agents {
-                Some(agents) => {
-                    let episode = episode.unwrap_or(0);
-                    let (env, frames) = makrl_runner::agents_episode_states(&s, &agents, seed, episode)?;
-                    let caption = format!(
-                        "{} · {} · greedy episode {episode} from seed {seed}",
-                        s.name,
-                        agents.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
-                    );
-                    (env, frames, caption, episode)
-                }
-                None => {
-                    let episode = episode.ok_or_else(|| RunnerError::Argument {
+            let episode = match (&agents, episode) {
+                (Some(_), e) => e.unwrap_or(0),
+                (None, Some(e)) => e,
+                (None, None) => {
+                    return Err(RunnerError::Argument {
                         argument: "--episode".into(),
                         message: "name the episode to render (or render saved agents with --agents)".into(),
-                    })?;
+                    }
+                    .into());
+                }
+            };
+            enum Drawn {
+                Gif(Vec<u8>),
+                Svg(Vec<String>),
+            }
+            let drawn = match agents {
+                Some(agents) => {
+                    let (env, frames) = makrl_runner::agents_episode_states(&s, &agents, seed, episode)?;
+                    if gif {
+                        Drawn::Gif(makrl_runner::frames_gif(&env, &frames, size)?)
+                    } else {
+                        let file = agents.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                        let caption = format!("{} · {file} · greedy episode {episode} from seed {seed}", s.name);
+                        Drawn::Svg(makrl_runner::frames_svg(&env, &frames, &caption))
+                    }
+                }
+                None => {
                     let algorithm = match algorithm {
                         Some(a) => a,
                         None => s.file.algorithms.keys().next().cloned().unwrap_or_default(),
                     };
                     let repeat = repeat.unwrap_or(0);
-                    let (env, frames) = makrl_runner::episode_states(&s, &algorithm, repeat, episode)?;
-                    let phase = if episode < s.file.protocol.train_episodes { "training" } else { "test" };
-                    (
-                        env,
-                        frames,
-                        format!("{} · {algorithm} · repeat {repeat} · {phase} episode {episode}", s.name),
-                        episode,
-                    )
+                    if gif {
+                        Drawn::Gif(makrl_runner::render_episode_gif(&s, &algorithm, repeat, episode, size)?)
+                    } else {
+                        Drawn::Svg(makrl_runner::render_episode(&s, &algorithm, repeat, episode)?)
+                    }
                 }
             };
-            if gif {
-                let bytes = makrl_runner::frames_gif(&env, &frames, size)?;
-                let path = out.join(format!("episode_{episode}.gif"));
-                write_atomic(&path, &bytes)?;
-                reporter.log(&format!("wrote {} ({} bytes)", path.display(), bytes.len()));
-                return Ok(());
-            }
-            let svgs = makrl_runner::frames_svg(&env, &frames, &caption);
+            let svgs = match drawn {
+                Drawn::Gif(bytes) => {
+                    let path = out.join(format!("episode_{episode}.gif"));
+                    write_atomic(&path, &bytes)?;
+                    reporter.log(&format!("wrote {} ({} bytes)", path.display(), bytes.len()));
+                    return Ok(());
+                }
+                Drawn::Svg(svgs) => svgs,
+            };
             for (k, svg) in svgs.iter().enumerate() {
                 write_atomic(&out.join(format!("frame_{k:04}.svg")), svg.as_bytes())?;
             }
