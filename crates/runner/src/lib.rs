@@ -29,10 +29,9 @@ pub use algorithms::{
 };
 pub use config::{Protocol, Scenario, ScenarioFile};
 pub use episode::{
-    EpisodeRecord, EvalPoint, MetricsLine, RepeatOutputs, RepeatResult, check_gif_size, checkpoint_path, episode_states,
-    frames_gif,
-    frames_svg, render_episode, render_episode_gif, run_episode, run_repeat, run_repeat_observed,
-    run_repeat_with_outputs,
+    EpisodeRecord, EvalPoint, MetricsLine, RepeatOutputs, RepeatResult, check_gif_size, checkpoint_path,
+    episode_states, frames_gif, frames_svg, render_episode, render_episode_gif, run_episode, run_repeat,
+    run_repeat_observed, run_repeat_with_outputs,
 };
 pub use evaluate::{AgentStats, AgentsEvaluation, agents_episode_states, evaluate_agents};
 pub use experiment::{
