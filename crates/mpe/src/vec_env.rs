@@ -37,9 +37,11 @@ use thiserror::Error;
 
 use crate::env::{ActionSpace, BoxAction, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError};
 
-/// Shards of sub-environments are multiples of this many, so two threads never write the
-/// same cache line of an output buffer (16 bools, or 16 f32 rows of any length, span whole
-/// 64-byte lines only together; a multiple of 64 makes every boundary line-aligned).
+/// Shards of sub-environments are multiples of this many, so shard boundaries fall on whole
+/// 64-byte lines of every output buffer counted from its start (rows of f32 observations, f64
+/// rewards, bool flags): two threads share at most the one line a buffer's unaligned start
+/// shifts across each boundary. Smaller shards gained nothing: below 128 environments the
+/// hand-off costs more than a second thread saves.
 const SHARD_MULTIPLE: usize = 64;
 
 /// Fewest environments for which [`VecEnv::new`] uses more than one thread. With the
