@@ -5,7 +5,7 @@
 
 use faer::Mat;
 
-use crate::mlp::{Adam, Cache, Grads, Mlp, mse};
+use crate::mlp::{Adam, Backprop, Cache, Grads, Mlp, mse};
 
 /// Layer sizes `[input, hidden…, output]`.
 pub(crate) fn layer_sizes(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
@@ -26,8 +26,8 @@ pub(crate) struct ActorCritic {
     critic_opt: Adam,
     actor_grads: Grads,
     critic_grads: Grads,
-    /// the critic's parameter gradients of the actor step, which are not applied
-    critic_scratch: Grads,
+    #[serde(skip)]
+    backprop: Backprop,
 }
 
 impl ActorCritic {
@@ -40,7 +40,7 @@ impl ActorCritic {
             critic_opt: Adam::new(&critic, critic_lr),
             actor_grads: Grads::zeros_like(&actor),
             critic_grads: Grads::zeros_like(&critic),
-            critic_scratch: Grads::zeros_like(&critic),
+            backprop: Backprop::default(),
             actor,
             critic,
         }
@@ -51,7 +51,7 @@ impl ActorCritic {
     pub fn critic_step(&mut self, x: &Mat<f64>, y: &Mat<f64>, grad_clip: Option<f64>, cache: &mut Cache) -> f64 {
         self.critic.forward(x, cache);
         let (loss, g) = mse(cache.output(), y);
-        self.critic.backward(cache, &g, &mut self.critic_grads);
+        self.critic.backward_into(cache, &g, Some(&mut self.critic_grads), &mut self.backprop, false);
         if let Some(c) = grad_clip {
             self.critic_grads.clip_norm(c);
         }
@@ -78,11 +78,13 @@ impl ActorCritic {
         self.critic.forward(xa, cache);
         let actor_loss = -(0..b).map(|j| cache.output()[(0, j)]).sum::<f64>() / b as f64;
         let dq = Mat::from_fn(1, b, |_, _| -1.0 / b as f64);
-        let d_in = self.critic.backward(cache, &dq, &mut self.critic_scratch);
+        // ∂(−mean Q)/∂(critic input) alone: the critic's own parameter gradients are not needed
+        self.critic.backward_into(cache, &dq, None, &mut self.backprop, true);
+        let d_in = self.backprop.input_gradient();
         let off = action_rows.start;
         let mut d_out = Mat::from_fn(action_rows.len(), b, |r, c| d_in[(off + r, c)]);
         to_actor_output(&mut d_out);
-        self.actor.backward(actor_cache, &d_out, &mut self.actor_grads);
+        self.actor.backward_into(actor_cache, &d_out, Some(&mut self.actor_grads), &mut self.backprop, false);
         if let Some(c) = grad_clip {
             self.actor_grads.clip_norm(c);
         }

@@ -115,6 +115,10 @@ pub struct Ddpg {
     steps: usize,
     cache: Cache,
     cache2: Cache,
+    /// Scratch of the batch-of-one passes of `policy` and `q_value`, apart from the training
+    /// batch's, so neither reshapes the other's matrices every step.
+    #[serde(skip)]
+    act_cache: Cache,
 }
 
 impl Ddpg {
@@ -150,22 +154,25 @@ impl Ddpg {
             steps: 0,
             cache: Cache::default(),
             cache2: Cache::default(),
+            act_cache: Cache::default(),
             params,
         })
     }
 
     /// The deterministic action μ(s) (scaled by the bound).
     pub fn policy(&mut self, s: &[f64]) -> Vec<f64> {
-        let x = Mat::from_fn(s.len(), 1, |i, _| s[i]);
-        self.nets.actor.forward(&x, &mut self.cache);
-        (0..self.act_dim).map(|k| self.bound * self.cache.output()[(k, 0)]).collect()
+        self.act_cache.input_mut(s.len(), 1).col_as_slice_mut(0).copy_from_slice(s);
+        self.nets.actor.forward_cached(&mut self.act_cache);
+        self.act_cache.output().col_as_slice(0).iter().map(|y| self.bound * y).collect()
     }
 
     /// Q(s, a) of the online critic.
     pub fn q_value(&mut self, s: &[f64], a: &[f64]) -> f64 {
-        let x = Mat::from_fn(s.len() + a.len(), 1, |i, _| if i < s.len() { s[i] } else { a[i - s.len()] });
-        self.nets.critic.forward(&x, &mut self.cache);
-        self.cache.output()[(0, 0)]
+        let x = self.act_cache.input_mut(s.len() + a.len(), 1).col_as_slice_mut(0);
+        x[..s.len()].copy_from_slice(s);
+        x[s.len()..].copy_from_slice(a);
+        self.nets.critic.forward_cached(&mut self.act_cache);
+        self.act_cache.output()[(0, 0)]
     }
 
     /// One critic and one actor update; returns (critic MSE, actor loss −mean Q).

@@ -8,7 +8,7 @@ use makrl_core::{
 };
 use rand::RngExt;
 
-use crate::mlp::{Activation, Adam, Cache, Grads, Mlp, huber, mse};
+use crate::mlp::{Activation, Adam, Backprop, Cache, Grads, Mlp, huber, mse};
 use crate::replay::{Replay, check_hidden, check_replay};
 
 /// The TD loss.
@@ -121,6 +121,12 @@ pub struct Dqn {
     cache: Cache,
     target_cache: Cache,
     grads: Grads,
+    /// Scratch of the batch-of-one forward passes that choose actions (kept apart from the
+    /// training batch's, so neither reshapes the other's matrices every step).
+    #[serde(skip)]
+    act_cache: Cache,
+    #[serde(skip)]
+    backprop: Backprop,
 }
 
 impl Dqn {
@@ -141,6 +147,8 @@ impl Dqn {
             steps: 0,
             cache: Cache::default(),
             target_cache: Cache::default(),
+            act_cache: Cache::default(),
+            backprop: Backprop::default(),
             n_actions,
             q,
             params,
@@ -149,9 +157,9 @@ impl Dqn {
 
     /// Q(s, ·) of the online network.
     pub fn q_values(&mut self, s: &[f64]) -> Vec<f64> {
-        let x = Mat::from_fn(s.len(), 1, |i, _| s[i]);
-        self.q.forward(&x, &mut self.cache);
-        (0..self.n_actions).map(|a| self.cache.output()[(a, 0)]).collect()
+        self.act_cache.input_mut(s.len(), 1).col_as_slice_mut(0).copy_from_slice(s);
+        self.q.forward_cached(&mut self.act_cache);
+        self.act_cache.output().col_as_slice(0).to_vec()
     }
 
     fn greedy_action(&mut self, s: &[f64]) -> usize {
@@ -171,10 +179,14 @@ impl Dqn {
         let idx = self.replay.sample(p.batch_size, &mut self.rng);
         let d = self.replay.obs(0).len();
         let b = idx.len();
-        let x = Mat::from_fn(d, b, |i, j| self.replay.obs(idx[j])[i]);
-        let xn = Mat::from_fn(d, b, |i, j| self.replay.next_obs(idx[j])[i]);
-        self.target.forward(&xn, &mut self.target_cache);
-        self.q.forward(&x, &mut self.cache);
+        // the batch is gathered straight into the networks' input matrices
+        let (x, xn) = (self.cache.input_mut(d, b), self.target_cache.input_mut(d, b));
+        for (j, &e) in idx.iter().enumerate() {
+            x.col_as_slice_mut(j).copy_from_slice(self.replay.obs(e));
+            xn.col_as_slice_mut(j).copy_from_slice(self.replay.next_obs(e));
+        }
+        self.target.forward_cached(&mut self.target_cache);
+        self.q.forward_cached(&mut self.cache);
         let qn = self.target_cache.output();
         let pred = self.cache.output();
         // only the taken action's output receives gradient
@@ -197,7 +209,7 @@ impl Dqn {
             let a = self.replay.action(idx[j])[0] as usize;
             d_out[(a, j)] = g[(0, j)];
         }
-        self.q.backward(&self.cache, &d_out, &mut self.grads);
+        self.q.backward_into(&self.cache, &d_out, Some(&mut self.grads), &mut self.backprop, false);
         if let Some(c) = p.grad_clip {
             self.grads.clip_norm(c);
         }

@@ -18,33 +18,6 @@ pub enum Activation {
     Tanh,
 }
 
-impl Activation {
-    #[inline]
-    fn apply(self, z: f64) -> f64 {
-        match self {
-            Activation::Identity => z,
-            Activation::Relu => z.max(0.0),
-            Activation::Tanh => z.tanh(),
-        }
-    }
-
-    /// f′ expressed through the output y = f(z) (and z for ReLU).
-    #[inline]
-    fn derivative(self, z: f64, y: f64) -> f64 {
-        match self {
-            Activation::Identity => 1.0,
-            Activation::Relu => {
-                if z > 0.0 {
-                    1.0
-                } else {
-                    0.0
-                }
-            }
-            Activation::Tanh => 1.0 - y * y,
-        }
-    }
-}
-
 /// One dense layer y = f(W x + b).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Layer {
@@ -78,6 +51,56 @@ impl Cache {
     /// The network output of the last forward pass (`out_dim × batch`).
     pub fn output(&self) -> &Mat<f64> {
         self.out.last().unwrap_or(&self.input)
+    }
+}
+
+impl Cache {
+    /// The input batch matrix, shaped `rows × cols`, for [`Mlp::forward_cached`] to read
+    /// (its entries are left as they were when the shape already fits).
+    pub fn input_mut(&mut self, rows: usize, cols: usize) -> &mut Mat<f64> {
+        resize(&mut self.input, rows, cols);
+        &mut self.input
+    }
+}
+
+/// Scratch of a backward pass: the δ being propagated and the next one.
+#[derive(Clone, Debug)]
+pub struct Backprop {
+    delta: Mat<f64>,
+    next: Mat<f64>,
+}
+
+impl Default for Backprop {
+    fn default() -> Self {
+        Self { delta: Mat::zeros(0, 0), next: Mat::zeros(0, 0) }
+    }
+}
+
+impl Backprop {
+    /// ∂ℒ/∂input of the last [`Mlp::backward_into`] called with `input_gradient`
+    /// (`in_dim × batch`).
+    pub fn input_gradient(&self) -> &Mat<f64> {
+        &self.delta
+    }
+
+    fn take_input_gradient(self) -> Mat<f64> {
+        self.delta
+    }
+}
+
+/// Give `m` the shape `rows × cols` (fresh zeros when the shape changes).
+fn resize(m: &mut Mat<f64>, rows: usize, cols: usize) {
+    if m.nrows() != rows || m.ncols() != cols {
+        *m = Mat::zeros(rows, cols);
+    }
+}
+
+/// `z ← z + b` entry by entry, then `y = f(z)`.
+#[inline(always)]
+fn add_bias_then(z: &mut [f64], y: &mut [f64], b: &[f64], f: impl Fn(f64) -> f64) {
+    for ((zi, yi), bi) in z.iter_mut().zip(y.iter_mut()).zip(b) {
+        *zi += bi;
+        *yi = f(*zi);
     }
 }
 
@@ -184,30 +207,33 @@ impl Mlp {
 
     /// Forward pass of a batch `x` (`in_dim × batch`); the output is `cache.output()`.
     pub fn forward(&self, x: &Mat<f64>, cache: &mut Cache) {
-        let n = self.layers.len();
         cache.input.clone_from(x);
+        self.forward_cached(cache);
+    }
+
+    /// Forward pass of the batch already in the cache ([`Cache::input_mut`]), which saves
+    /// the copy [`Mlp::forward`] makes.
+    pub fn forward_cached(&self, cache: &mut Cache) {
+        let n = self.layers.len();
+        let batch = cache.input.ncols();
         cache.pre.resize(n, Mat::zeros(0, 0));
         cache.out.resize(n, Mat::zeros(0, 0));
         for (k, layer) in self.layers.iter().enumerate() {
-            let batch = x.ncols();
             let (prev, rest) = cache.out.split_at_mut(k);
             let input = if k == 0 { &cache.input } else { &prev[k - 1] };
             let z = &mut cache.pre[k];
-            if z.nrows() != layer.w.nrows() || z.ncols() != batch {
-                *z = Mat::zeros(layer.w.nrows(), batch);
-            }
+            resize(z, layer.w.nrows(), batch);
             faer::linalg::matmul::matmul(z.as_mut(), Accum::Replace, layer.w.as_ref(), input.as_ref(), 1.0, Par::Seq);
             let y = &mut rest[0];
-            if y.nrows() != layer.w.nrows() || y.ncols() != batch {
-                *y = Mat::zeros(layer.w.nrows(), batch);
-            }
+            resize(y, layer.w.nrows(), batch);
+            // z ← z + b, then y = f(z); the activation is matched once per column, not per
+            // entry, so the loops vectorise
             for j in 0..batch {
-                let zc = z.col_as_slice_mut(j);
-                for (zi, bi) in zc.iter_mut().zip(&layer.b) {
-                    *zi += bi;
-                }
-                for (yi, zi) in y.col_as_slice_mut(j).iter_mut().zip(zc.iter()) {
-                    *yi = layer.act.apply(*zi);
+                let (zc, yc) = (z.col_as_slice_mut(j), y.col_as_slice_mut(j));
+                match layer.act {
+                    Activation::Identity => add_bias_then(zc, yc, &layer.b, |v| v),
+                    Activation::Relu => add_bias_then(zc, yc, &layer.b, |v| v.max(0.0)),
+                    Activation::Tanh => add_bias_then(zc, yc, &layer.b, f64::tanh),
                 }
             }
         }
@@ -216,41 +242,79 @@ impl Mlp {
     /// Backward pass: given ∂ℒ/∂output (`out_dim × batch`) for the batch of the last
     /// `forward`, write the parameter gradients into `grads` and return ∂ℒ/∂input.
     pub fn backward(&self, cache: &Cache, d_out: &Mat<f64>, grads: &mut Grads) -> Mat<f64> {
-        let mut delta = d_out.clone();
+        let mut scratch = Backprop::default();
+        self.backward_into(cache, d_out, Some(grads), &mut scratch, true);
+        scratch.take_input_gradient()
+    }
+
+    /// [`Mlp::backward`] with its intermediate δ's in `scratch` (no allocation once the
+    /// scratch has the shapes). The parameter gradients go into `grads` (with `None` they
+    /// are not computed: a pass for ∂ℒ/∂input alone). With `input_gradient` the result
+    /// ∂ℒ/∂input is left in [`Backprop::input_gradient`]; without, the first layer's product
+    /// Wᵀδ is skipped.
+    pub fn backward_into(
+        &self,
+        cache: &Cache,
+        d_out: &Mat<f64>,
+        mut grads: Option<&mut Grads>,
+        scratch: &mut Backprop,
+        input_gradient: bool,
+    ) {
+        let Backprop { delta, next } = scratch;
+        delta.clone_from(d_out);
         for k in (0..self.layers.len()).rev() {
             let layer = &self.layers[k];
             let (z, y) = (&cache.pre[k], &cache.out[k]);
-            // δ ← δ ⊙ f′(z)
+            // δ ← δ ⊙ f′(z) (f′ = 1 leaves δ as it is)
             for j in 0..delta.ncols() {
-                let (zc, yc) = (z.col_as_slice(j), y.col_as_slice(j));
-                for (i, d) in delta.col_as_slice_mut(j).iter_mut().enumerate() {
-                    *d *= layer.act.derivative(zc[i], yc[i]);
+                let (zc, yc, dc) = (z.col_as_slice(j), y.col_as_slice(j), delta.col_as_slice_mut(j));
+                match layer.act {
+                    Activation::Identity => {}
+                    Activation::Relu => {
+                        for (d, &zi) in dc.iter_mut().zip(zc) {
+                            *d *= if zi > 0.0 { 1.0 } else { 0.0 };
+                        }
+                    }
+                    Activation::Tanh => {
+                        for (d, &yi) in dc.iter_mut().zip(yc) {
+                            *d *= 1.0 - yi * yi;
+                        }
+                    }
                 }
             }
-            let input = if k == 0 { &cache.input } else { &cache.out[k - 1] };
-            faer::linalg::matmul::matmul(
-                grads.w[k].as_mut(),
-                Accum::Replace,
-                delta.as_ref(),
-                input.transpose(),
-                1.0,
-                Par::Seq,
-            );
-            for (i, g) in grads.b[k].iter_mut().enumerate() {
-                *g = (0..delta.ncols()).map(|j| delta[(i, j)]).sum();
+            if let Some(grads) = grads.as_deref_mut() {
+                let input = if k == 0 { &cache.input } else { &cache.out[k - 1] };
+                faer::linalg::matmul::matmul(
+                    grads.w[k].as_mut(),
+                    Accum::Replace,
+                    delta.as_ref(),
+                    input.transpose(),
+                    1.0,
+                    Par::Seq,
+                );
+                // ∂ℒ/∂b_i = Σ_j δ_ij, summed over j in order from −0.0, as `Iterator::sum` does
+                let gb = &mut grads.b[k];
+                gb.fill(-0.0);
+                for j in 0..delta.ncols() {
+                    for (g, &d) in gb.iter_mut().zip(delta.col_as_slice(j)) {
+                        *g += d;
+                    }
+                }
             }
-            let mut d_in = Mat::<f64>::zeros(layer.w.ncols(), delta.ncols());
+            if k == 0 && !input_gradient {
+                break;
+            }
+            resize(next, layer.w.ncols(), delta.ncols());
             faer::linalg::matmul::matmul(
-                d_in.as_mut(),
+                next.as_mut(),
                 Accum::Replace,
                 layer.w.transpose(),
                 delta.as_ref(),
                 1.0,
                 Par::Seq,
             );
-            delta = d_in;
+            std::mem::swap(delta, next);
         }
-        delta
     }
 
     /// θ_target ← τ θ + (1 − τ) θ_target (soft target update).

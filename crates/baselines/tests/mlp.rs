@@ -1,7 +1,9 @@
 //! The MLP's gradients against central finite differences; Adam on a convex problem.
 
 use faer::Mat;
-use makrl_baselines::mlp::{Activation, Adam, Cache, Grads, Mlp, huber, mse, softmax_backward, softmax_columns};
+use makrl_baselines::mlp::{
+    Activation, Adam, Backprop, Cache, Grads, Mlp, huber, mse, softmax_backward, softmax_columns,
+};
 use rand::{RngExt, SeedableRng};
 
 fn rng(seed: u64) -> rand_pcg::Pcg64 {
@@ -62,6 +64,45 @@ fn every_gradient_matches_finite_differences() {
             }
         }
         assert!(worst < 1e-5, "seed {seed} ({hidden:?}/{out:?}, huber {use_huber}): relative error {worst:e}");
+    }
+}
+
+/// The bits of every entry of a matrix.
+fn bits(m: &Mat<f64>) -> Vec<u64> {
+    (0..m.ncols()).flat_map(|j| m.col_as_slice(j).iter().map(|v| v.to_bits()).collect::<Vec<_>>()).collect()
+}
+
+#[test]
+fn partial_backward_passes_give_the_full_passes_bits() {
+    let mut r = rng(7);
+    let net = Mlp::new(&[5, 8, 6, 2], Activation::Relu, Activation::Tanh, &mut r);
+    let mut scratch = Backprop::default();
+    // the same scratch across batch sizes: its matrices change shape between calls
+    for batch in [9, 1, 33] {
+        let x = Mat::from_fn(5, batch, |_, _| r.random_range(-1.0..1.0));
+        let y = Mat::from_fn(2, batch, |_, _| r.random_range(-1.0..1.0));
+        let (mut full, mut cached) = (Cache::default(), Cache::default());
+        net.forward(&x, &mut full);
+        cached.input_mut(5, batch).copy_from(&x);
+        net.forward_cached(&mut cached);
+        assert_eq!(bits(full.output()), bits(cached.output()));
+        let (_, d_out) = mse(full.output(), &y);
+        let mut g = Grads::zeros_like(&net);
+        let d_in = net.backward(&full, &d_out, &mut g);
+        // the input gradient alone
+        net.backward_into(&full, &d_out, None, &mut scratch, true);
+        assert_eq!(bits(scratch.input_gradient()), bits(&d_in), "batch {batch}");
+        // the parameter gradients alone
+        let mut g2 = Grads::zeros_like(&net);
+        net.backward_into(&full, &d_out, Some(&mut g2), &mut scratch, false);
+        for k in 0..net.layers.len() {
+            assert_eq!(bits(&g2.w[k]), bits(&g.w[k]), "batch {batch}, layer {k}");
+            let (a, b): (Vec<u64>, Vec<u64>) =
+                (g2.b[k].iter().map(|v| v.to_bits()).collect(), g.b[k].iter().map(|v| v.to_bits()).collect());
+            assert_eq!(a, b, "batch {batch}, layer {k}");
+            // ∂ℒ/∂b is the row sum of δ: never the zero it started from unless δ is
+            assert!(g.b[k].iter().any(|v| *v != 0.0));
+        }
     }
 }
 

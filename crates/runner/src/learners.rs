@@ -147,8 +147,9 @@ pub struct AgentsFile {
 pub const AGENTS_KIND: &str = "makrl-runner/learners";
 
 /// The layout version of [`Learners`] this build writes and reads; raised whenever a learner's
-/// stored fields change.
-pub const AGENTS_SCHEMA: u32 = 1;
+/// stored fields change (2: DDPG and MADDPG no longer store the critic's parameter gradients
+/// of the actor step, which were never applied).
+pub const AGENTS_SCHEMA: u32 = 2;
 
 /// FNV-1a 64 of an environment's configuration.
 pub(crate) fn environment_hash(env: &Env) -> String {
