@@ -1,9 +1,9 @@
 //! Monte-Carlo repeats on rayon, atomic per-repeat results, resume, and the summary table.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError};
 
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::{LearnerKind, RepeatOutputs, RepeatResult, RunnerError, Scenario, run_repeat_with_outputs};
@@ -283,6 +283,10 @@ fn cost_rank(kind: LearnerKind) -> u8 {
     }
 }
 
+/// What one work item of [`run_experiments`] gives: its result and whether it was computed
+/// (not resumed), nothing when it was not started after a failed write, or its error.
+type Outcome = Result<Option<(RepeatResult, bool)>, RunnerError>;
+
 /// [`run_experiment`] for several scenarios in one pool: all their work items are scheduled
 /// together, the expensive learners first (results do not depend on the order). Returns, per
 /// scenario, its results in (algorithm, repeat) order and how many were computed.
@@ -361,69 +365,85 @@ pub fn run_experiments(
     // after the first failed write no new repeat starts (the ones in flight finish and are
     // kept); the failure is reported once, as the run's error
     let write_failed = AtomicBool::new(false);
-    let outcomes: Vec<Result<Option<(RepeatResult, bool)>, RunnerError>> = pool.install(|| {
-        work.par_iter()
-            .map(|(si, _, algorithm, repeat)| {
-                if write_failed.load(Ordering::Relaxed) {
-                    return Ok(None);
-                }
-                let scenario = &scenarios[*si];
-                let p = &scenario.file.protocol;
-                let episodes = p.train_episodes + p.test_episodes;
-                let name = scenario.name.as_str();
-                let path = result_path(&opts.out, name, algorithm, *repeat);
-                let hash = scenario.config_hash(algorithm);
-                if let Stored::Finished(done) = load_stored(&path, name, algorithm, *repeat, &hash) {
-                    if let Some(pr) = opts.progress {
-                        pr.repeat_started(name, algorithm, *repeat, episodes, true);
-                    }
-                    return Ok(Some((*done, false)));
-                }
-                if let Some(pr) = opts.progress {
-                    pr.repeat_started(name, algorithm, *repeat, episodes, false);
-                }
-                let report = |k: usize| {
-                    if let Some(pr) = opts.progress {
-                        pr.episode_done(name, algorithm, *repeat, k + 1);
-                    }
-                };
-                let started = std::time::Instant::now();
-                let metrics = beside_result(&opts.out, name, algorithm, *repeat, "metrics.jsonl");
-                let agents = beside_result(&opts.out, name, algorithm, *repeat, "agents");
-                let tensorboard =
-                    opts.tensorboard.as_ref().map(|d| d.join(name).join(algorithm).join(format!("repeat_{repeat:03}")));
-                let outputs = RepeatOutputs {
-                    metrics: Some(&metrics),
-                    tensorboard: tensorboard.as_deref(),
-                    agents: opts.save_agents.then_some(agents.as_path()),
-                    save_every: opts.save_every,
-                };
-                let result = match run_repeat_with_outputs(scenario, algorithm, *repeat, &report, outputs) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        // a metrics, TensorBoard or agents file that cannot be written stops the
-                        // run like a result that cannot be written
-                        if matches!(e, RunnerError::Io { .. }) {
-                            write_failed.store(true, Ordering::Relaxed);
-                        }
-                        return Err(e);
-                    }
-                };
-                let json = serde_json::to_vec_pretty(&result).map_err(|e| RunnerError::Io {
-                    path: path.clone(),
-                    source: std::io::Error::other(e.to_string()),
-                })?;
-                if let Err(e) = write_atomic(&path, &json) {
+    let run_item = |(si, _, algorithm, repeat): &(usize, usize, String, usize)| -> Outcome {
+        if write_failed.load(Ordering::Relaxed) {
+            return Ok(None);
+        }
+        let scenario = &scenarios[*si];
+        let p = &scenario.file.protocol;
+        let episodes = p.train_episodes + p.test_episodes;
+        let name = scenario.name.as_str();
+        let path = result_path(&opts.out, name, algorithm, *repeat);
+        let hash = scenario.config_hash(algorithm);
+        if let Stored::Finished(done) = load_stored(&path, name, algorithm, *repeat, &hash) {
+            if let Some(pr) = opts.progress {
+                pr.repeat_started(name, algorithm, *repeat, episodes, true);
+            }
+            return Ok(Some((*done, false)));
+        }
+        if let Some(pr) = opts.progress {
+            pr.repeat_started(name, algorithm, *repeat, episodes, false);
+        }
+        let report = |k: usize| {
+            if let Some(pr) = opts.progress {
+                pr.episode_done(name, algorithm, *repeat, k + 1);
+            }
+        };
+        let started = std::time::Instant::now();
+        let metrics = beside_result(&opts.out, name, algorithm, *repeat, "metrics.jsonl");
+        let agents = beside_result(&opts.out, name, algorithm, *repeat, "agents");
+        let tensorboard =
+            opts.tensorboard.as_ref().map(|d| d.join(name).join(algorithm).join(format!("repeat_{repeat:03}")));
+        let outputs = RepeatOutputs {
+            metrics: Some(&metrics),
+            tensorboard: tensorboard.as_deref(),
+            agents: opts.save_agents.then_some(agents.as_path()),
+            save_every: opts.save_every,
+        };
+        let result = match run_repeat_with_outputs(scenario, algorithm, *repeat, &report, outputs) {
+            Ok(r) => r,
+            Err(e) => {
+                // a metrics, TensorBoard or agents file that cannot be written stops the
+                // run like a result that cannot be written
+                if matches!(e, RunnerError::Io { .. }) {
                     write_failed.store(true, Ordering::Relaxed);
-                    return Err(e);
                 }
-                if let Some(pr) = opts.progress {
-                    pr.repeat_finished(name, algorithm, *repeat, started.elapsed().as_secs_f64());
-                }
-                Ok(Some((result, true)))
-            })
-            .collect()
+                return Err(e);
+            }
+        };
+        let json = serde_json::to_vec_pretty(&result)
+            .map_err(|e| RunnerError::Io { path: path.clone(), source: std::io::Error::other(e.to_string()) })?;
+        if let Err(e) = write_atomic(&path, &json) {
+            write_failed.store(true, Ordering::Relaxed);
+            return Err(e);
+        }
+        if let Some(pr) = opts.progress {
+            pr.repeat_finished(name, algorithm, *repeat, started.elapsed().as_secs_f64());
+        }
+        Ok(Some((result, true)))
+    };
+    // every worker claims the next unstarted item in work order, so the expensive repeats
+    // start first and no worker idles while items remain (a `par_iter` hands each worker a
+    // contiguous half to run in sequence, and the worker done first then idled for most of
+    // the run: docs/benchmarks.md)
+    let next = AtomicUsize::new(0);
+    let slots: Vec<Mutex<Option<Outcome>>> = work.iter().map(|_| Mutex::new(None)).collect();
+    pool.install(|| {
+        rayon::scope(|scope| {
+            for _ in 0..pool.current_num_threads() {
+                scope.spawn(|_| {
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(item) = work.get(i) else { break };
+                        let outcome = run_item(item);
+                        *slots[i].lock().unwrap_or_else(PoisonError::into_inner) = Some(outcome);
+                    }
+                });
+            }
+        });
     });
+    let outcomes: Vec<Outcome> =
+        slots.into_iter().map(|m| m.into_inner().unwrap_or_else(PoisonError::into_inner).unwrap_or(Ok(None))).collect();
     // back to each scenario's canonical (algorithm, repeat) order
     let mut placed: Vec<Vec<(usize, RepeatResult)>> = vec![Vec::new(); scenarios.len()];
     let mut computed = vec![0usize; scenarios.len()];

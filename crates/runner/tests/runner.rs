@@ -1,7 +1,7 @@
 //! The runner: malformed scenario files, determinism across thread counts, resume.
 
 mod common;
-use common::{files, scratch, workspace};
+use common::{files, makrl_refuses, scratch, workspace};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -504,16 +504,6 @@ fn atomic_writes_use_private_temporaries() {
     assert!(left.is_empty(), "temporaries left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_file(&outside);
-}
-
-/// Run the `makrl` binary with `args`, assert that it refuses them with exit code 2 and no
-/// panic, and return its stderr.
-fn makrl_refuses(args: &[&std::ffi::OsStr]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_makrl")).args(args).output().unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    stderr
 }
 
 /// An absurd `--jobs` is refused before any work, with exit code 2 and the limit named.

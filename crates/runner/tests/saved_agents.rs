@@ -2,7 +2,7 @@
 //! acts and continues learning bit-identically; damaged and mismatched files are typed errors.
 
 mod common;
-use common::{files, scratch};
+use common::{files, makrl_ok, makrl_refuses, scratch};
 
 use std::path::Path;
 
@@ -240,17 +240,6 @@ preset = "paper-lineage"
 overrides = { learning_starts = 16, batch_size = 8 }
 "#;
 
-fn makrl(args: &[&std::ffi::OsStr]) -> std::process::Output {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_makrl")).args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "makrl {args:?}: {}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
 /// `run --save-agents --save-every --tensorboard` writes the agents, metrics and event files
 /// and the same results as a plain run, byte for byte; `evaluate` on a saved agent reproduces
 /// the repeat's last learning-curve point; `render --agents --gif` draws its greedy episode;
@@ -264,8 +253,8 @@ fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
     std::fs::write(&toml, RUN).unwrap();
     let (plain, full, tb) = (dir.join("plain"), dir.join("full"), dir.join("tb"));
     let o = |p: &Path| p.as_os_str().to_owned();
-    makrl(&["run".as_ref(), toml.as_os_str(), "--out".as_ref(), &o(&plain), "--jobs".as_ref(), "1".as_ref()]);
-    makrl(&[
+    makrl_ok(&["run".as_ref(), toml.as_os_str(), "--out".as_ref(), &o(&plain), "--jobs".as_ref(), "1".as_ref()]);
+    makrl_ok(&[
         "run".as_ref(),
         toml.as_os_str(),
         "--out".as_ref(),
@@ -347,7 +336,7 @@ fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
         let header: String =
             String::from_utf8_lossy(&head[..head.iter().skip(17).position(|b| *b == b'\n').unwrap() + 17]).into_owned();
         let seed = header.split("\"evaluation_seed\":").nth(1).unwrap().split(',').next().unwrap().to_string();
-        let out = makrl(&[
+        let out = makrl_ok(&[
             "evaluate".as_ref(),
             toml.as_os_str(),
             "--agents".as_ref(),
@@ -366,7 +355,7 @@ fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
             assert_eq!(mean, last.returns[i], "{algorithm} agent {i}: evaluate differs from the curve's last point");
         }
         // the table form names the agents
-        let table = makrl(&["evaluate".as_ref(), toml.as_os_str(), "--agents".as_ref(), agents.as_os_str()]);
+        let table = makrl_ok(&["evaluate".as_ref(), toml.as_os_str(), "--agents".as_ref(), agents.as_os_str()]);
         let table = String::from_utf8_lossy(&table.stdout);
         assert!(table.contains(&format!("tiny · {algorithm} repeat 1 after 6 training episodes")), "{table}");
         assert_eq!(
@@ -378,7 +367,7 @@ fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
         );
         // `render --agents --gif`: one frame per state of the greedy episode
         let frames = dir.join(format!("frames-{algorithm}"));
-        makrl(&[
+        makrl_ok(&[
             "render".as_ref(),
             toml.as_os_str(),
             "--agents".as_ref(),
@@ -405,23 +394,15 @@ fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
     let damaged = dir.join("damaged.agents");
     let bytes = std::fs::read(full.join("tiny/dqn/repeat_001.agents")).unwrap();
     std::fs::write(&damaged, &bytes[..bytes.len() - 10]).unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_makrl"))
-        .args(["evaluate".as_ref(), toml.as_os_str(), "--agents".as_ref(), damaged.as_os_str()])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(
-        stderr.contains("damaged.agents") && stderr.contains("truncated") && !stderr.contains("panicked"),
-        "{stderr}"
-    );
+    let stderr = makrl_refuses(&["evaluate".as_ref(), toml.as_os_str(), "--agents".as_ref(), damaged.as_os_str()]);
+    assert!(stderr.contains("damaged.agents") && stderr.contains("truncated"), "{stderr}");
     // a checkpoint loads and says how far training had gone
     let env = Env::new(scenario(RUN).file.environment).unwrap();
     let (meta, _) = AgentsFile::load(&full.join("tiny/dqn/repeat_001.episode_00004.agents"), &env).unwrap();
     assert_eq!((meta.train_episodes, meta.repeat, meta.algorithm.as_str()), (4, 1, "dqn"));
     // a repeat computed again replaces its result: the agents of the replaced run go
     std::fs::remove_file(full.join("tiny/dqn/repeat_000.json")).unwrap();
-    makrl(&["run".as_ref(), toml.as_os_str(), "--out".as_ref(), &o(&full)]);
+    makrl_ok(&["run".as_ref(), toml.as_os_str(), "--out".as_ref(), &o(&full)]);
     assert!(!full.join("tiny/dqn/repeat_000.agents").exists());
     assert!(!full.join("tiny/dqn/repeat_000.episode_00004.agents").exists());
     assert!(full.join("tiny/dqn/repeat_001.agents").exists(), "another repeat's agents stay");

@@ -2,7 +2,9 @@
 
 #![allow(dead_code)]
 
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 /// The workspace root.
 pub fn workspace() -> PathBuf {
@@ -34,4 +36,26 @@ pub fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     }
     out.sort();
     out
+}
+
+/// Run the `makrl` binary with `args` and assert that it succeeds.
+pub fn makrl_ok(args: &[&OsStr]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_makrl")).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "makrl {args:?}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Run the `makrl` binary with `args`, assert that it refuses them with exit code 2 and no
+/// panic, and return its stderr.
+pub fn makrl_refuses(args: &[&OsStr]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_makrl")).args(args).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
 }
