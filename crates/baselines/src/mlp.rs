@@ -52,9 +52,7 @@ impl Cache {
     pub fn output(&self) -> &Mat<f64> {
         self.out.last().unwrap_or(&self.input)
     }
-}
 
-impl Cache {
     /// The input batch matrix, shaped `rows × cols`, for [`Mlp::forward_cached`] to read
     /// (its entries are left as they were when the shape already fits).
     pub fn input_mut(&mut self, rows: usize, cols: usize) -> &mut Mat<f64> {
@@ -63,28 +61,22 @@ impl Cache {
     }
 }
 
-/// Scratch of a backward pass: the δ being propagated and the next one.
-#[derive(Clone, Debug)]
+/// Scratch of a backward pass: the δ at every layer's input (`deltas[k]`, `deltas[0]` being
+/// ∂ℒ/∂input) and at the output (`deltas[n]`), each kept at its own shape between calls.
+#[derive(Clone, Debug, Default)]
 pub struct Backprop {
-    delta: Mat<f64>,
-    next: Mat<f64>,
-}
-
-impl Default for Backprop {
-    fn default() -> Self {
-        Self { delta: Mat::zeros(0, 0), next: Mat::zeros(0, 0) }
-    }
+    deltas: Vec<Mat<f64>>,
 }
 
 impl Backprop {
     /// ∂ℒ/∂input of the last [`Mlp::backward_into`] called with `input_gradient`
     /// (`in_dim × batch`).
     pub fn input_gradient(&self) -> &Mat<f64> {
-        &self.delta
+        &self.deltas[0]
     }
 
-    fn take_input_gradient(self) -> Mat<f64> {
-        self.delta
+    fn take_input_gradient(mut self) -> Mat<f64> {
+        self.deltas.swap_remove(0)
     }
 }
 
@@ -260,10 +252,13 @@ impl Mlp {
         scratch: &mut Backprop,
         input_gradient: bool,
     ) {
-        let Backprop { delta, next } = scratch;
-        delta.clone_from(d_out);
-        for k in (0..self.layers.len()).rev() {
+        let n = self.layers.len();
+        scratch.deltas.resize(n + 1, Mat::zeros(0, 0));
+        scratch.deltas[n].clone_from(d_out);
+        for k in (0..n).rev() {
             let layer = &self.layers[k];
+            let (below, above) = scratch.deltas.split_at_mut(k + 1);
+            let delta = &mut above[0];
             let (z, y) = (&cache.pre[k], &cache.out[k]);
             // δ ← δ ⊙ f′(z) (f′ = 1 leaves δ as it is)
             for j in 0..delta.ncols() {
@@ -304,6 +299,7 @@ impl Mlp {
             if k == 0 && !input_gradient {
                 break;
             }
+            let next = &mut below[k];
             resize(next, layer.w.ncols(), delta.ncols());
             faer::linalg::matmul::matmul(
                 next.as_mut(),
@@ -313,7 +309,6 @@ impl Mlp {
                 1.0,
                 Par::Seq,
             );
-            std::mem::swap(delta, next);
         }
     }
 
