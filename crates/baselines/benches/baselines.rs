@@ -58,8 +58,9 @@ fn dqn_step(c: &mut Criterion) {
 
 fn mlp(c: &mut Criterion) {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(2);
-    let net = Mlp::new(&[18, 64, 64, 5], Activation::Relu, Activation::Tanh, &mut rng);
-    let x1 = Mat::from_fn(18, 1, |_, _| rng.random_range(-1.0..1.0));
+    // f32, as the learners train
+    let net = Mlp::<f32>::new(&[18, 64, 64, 5], Activation::Relu, Activation::Tanh, &mut rng);
+    let x1 = Mat::from_fn(18, 1, |_, _| rng.random_range(-1.0f32..1.0));
     let mut cache = Cache::default();
     c.bench_function("mlp_forward_18_64_64_5_batch1", |b| {
         b.iter(|| {
@@ -67,9 +68,9 @@ fn mlp(c: &mut Criterion) {
             black_box(cache.output()[(0, 0)])
         })
     });
-    let mut critic = Mlp::new(&[69, 64, 64, 1], Activation::Relu, Activation::Identity, &mut rng);
-    let x = Mat::from_fn(69, 1024, |_, _| rng.random_range(-1.0..1.0));
-    let y = Mat::from_fn(1, 1024, |_, _| rng.random_range(-1.0..1.0));
+    let mut critic = Mlp::<f32>::new(&[69, 64, 64, 1], Activation::Relu, Activation::Identity, &mut rng);
+    let x = Mat::from_fn(69, 1024, |_, _| rng.random_range(-1.0f32..1.0));
+    let y = Mat::from_fn(1, 1024, |_, _| rng.random_range(-1.0f32..1.0));
     let mut adam = Adam::new(&critic, 1e-2);
     let mut g = Grads::zeros_like(&critic);
     c.bench_function("mlp_update_69_64_64_1_batch1024", |b| {
@@ -168,5 +169,108 @@ fn ddpg_update(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, dqn_step, mlp, maddpg_update, ddpg_update);
+/// A hand-written alternative to faer's `matmul` for the MLP's three products, kept here to
+/// measure against it (docs/benchmarks.md): each output column is built in place as
+/// `c ← Σ_p β_p a_p` over contiguous columns, four terms per pass over `c`, the loops over `c`
+/// vectorised by the compiler. faer won at most shapes, so the MLP uses faer.
+mod kernels {
+    use faer::Mat;
+    use makrl_baselines::mlp::{Real, resize};
+    /// `c ← Σ_{p < k} coef(p) · col(p)`, four terms per pass over `c`.
+    #[inline(always)]
+    fn combine<'a, T: Real>(c: &mut [T], k: usize, col: impl Fn(usize) -> &'a [T], coef: impl Fn(usize) -> T) {
+        c.fill(T::zero());
+        let mut p = 0;
+        while p + 4 <= k {
+            let (a0, a1, a2, a3) = (col(p), col(p + 1), col(p + 2), col(p + 3));
+            let (b0, b1, b2, b3) = (coef(p), coef(p + 1), coef(p + 2), coef(p + 3));
+            for ((((ci, &x0), &x1), &x2), &x3) in c.iter_mut().zip(a0).zip(a1).zip(a2).zip(a3) {
+                *ci = x3.mul_add(b3, x2.mul_add(b2, x1.mul_add(b1, x0.mul_add(b0, *ci))));
+            }
+            p += 4;
+        }
+        while p < k {
+            let (a, b) = (col(p), coef(p));
+            for (ci, &x) in c.iter_mut().zip(a) {
+                *ci = x.mul_add(b, *ci);
+            }
+            p += 1;
+        }
+    }
+
+    /// `c ← a · b` (`a` is m × k, `b` k × n, `c` m × n already shaped).
+    pub fn matmul_nn<T: Real>(c: &mut Mat<T>, a: &Mat<T>, b: &Mat<T>) {
+        assert!(a.ncols() == b.nrows() && c.nrows() == a.nrows() && c.ncols() == b.ncols(), "matmul_nn shapes");
+        for j in 0..b.ncols() {
+            let bj = b.col_as_slice(j);
+            combine(c.col_as_slice_mut(j), a.ncols(), |p| a.col_as_slice(p), |p| bj[p]);
+        }
+    }
+
+    /// `c ← a · bᵀ` (`a` is m × k, `b` n × k, `c` m × n already shaped).
+    pub fn matmul_nt<T: Real>(c: &mut Mat<T>, a: &Mat<T>, b: &Mat<T>) {
+        assert!(a.ncols() == b.ncols() && c.nrows() == a.nrows() && c.ncols() == b.nrows(), "matmul_nt shapes");
+        for j in 0..b.nrows() {
+            combine(c.col_as_slice_mut(j), a.ncols(), |p| a.col_as_slice(p), |p| b[(j, p)]);
+        }
+    }
+
+    /// `c ← aᵀ · b` (`a` is k × m, `b` k × n, `c` m × n already shaped), through `at ← aᵀ`
+    /// (reshaped to fit): the transpose costs one pass over `a`, against `n` in the product.
+    pub fn matmul_tn<T: Real>(c: &mut Mat<T>, a: &Mat<T>, b: &Mat<T>, at: &mut Mat<T>) {
+        resize(at, a.ncols(), a.nrows());
+        for j in 0..a.ncols() {
+            for (i, &v) in a.col_as_slice(j).iter().enumerate() {
+                at[(j, i)] = v;
+            }
+        }
+        matmul_nn(c, at, b);
+    }
+}
+
+/// The MLP's three products at the networks' shapes, f32: faer's `matmul` against
+/// [`kernels`].
+fn products(c: &mut Criterion) {
+    use faer::{Accum, Par};
+    use kernels::{matmul_nn, matmul_nt, matmul_tn};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    let mut rand = |r: usize, k: usize| Mat::<f32>::from_fn(r, k, |_, _| rng.random_range(-1.0f32..1.0));
+    // (out, in, batch): DQN paper-lineage layers, the MADDPG critic's first layer, openai sizes
+    for (m, k, n) in [(50, 12, 128), (50, 50, 128), (5, 50, 128), (64, 47, 32), (64, 64, 1024), (64, 69, 1024)] {
+        let (w, x, d) = (rand(m, k), rand(k, n), rand(m, n));
+        let (mut z, mut gw, mut gx, mut wt) = (Mat::zeros(m, n), Mat::zeros(m, k), Mat::zeros(k, n), Mat::zeros(0, 0));
+        let mut g = c.benchmark_group(format!("products_{m}x{k}_batch{n}"));
+        g.bench_function("faer_w_x", |b| {
+            b.iter(|| faer::linalg::matmul::matmul(z.as_mut(), Accum::Replace, w.as_ref(), x.as_ref(), 1.0, Par::Seq))
+        });
+        g.bench_function("faer_w_x_as_xt_wt", |b| {
+            b.iter(|| {
+                faer::linalg::matmul::matmul(
+                    z.as_mut().transpose_mut(),
+                    Accum::Replace,
+                    x.transpose(),
+                    w.transpose(),
+                    1.0,
+                    Par::Seq,
+                )
+            })
+        });
+        g.bench_function("kernel_w_x", |b| b.iter(|| matmul_nn(&mut z, &w, &x)));
+        g.bench_function("faer_d_xt", |b| {
+            b.iter(|| {
+                faer::linalg::matmul::matmul(gw.as_mut(), Accum::Replace, d.as_ref(), x.transpose(), 1.0, Par::Seq)
+            })
+        });
+        g.bench_function("kernel_d_xt", |b| b.iter(|| matmul_nt(&mut gw, &d, &x)));
+        g.bench_function("faer_wt_d", |b| {
+            b.iter(|| {
+                faer::linalg::matmul::matmul(gx.as_mut(), Accum::Replace, w.transpose(), d.as_ref(), 1.0, Par::Seq)
+            })
+        });
+        g.bench_function("kernel_wt_d", |b| b.iter(|| matmul_tn(&mut gx, &w, &d, &mut wt)));
+        g.finish();
+    }
+}
+
+criterion_group!(benches, dqn_step, mlp, maddpg_update, ddpg_update, products);
 criterion_main!(benches);

@@ -5,7 +5,7 @@
 
 use faer::Mat;
 
-use crate::mlp::{Adam, Backprop, Cache, Grads, Mlp, mse};
+use crate::mlp::{Adam, Backprop, Cache, Grads, Mlp, Real, mse_into};
 
 /// Layer sizes `[input, hidden…, output]`.
 pub(crate) fn layer_sizes(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
@@ -13,6 +13,22 @@ pub(crate) fn layer_sizes(input: usize, hidden: &[usize], output: usize) -> Vec<
     s.extend(hidden);
     s.push(output);
     s
+}
+
+/// Matrices an update reuses (never part of a saved agent).
+#[derive(Clone, Debug)]
+struct Scratch {
+    backprop: Backprop,
+    /// ∂ℒ/∂(critic output).
+    d_q: Mat<f32>,
+    /// ∂ℒ/∂(actor output).
+    d_actor: Mat<f32>,
+}
+
+impl Default for Scratch {
+    fn default() -> Self {
+        Self { backprop: Backprop::default(), d_q: Mat::zeros(0, 0), d_actor: Mat::zeros(0, 0) }
+    }
 }
 
 /// An actor, a critic, their targets (initialised as copies) and their optimisers.
@@ -27,7 +43,7 @@ pub(crate) struct ActorCritic {
     actor_grads: Grads,
     critic_grads: Grads,
     #[serde(skip)]
-    backprop: Backprop,
+    scratch: Scratch,
 }
 
 impl ActorCritic {
@@ -40,53 +56,60 @@ impl ActorCritic {
             critic_opt: Adam::new(&critic, critic_lr),
             actor_grads: Grads::zeros_like(&actor),
             critic_grads: Grads::zeros_like(&critic),
-            backprop: Backprop::default(),
+            scratch: Scratch::default(),
             actor,
             critic,
         }
     }
 
-    /// The critic's regression step on targets `y` (1 × batch) at inputs `x`: the MSE, its
-    /// gradient (norm-clipped to `grad_clip`), one Adam step. Returns the MSE.
-    pub fn critic_step(&mut self, x: &Mat<f64>, y: &Mat<f64>, grad_clip: Option<f64>, cache: &mut Cache) -> f64 {
-        self.critic.forward(x, cache);
-        let (loss, g) = mse(cache.output(), y);
-        self.critic.backward_into(cache, &g, Some(&mut self.critic_grads), &mut self.backprop, false);
+    /// The critic's regression step on targets `y` (1 × batch) at the inputs already in
+    /// `cache` ([`Cache::input_mut`]): the MSE, its gradient (norm-clipped to `grad_clip`),
+    /// one Adam step. Returns the MSE.
+    pub fn critic_step(&mut self, y: &Mat<f32>, grad_clip: Option<f64>, cache: &mut Cache) -> f64 {
+        self.critic.forward_cached(cache);
+        let loss = mse_into(cache.output(), y, &mut self.scratch.d_q);
+        let s = &mut self.scratch;
+        self.critic.backward_into(cache, &s.d_q, Some(&mut self.critic_grads), &mut s.backprop, false);
         if let Some(c) = grad_clip {
-            self.critic_grads.clip_norm(c);
+            self.critic_grads.clip_norm(f32::of(c));
         }
         self.critic_opt.step(&mut self.critic, &self.critic_grads);
-        loss
+        loss.f64()
     }
 
     /// The deterministic policy-gradient step: minimise −mean_j Q(x_j) where the critic input
-    /// `xa` holds the actor's actions in rows `action_rows`, the actor's forward pass of the
-    /// batch being in `actor_cache`. ∂(−mean Q)/∂a comes back through the critic;
+    /// already in `cache` holds the actor's actions in rows `action_rows`, the actor's forward
+    /// pass of the batch being in `actor_cache`. ∂(−mean Q)/∂a comes back through the critic;
     /// `to_actor_output` turns it, in place, into the gradient at the actor's output (the
     /// action bound's scale, or the Gumbel-softmax's Jacobian). Norm clip, one Adam step.
     /// Returns the actor loss −mean Q.
     pub fn actor_step(
         &mut self,
-        xa: &Mat<f64>,
         action_rows: std::ops::Range<usize>,
         actor_cache: &Cache,
         cache: &mut Cache,
         grad_clip: Option<f64>,
-        to_actor_output: impl FnOnce(&mut Mat<f64>),
+        to_actor_output: impl FnOnce(&mut Mat<f32>),
     ) -> f64 {
-        let b = xa.ncols();
-        self.critic.forward(xa, cache);
-        let actor_loss = -(0..b).map(|j| cache.output()[(0, j)]).sum::<f64>() / b as f64;
-        let dq = Mat::from_fn(1, b, |_, _| -1.0 / b as f64);
+        self.critic.forward_cached(cache);
+        let q = cache.output();
+        let b = q.ncols();
+        let actor_loss = -(0..b).map(|j| f64::from(q[(0, j)])).sum::<f64>() / b as f64;
+        let s = &mut self.scratch;
+        crate::mlp::resize(&mut s.d_q, 1, b);
+        s.d_q.fill(f32::of(-1.0 / b as f64));
         // ∂(−mean Q)/∂(critic input) alone: the critic's own parameter gradients are not needed
-        self.critic.backward_into(cache, &dq, None, &mut self.backprop, true);
-        let d_in = self.backprop.input_gradient();
-        let off = action_rows.start;
-        let mut d_out = Mat::from_fn(action_rows.len(), b, |r, c| d_in[(off + r, c)]);
-        to_actor_output(&mut d_out);
-        self.actor.backward_into(actor_cache, &d_out, Some(&mut self.actor_grads), &mut self.backprop, false);
+        self.critic.backward_into(cache, &s.d_q, None, &mut s.backprop, true);
+        let d_in = s.backprop.input_gradient();
+        let rows = action_rows.len();
+        crate::mlp::resize(&mut s.d_actor, rows, b);
+        for c in 0..b {
+            s.d_actor.col_as_slice_mut(c).copy_from_slice(&d_in.col_as_slice(c)[action_rows.clone()]);
+        }
+        to_actor_output(&mut s.d_actor);
+        self.actor.backward_into(actor_cache, &s.d_actor, Some(&mut self.actor_grads), &mut s.backprop, false);
         if let Some(c) = grad_clip {
-            self.actor_grads.clip_norm(c);
+            self.actor_grads.clip_norm(f32::of(c));
         }
         self.actor_opt.step(&mut self.actor, &self.actor_grads);
         actor_loss
@@ -94,8 +117,8 @@ impl ActorCritic {
 
     /// θ′ ← τθ + (1 − τ)θ′ for the actor's and the critic's targets.
     pub fn soft_update_targets(&mut self, tau: f64) {
-        self.actor_target.soft_update_from(&self.actor, tau);
-        self.critic_target.soft_update_from(&self.critic, tau);
+        self.actor_target.soft_update_from(&self.actor, f32::of(tau));
+        self.critic_target.soft_update_from(&self.critic, f32::of(tau));
     }
 
     /// Bytes of the four networks and the two optimisers' moments.
@@ -105,7 +128,7 @@ impl ActorCritic {
 }
 
 /// Scale every entry of `m` by `c` (the tanh actor's action bound).
-pub(crate) fn scale_in_place(m: &mut Mat<f64>, c: f64) {
+pub(crate) fn scale_in_place(m: &mut Mat<f32>, c: f32) {
     for j in 0..m.ncols() {
         m.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= c);
     }

@@ -8,9 +8,9 @@ use makrl_core::{
 };
 
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
-use crate::mlp::{Activation, Cache, Mlp};
+use crate::mlp::{Activation, Cache, Mlp, resize};
 use crate::noise::{Noise, NoiseKind};
-use crate::replay::{Replay, check_hidden, check_replay};
+use crate::replay::{Replay, check_hidden, check_replay, copy_rounded};
 
 /// DDPG hyper-parameters.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -119,6 +119,13 @@ pub struct Ddpg {
     /// batch's, so neither reshapes the other's matrices every step.
     #[serde(skip)]
     act_cache: Cache,
+    /// The critic's regression targets of the last batch.
+    #[serde(skip, default = "empty")]
+    y: Mat<f32>,
+}
+
+fn empty() -> Mat<f32> {
+    Mat::zeros(0, 0)
 }
 
 impl Ddpg {
@@ -155,52 +162,75 @@ impl Ddpg {
             cache: Cache::default(),
             cache2: Cache::default(),
             act_cache: Cache::default(),
+            y: empty(),
             params,
         })
     }
 
     /// The deterministic action μ(s) (scaled by the bound).
     pub fn policy(&mut self, s: &[f64]) -> Vec<f64> {
-        self.act_cache.input_mut(s.len(), 1).col_as_slice_mut(0).copy_from_slice(s);
+        copy_rounded(self.act_cache.input_mut(s.len(), 1).col_as_slice_mut(0), s);
         self.nets.actor.forward_cached(&mut self.act_cache);
-        self.act_cache.output().col_as_slice(0).iter().map(|y| self.bound * y).collect()
+        self.act_cache.output().col_as_slice(0).iter().map(|&y| self.bound * f64::from(y)).collect()
     }
 
     /// Q(s, a) of the online critic.
     pub fn q_value(&mut self, s: &[f64], a: &[f64]) -> f64 {
         let x = self.act_cache.input_mut(s.len() + a.len(), 1).col_as_slice_mut(0);
-        x[..s.len()].copy_from_slice(s);
-        x[s.len()..].copy_from_slice(a);
+        copy_rounded(&mut x[..s.len()], s);
+        copy_rounded(&mut x[s.len()..], a);
         self.nets.critic.forward_cached(&mut self.act_cache);
-        self.act_cache.output()[(0, 0)]
+        f64::from(self.act_cache.output()[(0, 0)])
     }
 
-    /// One critic and one actor update; returns (critic MSE, actor loss −mean Q).
+    /// One critic and one actor update; returns (critic MSE, actor loss −mean Q). The batch
+    /// goes straight from the replay memory into the networks' input matrices.
     fn train_batch(&mut self) -> (f64, f64) {
         let p = &self.params;
         let idx = self.replay.sample(p.batch_size, &mut self.rng);
         let (d, k, b) = (self.replay.obs(0).len(), self.act_dim, idx.len());
-        let s = Mat::from_fn(d, b, |i, j| self.replay.obs(idx[j])[i]);
-        let sn = Mat::from_fn(d, b, |i, j| self.replay.next_obs(idx[j])[i]);
+        let bound = self.bound as f32;
+        let replay = &self.replay;
+        // [s; bound · actor output] into `x`, the actor's output being in `actor`
+        let with_actions = |x: &mut Mat<f32>, actor: &Cache, next: bool| {
+            let out = actor.output();
+            for (j, &e) in idx.iter().enumerate() {
+                let col = x.col_as_slice_mut(j);
+                copy_rounded(&mut col[..d], if next { replay.next_obs(e) } else { replay.obs(e) });
+                for (v, &a) in col[d..].iter_mut().zip(out.col_as_slice(j)) {
+                    *v = bound * a;
+                }
+            }
+        };
         // critic target y = r + γ (1 − done) Q′(s′, μ′(s′))
-        self.nets.actor_target.forward(&sn, &mut self.cache2);
-        let an = Mat::from_fn(k, b, |i, j| self.bound * self.cache2.output()[(i, j)]);
-        let xn = Mat::from_fn(d + k, b, |i, j| if i < d { sn[(i, j)] } else { an[(i - d, j)] });
-        self.nets.critic_target.forward(&xn, &mut self.cache2);
-        let y = Mat::from_fn(1, b, |_, j| {
-            let e = idx[j];
-            self.replay.reward(e) + if self.replay.terminal(e) { 0.0 } else { p.gamma * self.cache2.output()[(0, j)] }
-        });
-        let x = Mat::from_fn(d + k, b, |i, j| if i < d { s[(i, j)] } else { self.replay.action(idx[j])[i - d] });
-        let critic_loss = self.nets.critic_step(&x, &y, p.grad_clip, &mut self.cache);
+        let sn = self.cache2.input_mut(d, b);
+        for (j, &e) in idx.iter().enumerate() {
+            copy_rounded(sn.col_as_slice_mut(j), replay.next_obs(e));
+        }
+        self.nets.actor_target.forward_cached(&mut self.cache2);
+        with_actions(self.cache.input_mut(d + k, b), &self.cache2, true);
+        self.nets.critic_target.forward_cached(&mut self.cache);
+        resize(&mut self.y, 1, b);
+        let (gamma, qn) = (p.gamma as f32, self.cache.output());
+        for (j, &e) in idx.iter().enumerate() {
+            self.y[(0, j)] = replay.reward(e) as f32 + if replay.terminal(e) { 0.0 } else { gamma * qn[(0, j)] };
+        }
+        let x = self.cache.input_mut(d + k, b);
+        for (j, &e) in idx.iter().enumerate() {
+            let col = x.col_as_slice_mut(j);
+            copy_rounded(&mut col[..d], replay.obs(e));
+            copy_rounded(&mut col[d..], replay.action(e));
+        }
+        let critic_loss = self.nets.critic_step(&self.y, p.grad_clip, &mut self.cache);
         // actor: maximise Q(s, μ(s)), through the critic, then through the bound and the actor
-        self.nets.actor.forward(&s, &mut self.cache2);
-        let a = Mat::from_fn(k, b, |i, j| self.bound * self.cache2.output()[(i, j)]);
-        let xa = Mat::from_fn(d + k, b, |i, j| if i < d { s[(i, j)] } else { a[(i - d, j)] });
-        let bound = self.bound;
-        let actor_loss = self
-            .nets
-            .actor_step(&xa, d..d + k, &self.cache2, &mut self.cache, p.grad_clip, |g| scale_in_place(g, bound));
+        let s = self.cache2.input_mut(d, b);
+        for (j, &e) in idx.iter().enumerate() {
+            copy_rounded(s.col_as_slice_mut(j), replay.obs(e));
+        }
+        self.nets.actor.forward_cached(&mut self.cache2);
+        with_actions(self.cache.input_mut(d + k, b), &self.cache2, false);
+        let actor_loss =
+            self.nets.actor_step(d..d + k, &self.cache2, &mut self.cache, p.grad_clip, |g| scale_in_place(g, bound));
         self.nets.soft_update_targets(p.tau);
         (critic_loss, actor_loss)
     }

@@ -8,8 +8,8 @@ use makrl_core::{
 };
 use rand::RngExt;
 
-use crate::mlp::{Activation, Adam, Backprop, Cache, Grads, Mlp, huber, mse};
-use crate::replay::{Replay, check_hidden, check_replay};
+use crate::mlp::{Activation, Adam, Backprop, Cache, Grads, Mlp, Real, huber_term, resize};
+use crate::replay::{Replay, check_hidden, check_replay, copy_rounded};
 
 /// The TD loss.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -127,6 +127,13 @@ pub struct Dqn {
     act_cache: Cache,
     #[serde(skip)]
     backprop: Backprop,
+    /// ∂ℒ/∂(network output) of the last batch: non-zero at the taken actions only.
+    #[serde(skip, default = "empty")]
+    d_out: Mat<f32>,
+}
+
+fn empty() -> Mat<f32> {
+    Mat::zeros(0, 0)
 }
 
 impl Dqn {
@@ -149,6 +156,7 @@ impl Dqn {
             target_cache: Cache::default(),
             act_cache: Cache::default(),
             backprop: Backprop::default(),
+            d_out: empty(),
             n_actions,
             q,
             params,
@@ -157,13 +165,19 @@ impl Dqn {
 
     /// Q(s, ·) of the online network.
     pub fn q_values(&mut self, s: &[f64]) -> Vec<f64> {
-        self.act_cache.input_mut(s.len(), 1).col_as_slice_mut(0).copy_from_slice(s);
-        self.q.forward_cached(&mut self.act_cache);
-        self.act_cache.output().col_as_slice(0).to_vec()
+        self.forward_one(s).iter().map(|&q| f64::from(q)).collect()
     }
 
+    /// The online network's output at one observation.
+    fn forward_one(&mut self, s: &[f64]) -> &[f32] {
+        copy_rounded(self.act_cache.input_mut(s.len(), 1).col_as_slice_mut(0), s);
+        self.q.forward_cached(&mut self.act_cache);
+        self.act_cache.output().col_as_slice(0)
+    }
+
+    /// The first action of largest Q.
     fn greedy_action(&mut self, s: &[f64]) -> usize {
-        let q = self.q_values(s);
+        let q = self.forward_one(s);
         let mut best = 0;
         for a in 1..q.len() {
             if q[a] > q[best] {
@@ -182,41 +196,38 @@ impl Dqn {
         // the batch is gathered straight into the networks' input matrices
         let (x, xn) = (self.cache.input_mut(d, b), self.target_cache.input_mut(d, b));
         for (j, &e) in idx.iter().enumerate() {
-            x.col_as_slice_mut(j).copy_from_slice(self.replay.obs(e));
-            xn.col_as_slice_mut(j).copy_from_slice(self.replay.next_obs(e));
+            copy_rounded(x.col_as_slice_mut(j), self.replay.obs(e));
+            copy_rounded(xn.col_as_slice_mut(j), self.replay.next_obs(e));
         }
         self.target.forward_cached(&mut self.target_cache);
         self.q.forward_cached(&mut self.cache);
-        let qn = self.target_cache.output();
-        let pred = self.cache.output();
-        // only the taken action's output receives gradient
-        let mut chosen_pred = Mat::<f64>::zeros(1, b);
-        let mut target = Mat::<f64>::zeros(1, b);
-        for j in 0..b {
-            let e = idx[j];
+        let (qn, pred) = (self.target_cache.output(), self.cache.output());
+        // the TD error of the taken action, the only output that receives gradient
+        resize(&mut self.d_out, self.n_actions, b);
+        let (gamma, n) = (p.gamma as f32, b.max(1) as f32);
+        let mut loss = 0.0f32;
+        for (j, &e) in idx.iter().enumerate() {
             let a = self.replay.action(e)[0] as usize;
-            let max_next = (0..self.n_actions).map(|k| qn[(k, j)]).fold(f64::NEG_INFINITY, f64::max);
-            let boot = if self.replay.terminal(e) { 0.0 } else { p.gamma * max_next };
-            target[(0, j)] = self.replay.reward(e) + boot;
-            chosen_pred[(0, j)] = pred[(a, j)];
+            let max_next = qn.col_as_slice(j).iter().fold(f32::NEG_INFINITY, |m, &q| m.max(q));
+            let boot = if self.replay.terminal(e) { 0.0 } else { gamma * max_next };
+            let td = pred[(a, j)] - (self.replay.reward(e) as f32 + boot);
+            let (term, slope) = match p.loss {
+                TdLossKind::Mse => (0.5 * td * td, td),
+                TdLossKind::Huber => huber_term(td),
+            };
+            loss += term;
+            let col = self.d_out.col_as_slice_mut(j);
+            col.fill(0.0);
+            col[a] = slope / n;
         }
-        let (loss, g) = match p.loss {
-            TdLossKind::Mse => mse(&chosen_pred, &target),
-            TdLossKind::Huber => huber(&chosen_pred, &target),
-        };
-        let mut d_out = Mat::<f64>::zeros(self.n_actions, b);
-        for j in 0..b {
-            let a = self.replay.action(idx[j])[0] as usize;
-            d_out[(a, j)] = g[(0, j)];
-        }
-        self.q.backward_into(&self.cache, &d_out, Some(&mut self.grads), &mut self.backprop, false);
+        self.q.backward_into(&self.cache, &self.d_out, Some(&mut self.grads), &mut self.backprop, false);
         if let Some(c) = p.grad_clip {
-            self.grads.clip_norm(c);
+            self.grads.clip_norm(f32::of(c));
         }
         self.adam.step(&mut self.q, &self.grads);
-        self.target.soft_update_from(&self.q, p.tau);
+        self.target.soft_update_from(&self.q, f32::of(p.tau));
         self.greedy = (self.greedy + p.greedy_increment).min(p.greedy_max);
-        loss
+        f64::from(loss / n)
     }
 }
 

@@ -9,9 +9,9 @@ use makrl_core::{
 use rand::RngExt;
 
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
-use crate::mlp::{Activation, Cache, Mlp, softmax_backward};
+use crate::mlp::{Activation, Cache, Mlp, resize, softmax_backward_in_place, softmax_in_place};
 use crate::noise::{Noise, NoiseKind};
-use crate::replay::{Replay, check_hidden, check_replay};
+use crate::replay::{Replay, check_hidden, check_replay, copy_rounded};
 
 /// How an actor's output becomes the action vector.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -134,16 +134,49 @@ pub struct Maddpg {
     steps: usize,
     cache: Cache,
     cache2: Cache,
+    /// The critic's regression targets of the last batch.
+    #[serde(skip, default = "empty")]
+    y: Mat<f32>,
+    /// The updated agent's actions μ_i(s_i) of the last batch.
+    #[serde(skip, default = "empty")]
+    own_actions: Mat<f32>,
 }
 
-fn softmax_in_place(v: &mut [f64]) {
-    let m = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    let mut s = 0.0;
-    for x in v.iter_mut() {
-        *x = (*x - m).exp();
-        s += *x;
+fn empty() -> Mat<f32> {
+    Mat::zeros(0, 0)
+}
+
+/// One column of an actor's output `raw` → the action `act`: tanh × bound, or the
+/// Gumbel-softmax (with fresh noise when `sample`).
+fn to_action(output: ActorOutput, bound: f32, raw: &[f32], act: &mut [f32], sample: bool, rng: &mut MakrlRng) {
+    match output {
+        ActorOutput::Tanh { .. } => {
+            for (a, &r) in act.iter_mut().zip(raw) {
+                *a = bound * r;
+            }
+        }
+        ActorOutput::GumbelSoftmax { temperature } => {
+            let t = temperature as f32;
+            for (a, &r) in act.iter_mut().zip(raw) {
+                *a = (r + if sample { gumbel(rng) as f32 } else { 0.0 }) / t;
+            }
+            softmax_in_place(act);
+        }
     }
-    v.iter_mut().for_each(|x| *x /= s);
+}
+
+/// Every agent's observations (next observations with `next`) of the batch `idx` into the
+/// first rows of the joint critic input `x`, agent after agent.
+fn fill_observations(x: &mut Mat<f32>, replays: &[Replay], idx: &[usize], next: bool) {
+    for (c, &e) in idx.iter().enumerate() {
+        let col = x.col_as_slice_mut(c);
+        let mut r0 = 0;
+        for rep in replays {
+            let o = if next { rep.next_obs(e) } else { rep.obs(e) };
+            copy_rounded(&mut col[r0..r0 + o.len()], o);
+            r0 += o.len();
+        }
+    }
 }
 
 fn gumbel(rng: &mut MakrlRng) -> f64 {
@@ -212,97 +245,82 @@ impl Maddpg {
             steps: 0,
             cache: Cache::default(),
             cache2: Cache::default(),
+            y: empty(),
+            own_actions: empty(),
         })
     }
 
-    /// Agent i's actor output for a batch of its observations: the action vectors and the raw
-    /// outputs (tanh values or softmax probabilities), with fresh Gumbel noise when `sample`.
-    fn batch_actions(&mut self, i: usize, obs: &Mat<f64>, target: bool, sample: bool) -> (Mat<f64>, Mat<f64>) {
-        let nets = &self.agents[i].nets;
-        let net = if target { &nets.actor_target } else { &nets.actor };
-        net.forward(obs, &mut self.cache2);
-        let out = self.cache2.output().clone();
-        let mut act = out.clone();
-        match self.params.output {
-            ActorOutput::Tanh { .. } => {
-                let b = self.agents[i].bound;
-                for j in 0..act.ncols() {
-                    act.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= b);
-                }
+    /// One critic and one actor update of agent `i` on the batch `idx`; returns (critic MSE,
+    /// actor loss). The joint critic input is [s_1 … s_N; a_1 … a_N], built in place.
+    fn update_agent(&mut self, i: usize, idx: &[usize]) -> (f64, f64) {
+        let Self { params: p, act_dim: k, obs_dims, agents, replays, rng, cache, cache2, y, own_actions, .. } = self;
+        let (n, k, b) = (agents.len(), *k, idx.len());
+        let obs_rows: usize = obs_dims.iter().sum();
+        let joint = obs_rows + n * k;
+        // critic: y = r_i + γ(1 − done_i) Q′_i(s′, a′), a′_j = μ′_j(s′_j)
+        fill_observations(cache.input_mut(joint, b), replays, idx, true);
+        for j in 0..n {
+            let sj = cache2.input_mut(obs_dims[j], b);
+            for (c, &e) in idx.iter().enumerate() {
+                copy_rounded(sj.col_as_slice_mut(c), replays[j].next_obs(e));
             }
-            ActorOutput::GumbelSoftmax { temperature } => {
-                for j in 0..act.ncols() {
-                    let c = act.col_as_slice_mut(j);
-                    for x in c.iter_mut() {
-                        *x = (*x + if sample { gumbel(&mut self.rng) } else { 0.0 }) / temperature;
-                    }
-                    softmax_in_place(c);
-                }
+            agents[j].nets.actor_target.forward_cached(cache2);
+            let (out, x) = (cache2.output(), cache.input_mut(joint, b));
+            let r0 = obs_rows + j * k;
+            for c in 0..b {
+                let dst = &mut x.col_as_slice_mut(c)[r0..r0 + k];
+                to_action(p.output, agents[j].bound as f32, out.col_as_slice(c), dst, false, rng);
             }
         }
-        (act, out)
-    }
-
-    fn update_agent(&mut self, i: usize, idx: &[usize]) -> (f64, f64) {
-        let n = self.agents.len();
-        let (k, b) = (self.act_dim, idx.len());
-        let obs: Vec<Mat<f64>> =
-            (0..n).map(|j| Mat::from_fn(self.obs_dims[j], b, |r, c| self.replays[j].obs(idx[c])[r])).collect();
-        let next: Vec<Mat<f64>> =
-            (0..n).map(|j| Mat::from_fn(self.obs_dims[j], b, |r, c| self.replays[j].next_obs(idx[c])[r])).collect();
-        let acts: Vec<Mat<f64>> =
-            (0..n).map(|j| Mat::from_fn(k, b, |r, c| self.replays[j].action(idx[c])[r])).collect();
-        let next_acts: Vec<Mat<f64>> = (0..n).map(|j| self.batch_actions(j, &next[j], true, false).0).collect();
-        let joint = |o: &[Mat<f64>], a: &[Mat<f64>]| -> Mat<f64> {
-            let rows: usize = o.iter().map(|m| m.nrows()).sum::<usize>() + a.iter().map(|m| m.nrows()).sum::<usize>();
-            let mut x = Mat::<f64>::zeros(rows, b);
-            let mut r0 = 0;
-            for m in o.iter().chain(a) {
-                for c in 0..b {
-                    for r in 0..m.nrows() {
-                        x[(r0 + r, c)] = m[(r, c)];
-                    }
-                }
-                r0 += m.nrows();
+        agents[i].nets.critic_target.forward_cached(cache);
+        resize(y, 1, b);
+        let (gamma, qn, rep) = (p.gamma as f32, cache.output(), &replays[i]);
+        for (c, &e) in idx.iter().enumerate() {
+            y[(0, c)] = rep.reward(e) as f32 + if rep.terminal(e) { 0.0 } else { gamma * qn[(0, c)] };
+        }
+        let x = cache.input_mut(joint, b);
+        fill_observations(x, replays, idx, false);
+        for (c, &e) in idx.iter().enumerate() {
+            let col = x.col_as_slice_mut(c);
+            for (j, rep) in replays.iter().enumerate() {
+                copy_rounded(&mut col[obs_rows + j * k..obs_rows + (j + 1) * k], rep.action(e));
             }
-            x
-        };
-        let p = self.params.clone();
-        // critic: y = r_i + γ(1 − done_i) Q′_i(s′, a′)
-        let xn = joint(&next, &next_acts);
-        self.agents[i].nets.critic_target.forward(&xn, &mut self.cache);
-        let y = Mat::from_fn(1, b, |_, c| {
-            let e = idx[c];
-            self.replays[i].reward(e)
-                + if self.replays[i].terminal(e) { 0.0 } else { p.gamma * self.cache.output()[(0, c)] }
-        });
-        let x = joint(&obs, &acts);
-        let critic_loss = self.agents[i].nets.critic_step(&x, &y, p.grad_clip, &mut self.cache);
+        }
+        let critic_loss = agents[i].nets.critic_step(y, p.grad_clip, cache);
         // actor: maximise Q_i(s, a_1..μ_i(s_i)..a_N), the others' actions from the buffer
-        let (a_i, raw) = self.batch_actions(i, &obs[i], false, true);
-        let actor_cache = self.cache2.clone();
-        let mut acts_pi = acts;
-        acts_pi[i] = a_i.clone();
-        let xa = joint(&obs, &acts_pi);
-        let off = self.obs_dims.iter().sum::<usize>() + i * k;
-        let ag = &mut self.agents[i];
-        let bound = ag.bound;
-        let to_actor_output = |d_out: &mut Mat<f64>| match p.output {
+        let si = cache2.input_mut(obs_dims[i], b);
+        for (c, &e) in idx.iter().enumerate() {
+            copy_rounded(si.col_as_slice_mut(c), replays[i].obs(e));
+        }
+        agents[i].nets.actor.forward_cached(cache2);
+        resize(own_actions, k, b);
+        let off = obs_rows + i * k;
+        let x = cache.input_mut(joint, b);
+        for c in 0..b {
+            let a = own_actions.col_as_slice_mut(c);
+            to_action(p.output, agents[i].bound as f32, cache2.output().col_as_slice(c), a, true, rng);
+            // the critic input's other rows still hold the critic step's batch
+            x.col_as_slice_mut(c)[off..off + k].copy_from_slice(a);
+        }
+        let ag = &mut agents[i];
+        let bound = ag.bound as f32;
+        let (raw, own) = (cache2.output(), &*own_actions);
+        let to_actor_output = |d_out: &mut Mat<f32>| match p.output {
             ActorOutput::Tanh { .. } => scale_in_place(d_out, bound),
             ActorOutput::GumbelSoftmax { temperature } => {
                 // through y = softmax((l + g)/T): ∂l = y ⊙ (∂y − yᵀ∂y) / T, plus openai's
                 // 1e−3 · mean(l²) regulariser on the logits
+                let reg = 2e-3 / (k * b) as f32;
                 for c in 0..b {
-                    let dz = softmax_backward(a_i.col_as_slice(c), d_out.col_as_slice(c), temperature);
-                    let lc = raw.col_as_slice(c);
-                    for (r, dv) in d_out.col_as_slice_mut(c).iter_mut().enumerate() {
-                        *dv = dz[r] + 2e-3 * lc[r] / (k * b) as f64;
+                    let dc = d_out.col_as_slice_mut(c);
+                    softmax_backward_in_place(own.col_as_slice(c), dc, temperature as f32);
+                    for (dv, &l) in dc.iter_mut().zip(raw.col_as_slice(c)) {
+                        *dv += reg * l;
                     }
                 }
             }
         };
-        let actor_loss =
-            ag.nets.actor_step(&xa, off..off + k, &actor_cache, &mut self.cache, p.grad_clip, to_actor_output);
+        let actor_loss = ag.nets.actor_step(off..off + k, cache2, cache, p.grad_clip, to_actor_output);
         ag.nets.soft_update_targets(p.tau);
         (critic_loss, actor_loss)
     }
@@ -328,11 +346,14 @@ impl MultiAgentLearner for Maddpg {
                 got: observations.len().min(actions.len()),
             });
         }
+        let mut a = vec![0.0f32; self.act_dim];
         for i in 0..n {
             let o = &observations[i];
-            let x = Mat::from_fn(o.len(), 1, |r, _| o[r]);
-            let (a, _) = self.batch_actions(i, &x, false, mode == Mode::Train);
-            let mut v: Vec<f64> = (0..self.act_dim).map(|r| a[(r, 0)]).collect();
+            copy_rounded(self.cache2.input_mut(o.len(), 1).col_as_slice_mut(0), o);
+            self.agents[i].nets.actor.forward_cached(&mut self.cache2);
+            let (raw, bound) = (self.cache2.output().col_as_slice(0), self.agents[i].bound as f32);
+            to_action(self.params.output, bound, raw, &mut a, mode == Mode::Train, &mut self.rng);
+            let mut v: Vec<f64> = a.iter().map(|&x| f64::from(x)).collect();
             if let (Mode::Train, ActorOutput::Tanh { clip, .. }) = (mode, self.params.output) {
                 let noise = self.agents[i].noise.sample(&mut self.rng);
                 for (x, e) in v.iter_mut().zip(noise) {

@@ -1,11 +1,63 @@
 //! A small multi-layer perceptron with hand-written backpropagation and Adam, on faer.
 //!
 //! Batches are column-major matrices with one sample per column: an input batch is
-//! `in_dim × batch`. Every gradient is checked against central finite differences in the
-//! crate's tests.
+//! `in_dim × batch`. The network is generic over its scalar ([`Real`]): the learners train in
+//! f32, the field's standard and twice the SIMD lanes of f64; the crate's tests check every
+//! gradient in f64 against central finite differences, and the f32 passes against the f64
+//! ones on the same weights.
+//!
+//! Adam flushes moments that decay below the smallest normal number to zero: the moments of a
+//! dead ReLU unit shrink geometrically, and once subnormal every operation on them takes a
+//! microcode assist that made a long DQN run's step 1.8× slower.
 
-use faer::{Accum, Mat, Par};
+use faer::{Accum, Mat, MatRef, Par};
 use rand::{Rng, RngExt};
+
+/// The scalar of a network: `f32` (the learners) or `f64` (the reference in the tests).
+pub trait Real:
+    num_traits::Float
+    + faer::traits::RealField
+    + Default
+    + std::fmt::Debug
+    + serde::Serialize
+    + serde::de::DeserializeOwned
+    + Send
+    + Sync
+    + 'static
+{
+    /// `x` rounded to this type.
+    fn of(x: f64) -> Self;
+    /// The value as an f64 (exact).
+    fn f64(self) -> f64;
+}
+
+impl Real for f32 {
+    #[inline(always)]
+    fn of(x: f64) -> Self {
+        x as f32
+    }
+    #[inline(always)]
+    fn f64(self) -> f64 {
+        f64::from(self)
+    }
+}
+
+impl Real for f64 {
+    #[inline(always)]
+    fn of(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn f64(self) -> f64 {
+        self
+    }
+}
+
+/// `dst ← lhs · rhs`, sequential (the matrices here are far too small to split).
+#[inline]
+fn matmul_into<T: Real>(dst: &mut Mat<T>, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>) {
+    faer::linalg::matmul::matmul(dst.as_mut(), Accum::Replace, lhs, rhs, T::one(), Par::Seq);
+}
 
 /// Element-wise activation of a layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -20,68 +72,81 @@ pub enum Activation {
 
 /// One dense layer y = f(W x + b).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Layer {
+#[serde(bound = "")]
+pub struct Layer<T: Real = f32> {
     /// Weights, `out × in`.
     #[serde(with = "makrl_snapshot::mat")]
-    pub w: Mat<f64>,
+    pub w: Mat<T>,
     /// Biases, length `out`.
-    pub b: Vec<f64>,
+    pub b: Vec<T>,
     /// Activation.
     pub act: Activation,
 }
 
 /// Per-layer values a backward pass needs: pre-activations and outputs.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
-pub struct Cache {
+#[serde(bound = "")]
+pub struct Cache<T: Real = f32> {
     #[serde(with = "makrl_snapshot::mat")]
-    input: Mat<f64>,
+    input: Mat<T>,
     #[serde(with = "makrl_snapshot::mat_vec")]
-    pre: Vec<Mat<f64>>,
+    pre: Vec<Mat<T>>,
     #[serde(with = "makrl_snapshot::mat_vec")]
-    out: Vec<Mat<f64>>,
+    out: Vec<Mat<T>>,
 }
 
-impl Default for Cache {
+impl<T: Real> Default for Cache<T> {
     fn default() -> Self {
         Self { input: Mat::zeros(0, 0), pre: Vec::new(), out: Vec::new() }
     }
 }
 
-impl Cache {
+impl<T: Real> Cache<T> {
     /// The network output of the last forward pass (`out_dim × batch`).
-    pub fn output(&self) -> &Mat<f64> {
+    pub fn output(&self) -> &Mat<T> {
         self.out.last().unwrap_or(&self.input)
     }
 
     /// The input batch matrix, shaped `rows × cols`, for [`Mlp::forward_cached`] to read
     /// (its entries are left as they were when the shape already fits).
-    pub fn input_mut(&mut self, rows: usize, cols: usize) -> &mut Mat<f64> {
+    pub fn input_mut(&mut self, rows: usize, cols: usize) -> &mut Mat<T> {
         resize(&mut self.input, rows, cols);
         &mut self.input
+    }
+
+    /// The input batch of the last forward pass.
+    pub fn input(&self) -> &Mat<T> {
+        &self.input
     }
 }
 
 /// Scratch of a backward pass: the δ at every layer's input (`deltas[k]`, `deltas[0]` being
 /// ∂ℒ/∂input) and at the output (`deltas[n]`), each kept at its own shape between calls.
-#[derive(Clone, Debug, Default)]
-pub struct Backprop {
-    deltas: Vec<Mat<f64>>,
+#[derive(Clone, Debug)]
+pub struct Backprop<T: Real = f32> {
+    deltas: Vec<Mat<T>>,
 }
 
-impl Backprop {
+impl<T: Real> Default for Backprop<T> {
+    fn default() -> Self {
+        Self { deltas: Vec::new() }
+    }
+}
+
+impl<T: Real> Backprop<T> {
     /// ∂ℒ/∂input of the last [`Mlp::backward_into`] called with `input_gradient`
     /// (`in_dim × batch`).
-    pub fn input_gradient(&self) -> &Mat<f64> {
+    pub fn input_gradient(&self) -> &Mat<T> {
         &self.deltas[0]
     }
 
-    fn take_input_gradient(mut self) -> Mat<f64> {
+    fn take_input_gradient(mut self) -> Mat<T> {
         self.deltas.swap_remove(0)
     }
 }
 
 /// Give `m` the shape `rows × cols` (fresh zeros when the shape changes).
-fn resize(m: &mut Mat<f64>, rows: usize, cols: usize) {
+pub fn resize<T: Real>(m: &mut Mat<T>, rows: usize, cols: usize) {
     if m.nrows() != rows || m.ncols() != cols {
         *m = Mat::zeros(rows, cols);
     }
@@ -89,48 +154,55 @@ fn resize(m: &mut Mat<f64>, rows: usize, cols: usize) {
 
 /// `z ← z + b` entry by entry, then `y = f(z)`.
 #[inline(always)]
-fn add_bias_then(z: &mut [f64], y: &mut [f64], b: &[f64], f: impl Fn(f64) -> f64) {
-    for ((zi, yi), bi) in z.iter_mut().zip(y.iter_mut()).zip(b) {
+fn add_bias_then<T: Real>(z: &mut [T], y: &mut [T], b: &[T], f: impl Fn(T) -> T) {
+    for ((zi, yi), &bi) in z.iter_mut().zip(y.iter_mut()).zip(b) {
         *zi += bi;
         *yi = f(*zi);
     }
 }
 
-/// Gradients (or any per-parameter quantity) with the network's shapes.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Grads {
-    /// ∂/∂W per layer.
-    #[serde(with = "makrl_snapshot::mat_vec")]
-    pub w: Vec<Mat<f64>>,
-    /// ∂/∂b per layer.
-    pub b: Vec<Vec<f64>>,
+/// `x`, or zero when `|x|` is below the smallest normal number.
+#[inline(always)]
+fn flush_subnormal<T: Real>(x: T) -> T {
+    if x.abs() < T::min_positive_value() { T::zero() } else { x }
 }
 
-impl Grads {
+/// Gradients (or any per-parameter quantity) with the network's shapes.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(bound = "")]
+pub struct Grads<T: Real = f32> {
+    /// ∂/∂W per layer.
+    #[serde(with = "makrl_snapshot::mat_vec")]
+    pub w: Vec<Mat<T>>,
+    /// ∂/∂b per layer.
+    pub b: Vec<Vec<T>>,
+}
+
+impl<T: Real> Grads<T> {
     /// Zeros shaped like `net`.
-    pub fn zeros_like(net: &Mlp) -> Self {
+    pub fn zeros_like(net: &Mlp<T>) -> Self {
         Self {
             w: net.layers.iter().map(|l| Mat::zeros(l.w.nrows(), l.w.ncols())).collect(),
-            b: net.layers.iter().map(|l| vec![0.0; l.b.len()]).collect(),
+            b: net.layers.iter().map(|l| vec![T::zero(); l.b.len()]).collect(),
         }
     }
 
     /// The Euclidean norm over every entry.
-    pub fn norm(&self) -> f64 {
-        let mut s = 0.0;
+    pub fn norm(&self) -> T {
+        let mut s = T::zero();
         for w in &self.w {
             for j in 0..w.ncols() {
-                s += w.col_as_slice(j).iter().map(|x| x * x).sum::<f64>();
+                s += w.col_as_slice(j).iter().fold(T::zero(), |acc, &x| acc + x * x);
             }
         }
         for b in &self.b {
-            s += b.iter().map(|x| x * x).sum::<f64>();
+            s += b.iter().fold(T::zero(), |acc, &x| acc + x * x);
         }
         s.sqrt()
     }
 
     /// Scale every entry.
-    pub fn scale(&mut self, c: f64) {
+    pub fn scale(&mut self, c: T) {
         for w in &mut self.w {
             for j in 0..w.ncols() {
                 w.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= c);
@@ -142,9 +214,9 @@ impl Grads {
     }
 
     /// Rescale so that the norm is at most `max_norm`; returns the norm before clipping.
-    pub fn clip_norm(&mut self, max_norm: f64) -> f64 {
+    pub fn clip_norm(&mut self, max_norm: T) -> T {
         let n = self.norm();
-        if n > max_norm && n > 0.0 {
+        if n > max_norm && n > T::zero() {
             self.scale(max_norm / n);
         }
         n
@@ -153,14 +225,16 @@ impl Grads {
 
 /// A multi-layer perceptron.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Mlp {
+#[serde(bound = "")]
+pub struct Mlp<T: Real = f32> {
     /// The layers, input first.
-    pub layers: Vec<Layer>,
+    pub layers: Vec<Layer<T>>,
 }
 
-impl Mlp {
+impl<T: Real> Mlp<T> {
     /// Layers of sizes `sizes[0] → sizes[1] → …`, `hidden` activation on every layer but the
-    /// last, `output` on the last; weights and biases ~ U(−1/√in, 1/√in).
+    /// last, `output` on the last; weights and biases ~ U(−1/√in, 1/√in), drawn in f64 and
+    /// rounded to `T` (so an f32 network starts as its f64 twin, rounded).
     pub fn new<R: Rng>(sizes: &[usize], hidden: Activation, output: Activation, rng: &mut R) -> Self {
         let n = sizes.len().saturating_sub(1);
         let layers = (0..n)
@@ -168,13 +242,28 @@ impl Mlp {
                 let (i, o) = (sizes[k], sizes[k + 1]);
                 let bound = 1.0 / (i.max(1) as f64).sqrt();
                 Layer {
-                    w: Mat::from_fn(o, i, |_, _| rng.random_range(-bound..bound)),
-                    b: (0..o).map(|_| rng.random_range(-bound..bound)).collect(),
+                    w: Mat::from_fn(o, i, |_, _| T::of(rng.random_range(-bound..bound))),
+                    b: (0..o).map(|_| T::of(rng.random_range(-bound..bound))).collect(),
                     act: if k + 1 == n { output } else { hidden },
                 }
             })
             .collect();
         Self { layers }
+    }
+
+    /// The same network in another scalar type (rounded when narrowing).
+    pub fn cast<U: Real>(&self) -> Mlp<U> {
+        Mlp {
+            layers: self
+                .layers
+                .iter()
+                .map(|l| Layer {
+                    w: Mat::from_fn(l.w.nrows(), l.w.ncols(), |i, j| U::of(l.w[(i, j)].f64())),
+                    b: l.b.iter().map(|v| U::of(v.f64())).collect(),
+                    act: l.act,
+                })
+                .collect(),
+        }
     }
 
     /// Input dimension.
@@ -194,18 +283,18 @@ impl Mlp {
 
     /// Bytes held by the parameters.
     pub fn memory_bytes(&self) -> usize {
-        self.n_params() * std::mem::size_of::<f64>()
+        self.n_params() * std::mem::size_of::<T>()
     }
 
     /// Forward pass of a batch `x` (`in_dim × batch`); the output is `cache.output()`.
-    pub fn forward(&self, x: &Mat<f64>, cache: &mut Cache) {
+    pub fn forward(&self, x: &Mat<T>, cache: &mut Cache<T>) {
         cache.input.clone_from(x);
         self.forward_cached(cache);
     }
 
     /// Forward pass of the batch already in the cache ([`Cache::input_mut`]), which saves
     /// the copy [`Mlp::forward`] makes.
-    pub fn forward_cached(&self, cache: &mut Cache) {
+    pub fn forward_cached(&self, cache: &mut Cache<T>) {
         let n = self.layers.len();
         let batch = cache.input.ncols();
         cache.pre.resize(n, Mat::zeros(0, 0));
@@ -215,7 +304,7 @@ impl Mlp {
             let input = if k == 0 { &cache.input } else { &prev[k - 1] };
             let z = &mut cache.pre[k];
             resize(z, layer.w.nrows(), batch);
-            faer::linalg::matmul::matmul(z.as_mut(), Accum::Replace, layer.w.as_ref(), input.as_ref(), 1.0, Par::Seq);
+            matmul_into(z, layer.w.as_ref(), input.as_ref());
             let y = &mut rest[0];
             resize(y, layer.w.nrows(), batch);
             // z ← z + b, then y = f(z); the activation is matched once per column, not per
@@ -224,8 +313,8 @@ impl Mlp {
                 let (zc, yc) = (z.col_as_slice_mut(j), y.col_as_slice_mut(j));
                 match layer.act {
                     Activation::Identity => add_bias_then(zc, yc, &layer.b, |v| v),
-                    Activation::Relu => add_bias_then(zc, yc, &layer.b, |v| v.max(0.0)),
-                    Activation::Tanh => add_bias_then(zc, yc, &layer.b, f64::tanh),
+                    Activation::Relu => add_bias_then(zc, yc, &layer.b, |v| v.max(T::zero())),
+                    Activation::Tanh => add_bias_then(zc, yc, &layer.b, |v| v.tanh()),
                 }
             }
         }
@@ -233,7 +322,7 @@ impl Mlp {
 
     /// Backward pass: given ∂ℒ/∂output (`out_dim × batch`) for the batch of the last
     /// `forward`, write the parameter gradients into `grads` and return ∂ℒ/∂input.
-    pub fn backward(&self, cache: &Cache, d_out: &Mat<f64>, grads: &mut Grads) -> Mat<f64> {
+    pub fn backward(&self, cache: &Cache<T>, d_out: &Mat<T>, grads: &mut Grads<T>) -> Mat<T> {
         let mut scratch = Backprop::default();
         self.backward_into(cache, d_out, Some(grads), &mut scratch, true);
         scratch.take_input_gradient()
@@ -246,10 +335,10 @@ impl Mlp {
     /// Wᵀδ is skipped.
     pub fn backward_into(
         &self,
-        cache: &Cache,
-        d_out: &Mat<f64>,
-        mut grads: Option<&mut Grads>,
-        scratch: &mut Backprop,
+        cache: &Cache<T>,
+        d_out: &Mat<T>,
+        mut grads: Option<&mut Grads<T>>,
+        scratch: &mut Backprop<T>,
         input_gradient: bool,
     ) {
         let n = self.layers.len();
@@ -267,29 +356,22 @@ impl Mlp {
                     Activation::Identity => {}
                     Activation::Relu => {
                         for (d, &zi) in dc.iter_mut().zip(zc) {
-                            *d *= if zi > 0.0 { 1.0 } else { 0.0 };
+                            *d *= if zi > T::zero() { T::one() } else { T::zero() };
                         }
                     }
                     Activation::Tanh => {
                         for (d, &yi) in dc.iter_mut().zip(yc) {
-                            *d *= 1.0 - yi * yi;
+                            *d *= T::one() - yi * yi;
                         }
                     }
                 }
             }
             if let Some(grads) = grads.as_deref_mut() {
                 let input = if k == 0 { &cache.input } else { &cache.out[k - 1] };
-                faer::linalg::matmul::matmul(
-                    grads.w[k].as_mut(),
-                    Accum::Replace,
-                    delta.as_ref(),
-                    input.transpose(),
-                    1.0,
-                    Par::Seq,
-                );
-                // ∂ℒ/∂b_i = Σ_j δ_ij, summed over j in order from −0.0, as `Iterator::sum` does
+                matmul_into(&mut grads.w[k], delta.as_ref(), input.transpose());
+                // ∂ℒ/∂b_i = Σ_j δ_ij, summed over j in order from −0, as `Iterator::sum` does
                 let gb = &mut grads.b[k];
-                gb.fill(-0.0);
+                gb.fill(-T::zero());
                 for j in 0..delta.ncols() {
                     for (g, &d) in gb.iter_mut().zip(delta.col_as_slice(j)) {
                         *g += d;
@@ -301,64 +383,70 @@ impl Mlp {
             }
             let next = &mut below[k];
             resize(next, layer.w.ncols(), delta.ncols());
-            faer::linalg::matmul::matmul(
-                next.as_mut(),
-                Accum::Replace,
-                layer.w.transpose(),
-                delta.as_ref(),
-                1.0,
-                Par::Seq,
-            );
+            matmul_into(next, layer.w.transpose(), delta.as_ref());
         }
     }
 
     /// θ_target ← τ θ + (1 − τ) θ_target (soft target update).
-    pub fn soft_update_from(&mut self, source: &Mlp, tau: f64) {
+    pub fn soft_update_from(&mut self, source: &Mlp<T>, tau: T) {
+        let keep = T::one() - tau;
         for (t, s) in self.layers.iter_mut().zip(&source.layers) {
             for j in 0..t.w.ncols() {
-                for (a, b) in t.w.col_as_slice_mut(j).iter_mut().zip(s.w.col_as_slice(j)) {
-                    *a = tau * b + (1.0 - tau) * *a;
+                for (a, &b) in t.w.col_as_slice_mut(j).iter_mut().zip(s.w.col_as_slice(j)) {
+                    *a = tau * b + keep * *a;
                 }
             }
-            for (a, b) in t.b.iter_mut().zip(&s.b) {
-                *a = tau * b + (1.0 - tau) * *a;
+            for (a, &b) in t.b.iter_mut().zip(&s.b) {
+                *a = tau * b + keep * *a;
             }
         }
     }
 }
 
-/// Adam (Kingma & Ba 2015) with bias correction.
+/// Adam (Kingma & Ba 2015) with bias correction; moments that fall below the smallest normal
+/// number are flushed to zero (the module docs say why).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Adam {
+#[serde(bound = "")]
+pub struct Adam<T: Real = f32> {
     /// Step size.
-    pub lr: f64,
+    pub lr: T,
     /// First-moment decay.
-    pub beta1: f64,
+    pub beta1: T,
     /// Second-moment decay.
-    pub beta2: f64,
+    pub beta2: T,
     /// Denominator guard.
-    pub eps: f64,
+    pub eps: T,
     t: u64,
-    m: Grads,
-    v: Grads,
+    m: Grads<T>,
+    v: Grads<T>,
 }
 
-impl Adam {
+impl<T: Real> Adam<T> {
     /// Adam for `net` with the usual β = (0.9, 0.999), ε = 1e−8.
-    pub fn new(net: &Mlp, lr: f64) -> Self {
-        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, t: 0, m: Grads::zeros_like(net), v: Grads::zeros_like(net) }
+    pub fn new(net: &Mlp<T>, lr: f64) -> Self {
+        Self {
+            lr: T::of(lr),
+            beta1: T::of(0.9),
+            beta2: T::of(0.999),
+            eps: T::of(1e-8),
+            t: 0,
+            m: Grads::zeros_like(net),
+            v: Grads::zeros_like(net),
+        }
     }
 
     /// One descent step on `net` with gradients `g`.
-    pub fn step(&mut self, net: &mut Mlp, g: &Grads) {
+    pub fn step(&mut self, net: &mut Mlp<T>, g: &Grads<T>) {
         self.t += 1;
         let (b1, b2) = (self.beta1, self.beta2);
-        let c1 = 1.0 - b1.powi(self.t as i32);
-        let c2 = 1.0 - b2.powi(self.t as i32);
+        let power = i32::try_from(self.t).unwrap_or(i32::MAX);
+        let c1 = T::one() - b1.powi(power);
+        let c2 = T::one() - b2.powi(power);
         let (lr, eps) = (self.lr, self.eps);
-        let upd = |p: &mut f64, g: f64, m: &mut f64, v: &mut f64| {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
+        let (one_b1, one_b2) = (T::one() - b1, T::one() - b2);
+        let upd = |p: &mut T, g: T, m: &mut T, v: &mut T| {
+            *m = flush_subnormal(b1 * *m + one_b1 * g);
+            *v = flush_subnormal(b2 * *v + one_b2 * g * g);
             *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
         };
         for (k, layer) in net.layers.iter_mut().enumerate() {
@@ -377,58 +465,90 @@ impl Adam {
         }
     }
 
+    /// The first and second moment estimates.
+    pub fn moments(&self) -> (&Grads<T>, &Grads<T>) {
+        (&self.m, &self.v)
+    }
+
     /// Bytes held by the moment estimates.
-    pub fn memory_bytes(&self, net: &Mlp) -> usize {
+    pub fn memory_bytes(&self, net: &Mlp<T>) -> usize {
         2 * net.memory_bytes()
     }
 }
 
+/// ½·mean((pred − target)²) over every entry; its gradient goes into `grad` (reshaped to fit).
+pub fn mse_into<T: Real>(pred: &Mat<T>, target: &Mat<T>, grad: &mut Mat<T>) -> T {
+    let n = T::of((pred.nrows() * pred.ncols()).max(1) as f64);
+    resize(grad, pred.nrows(), pred.ncols());
+    let mut sq = T::zero();
+    for j in 0..pred.ncols() {
+        let (p, t, g) = (pred.col_as_slice(j), target.col_as_slice(j), grad.col_as_slice_mut(j));
+        for ((gi, &pi), &ti) in g.iter_mut().zip(p).zip(t) {
+            let d = pi - ti;
+            sq += d * d;
+            *gi = d / n;
+        }
+    }
+    sq / (T::of(2.0) * n)
+}
+
 /// Mean squared error ½·mean((pred − target)²) over every entry and its gradient.
-pub fn mse(pred: &Mat<f64>, target: &Mat<f64>) -> (f64, Mat<f64>) {
-    let n = (pred.nrows() * pred.ncols()).max(1) as f64;
-    let grad = Mat::from_fn(pred.nrows(), pred.ncols(), |i, j| (pred[(i, j)] - target[(i, j)]) / n);
-    let loss = (0..pred.ncols())
-        .map(|j| (0..pred.nrows()).map(|i| (pred[(i, j)] - target[(i, j)]).powi(2)).sum::<f64>())
-        .sum::<f64>()
-        / (2.0 * n);
+pub fn mse<T: Real>(pred: &Mat<T>, target: &Mat<T>) -> (T, Mat<T>) {
+    let mut grad = Mat::zeros(0, 0);
+    let loss = mse_into(pred, target, &mut grad);
     (loss, grad)
 }
 
+/// The Huber (δ = 1) loss of one error `d` and its derivative.
+#[inline(always)]
+pub fn huber_term<T: Real>(d: T) -> (T, T) {
+    if d.abs() <= T::one() { (T::of(0.5) * d * d, d) } else { (d.abs() - T::of(0.5), d.signum()) }
+}
+
 /// Huber loss (δ = 1) averaged over every entry, and its gradient.
-pub fn huber(pred: &Mat<f64>, target: &Mat<f64>) -> (f64, Mat<f64>) {
-    let n = (pred.nrows() * pred.ncols()).max(1) as f64;
-    let mut loss = 0.0;
+pub fn huber<T: Real>(pred: &Mat<T>, target: &Mat<T>) -> (T, Mat<T>) {
+    let n = T::of((pred.nrows() * pred.ncols()).max(1) as f64);
+    let mut loss = T::zero();
     let grad = Mat::from_fn(pred.nrows(), pred.ncols(), |i, j| {
-        let d = pred[(i, j)] - target[(i, j)];
-        if d.abs() <= 1.0 {
-            loss += 0.5 * d * d;
-            d / n
-        } else {
-            loss += d.abs() - 0.5;
-            d.signum() / n
-        }
+        let (l, g) = huber_term(pred[(i, j)] - target[(i, j)]);
+        loss += l;
+        g / n
     });
     (loss / n, grad)
 }
 
 /// Softmax of every column.
-pub fn softmax_columns(x: &Mat<f64>) -> Mat<f64> {
+pub fn softmax_columns<T: Real>(x: &Mat<T>) -> Mat<T> {
     let mut y = x.clone();
     for j in 0..y.ncols() {
-        let c = y.col_as_slice_mut(j);
-        let m = c.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let mut s = 0.0;
-        for v in c.iter_mut() {
-            *v = (*v - m).exp();
-            s += *v;
-        }
-        c.iter_mut().for_each(|v| *v /= s);
+        softmax_in_place(y.col_as_slice_mut(j));
     }
     y
 }
 
+/// `v ← softmax(v)`, shifted by the maximum for range.
+pub fn softmax_in_place<T: Real>(v: &mut [T]) {
+    let m = v.iter().fold(T::neg_infinity(), |a, &b| a.max(b));
+    let mut s = T::zero();
+    for x in v.iter_mut() {
+        *x = (*x - m).exp();
+        s += *x;
+    }
+    v.iter_mut().for_each(|x| *x /= s);
+}
+
+/// Backward pass of y = softmax(z / T) for one column: writes ∂ℒ/∂z = y ⊙ (∂ℒ/∂y − yᵀ∂ℒ/∂y) / T
+/// over `dy`.
+pub fn softmax_backward_in_place<T: Real>(y: &[T], dy: &mut [T], temperature: T) {
+    let dot = y.iter().zip(dy.iter()).fold(T::zero(), |acc, (&a, &b)| acc + a * b);
+    for (d, &yi) in dy.iter_mut().zip(y) {
+        *d = yi * (*d - dot) / temperature;
+    }
+}
+
 /// Backward pass of y = softmax(z / T) for one column: returns ∂ℒ/∂z = y ⊙ (∂ℒ/∂y − yᵀ∂ℒ/∂y) / T.
-pub fn softmax_backward(y: &[f64], dy: &[f64], temperature: f64) -> Vec<f64> {
-    let dot: f64 = y.iter().zip(dy).map(|(a, b)| a * b).sum();
-    y.iter().zip(dy).map(|(yi, di)| yi * (di - dot) / temperature).collect()
+pub fn softmax_backward<T: Real>(y: &[T], dy: &[T], temperature: T) -> Vec<T> {
+    let mut out = dy.to_vec();
+    softmax_backward_in_place(y, &mut out, temperature);
+    out
 }

@@ -220,6 +220,14 @@ impl Replay {
     }
 }
 
+/// Copy `src` (f64, as the replay memory holds it) into `dst`, a column of an f32 network
+/// batch, rounding each entry.
+pub(crate) fn copy_rounded(dst: &mut [f32], src: &[f64]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = s as f32;
+    }
+}
+
 #[cfg(test)]
 mod snapshot_tests {
     use super::*;

@@ -10,7 +10,7 @@ fn rng(seed: u64) -> rand_pcg::Pcg64 {
     rand_pcg::Pcg64::seed_from_u64(seed)
 }
 
-fn loss_of(net: &Mlp, x: &Mat<f64>, y: &Mat<f64>, use_huber: bool) -> f64 {
+fn loss_of(net: &Mlp<f64>, x: &Mat<f64>, y: &Mat<f64>, use_huber: bool) -> f64 {
     let mut c = Cache::default();
     net.forward(x, &mut c);
     if use_huber { huber(c.output(), y).0 } else { mse(c.output(), y).0 }
@@ -135,8 +135,8 @@ fn adam_converges_to_the_least_squares_solution() {
 #[test]
 fn clipping_soft_updates_and_softmax() {
     let mut r = rng(5);
-    let a = Mlp::new(&[2, 3], Activation::Relu, Activation::Identity, &mut r);
-    let mut b = Mlp::new(&[2, 3], Activation::Relu, Activation::Identity, &mut r);
+    let a = Mlp::<f64>::new(&[2, 3], Activation::Relu, Activation::Identity, &mut r);
+    let mut b = Mlp::<f64>::new(&[2, 3], Activation::Relu, Activation::Identity, &mut r);
     let before = b.layers[0].w[(0, 0)];
     b.soft_update_from(&a, 0.25);
     assert!((b.layers[0].w[(0, 0)] - (0.25 * a.layers[0].w[(0, 0)] + 0.75 * before)).abs() < 1e-15);
@@ -145,7 +145,7 @@ fn clipping_soft_updates_and_softmax() {
     g.b[0][0] = 4.0;
     assert_eq!(g.clip_norm(1.0), 5.0);
     assert!((g.norm() - 1.0).abs() < 1e-15);
-    let s = softmax_columns(&Mat::from_fn(3, 1, |i, _| [1000.0, 1000.0, 0.0][i]));
+    let s = softmax_columns(&Mat::<f64>::from_fn(3, 1, |i, _| [1000.0, 1000.0, 0.0][i]));
     assert!((s[(0, 0)] - 0.5).abs() < 1e-12 && s[(2, 0)] < 1e-300 + 1e-12);
 }
 
@@ -171,4 +171,95 @@ fn softmax_backward_matches_finite_differences() {
             assert!(rel(g[i], fd) < 1e-6, "T = {t}, i = {i}: {} vs {fd}", g[i]);
         }
     }
+}
+
+/// max |a − b| over max |b|, entry by entry over two equally shaped matrices.
+fn rel_err(a: &Mat<f32>, b: &Mat<f64>) -> f64 {
+    assert_eq!((a.nrows(), a.ncols()), (b.nrows(), b.ncols()));
+    let (mut diff, mut scale) = (0.0f64, 1e-30f64);
+    for j in 0..b.ncols() {
+        for i in 0..b.nrows() {
+            diff = diff.max((f64::from(a[(i, j)]) - b[(i, j)]).abs());
+            scale = scale.max(b[(i, j)].abs());
+        }
+    }
+    diff / scale
+}
+
+#[test]
+fn f32_passes_match_the_f64_reference() {
+    // the learners' f32 network against its f64 twin on the same (rounded) weights and batch:
+    // outputs, every parameter gradient and the input gradient agree to f32 round-off
+    for (seed, sizes, hidden, out, batch) in [
+        (11, vec![12, 50, 50, 5], Activation::Relu, Activation::Identity, 128),
+        (12, vec![69, 64, 64, 1], Activation::Relu, Activation::Identity, 1024),
+        (13, vec![18, 64, 64, 5], Activation::Relu, Activation::Tanh, 32),
+    ] {
+        let mut r = rng(seed);
+        let net32 = Mlp::<f32>::new(&sizes, hidden, out, &mut r);
+        let net64: Mlp<f64> = net32.cast();
+        let x64 = Mat::from_fn(sizes[0], batch, |_, _| f64::from(r.random_range(-1.0f32..1.0)));
+        let y64 = Mat::from_fn(*sizes.last().unwrap(), batch, |_, _| f64::from(r.random_range(-1.0f32..1.0)));
+        let (x32, y32) = (
+            Mat::from_fn(sizes[0], batch, |i, j| x64[(i, j)] as f32),
+            Mat::from_fn(y64.nrows(), batch, |i, j| y64[(i, j)] as f32),
+        );
+        let (mut c32, mut c64) = (Cache::default(), Cache::default());
+        net32.forward(&x32, &mut c32);
+        net64.forward(&x64, &mut c64);
+        assert!(
+            rel_err(c32.output(), c64.output()) < 1e-5,
+            "seed {seed}: output {:e}",
+            rel_err(c32.output(), c64.output())
+        );
+        let ((l32, d32), (l64, d64)) = (mse(c32.output(), &y32), mse(c64.output(), &y64));
+        assert!((f64::from(l32) - l64).abs() < 1e-5 * l64, "seed {seed}: loss {l32} vs {l64}");
+        let (mut g32, mut g64) = (Grads::zeros_like(&net32), Grads::zeros_like(&net64));
+        let in32 = net32.backward(&c32, &d32, &mut g32);
+        let in64 = net64.backward(&c64, &d64, &mut g64);
+        for k in 0..sizes.len() - 1 {
+            let e = rel_err(&g32.w[k], &g64.w[k]);
+            assert!(e < 1e-4, "seed {seed}, layer {k}: ∂W {e:e}");
+            let gb32 = Mat::from_fn(g32.b[k].len(), 1, |i, _| g32.b[k][i]);
+            let gb64 = Mat::from_fn(g64.b[k].len(), 1, |i, _| g64.b[k][i]);
+            let e = rel_err(&gb32, &gb64);
+            assert!(e < 1e-4, "seed {seed}, layer {k}: ∂b {e:e}");
+        }
+        let e = rel_err(&in32, &in64);
+        assert!(e < 1e-4, "seed {seed}: ∂input {e:e}");
+        // and the relative error is that of f32, not of a wrong formula: f64 vs f64 is exact
+        let mut g64b = Grads::zeros_like(&net64);
+        net64.backward(&c64, &d64, &mut g64b);
+        assert_eq!(bits(&g64b.w[0]), bits(&g64.w[0]));
+    }
+}
+
+#[test]
+fn adam_never_keeps_a_subnormal_moment() {
+    // one gradient, then zeros: m decays by 0.9 a step and would pass through the subnormal
+    // range (below 1.18e-38 in f32) around steps 830-970; v (by 0.999) stays normal
+    let mut r = rng(14);
+    let mut net = Mlp::<f32>::new(&[2, 2], Activation::Identity, Activation::Identity, &mut r);
+    let mut adam = Adam::new(&net, 1e-3);
+    let mut g = Grads::zeros_like(&net);
+    g.w[0][(0, 0)] = 1.0;
+    g.b[0][1] = -0.5;
+    adam.step(&mut net, &g);
+    let zero = Grads::zeros_like(&net);
+    let subnormal = |x: f32| x != 0.0 && !x.is_normal();
+    for step in 0..1500 {
+        adam.step(&mut net, &zero);
+        let (m, v) = adam.moments();
+        for moments in [m, v] {
+            for w in &moments.w {
+                for j in 0..w.ncols() {
+                    assert!(!w.col_as_slice(j).iter().any(|&x| subnormal(x)), "step {step}");
+                }
+            }
+            assert!(!moments.b.iter().flatten().any(|&x| subnormal(x)), "step {step}");
+        }
+    }
+    let (m, v) = adam.moments();
+    assert_eq!(m.w[0][(0, 0)], 0.0);
+    assert!(v.w[0][(0, 0)].is_normal() && v.b[0][1].is_normal());
 }

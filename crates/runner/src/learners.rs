@@ -148,8 +148,9 @@ pub const AGENTS_KIND: &str = "makrl-runner/learners";
 
 /// The layout version of [`Learners`] this build writes and reads; raised whenever a learner's
 /// stored fields change (2: DDPG and MADDPG no longer store the critic's parameter gradients
-/// of the actor step, which were never applied).
-pub const AGENTS_SCHEMA: u32 = 2;
+/// of the actor step, which were never applied; 3: the DQN, DDPG and MADDPG networks and their
+/// Adam moments are f32).
+pub const AGENTS_SCHEMA: u32 = 3;
 
 /// FNV-1a 64 of an environment's configuration.
 pub(crate) fn environment_hash(env: &Env) -> String {

@@ -22,7 +22,7 @@
 //! not a signature, and a snapshot should only be loaded from a source one trusts.
 //!
 //! [`mat`], [`mat_vec`] and [`mat_option`] are `#[serde(with = …)]` adapters for
-//! `faer::Mat<f64>`, which has no serde support of its own.
+//! `faer::Mat<f64>` and `faer::Mat<f32>`, which have no serde support of their own.
 
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -194,14 +194,14 @@ pub const MAX_MATRIX_SIDE: usize = 1 << 20;
 
 /// A matrix as snapshots store it: its shape and its entries in column-major order.
 #[derive(serde::Serialize, serde::Deserialize)]
-struct MatrixForm {
+struct MatrixForm<T> {
     rows: usize,
     cols: usize,
-    data: Vec<f64>,
+    data: Vec<T>,
 }
 
-impl MatrixForm {
-    fn of(m: &faer::Mat<f64>) -> Self {
+impl<T: Copy> MatrixForm<T> {
+    fn of(m: &faer::Mat<T>) -> Self {
         let (rows, cols) = (m.nrows(), m.ncols());
         let mut data = Vec::with_capacity(rows * cols);
         for j in 0..cols {
@@ -210,7 +210,7 @@ impl MatrixForm {
         Self { rows, cols, data }
     }
 
-    fn into_mat<E: serde::de::Error>(self) -> Result<faer::Mat<f64>, E> {
+    fn into_mat<E: serde::de::Error>(self) -> Result<faer::Mat<T>, E> {
         // each side bounded too: a 0 × 2⁶³ matrix has no entries but is no matrix a learner holds
         if self.rows > MAX_MATRIX_SIDE || self.cols > MAX_MATRIX_SIDE {
             return Err(E::custom(format!(
@@ -225,35 +225,37 @@ impl MatrixForm {
     }
 }
 
-/// `#[serde(with = "makrl_snapshot::mat")]` for a `faer::Mat<f64>` field.
+/// `#[serde(with = "makrl_snapshot::mat")]` for a `faer::Mat<T>` field (`f64` or `f32`).
 pub mod mat {
     use super::MatrixForm;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
     /// Serialize `m` as its shape and column-major entries.
-    pub fn serialize<S: Serializer>(m: &faer::Mat<f64>, s: S) -> Result<S::Ok, S::Error> {
+    pub fn serialize<T: Copy + Serialize, S: Serializer>(m: &faer::Mat<T>, s: S) -> Result<S::Ok, S::Error> {
         MatrixForm::of(m).serialize(s)
     }
 
     /// Deserialize a matrix, refusing entries that do not fill its shape.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<faer::Mat<f64>, D::Error> {
+    pub fn deserialize<'de, T: Copy + Deserialize<'de>, D: Deserializer<'de>>(d: D) -> Result<faer::Mat<T>, D::Error> {
         MatrixForm::deserialize(d)?.into_mat()
     }
 }
 
-/// `#[serde(with = "makrl_snapshot::mat_vec")]` for a `Vec<faer::Mat<f64>>` field.
+/// `#[serde(with = "makrl_snapshot::mat_vec")]` for a `Vec<faer::Mat<T>>` field (`f64` or `f32`).
 pub mod mat_vec {
     use super::MatrixForm;
-    use serde::{Deserialize, Deserializer, Serializer};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
     /// Serialize every matrix as its shape and column-major entries.
-    pub fn serialize<S: Serializer>(ms: &[faer::Mat<f64>], s: S) -> Result<S::Ok, S::Error> {
+    pub fn serialize<T: Copy + Serialize, S: Serializer>(ms: &[faer::Mat<T>], s: S) -> Result<S::Ok, S::Error> {
         s.collect_seq(ms.iter().map(MatrixForm::of))
     }
 
     /// Deserialize matrices, refusing any whose entries do not fill its shape.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<faer::Mat<f64>>, D::Error> {
-        Vec::<MatrixForm>::deserialize(d)?.into_iter().map(MatrixForm::into_mat).collect()
+    pub fn deserialize<'de, T: Copy + Deserialize<'de>, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Vec<faer::Mat<T>>, D::Error> {
+        Vec::<MatrixForm<T>>::deserialize(d)?.into_iter().map(MatrixForm::into_mat).collect()
     }
 }
 
@@ -269,7 +271,7 @@ pub mod mat_option {
 
     /// Deserialize an optional matrix, refusing entries that do not fill its shape.
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<faer::Mat<f64>>, D::Error> {
-        Option::<MatrixForm>::deserialize(d)?.map(MatrixForm::into_mat).transpose()
+        Option::<MatrixForm<f64>>::deserialize(d)?.map(MatrixForm::into_mat).transpose()
     }
 }
 
