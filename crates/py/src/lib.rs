@@ -389,8 +389,8 @@ struct AgentMeta {
 
 /// The snapshot kind of a Python agent.
 const AGENT_KIND: &str = "makrl-py/agent";
-/// The layout version of [`Learner`] and [`AgentMeta`].
-const AGENT_SCHEMA: u32 = 1;
+/// The layout version of [`Learner`] and [`AgentMeta`] (2: the DQN networks are f32).
+const AGENT_SCHEMA: u32 = 2;
 
 /// A learner of `family` ("mak-td", "mak-sr", "dqn") and `preset` for a discrete action space.
 fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u64) -> PyResult<Learner> {
