@@ -272,5 +272,50 @@ fn products(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, dqn_step, mlp, maddpg_update, ddpg_update, products);
+/// Three paper-lineage DQN agents stepped in turn with full 10⁴-transition replay memories, as
+/// in the paper protocol's three-agent environments: their 6.3 MB of replay does not fit in
+/// the L2, so the batch gathers pay what they pay in a real run (the single-agent benchmark
+/// above keeps 2000 transitions, in cache).
+fn dqn_three_agents_full_replay(c: &mut Criterion) {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(6);
+    let n_obs = 4096;
+    let obs: Vec<Vec<f64>> = (0..n_obs).map(|_| (0..12).map(|_| rng.random_range(-1.0..1.0)).collect()).collect();
+    let mut agents: Vec<Dqn> =
+        (0..3).map(|k| Dqn::new(DqnParams::paper_lineage(), 5, 12, SeedTree::new(10 + k)).expect("dqn")).collect();
+    let step = |i: usize, agents: &mut Vec<Dqn>, train: bool| -> Option<f64> {
+        let mut diag = StepDiagnostics::default();
+        for (k, dqn) in agents.iter_mut().enumerate() {
+            let o = (i * 3 + k) % (n_obs - 1);
+            let t = AgentTransition {
+                agent: k,
+                observation: &obs[o],
+                action: Action::Discrete((i + k) % 5),
+                reward: -0.1,
+                next_observation: &obs[o + 1],
+                terminal: false,
+                episode_end: false,
+            };
+            if train {
+                let a = dqn.act(&obs[o], Mode::Train, ActContext { agent: k, lookahead: None }).expect("act");
+                dqn.learn(&AgentTransition { action: a, ..t }, &mut diag).expect("learn");
+            } else {
+                dqn.learn(&t, &mut diag).expect("learn");
+            }
+        }
+        diag.loss
+    };
+    // fill every memory to its capacity (learning runs from step 1280 on)
+    for i in 0..10_000 {
+        step(i, &mut agents, false);
+    }
+    let mut i = 0;
+    c.bench_function("dqn_3_agents_act_learn_paper_lineage_full_replay", |b| {
+        b.iter(|| {
+            i += 1;
+            black_box(step(i, &mut agents, true))
+        })
+    });
+}
+
+criterion_group!(benches, dqn_step, dqn_three_agents_full_replay, mlp, maddpg_update, ddpg_update, products);
 criterion_main!(benches);
