@@ -5,7 +5,7 @@
 
 use faer::Mat;
 
-use crate::mlp::{Adam, Backprop, Cache, Grads, Mlp, Real, mse_into};
+use crate::mlp::{Adam, Backprop, Cache, Grads, Mlp, Real, empty_mat, mse_into};
 
 /// Layer sizes `[input, hidden…, output]`.
 pub(crate) fn layer_sizes(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
@@ -27,7 +27,7 @@ struct Scratch {
 
 impl Default for Scratch {
     fn default() -> Self {
-        Self { backprop: Backprop::default(), d_q: Mat::zeros(0, 0), d_actor: Mat::zeros(0, 0) }
+        Self { backprop: Backprop::default(), d_q: empty_mat(), d_actor: empty_mat() }
     }
 }
 

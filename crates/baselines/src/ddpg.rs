@@ -8,7 +8,7 @@ use makrl_core::{
 };
 
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
-use crate::mlp::{Activation, Cache, Mlp, resize};
+use crate::mlp::{Activation, Cache, Mlp, empty_mat, resize};
 use crate::noise::{Noise, NoiseKind};
 use crate::replay::{Replay, check_hidden, check_replay, copy_rounded};
 
@@ -120,12 +120,8 @@ pub struct Ddpg {
     #[serde(skip)]
     act_cache: Cache,
     /// The critic's regression targets of the last batch.
-    #[serde(skip, default = "empty")]
+    #[serde(skip, default = "empty_mat")]
     y: Mat<f32>,
-}
-
-fn empty() -> Mat<f32> {
-    Mat::zeros(0, 0)
 }
 
 impl Ddpg {
@@ -162,7 +158,7 @@ impl Ddpg {
             cache: Cache::default(),
             cache2: Cache::default(),
             act_cache: Cache::default(),
-            y: empty(),
+            y: empty_mat(),
             params,
         })
     }

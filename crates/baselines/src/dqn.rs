@@ -8,7 +8,7 @@ use makrl_core::{
 };
 use rand::RngExt;
 
-use crate::mlp::{Activation, Adam, Backprop, Cache, Grads, Mlp, Real, huber_term, resize};
+use crate::mlp::{Activation, Adam, Backprop, Cache, Grads, Mlp, Real, empty_mat, huber_term, resize};
 use crate::replay::{Replay, check_hidden, check_replay, copy_rounded};
 
 /// The TD loss.
@@ -128,12 +128,8 @@ pub struct Dqn {
     #[serde(skip)]
     backprop: Backprop,
     /// ∂ℒ/∂(network output) of the last batch: non-zero at the taken actions only.
-    #[serde(skip, default = "empty")]
+    #[serde(skip, default = "empty_mat")]
     d_out: Mat<f32>,
-}
-
-fn empty() -> Mat<f32> {
-    Mat::zeros(0, 0)
 }
 
 impl Dqn {
@@ -156,7 +152,7 @@ impl Dqn {
             target_cache: Cache::default(),
             act_cache: Cache::default(),
             backprop: Backprop::default(),
-            d_out: empty(),
+            d_out: empty_mat(),
             n_actions,
             q,
             params,

@@ -9,7 +9,7 @@ use makrl_core::{
 use rand::RngExt;
 
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
-use crate::mlp::{Activation, Cache, Mlp, resize, softmax_backward_in_place, softmax_in_place};
+use crate::mlp::{Activation, Cache, Mlp, empty_mat, resize, softmax_backward_in_place, softmax_in_place};
 use crate::noise::{Noise, NoiseKind};
 use crate::replay::{Replay, check_hidden, check_replay, copy_rounded};
 
@@ -135,15 +135,11 @@ pub struct Maddpg {
     cache: Cache,
     cache2: Cache,
     /// The critic's regression targets of the last batch.
-    #[serde(skip, default = "empty")]
+    #[serde(skip, default = "empty_mat")]
     y: Mat<f32>,
     /// The updated agent's actions μ_i(s_i) of the last batch.
-    #[serde(skip, default = "empty")]
+    #[serde(skip, default = "empty_mat")]
     own_actions: Mat<f32>,
-}
-
-fn empty() -> Mat<f32> {
-    Mat::zeros(0, 0)
 }
 
 /// One column of an actor's output `raw` → the action `act`: tanh × bound, or the
@@ -245,8 +241,8 @@ impl Maddpg {
             steps: 0,
             cache: Cache::default(),
             cache2: Cache::default(),
-            y: empty(),
-            own_actions: empty(),
+            y: empty_mat(),
+            own_actions: empty_mat(),
         })
     }
 

@@ -113,24 +113,13 @@ impl<T: Real> Cache<T> {
         resize(&mut self.input, rows, cols);
         &mut self.input
     }
-
-    /// The input batch of the last forward pass.
-    pub fn input(&self) -> &Mat<T> {
-        &self.input
-    }
 }
 
 /// Scratch of a backward pass: the δ at every layer's input (`deltas[k]`, `deltas[0]` being
 /// ∂ℒ/∂input) and at the output (`deltas[n]`), each kept at its own shape between calls.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Backprop<T: Real = f32> {
     deltas: Vec<Mat<T>>,
-}
-
-impl<T: Real> Default for Backprop<T> {
-    fn default() -> Self {
-        Self { deltas: Vec::new() }
-    }
 }
 
 impl<T: Real> Backprop<T> {
@@ -143,6 +132,12 @@ impl<T: Real> Backprop<T> {
     fn take_input_gradient(mut self) -> Mat<T> {
         self.deltas.swap_remove(0)
     }
+}
+
+/// An empty matrix: the starting value of scratch matrices that are shaped on first use (and
+/// the serde default of those a saved learner skips).
+pub(crate) fn empty_mat() -> Mat<f32> {
+    Mat::zeros(0, 0)
 }
 
 /// Give `m` the shape `rows × cols` (fresh zeros when the shape changes).
