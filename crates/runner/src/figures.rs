@@ -105,7 +105,8 @@ fn band(results: &[&RepeatResult], metric: Metric) -> Curve {
         .collect()
 }
 
-const COLOURS: [RGBColor; 12] = [
+/// One colour per series, distinct for up to 20 series (the benchmark suite draws 16).
+const COLOURS: [RGBColor; 20] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -118,6 +119,14 @@ const COLOURS: [RGBColor; 12] = [
     RGBColor(127, 127, 127),
     RGBColor(0, 0, 128),
     RGBColor(128, 0, 0),
+    RGBColor(0, 128, 128),
+    RGBColor(128, 128, 0),
+    RGBColor(0, 0, 0),
+    RGBColor(230, 190, 0),
+    RGBColor(0, 100, 0),
+    RGBColor(75, 0, 130),
+    RGBColor(210, 105, 30),
+    RGBColor(255, 105, 180),
 ];
 
 /// What one chart shows.

@@ -424,14 +424,97 @@ fn normalised_scores(
     norm: &BTreeMap<String, Normaliser>,
     algorithm: &str,
 ) -> Option<Scores> {
-    let per_task: Vec<Vec<f64>> = scores
+    let all: Vec<&String> = norm.keys().collect();
+    normalised_on(scores, norm, &all, algorithm)
+}
+
+/// An algorithm's normalised final scores on `strata`, one task of [`Scores`] per stratum;
+/// `None` unless it has runs on all of them and each has a normaliser.
+fn normalised_on(
+    scores: &crate::analysis::StratumScores,
+    norm: &BTreeMap<String, Normaliser>,
+    strata: &[&String],
+    algorithm: &str,
+) -> Option<Scores> {
+    let per_stratum: Vec<Vec<f64>> = strata
         .iter()
-        .filter_map(|(stratum, per)| {
-            let z = norm.get(stratum)?;
-            per.get(algorithm).map(|xs| xs.iter().map(|x| z.apply(*x)).collect())
+        .filter_map(|stratum| {
+            let z = norm.get(*stratum)?;
+            scores.get(*stratum)?.get(algorithm).map(|xs| xs.iter().map(|x| z.apply(*x)).collect())
         })
         .collect();
-    (per_task.len() == norm.len() && !per_task.is_empty()).then(|| Scores::new(per_task).ok()).flatten()
+    (per_stratum.len() == strata.len() && !per_stratum.is_empty()).then(|| Scores::new(per_stratum).ok()).flatten()
+}
+
+/// The strata of `task` among `strata`: the task itself, or `task (team)` for each team.
+fn strata_of<'a>(task: &str, strata: impl IntoIterator<Item = &'a String>) -> Vec<&'a String> {
+    strata
+        .into_iter()
+        .filter(|s| s.as_str() == task || s.strip_prefix(task).is_some_and(|rest| rest.starts_with(" (")))
+        .collect()
+}
+
+/// The (X, Y) pairs the per-task comparison reports: every MAK-* row against every DQN and
+/// MADDPG row, and each MAK-* row that runs its preset unchanged against every row of the same
+/// learner and preset with overrides (an ablation, such as ε-greedy in place of posterior
+/// sampling, or a changed setting).
+fn comparison_pairs(names: &[String], scenarios: &[Scenario]) -> Vec<(String, String)> {
+    let mut configs: BTreeMap<&str, &crate::AlgorithmConfig> = BTreeMap::new();
+    for s in scenarios {
+        for (n, a) in &s.file.algorithms {
+            configs.entry(n.as_str()).or_insert(a);
+        }
+    }
+    let config = |n: &str| configs.get(n).copied();
+    let is_mak = |n: &str| config(n).is_some_and(|a| matches!(a.kind(), LearnerKind::MakTd | LearnerKind::MakSr));
+    let is_rival = |n: &str| config(n).is_some_and(|a| matches!(a.kind(), LearnerKind::Dqn | LearnerKind::Maddpg));
+    let mut pairs = Vec::new();
+    for x in names.iter().filter(|n| is_mak(n)) {
+        pairs.extend(names.iter().filter(|y| is_rival(y)).map(|y| (x.clone(), y.clone())));
+        let Some(cx) = config(x).filter(|c| !c.has_overrides()) else { continue };
+        for y in names.iter().filter(|y| *y != x) {
+            if config(y).is_some_and(|cy| cy.has_overrides() && cy.kind() == cx.kind() && cy.preset() == cx.preset()) {
+                pairs.push((x.clone(), y.clone()));
+            }
+        }
+    }
+    pairs
+}
+
+/// Probability of improvement per task (over a task's team strata, as over tasks), for the
+/// pairs of [`comparison_pairs`].
+fn per_task_comparisons(
+    tasks: &[(String, Vec<RepeatResult>)],
+    scores: &crate::analysis::StratumScores,
+    norm: &BTreeMap<String, Normaliser>,
+    pairs: &[(String, String)],
+) -> String {
+    if pairs.is_empty() || norm.is_empty() {
+        return String::new();
+    }
+    let mut md = String::from(
+        "\n## Probability of improvement per task, P(X > Y) [95 % CI]\n\n\
+         Each MAK-* row against each DQN and MADDPG row, and each MAK-* row that runs its preset unchanged \
+         against every variant of it (the same learner and preset with overrides: an ablation, or a changed \
+         setting). Mann–Whitney form per stratum, averaged over the task's \
+         strata (its teams).\n\n| X > Y |",
+    );
+    push_columns(&mut md, tasks.iter().map(|(t, _)| t.clone()));
+    for (x, y) in pairs {
+        let _ = write!(md, "| {x} > {y} |");
+        for (task, _) in tasks {
+            let strata = strata_of(task, norm.keys());
+            let cell = match (normalised_on(scores, norm, &strata, x), normalised_on(scores, norm, &strata, y)) {
+                (Some(sx), Some(sy)) => Bootstrap::comparisons(bootstrap_seed(&["suite", "poi", task, x, y]))
+                    .probability_of_improvement(&sx, &sy)
+                    .ok(),
+                _ => None,
+            };
+            let _ = write!(md, " {} |", fmt_interval(cell, 2));
+        }
+        md.push('\n');
+    }
+    md
 }
 
 /// The benchmark suite's page.
@@ -550,7 +633,9 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
             md.push('\n');
         }
     }
+    md.push_str(&per_task_comparisons(tasks, &scores, &norm, &comparison_pairs(&names, scenarios)));
     md.push_str(&sample_efficiency(tasks, &names, &norm));
+    md.push_str(&early_per_task(tasks, &names, &norm, EARLY_SHARE));
     md.push_str(&warmups(scenarios, tasks));
     Ok(md)
 }
@@ -606,6 +691,48 @@ fn sample_efficiency(
                 .and_then(|per| Scores::new(per.values().cloned().collect()).ok())
                 .map(|s| makrl_eval::aggregate_iqm(&s));
             let _ = write!(md, " {} |", fmt_opt(cell, 2));
+        }
+        md.push('\n');
+    }
+    md
+}
+
+/// The share of the training budget at which [`early_per_task`] compares learners: the
+/// Kalman learners' claim of sample efficiency, made testable at one point.
+const EARLY_SHARE: f64 = 0.2;
+
+/// Per task, at the evaluation point after some training nearest `share` of the training budget: each algorithm's
+/// normalised greedy return, IQM over the task's strata and runs with its 95 % interval.
+fn early_per_task(
+    tasks: &[(String, Vec<RepeatResult>)],
+    names: &[String],
+    norm: &BTreeMap<String, Normaliser>,
+    share: f64,
+) -> String {
+    let (curves, fractions) = curve_scores(tasks, norm);
+    let trained = fractions.iter().filter(|(_, at)| **at > 0.0);
+    let Some((&point, &at)) = trained.min_by(|a, b| (a.1 - share).abs().total_cmp(&(b.1 - share).abs())) else {
+        return String::new();
+    };
+    let mut md = format!(
+        "\n## Per task at {:.0} % of the training budget: normalised greedy return, IQM [95 % CI]\n\n\
+         The learning-curve point nearest {:.0} % of the budget after some training; the IQM pools the task's strata (its teams) and \
+         runs, as across tasks.\n\n| algorithm |",
+        100.0 * at,
+        100.0 * share
+    );
+    push_columns(&mut md, tasks.iter().map(|(t, _)| t.clone()));
+    for n in names {
+        let Some(per) = curves.get(&(n.clone(), point)) else { continue };
+        let _ = write!(md, "| {n} |");
+        for (task, _) in tasks {
+            let strata = strata_of(task, norm.keys());
+            let cell = (!strata.is_empty())
+                .then(|| strata.iter().map(|st| per.get(*st).cloned()).collect::<Option<Vec<Vec<f64>>>>())
+                .flatten()
+                .and_then(|xs| Scores::new(xs).ok())
+                .and_then(|s| iqm_interval(&s, &["suite", "early", task, n]));
+            let _ = write!(md, " {} |", fmt_interval(cell, 2));
         }
         md.push('\n');
     }

@@ -179,6 +179,11 @@ preset = "random"
 learner = "mak-td"
 preset = "principled"
 
+[algorithms.mak-td-principled-epsilon]
+learner = "mak-td"
+preset = "principled"
+overrides = { action_rule = { rule = "epsilon-greedy", epsilon = 0.1, min_epsilon = 0.1, decay = 1.0 } }
+
 [algorithms.dqn]
 learner = "dqn"
 preset = "paper-lineage"
@@ -192,7 +197,9 @@ preset = "paper-lineage"
         "## Across tasks (2 strata",
         "## Probability of improvement",
         "## Performance profiles",
+        "## Probability of improvement per task",
         "## Sample efficiency",
+        "## Per task at 33 % of the training budget",
         "## Warm-ups against the budget",
     ] {
         assert!(page.contains(section), "missing {section}:\n{page}");
@@ -209,6 +216,67 @@ preset = "paper-lineage"
     let cells: Vec<&str> = row.split('|').map(str::trim).collect();
     // the strata in name order: "tagsuite (adversaries)", "tagsuite (agents)"
     assert!(cells[3].starts_with(&format!("{iqm:.2} [")), "{row} vs {iqm}");
+    // per task: P(X > Y) is the Mann–Whitney probability per team, averaged over the two teams
+    let of = |name: &str, adversary: bool| -> Vec<f64> {
+        results.iter().filter(|r| r.algorithm == name).map(|r| team_score(r, adversary)).collect()
+    };
+    let mann_whitney = |x: &[f64], y: &[f64]| {
+        let wins: f64 = x
+            .iter()
+            .flat_map(|a| {
+                y.iter().map(move |b| {
+                    if a > b {
+                        1.0
+                    } else if a == b {
+                        0.5
+                    } else {
+                        0.0
+                    }
+                })
+            })
+            .sum();
+        wins / (x.len() * y.len()) as f64
+    };
+    let poi = |x: &str, y: &str| {
+        (mann_whitney(&of(x, true), &of(y, true)) + mann_whitney(&of(x, false), &of(y, false))) / 2.0
+    };
+    for (x, y) in [
+        ("mak-td-principled", "dqn"),
+        ("mak-td-principled-epsilon", "dqn"),
+        ("mak-td-principled", "mak-td-principled-epsilon"),
+    ] {
+        let row = page
+            .lines()
+            .find(|l| l.starts_with(&format!("| {x} > {y} |")))
+            .unwrap_or_else(|| panic!("no {x} > {y} row:\n{page}"));
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        assert!(cells[2].starts_with(&format!("{:.2} [", poi(x, y))), "{row} vs {}", poi(x, y));
+    }
+    // at the point nearest 20 % (one of three episodes): DQN's greedy returns normalised per
+    // team (0 = random's mean final score, 1 = the best final score), IQM over both teams' runs
+    let normalised_at = |name: &str, point: usize, adversary: bool| -> Vec<f64> {
+        let finals: Vec<f64> = results.iter().map(|r| team_score(r, adversary)).collect();
+        let best = finals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let random = of("random", adversary).iter().sum::<f64>() / 4.0;
+        results
+            .iter()
+            .filter(|r| r.algorithm == name)
+            .map(|r| {
+                let members: Vec<usize> = (0..r.adversary.len()).filter(|i| r.adversary[*i] == adversary).collect();
+                let v = members.iter().map(|i| r.evaluations[point].returns[*i]).sum::<f64>() / members.len() as f64;
+                (v - random) / (best - random)
+            })
+            .collect()
+    };
+    let early = makrl_eval::aggregate_iqm(
+        &makrl_eval::Scores::new(vec![normalised_at("dqn", 1, true), normalised_at("dqn", 1, false)]).unwrap(),
+    );
+    let section = page.split("## Per task at 33 %").nth(1).unwrap();
+    let row = section.lines().find(|l| l.starts_with("| dqn |")).unwrap();
+    assert!(row.split('|').nth(2).unwrap().trim().starts_with(&format!("{early:.2} [")), "{row} vs {early}");
+    // an ablation is reported one way only, and DQN is never an X
+    assert!(!page.contains("| mak-td-principled-epsilon > mak-td-principled |"));
+    assert!(!page.contains("| dqn > "));
     let _ = std::fs::remove_dir_all(out);
 }
 
