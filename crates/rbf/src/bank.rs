@@ -64,6 +64,13 @@ pub fn cholesky(a: &[f64], d: usize, l: &mut [f64]) -> bool {
     true
 }
 
+/// The observation dimension n whose stopping-point augmentation has `d` = n + 2(⌊n/2⌋ − 1)
+/// components, n ≥ 4; `None` if there is none.
+fn observation_dim(d: usize) -> Option<usize> {
+    // n + 2⌊n/2⌋ − 2 grows with n by 1 or 3, so it takes each value once
+    (4..=d).find(|n| n + 2 * (n / 2) - 2 == d)
+}
+
 /// Offset of row i in a packed row-major lower triangle.
 #[inline]
 fn tri(i: usize) -> usize {
@@ -87,8 +94,12 @@ pub struct RbfBank {
     chol: Vec<f64>,
     /// reciprocals of the factors' diagonals (n_b × d)
     inv_diag: Vec<f64>,
-    /// per-dimension input scale (item 19); empty means none
+    /// per-dimension input scale (item 19) of the observation; empty means none
     scale: Vec<f64>,
+    /// the coasting coefficient c of the stopping-point inputs, if the bank has them
+    /// ([`RbfBank::with_stopping_points`]); the RBFs then live on the augmented input
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    stopping_point: Option<f64>,
     /// scratch for a factorisation (d²) and a saved factor (d(d+1)/2), so updates never allocate
     scratch: Vec<f64>,
 }
@@ -96,8 +107,8 @@ pub struct RbfBank {
 /// Equal parameters and factors (the scratch does not count).
 impl PartialEq for RbfBank {
     fn eq(&self, other: &Self) -> bool {
-        (self.d, self.kind, &self.mu, &self.chol, &self.inv_diag, &self.scale)
-            == (other.d, other.kind, &other.mu, &other.chol, &other.inv_diag, &other.scale)
+        (self.d, self.kind, &self.mu, &self.chol, &self.inv_diag, &self.scale, self.stopping_point)
+            == (other.d, other.kind, &other.mu, &other.chol, &other.inv_diag, &other.scale, other.stopping_point)
     }
 }
 
@@ -149,6 +160,7 @@ impl RbfBank {
             chol: vec![0.0; n_b * stored],
             inv_diag: vec![0.0; n_b * d],
             scale: Vec::new(),
+            stopping_point: None,
             scratch: vec![0.0; d * d + tri(d)],
         };
         for (n, cov) in covariances.iter().enumerate() {
@@ -238,12 +250,14 @@ impl RbfBank {
         Self::new(centres, vec![cov; n_b], kind)
     }
 
-    /// Scale every input dimension before the RBFs: x̃_i = x_i · scale_i (item 19 P).
+    /// Scale every input dimension before the RBFs: x̃_i = x_i · scale_i (item 19 P). With
+    /// stopping points, `scale` has one entry per observation component, and the stopping
+    /// points are formed from the scaled observation.
     pub fn with_input_scale(mut self, scale: Vec<f64>) -> Result<Self, RbfError> {
-        if scale.len() != self.d {
+        if scale.len() != self.input_dim() {
             return Err(RbfError::Shape {
                 what: "input scale",
-                message: format!("expected {} entries, got {}", self.d, scale.len()),
+                message: format!("expected {} entries, got {}", self.input_dim(), scale.len()),
             });
         }
         if !scale.iter().all(|v| v.is_finite() && *v > 0.0) {
@@ -251,6 +265,60 @@ impl RbfBank {
         }
         self.scale = scale;
         Ok(self)
+    }
+
+    /// Put this bank's RBFs on the observation augmented with stopping points, an extension
+    /// beyond the paper. An MPE observation x = (x₀, x₁, …) of n components starts with the
+    /// agent's own velocity x₀ and continues with 2-D vectors (positions, relative positions,
+    /// …); with m = ⌊n/2⌋ of them, the augmented input is
+    ///
+    /// x̃ = (x₁ − c·x₀, …, x_{m−1} − c·x₀, x),
+    ///
+    /// of n + 2(m − 1) components: the stopping points first, so that a grid of 2-D groups
+    /// pairs them as it pairs x. For a relative position r, r − c·v is where the other body
+    /// would be, relative to the agent, once the agent has coasted to a stop; under MPE's
+    /// damping (v ← 0.75·v each step of dt = 0.1) the coasting distance is c·v with
+    /// c = Σₖ 0.75ᵏ·0.1 = 0.4. A 2-D grid on it couples velocity with distance, which braking
+    /// needs and a sum of 2-D terms on x alone cannot express. The bank must already have the
+    /// augmented dimension (m ≥ 2) and no input scale yet; it then takes observations of n
+    /// components.
+    pub fn with_stopping_points(mut self, coefficient: f64) -> Result<Self, RbfError> {
+        if !coefficient.is_finite() {
+            return Err(RbfError::NonFinite { what: "stopping-point coefficient" });
+        }
+        if self.stopping_point.is_some() || !self.scale.is_empty() {
+            return Err(RbfError::Shape {
+                what: "stopping points",
+                message: "must be set once, before any input scale".into(),
+            });
+        }
+        match observation_dim(self.d) {
+            Some(_) => {
+                self.stopping_point = Some(coefficient);
+                Ok(self)
+            }
+            None => Err(RbfError::Shape {
+                what: "stopping points",
+                message: format!(
+                    "{} dimensions are not n + 2(⌊n/2⌋ − 1) for an observation of n ≥ 4 components",
+                    self.d
+                ),
+            }),
+        }
+    }
+
+    /// The coasting coefficient of the stopping-point inputs, if any.
+    pub fn stopping_point(&self) -> Option<f64> {
+        self.stopping_point
+    }
+
+    /// The observation dimension this bank takes: [`RbfBank::dim`], or with stopping points
+    /// the n components from which its n + 2(⌊n/2⌋ − 1) inputs are formed.
+    pub fn input_dim(&self) -> usize {
+        match self.stopping_point {
+            Some(_) => observation_dim(self.d).unwrap_or(self.d),
+            None => self.d,
+        }
     }
 
     /// Number of RBFs N_b.
@@ -263,7 +331,8 @@ impl RbfBank {
         self.mu.is_empty()
     }
 
-    /// Observation dimension d.
+    /// Dimension d of the RBFs' input space (the observation's, unless the bank has
+    /// stopping points: [`RbfBank::input_dim`]).
     pub fn dim(&self) -> usize {
         self.d
     }
@@ -386,14 +455,22 @@ impl RbfBank {
         }
     }
 
-    /// The scaled input x̃ written into `out[..d]`.
+    /// The scaled input x̃ (with its stopping points, if any) written into `out[..d]`.
     #[inline]
     pub(crate) fn scaled_input(&self, s: &[f64], out: &mut [f64]) {
+        let n = self.input_dim();
+        let (stops, x) = out[..self.d].split_at_mut(self.d - n);
         if self.scale.is_empty() {
-            out[..self.d].copy_from_slice(&s[..self.d]);
+            x.copy_from_slice(&s[..n]);
         } else {
-            for i in 0..self.d {
-                out[i] = s[i] * self.scale[i];
+            for i in 0..n {
+                x[i] = s[i] * self.scale[i];
+            }
+        }
+        if let Some(c) = self.stopping_point {
+            for (stop, vector) in stops.chunks_exact_mut(2).zip(x[2..].chunks_exact(2)) {
+                stop[0] = vector[0] - c * x[0];
+                stop[1] = vector[1] - c * x[1];
             }
         }
     }
@@ -454,7 +531,8 @@ impl RbfBank {
         }
     }
 
-    /// φ_1(s) … φ_{N_b}(s) written into `out` (paper Eq. 28n, 29). `s` has length d.
+    /// φ_1(s) … φ_{N_b}(s) written into `out` (paper Eq. 28n, 29). `s` has length
+    /// [`RbfBank::input_dim`].
     pub fn eval(&self, s: &[f64], out: &mut [f64]) {
         let mut x = [0.0; MAX_DIM];
         self.scaled_input(s, &mut x);

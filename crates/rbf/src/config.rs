@@ -78,6 +78,12 @@ pub struct RbfConfig {
     pub input_scale: f64,
     /// Random centres (the paper) or an additive grid.
     pub layout: Layout,
+    /// The coasting coefficient c of stopping-point inputs (an extension beyond the paper,
+    /// [`RbfBank::with_stopping_points`]): the layout is built on the observation augmented with
+    /// x_k − c·x₀ for each 2-D vector x_k after the first (placed before the observation).
+    /// `None`: the observation alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopping_points: Option<f64>,
 }
 
 impl Default for RbfConfig {
@@ -91,6 +97,7 @@ impl Default for RbfConfig {
             width: WidthInit::Fixed(1.0),
             input_scale: 1.0,
             layout: Layout::Random,
+            stopping_points: None,
         }
     }
 }
@@ -149,12 +156,30 @@ impl RbfConfig {
                 return bad(format!("grid width {width} must be positive"));
             }
         }
+        if let Some(c) = self.stopping_points {
+            let bad = |message: String| Err(RbfError::Shape { what: "stopping_points", message });
+            if !c.is_finite() {
+                return bad(format!("stopping-point coefficient {c} must be finite"));
+            }
+            if !matches!(self.layout, Layout::AdditiveGrid { group: 2, .. }) {
+                return bad("stopping points need an additive grid of 2-D groups".into());
+            }
+        }
         Ok(())
+    }
+
+    /// The dimension of the RBFs' input space on a `obs_dim`-dimensional observation: the
+    /// observation's n, or n + 2(⌊n/2⌋ − 1) with stopping points.
+    pub fn rbf_input_dim(&self, obs_dim: usize) -> usize {
+        match self.stopping_points {
+            Some(_) => (obs_dim + 2 * (obs_dim / 2)).saturating_sub(2),
+            None => obs_dim,
+        }
     }
 
     /// The number of RBFs per bank on a `obs_dim`-dimensional observation.
     pub fn rbf_count(&self, obs_dim: usize) -> usize {
-        self.layout.count(self.n_rbf, obs_dim)
+        self.layout.count(self.n_rbf, self.rbf_input_dim(obs_dim))
     }
 
     /// The feature map for `n_actions` actions over `obs_dim`-dimensional observations.
@@ -168,6 +193,15 @@ impl RbfConfig {
             Sharing::Shared => 1,
             Sharing::PerAction => n_actions,
         };
+        if self.stopping_points.is_some() && obs_dim < 4 {
+            return Err(RbfError::Shape {
+                what: "stopping_points",
+                message: format!(
+                    "stopping points need an observation of at least two 2-D vectors, not {obs_dim} components"
+                ),
+            });
+        }
+        let rbf_dim = self.rbf_input_dim(obs_dim);
         let count = self.rbf_count(obs_dim);
         if count > MAX_GRID_RBFS {
             return Err(RbfError::Shape {
@@ -182,8 +216,12 @@ impl RbfConfig {
                         RbfBank::random(self.n_rbf, obs_dim, self.centre_range, sigma0_sq, self.kind, rng)?
                     }
                     Layout::AdditiveGrid { group, per_axis, range, width } => {
-                        additive_grid(obs_dim, group, per_axis, range, width, self.kind)?
+                        additive_grid(rbf_dim, group, per_axis, range, width, self.kind)?
                     }
+                };
+                let b = match self.stopping_points {
+                    Some(c) => b.with_stopping_points(c)?,
+                    None => b,
                 };
                 if self.input_scale == 1.0 { Ok(b) } else { b.with_input_scale(vec![self.input_scale; obs_dim]) }
             })

@@ -117,8 +117,12 @@ impl Features {
             });
         }
         let (nb, d) = (banks[0].len(), banks[0].dim());
-        if banks.iter().any(|b| b.len() != nb || b.dim() != d) {
-            return Err(RbfError::Shape { what: "banks", message: "every bank needs the same N_b and d".into() });
+        let input = banks[0].input_dim();
+        if banks.iter().any(|b| b.len() != nb || b.dim() != d || b.input_dim() != input) {
+            return Err(RbfError::Shape {
+                what: "banks",
+                message: "every bank needs the same N_b, d and observation dimension".into(),
+            });
         }
         Ok(Self { n_actions, sharing, banks, scratch: RgdScratch::default() })
     }
@@ -148,8 +152,14 @@ impl Features {
         false
     }
 
-    /// Observation dimension d.
+    /// Observation dimension (what [`Features::block_into`] and the others take).
     pub fn obs_dim(&self) -> usize {
+        self.banks[0].input_dim()
+    }
+
+    /// Dimension of the RBFs' input space, that of their centres and gradients: the
+    /// observation's, or larger with stopping points ([`crate::RbfBank::with_stopping_points`]).
+    pub fn rbf_dim(&self) -> usize {
         self.banks[0].dim()
     }
 
@@ -365,7 +375,7 @@ impl Features {
 
     /// Every RBF's gradient of the loss given by `terms` (allocates; for inspection and tests).
     pub fn gradient(&self, terms: &[GradTerm<'_>], theta: &[f64]) -> Vec<RbfGradient> {
-        let d = self.obs_dim();
+        let d = self.rbf_dim();
         let mut out = Vec::new();
         for bank in 0..self.banks.len() {
             for n in 0..self.n_rbf() {

@@ -111,7 +111,7 @@ pub fn rgd_step(
     params: &RgdParams,
 ) -> RgdReport {
     let mut report = RgdReport::default();
-    let d = features.obs_dim();
+    let d = features.rbf_dim();
     let nb = features.n_rbf();
     let mut g_mu = [0.0; MAX_DIM];
     // the gradient factors live in the feature map, so a step never allocates after the first

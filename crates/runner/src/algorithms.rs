@@ -137,6 +137,10 @@ macro_rules! kalman_overrides {
             /// `rbf_width`.
             #[serde(skip_serializing_if = "Option::is_none")]
             pub rbf_grid: Option<GridOverride>,
+            /// Stopping-point inputs with this coasting coefficient (0.4 for MPE's damping),
+            /// on the additive grid (`makrl_rbf::RbfBank::with_stopping_points`).
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub stopping_points: Option<f64>,
             /// RGD step size of the centres.
             #[serde(skip_serializing_if = "Option::is_none")]
             pub rgd_lr_mu: Option<f64>,
@@ -192,6 +196,9 @@ macro_rules! kalman_overrides {
                         range: g.range,
                         width: g.width,
                     };
+                }
+                if let Some(c) = self.stopping_points {
+                    rbf.stopping_points = Some(c);
                 }
                 rgd.lr_mu = self.rgd_lr_mu.unwrap_or(rgd.lr_mu);
                 rgd.lr_sigma = self.rgd_lr_sigma.unwrap_or(rgd.lr_sigma);

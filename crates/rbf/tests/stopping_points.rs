@@ -1,0 +1,112 @@
+//! Stopping-point inputs: a feature map with them is exactly the additive grid on the
+//! observation augmented by hand (features, gradients and an RGD step, with and without an input
+//! scale), its input dimension is the observation's, and bad settings are typed errors.
+
+use makrl_rbf::{CovarianceKind, Features, GradTerm, Layout, RbfConfig, RbfError, RgdParams, Sharing, rgd_step};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
+
+const COAST: f64 = 0.4;
+
+fn config(stopping_points: Option<f64>, input_scale: f64) -> RbfConfig {
+    RbfConfig {
+        layout: Layout::AdditiveGrid { group: 2, per_axis: 3, range: 1.5, width: 1.0 },
+        kind: CovarianceKind::Diagonal,
+        sharing: Sharing::Shared,
+        input_scale,
+        stopping_points,
+        ..RbfConfig::default()
+    }
+}
+
+/// x = (x₀, …, x_{m−1}[, a trailing component]) → (x₁ − c·x₀, …, x_{m−1} − c·x₀, x).
+fn augmented(s: &[f64]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for k in 1..s.len() / 2 {
+        out.push(s[2 * k] - COAST * s[0]);
+        out.push(s[2 * k + 1] - COAST * s[1]);
+    }
+    out.extend_from_slice(s);
+    out
+}
+
+/// Feature maps on `n`-component observations: with stopping points, and the plain grid on
+/// the augmented observation.
+fn maps(n: usize, input_scale: f64) -> (Features, Features) {
+    let mut rng = Pcg64::seed_from_u64(1);
+    let with = config(Some(COAST), input_scale).build(5, n, &mut rng).unwrap();
+    let by_hand = config(None, input_scale).build(5, n + 2 * (n / 2) - 2, &mut rng).unwrap();
+    (with, by_hand)
+}
+
+#[test]
+fn stopping_points_are_the_grid_on_the_augmented_observation() {
+    let mut rng = Pcg64::seed_from_u64(7);
+    // 3 vectors: 2 stopping points, 5 groups of 3 × 3; 7 components: the same and a trailing
+    // single component (3 more RBFs)
+    for (n, scale, rbfs) in [(6, 1.0, 45), (6, 0.5, 45), (7, 1.0, 48)] {
+        let (mut with, mut by_hand) = maps(n, scale);
+        assert_eq!((with.obs_dim(), with.rbf_dim(), by_hand.obs_dim()), (n, n + 4, n + 4));
+        assert_eq!((with.n_rbf(), with.len()), (rbfs, 5 * (rbfs + 1)));
+        let block = rbfs + 1;
+        assert!(with.block_into(&vec![0.0; n + 4], 0, &mut vec![0.0; block]).is_err(), "takes {n} components");
+        let theta: Vec<f64> = (0..with.len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+        for _ in 0..20 {
+            let s: Vec<f64> = (0..n).map(|_| rng.random_range(-1.5..1.5)).collect();
+            let s_next: Vec<f64> = (0..n).map(|_| rng.random_range(-1.5..1.5)).collect();
+            let (a, b) = (augmented(&s), augmented(&s_next));
+            for action in 0..5 {
+                let (mut x, mut y) = (vec![0.0; block], vec![0.0; block]);
+                with.block_into(&s, action, &mut x).unwrap();
+                by_hand.block_into(&a, action, &mut y).unwrap();
+                assert_eq!(x, y);
+            }
+            let terms = [GradTerm { x: &s, action: 1, coef: 0.7 }, GradTerm { x: &s_next, action: 3, coef: -0.3 }];
+            let hand_terms = [GradTerm { x: &a, action: 1, coef: 0.7 }, GradTerm { x: &b, action: 3, coef: -0.3 }];
+            assert_eq!(with.gradient(&terms, &theta), by_hand.gradient(&hand_terms, &theta));
+            let params = RgdParams::principled(1e-2);
+            let r = rgd_step(&mut with, &terms, &theta, 1.0, 0.5, &params);
+            assert_eq!(r, rgd_step(&mut by_hand, &hand_terms, &theta, 1.0, 0.5, &params));
+            assert!(r.mu_steps > 0, "the step moved centres: {r:?}");
+            for n in 0..with.n_rbf() {
+                assert_eq!(with.banks()[0].centre(n), by_hand.banks()[0].centre(n));
+                assert_eq!(with.banks()[0].covariance(n), by_hand.banks()[0].covariance(n));
+            }
+        }
+    }
+}
+
+#[test]
+fn a_bank_keeps_its_stopping_points_through_serde() {
+    let (with, _) = maps(6, 0.5);
+    let bank = &with.banks()[0];
+    let back: makrl_rbf::RbfBank = serde_json::from_str(&serde_json::to_string(bank).unwrap()).unwrap();
+    assert_eq!((&back, back.stopping_point(), back.input_dim()), (bank, Some(COAST), 6));
+    // a bank without them serialises as before: no new key
+    let (_, plain) = maps(6, 1.0);
+    assert!(!serde_json::to_string(&plain.banks()[0]).unwrap().contains("stopping_point"));
+}
+
+#[test]
+fn bad_stopping_points_are_typed_errors() {
+    let mut rng = Pcg64::seed_from_u64(3);
+    let layout_error = |r: Result<Features, RbfError>| match r {
+        Err(RbfError::Shape { what: "stopping_points", message }) => message,
+        other => panic!("expected a stopping_points error, got {other:?}"),
+    };
+    // one 2-D vector only, a non-finite coefficient, a random layout
+    assert!(layout_error(config(Some(COAST), 1.0).build(5, 3, &mut rng)).contains("two 2-D vectors"));
+    assert!(layout_error(config(Some(COAST), 1.0).build(5, 2, &mut rng)).contains("two 2-D vectors"));
+    assert!(layout_error(config(Some(f64::NAN), 1.0).build(5, 6, &mut rng)).contains("finite"));
+    let random = RbfConfig { stopping_points: Some(COAST), ..RbfConfig::default() };
+    assert!(layout_error(random.build(5, 6, &mut rng)).contains("additive grid"));
+    // on a bank: twice, or on a dimension that is no n + 2(⌊n/2⌋ − 1) (those are 6, 7, 10, 11, …)
+    let (with, by_hand) = maps(6, 1.0);
+    assert!(with.banks()[0].clone().with_stopping_points(COAST).is_err());
+    let grid8 = config(None, 1.0).build(5, 8, &mut rng).unwrap();
+    assert!(matches!(
+        grid8.banks()[0].clone().with_stopping_points(COAST),
+        Err(RbfError::Shape { what: "stopping points", .. })
+    ));
+    assert_eq!(by_hand.banks()[0].clone().with_stopping_points(COAST).unwrap().input_dim(), 6);
+}
