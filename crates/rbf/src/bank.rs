@@ -3,7 +3,8 @@
 use rand::{Rng, RngExt};
 use thiserror::Error;
 
-/// Largest observation dimension (RBFs evaluate with stack buffers of this size).
+/// Largest dimension of a bank's input space, the observation's or its augmentation with
+/// stopping points (RBFs evaluate with stack buffers of this size).
 pub const MAX_DIM: usize = 64;
 
 /// Errors building or updating an RBF bank.
@@ -67,8 +68,13 @@ pub fn cholesky(a: &[f64], d: usize, l: &mut [f64]) -> bool {
 /// The observation dimension n whose stopping-point augmentation has `d` = n + 2(⌊n/2⌋ − 1)
 /// components, n ≥ 4; `None` if there is none.
 fn observation_dim(d: usize) -> Option<usize> {
-    // n + 2⌊n/2⌋ − 2 grows with n by 1 or 3, so it takes each value once
-    (4..=d).find(|n| n + 2 * (n / 2) - 2 == d)
+    // n = 2m gives d = 4m − 2, n = 2m + 1 gives d = 4m − 1; no n gives d ≡ 0, 1 (mod 4)
+    let n = match d % 4 {
+        2 => (d + 2) / 2,
+        3 => (d + 3) / 2,
+        _ => return None,
+    };
+    (n >= 4).then_some(n)
 }
 
 /// Offset of row i in a packed row-major lower triangle.
@@ -122,7 +128,7 @@ impl RbfBank {
         let d = centres[0].len();
         if d == 0 || d > MAX_DIM {
             return Err(RbfError::Shape {
-                what: "observation dimension",
+                what: "input dimension",
                 message: format!("must be in 1..={MAX_DIM}, got {d}"),
             });
         }
@@ -277,9 +283,14 @@ impl RbfBank {
     /// of n + 2(m − 1) components: the stopping points first, so that a grid of 2-D groups
     /// pairs them as it pairs x. For a relative position r, r − c·v is where the other body
     /// would be, relative to the agent, once the agent has coasted to a stop; under MPE's
-    /// damping (v ← 0.75·v each step of dt = 0.1) the coasting distance is c·v with
-    /// c = Σₖ 0.75ᵏ·0.1 = 0.4. A 2-D grid on it couples velocity with distance, which braking
-    /// needs and a sum of 2-D terms on x alone cannot express. The bank must already have the
+    /// damping (v ← 0.75·v each step of dt = 0.1, the position moved with the velocity before
+    /// damping, as mpe2 does) the coasting distance is c·v with c = Σₖ 0.75ᵏ·0.1 = 0.4 (0.3
+    /// on the original core, which damps first). A 2-D grid on it couples velocity with
+    /// distance, which braking needs and a sum of 2-D terms on x alone cannot express. Every
+    /// 2-D slot after the first gets its stop, whatever it holds: for a slot that is not a
+    /// relative position (the own absolute position, another body's velocity, communication,
+    /// or a pair that straddles a 3-component colour) the stop is a linear mix of it and the
+    /// velocity without that meaning. The bank must already have the
     /// augmented dimension (m ≥ 2) and no input scale yet; it then takes observations of n
     /// components.
     pub fn with_stopping_points(mut self, coefficient: f64) -> Result<Self, RbfError> {

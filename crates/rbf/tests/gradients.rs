@@ -56,7 +56,7 @@ fn rel_err(got: f64, want: f64) -> f64 {
 
 /// Central differences of `loss` in every μ and Σ entry of every RBF, compared with `analytic`.
 fn check_fd(f: &Features, analytic: &[makrl_rbf::RbfGradient], loss: &dyn Fn(&Features) -> f64) -> f64 {
-    let d = f.obs_dim();
+    let d = f.rbf_dim();
     let kind = f.banks()[0].kind();
     let h = 1e-5;
     let mut worst = 0.0f64;

@@ -43,7 +43,8 @@ fn maps(n: usize, input_scale: f64) -> (Features, Features) {
 fn stopping_points_are_the_grid_on_the_augmented_observation() {
     let mut rng = Pcg64::seed_from_u64(7);
     // 3 vectors: 2 stopping points, 5 groups of 3 × 3; 7 components: the same and a trailing
-    // single component (3 more RBFs)
+    // single component (3 more RBFs). The scale 0.5 is a power of two, so scaling before or
+    // after forming the stops rounds alike and the comparisons can be exact.
     for (n, scale, rbfs) in [(6, 1.0, 45), (6, 0.5, 45), (7, 1.0, 48)] {
         let (mut with, mut by_hand) = maps(n, scale);
         assert_eq!((with.obs_dim(), with.rbf_dim(), by_hand.obs_dim()), (n, n + 4, n + 4));

@@ -105,7 +105,7 @@ fn band(results: &[&RepeatResult], metric: Metric) -> Curve {
         .collect()
 }
 
-/// One colour per series, distinct for up to 20 series (the benchmark suite draws 16).
+/// One colour per series, distinct for up to 20 series (the benchmark suite draws up to 18).
 const COLOURS: [RGBColor; 20] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),

@@ -454,26 +454,23 @@ fn strata_of<'a>(task: &str, strata: impl IntoIterator<Item = &'a String>) -> Ve
         .collect()
 }
 
-/// The (X, Y) pairs the per-task comparison reports: every MAK-* row against every DQN and
-/// MADDPG row, and each MAK-* row that runs its preset unchanged against every row of the same
-/// learner and preset with overrides (an ablation, such as ε-greedy in place of posterior
-/// sampling, or a changed setting).
-fn comparison_pairs(names: &[String], scenarios: &[Scenario]) -> Vec<(String, String)> {
-    let mut configs: BTreeMap<&str, &crate::AlgorithmConfig> = BTreeMap::new();
-    for s in scenarios {
-        for (n, a) in &s.file.algorithms {
-            configs.entry(n.as_str()).or_insert(a);
-        }
-    }
-    let config = |n: &str| configs.get(n).copied();
-    let is_mak = |n: &str| config(n).is_some_and(|a| matches!(a.kind(), LearnerKind::MakTd | LearnerKind::MakSr));
-    let is_rival = |n: &str| config(n).is_some_and(|a| matches!(a.kind(), LearnerKind::Dqn | LearnerKind::Maddpg));
+/// The (X, Y) pairs the per-task comparison reports on the task of `scenario`: every MAK-*
+/// row against every DQN and MADDPG row, and each MAK-* row that runs its preset unchanged
+/// against every row of the same learner and preset with overrides (an ablation, such as
+/// ε-greedy in place of posterior sampling, or a changed setting). Decided per task: the same
+/// row name may run different settings on different tasks.
+fn comparison_pairs(scenario: &Scenario) -> Vec<(String, String)> {
+    let algorithms = &scenario.file.algorithms;
+    let is_mak = |a: &crate::AlgorithmConfig| matches!(a.kind(), LearnerKind::MakTd | LearnerKind::MakSr);
+    let is_rival = |a: &crate::AlgorithmConfig| matches!(a.kind(), LearnerKind::Dqn | LearnerKind::Maddpg);
     let mut pairs = Vec::new();
-    for x in names.iter().filter(|n| is_mak(n)) {
-        pairs.extend(names.iter().filter(|y| is_rival(y)).map(|y| (x.clone(), y.clone())));
-        let Some(cx) = config(x).filter(|c| !c.has_overrides()) else { continue };
-        for y in names.iter().filter(|y| *y != x) {
-            if config(y).is_some_and(|cy| cy.has_overrides() && cy.kind() == cx.kind() && cy.preset() == cx.preset()) {
+    for (x, cx) in algorithms.iter().filter(|(_, a)| is_mak(a)) {
+        pairs.extend(algorithms.iter().filter(|(_, a)| is_rival(a)).map(|(y, _)| (x.clone(), y.clone())));
+        if cx.has_overrides() {
+            continue;
+        }
+        for (y, cy) in algorithms {
+            if y != x && cy.has_overrides() && cy.kind() == cx.kind() && cy.preset() == cx.preset() {
                 pairs.push((x.clone(), y.clone()));
             }
         }
@@ -482,13 +479,18 @@ fn comparison_pairs(names: &[String], scenarios: &[Scenario]) -> Vec<(String, St
 }
 
 /// Probability of improvement per task (over a task's team strata, as over tasks), for the
-/// pairs of [`comparison_pairs`].
+/// pairs of [`comparison_pairs`] of each task's scenario (`scenarios` in the order of `tasks`);
+/// a row's cell is `–` on a task where its pair does not apply.
 fn per_task_comparisons(
     tasks: &[(String, Vec<RepeatResult>)],
+    scenarios: &[Scenario],
     scores: &crate::analysis::StratumScores,
     norm: &BTreeMap<String, Normaliser>,
-    pairs: &[(String, String)],
 ) -> String {
+    let per_task: Vec<Vec<(String, String)>> = scenarios.iter().map(comparison_pairs).collect();
+    let mut pairs: Vec<&(String, String)> = per_task.iter().flatten().collect();
+    pairs.sort();
+    pairs.dedup();
     if pairs.is_empty() || norm.is_empty() {
         return String::new();
     }
@@ -500,14 +502,17 @@ fn per_task_comparisons(
          strata (its teams).\n\n| X > Y |",
     );
     push_columns(&mut md, tasks.iter().map(|(t, _)| t.clone()));
-    for (x, y) in pairs {
+    for pair in pairs {
+        let (x, y) = pair;
         let _ = write!(md, "| {x} > {y} |");
-        for (task, _) in tasks {
+        for ((task, _), applies) in tasks.iter().zip(&per_task) {
             let strata = strata_of(task, norm.keys());
             let cell = match (normalised_on(scores, norm, &strata, x), normalised_on(scores, norm, &strata, y)) {
-                (Some(sx), Some(sy)) => Bootstrap::comparisons(bootstrap_seed(&["suite", "poi", task, x, y]))
-                    .probability_of_improvement(&sx, &sy)
-                    .ok(),
+                (Some(sx), Some(sy)) if applies.contains(pair) => {
+                    Bootstrap::comparisons(bootstrap_seed(&["suite", "poi", task, x, y]))
+                        .probability_of_improvement(&sx, &sy)
+                        .ok()
+                }
                 _ => None,
             };
             let _ = write!(md, " {} |", fmt_interval(cell, 2));
@@ -633,7 +638,7 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
             md.push('\n');
         }
     }
-    md.push_str(&per_task_comparisons(tasks, &scores, &norm, &comparison_pairs(&names, scenarios)));
+    md.push_str(&per_task_comparisons(tasks, scenarios, &scores, &norm));
     md.push_str(&sample_efficiency(tasks, &names, &norm));
     md.push_str(&early_per_task(tasks, &names, &norm, EARLY_SHARE));
     md.push_str(&warmups(scenarios, tasks));

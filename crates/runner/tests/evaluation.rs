@@ -189,12 +189,18 @@ learner = "dqn"
 preset = "paper-lineage"
 "#;
     let s = Scenario::parse(Path::new("tagsuite.toml"), text).unwrap();
+    // a second task whose name extends the first's (its strata must not be taken for the
+    // first's), where the ε-greedy row runs the preset unchanged (no ablation pair there)
+    let plain = text.replace("overrides = { action_rule", "# overrides = { action_rule");
+    let s2 = Scenario::parse(Path::new("tagsuite_x.toml"), &plain).unwrap();
     let out = scratch("suite");
     let (results, _) = run_experiment(&s, &RunOptions::new(out.clone(), 2)).unwrap();
-    let page = suite_page(&[(s.name.clone(), results.clone())], std::slice::from_ref(&s)).unwrap();
+    let (results2, _) = run_experiment(&s2, &RunOptions::new(out.clone(), 2)).unwrap();
+    let page = suite_page(&[(s.name.clone(), results.clone()), (s2.name.clone(), results2)], &[s.clone(), s2.clone()])
+        .unwrap();
     for section in [
         "## Per task",
-        "## Across tasks (2 strata",
+        "## Across tasks (4 strata",
         "## Probability of improvement",
         "## Performance profiles",
         "## Probability of improvement per task",
@@ -274,6 +280,9 @@ preset = "paper-lineage"
     let section = page.split("## Per task at 33 %").nth(1).unwrap();
     let row = section.lines().find(|l| l.starts_with("| dqn |")).unwrap();
     assert!(row.split('|').nth(2).unwrap().trim().starts_with(&format!("{early:.2} [")), "{row} vs {early}");
+    // the ablation pair applies on the first task only
+    let row = page.lines().find(|l| l.starts_with("| mak-td-principled > mak-td-principled-epsilon |")).unwrap();
+    assert_eq!(row.split('|').map(str::trim).nth(3), Some("–"), "{row}");
     // an ablation is reported one way only, and DQN is never an X
     assert!(!page.contains("| mak-td-principled-epsilon > mak-td-principled |"));
     assert!(!page.contains("| dqn > "));
