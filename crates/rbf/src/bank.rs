@@ -65,8 +65,14 @@ pub fn cholesky(a: &[f64], d: usize, l: &mut [f64]) -> bool {
     true
 }
 
-/// The observation dimension n whose stopping-point augmentation has `d` = n + 2(⌊n/2⌋ − 1)
-/// components, n ≥ 4; `None` if there is none.
+/// The dimension n + 2(⌊n/2⌋ − 1) of an `n`-component observation augmented with stopping
+/// points ([`RbfBank::with_stopping_points`]).
+pub(crate) fn stopping_point_dim(n: usize) -> usize {
+    (n + 2 * (n / 2)).saturating_sub(2)
+}
+
+/// The observation dimension n, n ≥ 4, whose [`stopping_point_dim`] is `d`; `None` if there
+/// is none.
 fn observation_dim(d: usize) -> Option<usize> {
     // n = 2m gives d = 4m − 2, n = 2m + 1 gives d = 4m − 1; no n gives d ≡ 0, 1 (mod 4)
     let n = match d % 4 {
@@ -74,6 +80,7 @@ fn observation_dim(d: usize) -> Option<usize> {
         3 => (d + 3) / 2,
         _ => return None,
     };
+    debug_assert!(n < 4 || stopping_point_dim(n) == d);
     (n >= 4).then_some(n)
 }
 

@@ -172,7 +172,7 @@ impl RbfConfig {
     /// observation's n, or n + 2(⌊n/2⌋ − 1) with stopping points.
     pub fn rbf_input_dim(&self, obs_dim: usize) -> usize {
         match self.stopping_points {
-            Some(_) => (obs_dim + 2 * (obs_dim / 2)).saturating_sub(2),
+            Some(_) => crate::bank::stopping_point_dim(obs_dim),
             None => obs_dim,
         }
     }
