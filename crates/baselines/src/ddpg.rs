@@ -184,7 +184,7 @@ impl Ddpg {
     fn train_batch(&mut self) -> (f64, f64) {
         let p = &self.params;
         let idx = self.replay.sample(p.batch_size, &mut self.rng);
-        let (d, k, b) = (self.replay.obs(0).len(), self.act_dim, idx.len());
+        let (d, k, b) = (self.replay.obs_dim(), self.act_dim, idx.len());
         let bound = self.bound as f32;
         let replay = &self.replay;
         // [s; bound · actor output] into `x`, the actor's output being in `actor`
@@ -192,7 +192,7 @@ impl Ddpg {
             let out = actor.output();
             for (j, &e) in idx.iter().enumerate() {
                 let col = x.col_as_slice_mut(j);
-                copy_rounded(&mut col[..d], if next { replay.next_obs(e) } else { replay.obs(e) });
+                col[..d].copy_from_slice(if next { replay.next_obs(e) } else { replay.obs(e) });
                 for (v, &a) in col[d..].iter_mut().zip(out.col_as_slice(j)) {
                     *v = bound * a;
                 }
@@ -201,7 +201,7 @@ impl Ddpg {
         // critic target y = r + γ (1 − done) Q′(s′, μ′(s′))
         let sn = self.cache2.input_mut(d, b);
         for (j, &e) in idx.iter().enumerate() {
-            copy_rounded(sn.col_as_slice_mut(j), replay.next_obs(e));
+            sn.col_as_slice_mut(j).copy_from_slice(replay.next_obs(e));
         }
         self.nets.actor_target.forward_cached(&mut self.cache2);
         with_actions(self.cache.input_mut(d + k, b), &self.cache2, true);
@@ -209,19 +209,19 @@ impl Ddpg {
         resize(&mut self.y, 1, b);
         let (gamma, qn) = (p.gamma as f32, self.cache.output());
         for (j, &e) in idx.iter().enumerate() {
-            self.y[(0, j)] = replay.reward(e) as f32 + if replay.terminal(e) { 0.0 } else { gamma * qn[(0, j)] };
+            self.y[(0, j)] = replay.reward(e) + if replay.terminal(e) { 0.0 } else { gamma * qn[(0, j)] };
         }
         let x = self.cache.input_mut(d + k, b);
         for (j, &e) in idx.iter().enumerate() {
             let col = x.col_as_slice_mut(j);
-            copy_rounded(&mut col[..d], replay.obs(e));
-            copy_rounded(&mut col[d..], replay.action(e));
+            col[..d].copy_from_slice(replay.obs(e));
+            col[d..].copy_from_slice(replay.action(e));
         }
         let critic_loss = self.nets.critic_step(&self.y, p.grad_clip, &mut self.cache);
         // actor: maximise Q(s, μ(s)), through the critic, then through the bound and the actor
         let s = self.cache2.input_mut(d, b);
         for (j, &e) in idx.iter().enumerate() {
-            copy_rounded(s.col_as_slice_mut(j), replay.obs(e));
+            s.col_as_slice_mut(j).copy_from_slice(replay.obs(e));
         }
         self.nets.actor.forward_cached(&mut self.cache2);
         with_actions(self.cache.input_mut(d + k, b), &self.cache2, false);

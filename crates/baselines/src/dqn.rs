@@ -187,13 +187,13 @@ impl Dqn {
     fn train_batch(&mut self) -> f64 {
         let p = &self.params;
         let idx = self.replay.sample(p.batch_size, &mut self.rng);
-        let d = self.replay.obs(0).len();
+        let d = self.replay.obs_dim();
         let b = idx.len();
         // the batch is gathered straight into the networks' input matrices
         let (x, xn) = (self.cache.input_mut(d, b), self.target_cache.input_mut(d, b));
         for (j, &e) in idx.iter().enumerate() {
-            copy_rounded(x.col_as_slice_mut(j), self.replay.obs(e));
-            copy_rounded(xn.col_as_slice_mut(j), self.replay.next_obs(e));
+            x.col_as_slice_mut(j).copy_from_slice(self.replay.obs(e));
+            xn.col_as_slice_mut(j).copy_from_slice(self.replay.next_obs(e));
         }
         self.target.forward_cached(&mut self.target_cache);
         self.q.forward_cached(&mut self.cache);
@@ -206,7 +206,7 @@ impl Dqn {
             let a = self.replay.action(e)[0] as usize;
             let max_next = qn.col_as_slice(j).iter().fold(f32::NEG_INFINITY, |m, &q| m.max(q));
             let boot = if self.replay.terminal(e) { 0.0 } else { gamma * max_next };
-            let td = pred[(a, j)] - (self.replay.reward(e) as f32 + boot);
+            let td = pred[(a, j)] - (self.replay.reward(e) + boot);
             let (term, slope) = match p.loss {
                 TdLossKind::Mse => (0.5 * td * td, td),
                 TdLossKind::Huber => huber_term(td),

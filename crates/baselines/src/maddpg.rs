@@ -169,7 +169,7 @@ fn fill_observations(x: &mut Mat<f32>, replays: &[Replay], idx: &[usize], next: 
         let mut r0 = 0;
         for rep in replays {
             let o = if next { rep.next_obs(e) } else { rep.obs(e) };
-            copy_rounded(&mut col[r0..r0 + o.len()], o);
+            col[r0..r0 + o.len()].copy_from_slice(o);
             r0 += o.len();
         }
     }
@@ -258,7 +258,7 @@ impl Maddpg {
         for j in 0..n {
             let sj = cache2.input_mut(obs_dims[j], b);
             for (c, &e) in idx.iter().enumerate() {
-                copy_rounded(sj.col_as_slice_mut(c), replays[j].next_obs(e));
+                sj.col_as_slice_mut(c).copy_from_slice(replays[j].next_obs(e));
             }
             agents[j].nets.actor_target.forward_cached(cache2);
             let (out, x) = (cache2.output(), cache.input_mut(joint, b));
@@ -272,21 +272,21 @@ impl Maddpg {
         resize(y, 1, b);
         let (gamma, qn, rep) = (p.gamma as f32, cache.output(), &replays[i]);
         for (c, &e) in idx.iter().enumerate() {
-            y[(0, c)] = rep.reward(e) as f32 + if rep.terminal(e) { 0.0 } else { gamma * qn[(0, c)] };
+            y[(0, c)] = rep.reward(e) + if rep.terminal(e) { 0.0 } else { gamma * qn[(0, c)] };
         }
         let x = cache.input_mut(joint, b);
         fill_observations(x, replays, idx, false);
         for (c, &e) in idx.iter().enumerate() {
             let col = x.col_as_slice_mut(c);
             for (j, rep) in replays.iter().enumerate() {
-                copy_rounded(&mut col[obs_rows + j * k..obs_rows + (j + 1) * k], rep.action(e));
+                col[obs_rows + j * k..obs_rows + (j + 1) * k].copy_from_slice(rep.action(e));
             }
         }
         let critic_loss = agents[i].nets.critic_step(y, p.grad_clip, cache);
         // actor: maximise Q_i(s, a_1..μ_i(s_i)..a_N), the others' actions from the buffer
         let si = cache2.input_mut(obs_dims[i], b);
         for (c, &e) in idx.iter().enumerate() {
-            copy_rounded(si.col_as_slice_mut(c), replays[i].obs(e));
+            si.col_as_slice_mut(c).copy_from_slice(replays[i].obs(e));
         }
         agents[i].nets.actor.forward_cached(cache2);
         resize(own_actions, k, b);

@@ -49,10 +49,16 @@ pub const MAX_LAYERS: usize = 16;
 /// Widest hidden layer.
 pub const MAX_WIDTH: usize = 4096;
 
-/// A ring buffer of (s, a, r, s', terminal) with flat storage.
+/// A ring buffer of (s, a, r, s', terminal).
+///
+/// Each transition is one row of f32 values, `[s | s' | a | r]`, so that a sampled transition
+/// is read from one place (two or three cache lines at the paper's sizes rather than five
+/// arrays' worth). The networks train in f32, so the values are rounded once, when pushed,
+/// rather than at every gather: every learner used them only rounded, and its results are
+/// unchanged.
 ///
 /// A snapshot stores the filled transitions only (the ring fills `0..len` before it wraps, so
-/// they are the prefix), and a loaded memory is padded back to its capacity.
+/// they are the prefix), as f64 arrays, and a loaded memory is padded back to its capacity.
 #[derive(Clone, Debug, serde::Deserialize)]
 #[serde(try_from = "StoredReplay<'static>")]
 pub struct Replay {
@@ -61,10 +67,8 @@ pub struct Replay {
     capacity: usize,
     len: usize,
     next: usize,
-    obs: Vec<f64>,
-    next_obs: Vec<f64>,
-    actions: Vec<f64>,
-    rewards: Vec<f64>,
+    /// `capacity` rows of [`Replay::row_len`] values.
+    rows: Vec<f32>,
     terminals: Vec<bool>,
 }
 
@@ -84,18 +88,21 @@ struct StoredReplay<'a> {
 
 impl serde::Serialize for Replay {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        use std::borrow::Cow::Borrowed;
-        let len = self.len;
+        use std::borrow::Cow::{Borrowed, Owned};
+        let filled = 0..self.len;
+        let widened = |part: fn(&Replay, usize) -> &[f32]| -> Vec<f64> {
+            filled.clone().flat_map(|i| part(self, i).iter().map(|&v| f64::from(v))).collect()
+        };
         StoredReplay {
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
             capacity: self.capacity,
             next: self.next,
-            obs: Borrowed(&self.obs[..len * self.obs_dim]),
-            next_obs: Borrowed(&self.next_obs[..len * self.obs_dim]),
-            actions: Borrowed(&self.actions[..len * self.act_dim]),
-            rewards: Borrowed(&self.rewards[..len]),
-            terminals: Borrowed(&self.terminals[..len]),
+            obs: Owned(widened(Replay::obs)),
+            next_obs: Owned(widened(Replay::next_obs)),
+            actions: Owned(widened(Replay::action)),
+            rewards: Owned(filled.clone().map(|i| f64::from(self.reward(i))).collect()),
+            terminals: Borrowed(&self.terminals[..self.len]),
         }
         .serialize(s)
     }
@@ -112,8 +119,7 @@ impl TryFrom<StoredReplay<'static>> for Replay {
         let consistent = (1..=MAX_REPLAY).contains(&s.capacity)
             && (1..=MAX_DIM).contains(&s.obs_dim)
             && (1..=MAX_DIM).contains(&s.act_dim)
-            && sized(s.obs_dim)
-            && sized(s.act_dim)
+            && sized(2 * s.obs_dim + s.act_dim + 1)
             && len <= s.capacity
             && (s.next == len % s.capacity.max(1) || (len == s.capacity && s.next < s.capacity))
             && s.terminals.len() == len
@@ -132,14 +138,20 @@ impl TryFrom<StoredReplay<'static>> for Replay {
                 s.act_dim
             ));
         }
-        let mut r = Replay::new(s.capacity, s.obs_dim, s.act_dim);
+        let (d, k) = (s.obs_dim, s.act_dim);
+        let mut r = Replay::new(s.capacity, d, k);
+        for i in 0..len {
+            r.write_row(
+                i,
+                &s.obs[i * d..(i + 1) * d],
+                &s.actions[i * k..(i + 1) * k],
+                s.rewards[i],
+                &s.next_obs[i * d..(i + 1) * d],
+                s.terminals[i],
+            );
+        }
         r.len = len;
         r.next = s.next;
-        r.obs[..s.obs.len()].copy_from_slice(&s.obs);
-        r.next_obs[..s.next_obs.len()].copy_from_slice(&s.next_obs);
-        r.actions[..s.actions.len()].copy_from_slice(&s.actions);
-        r.rewards[..len].copy_from_slice(&s.rewards);
-        r.terminals[..len].copy_from_slice(&s.terminals);
         Ok(r)
     }
 }
@@ -154,12 +166,34 @@ impl Replay {
             capacity,
             len: 0,
             next: 0,
-            obs: vec![0.0; capacity * obs_dim],
-            next_obs: vec![0.0; capacity * obs_dim],
-            actions: vec![0.0; capacity * act_dim],
-            rewards: vec![0.0; capacity],
+            rows: vec![0.0; capacity * (2 * obs_dim + act_dim + 1)],
             terminals: vec![false; capacity],
         }
+    }
+
+    /// Values per stored transition: s, s', a and r.
+    fn row_len(&self) -> usize {
+        2 * self.obs_dim + self.act_dim + 1
+    }
+
+    fn row(&self, i: usize) -> &[f32] {
+        let n = self.row_len();
+        &self.rows[i * n..(i + 1) * n]
+    }
+
+    fn write_row(&mut self, i: usize, obs: &[f64], action: &[f64], reward: f64, next_obs: &[f64], terminal: bool) {
+        let (d, n) = (self.obs_dim, self.row_len());
+        let row = &mut self.rows[i * n..(i + 1) * n];
+        let (o, rest) = row.split_at_mut(d);
+        let (no, rest) = rest.split_at_mut(d);
+        let (a, r) = rest.split_at_mut(self.act_dim);
+        for (dst, src) in [(o, obs), (no, next_obs), (a, action)] {
+            for (v, &x) in dst.iter_mut().zip(src) {
+                *v = x as f32;
+            }
+        }
+        r[0] = reward as f32;
+        self.terminals[i] = terminal;
     }
 
     /// Stored transitions.
@@ -172,14 +206,18 @@ impl Replay {
         self.len == 0
     }
 
-    /// Add a transition, overwriting the oldest when full.
+    /// The observation dimension.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Add a transition, overwriting the oldest when full. The values are kept rounded to f32.
     pub fn push(&mut self, obs: &[f64], action: &[f64], reward: f64, next_obs: &[f64], terminal: bool) {
-        let i = self.next;
-        self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(obs);
-        self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(next_obs);
-        self.actions[i * self.act_dim..(i + 1) * self.act_dim].copy_from_slice(action);
-        self.rewards[i] = reward;
-        self.terminals[i] = terminal;
+        assert!(
+            obs.len() == self.obs_dim && next_obs.len() == self.obs_dim && action.len() == self.act_dim,
+            "a transition of the replay memory's shape"
+        );
+        self.write_row(self.next, obs, action, reward, next_obs, terminal);
         self.next = (self.next + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
@@ -190,23 +228,24 @@ impl Replay {
     }
 
     /// Observation of entry `i`.
-    pub fn obs(&self, i: usize) -> &[f64] {
-        &self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+    pub fn obs(&self, i: usize) -> &[f32] {
+        &self.row(i)[..self.obs_dim]
     }
 
     /// Next observation of entry `i`.
-    pub fn next_obs(&self, i: usize) -> &[f64] {
-        &self.next_obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+    pub fn next_obs(&self, i: usize) -> &[f32] {
+        &self.row(i)[self.obs_dim..2 * self.obs_dim]
     }
 
     /// Action of entry `i`.
-    pub fn action(&self, i: usize) -> &[f64] {
-        &self.actions[i * self.act_dim..(i + 1) * self.act_dim]
+    pub fn action(&self, i: usize) -> &[f32] {
+        let d = 2 * self.obs_dim;
+        &self.row(i)[d..d + self.act_dim]
     }
 
     /// Reward of entry `i`.
-    pub fn reward(&self, i: usize) -> f64 {
-        self.rewards[i]
+    pub fn reward(&self, i: usize) -> f32 {
+        self.row(i)[self.row_len() - 1]
     }
 
     /// Terminal flag of entry `i`.
@@ -216,12 +255,12 @@ impl Replay {
 
     /// Bytes held (allocated capacity).
     pub fn memory_bytes(&self) -> usize {
-        (self.obs.len() + self.next_obs.len() + self.actions.len() + self.rewards.len()) * 8 + self.terminals.len()
+        self.rows.len() * size_of::<f32>() + self.terminals.len()
     }
 }
 
-/// Copy `src` (f64, as the replay memory holds it) into `dst`, a column of an f32 network
-/// batch, rounding each entry.
+/// Copy `src` (an observation or action, f64 as the environment gives it) into `dst`, a column
+/// of an f32 network batch, rounding each entry.
 pub(crate) fn copy_rounded(dst: &mut [f32], src: &[f64]) {
     for (d, &s) in dst.iter_mut().zip(src) {
         *d = s as f32;
@@ -263,6 +302,28 @@ mod snapshot_tests {
             rewards: vec![-1.0; len],
             terminals: vec![false; len],
         }
+    }
+
+    #[test]
+    fn a_transition_is_kept_as_the_f32_values_the_networks_read() {
+        let mut r = Replay::new(3, 2, 1);
+        r.push(&[0.1, -1.0 / 3.0], &[2.0], -0.7, &[1e-3, 5.0], true);
+        assert_eq!(r.obs(0), &[0.1f32, -1.0f32 / 3.0]);
+        assert_eq!(r.next_obs(0), &[1e-3f32, 5.0]);
+        assert_eq!((r.action(0), r.reward(0), r.terminal(0)), (&[2.0f32][..], -0.7f32, true));
+        // a memory saved with f64 values (as stored before the f32 rows) loads to the same
+        // rounded values, so a resumed learner trains on what it would have gathered
+        let old = Raw {
+            obs: vec![0.1, -1.0 / 3.0],
+            next_obs: vec![1e-3, 5.0],
+            actions: vec![2.0],
+            rewards: vec![-0.7],
+            terminals: vec![true],
+            ..raw(3, 2, 1, 1)
+        };
+        let loaded = load(&old).unwrap();
+        assert_eq!((loaded.obs(0), loaded.next_obs(0), loaded.reward(0)), (r.obs(0), r.next_obs(0), r.reward(0)));
+        assert_eq!(r.memory_bytes(), 3 * (2 * 2 + 1 + 1) * 4 + 3);
     }
 
     #[test]

@@ -99,7 +99,7 @@ fn bad_parameters_and_actions_are_errors() {
     let t = AgentTransition { reward: f64::NAN, action: Action::Discrete(0), ..t };
     assert!(d.learn(&t, &mut diag).is_err());
     // 2×50 network (1→50→50→3: 2,753 parameters), its target and Adam's two moments, all f32,
-    // plus a 10⁴-entry replay of 1-d observations (s, s', a, r as f64, the terminal flag as a byte)
+    // plus a 10⁴-entry replay of 1-d observations (s, s', a, r as f32, the terminal flag as a byte)
     let params = 50 + 50 + 50 * 50 + 50 + 50 * 3 + 3;
-    assert_eq!(d.memory_bytes(), 4 * params * 4 + 10_000 * 4 * 8 + 10_000);
+    assert_eq!(d.memory_bytes(), 4 * params * 4 + 10_000 * 4 * 4 + 10_000);
 }
