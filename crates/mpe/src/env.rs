@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::rng::{Mt19937, NumpyPcg64, ResetRng};
-use crate::scenario::{Built, EpisodeDraws, Kind, Scenario, SortScratch, push_color_for_goal};
+use crate::scenario::{Built, EpisodeDraws, Kind, ObsSegment, Scenario, SortScratch, push_color_for_goal};
 use crate::world::{Integrator, Physics, World, WorldState};
 
 /// Which reference package the environment reproduces.
@@ -528,6 +528,13 @@ impl Env {
     /// Current observations (f64).
     pub fn observations(&self) -> &[Vec<f64>] {
         &self.obs
+    }
+
+    /// What each stretch of agent `i`'s observation holds, in order, covering all of it
+    /// (the same for every state: a hidden body keeps its slot). Learners use it to treat
+    /// relative positions as such, e.g. `makrl_rbf`'s stopping points.
+    pub fn observation_layout(&self, i: usize) -> Vec<ObsSegment> {
+        self.built.observation_layout(&self.world, &self.draws, i)
     }
 
     /// Agent `i`'s observation cast to f32 (what mpe2 returns), written into `out`.

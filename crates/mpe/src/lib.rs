@@ -31,6 +31,6 @@ mod world;
 pub use env::{
     ActionSpace, BoxAction, Core, DoneRule, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError, StepOutput,
 };
-pub use scenario::{GuidedVariant, MAX_ENTITIES, RewardVariant, Scenario};
+pub use scenario::{GuidedVariant, MAX_ENTITIES, ObsPart, ObsSegment, RewardVariant, Scenario};
 pub use vec_env::{DEFAULT_KEEP_AWAKE, PARALLEL_MIN_ENVS, VecActions, VecEnv, VecEnvError};
 pub use world::{AgentBody, EntityState, Integrator, LandmarkBody, Physics, World, WorldState, dist};

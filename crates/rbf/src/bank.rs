@@ -113,6 +113,11 @@ pub struct RbfBank {
     /// ([`RbfBank::with_stopping_points`]); the RBFs then live on the augmented input
     #[serde(default, skip_serializing_if = "Option::is_none")]
     stopping_point: Option<f64>,
+    /// the observation components at which the 2-D vectors that get a stop start
+    /// ([`RbfBank::with_stopping_points_at`]); `None` with a coefficient: every 2-D vector
+    /// after the first
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    stop_offsets: Option<Vec<usize>>,
     /// scratch for a factorisation (d²) and a saved factor (d(d+1)/2), so updates never allocate
     scratch: Vec<f64>,
 }
@@ -120,8 +125,9 @@ pub struct RbfBank {
 /// Equal parameters and factors (the scratch does not count).
 impl PartialEq for RbfBank {
     fn eq(&self, other: &Self) -> bool {
-        (self.d, self.kind, &self.mu, &self.chol, &self.inv_diag, &self.scale, self.stopping_point)
-            == (other.d, other.kind, &other.mu, &other.chol, &other.inv_diag, &other.scale, other.stopping_point)
+        (self.d, self.kind, &self.mu, &self.chol, &self.inv_diag, &self.scale)
+            == (other.d, other.kind, &other.mu, &other.chol, &other.inv_diag, &other.scale)
+            && (self.stopping_point, &self.stop_offsets) == (other.stopping_point, &other.stop_offsets)
     }
 }
 
@@ -174,6 +180,7 @@ impl RbfBank {
             inv_diag: vec![0.0; n_b * d],
             scale: Vec::new(),
             stopping_point: None,
+            stop_offsets: None,
             scratch: vec![0.0; d * d + tri(d)],
         };
         for (n, cov) in covariances.iter().enumerate() {
@@ -325,17 +332,78 @@ impl RbfBank {
         }
     }
 
+    /// Stopping points on chosen 2-D vectors only: [`RbfBank::with_stopping_points`] with a
+    /// stop for the vector at components `offsets[k]`, `offsets[k] + 1` of the observation,
+    /// for each k, and for no other. The augmented input is
+    ///
+    /// x̃ = (x_{o₁} − c·x₀, …, x_{o_s} − c·x₀, x),
+    ///
+    /// of n + 2s components for s offsets, the stops first in the order given. This is the
+    /// principled form: the caller names the relative positions (for an MPE scenario,
+    /// `makrl_mpe::Env::observation_layout`), and no stop is formed from an absolute
+    /// position, a velocity, a colour or a message. The offsets must be increasing, at least 2
+    /// (the velocity is x₀ = (x₀, x₁)) and inside the observation; the bank must already
+    /// have the augmented dimension and no input scale yet.
+    pub fn with_stopping_points_at(mut self, coefficient: f64, offsets: Vec<usize>) -> Result<Self, RbfError> {
+        if !coefficient.is_finite() {
+            return Err(RbfError::NonFinite { what: "stopping-point coefficient" });
+        }
+        if self.stopping_point.is_some() || !self.scale.is_empty() {
+            return Err(RbfError::Shape {
+                what: "stopping points",
+                message: "must be set once, before any input scale".into(),
+            });
+        }
+        let n = self.d.checked_sub(2 * offsets.len()).filter(|n| *n >= 4);
+        let Some(n) = n else {
+            return Err(RbfError::Shape {
+                what: "stopping points",
+                message: format!(
+                    "{} dimensions leave no observation of at least 4 components beside {} stops",
+                    self.d,
+                    offsets.len()
+                ),
+            });
+        };
+        let increasing = offsets.windows(2).all(|w| w[0] < w[1]);
+        if offsets.is_empty() || !increasing || offsets[0] < 2 || offsets[offsets.len() - 1] + 2 > n {
+            return Err(RbfError::Shape {
+                what: "stopping-point offsets",
+                message: format!(
+                    "{offsets:?} must be one or more increasing offsets in 2..={} of a {n}-component observation",
+                    n - 2
+                ),
+            });
+        }
+        self.stopping_point = Some(coefficient);
+        self.stop_offsets = Some(offsets);
+        Ok(self)
+    }
+
     /// The coasting coefficient of the stopping-point inputs, if any.
     pub fn stopping_point(&self) -> Option<f64> {
         self.stopping_point
     }
 
+    /// Where the 2-D vectors that get a stop start in the observation, if the bank has
+    /// stopping points: those given to [`RbfBank::with_stopping_points_at`], or every 2-D
+    /// vector after the first.
+    pub fn stop_offsets(&self) -> Option<Vec<usize>> {
+        self.stopping_point?;
+        Some(match &self.stop_offsets {
+            Some(offsets) => offsets.clone(),
+            None => (1..self.input_dim() / 2).map(|k| 2 * k).collect(),
+        })
+    }
+
     /// The observation dimension this bank takes: [`RbfBank::dim`], or with stopping points
-    /// the n components from which its n + 2(⌊n/2⌋ − 1) inputs are formed.
+    /// the n components from which its inputs are formed (n + 2(⌊n/2⌋ − 1) of them with a
+    /// stop on every vector, n + 2s with s chosen ones).
     pub fn input_dim(&self) -> usize {
-        match self.stopping_point {
-            Some(_) => observation_dim(self.d).unwrap_or(self.d),
-            None => self.d,
+        match (self.stopping_point, &self.stop_offsets) {
+            (None, _) => self.d,
+            (Some(_), Some(offsets)) => self.d - 2 * offsets.len(),
+            (Some(_), None) => observation_dim(self.d).unwrap_or(self.d),
         }
     }
 
@@ -486,9 +554,19 @@ impl RbfBank {
             }
         }
         if let Some(c) = self.stopping_point {
-            for (stop, vector) in stops.chunks_exact_mut(2).zip(x[2..].chunks_exact(2)) {
-                stop[0] = vector[0] - c * x[0];
-                stop[1] = vector[1] - c * x[1];
+            match &self.stop_offsets {
+                None => {
+                    for (stop, vector) in stops.chunks_exact_mut(2).zip(x[2..].chunks_exact(2)) {
+                        stop[0] = vector[0] - c * x[0];
+                        stop[1] = vector[1] - c * x[1];
+                    }
+                }
+                Some(offsets) => {
+                    for (stop, &o) in stops.chunks_exact_mut(2).zip(offsets) {
+                        stop[0] = x[o] - c * x[0];
+                        stop[1] = x[o + 1] - c * x[1];
+                    }
+                }
             }
         }
     }

@@ -84,6 +84,11 @@ pub struct RbfConfig {
     /// `None`: the observation alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stopping_points: Option<f64>,
+    /// With `stopping_points`, the observation offsets of the 2-D vectors that get a stop
+    /// ([`RbfBank::with_stopping_points_at`]: for an MPE agent, its relative positions);
+    /// `None`: every 2-D vector after the first.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopping_point_offsets: Option<OffsetSet>,
 }
 
 impl Default for RbfConfig {
@@ -98,6 +103,7 @@ impl Default for RbfConfig {
             input_scale: 1.0,
             layout: Layout::Random,
             stopping_points: None,
+            stopping_point_offsets: None,
         }
     }
 }
@@ -164,16 +170,23 @@ impl RbfConfig {
             if !matches!(self.layout, Layout::AdditiveGrid { group: 2, .. }) {
                 return bad("stopping points need an additive grid of 2-D groups".into());
             }
+        } else if self.stopping_point_offsets.is_some() {
+            return Err(RbfError::Shape {
+                what: "stopping_point_offsets",
+                message: "offsets need a coasting coefficient (`stopping_points`)".into(),
+            });
         }
         Ok(())
     }
 
     /// The dimension of the RBFs' input space on a `obs_dim`-dimensional observation: the
-    /// observation's n, or n + 2(⌊n/2⌋ − 1) with stopping points.
+    /// observation's n, or with stopping points n + 2(⌊n/2⌋ − 1) (every vector) or n + 2s
+    /// (s offsets).
     pub fn rbf_input_dim(&self, obs_dim: usize) -> usize {
-        match self.stopping_points {
-            Some(_) => crate::bank::stopping_point_dim(obs_dim),
-            None => obs_dim,
+        match (self.stopping_points, &self.stopping_point_offsets) {
+            (None, _) => obs_dim,
+            (Some(_), Some(offsets)) => obs_dim + 2 * offsets.len(),
+            (Some(_), None) => crate::bank::stopping_point_dim(obs_dim),
         }
     }
 
@@ -219,9 +232,10 @@ impl RbfConfig {
                         additive_grid(rbf_dim, group, per_axis, range, width, self.kind)?
                     }
                 };
-                let b = match self.stopping_points {
-                    Some(c) => b.with_stopping_points(c)?,
-                    None => b,
+                let b = match (self.stopping_points, &self.stopping_point_offsets) {
+                    (Some(c), Some(offsets)) => b.with_stopping_points_at(c, offsets.iter().collect())?,
+                    (Some(c), None) => b.with_stopping_points(c)?,
+                    (None, _) => b,
                 };
                 if self.input_scale == 1.0 { Ok(b) } else { b.with_input_scale(vec![self.input_scale; obs_dim]) }
             })
@@ -269,4 +283,61 @@ fn additive_grid(
         }
     }
     RbfBank::new(centres, covariances, kind)
+}
+
+/// A set of observation offsets below [`crate::MAX_DIM`] (the stopping points' vectors,
+/// [`RbfConfig::stopping_point_offsets`]), kept as a bit mask so that a config stays `Copy`;
+/// it reads and writes as the increasing list, e.g. `[2, 7, 9]`.
+#[derive(Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub struct OffsetSet(u64);
+
+impl OffsetSet {
+    /// The set of `offsets`, each below [`crate::MAX_DIM`].
+    pub fn new(offsets: &[usize]) -> Result<Self, RbfError> {
+        let mut mask = 0u64;
+        for &o in offsets {
+            if o >= crate::MAX_DIM {
+                return Err(RbfError::Shape {
+                    what: "stopping_point_offsets",
+                    message: format!("offset {o} is not below {}", crate::MAX_DIM),
+                });
+            }
+            mask |= 1 << o;
+        }
+        Ok(Self(mask))
+    }
+
+    /// The offsets, increasing.
+    pub fn iter(self) -> impl Iterator<Item = usize> {
+        (0..crate::MAX_DIM).filter(move |o| self.0 >> o & 1 == 1)
+    }
+
+    /// How many offsets.
+    pub fn len(self) -> usize {
+        self.0.count_ones() as usize
+    }
+
+    /// True for the empty set.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+}
+
+impl std::fmt::Debug for OffsetSet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.iter()).finish()
+    }
+}
+
+impl serde::Serialize for OffsetSet {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for OffsetSet {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let offsets = Vec::<usize>::deserialize(d)?;
+        Self::new(&offsets).map_err(serde::de::Error::custom)
+    }
 }

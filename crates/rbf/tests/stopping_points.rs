@@ -111,3 +111,87 @@ fn bad_stopping_points_are_typed_errors() {
     ));
     assert_eq!(by_hand.banks()[0].clone().with_stopping_points(COAST).unwrap().input_dim(), 6);
 }
+
+/// x → (x_{o₁} − c·x₀, …, x_{o_s} − c·x₀, x).
+fn augmented_at(s: &[f64], offsets: &[usize]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for &o in offsets {
+        out.push(s[o] - COAST * s[0]);
+        out.push(s[o + 1] - COAST * s[1]);
+    }
+    out.extend_from_slice(s);
+    out
+}
+
+#[test]
+fn stops_on_chosen_vectors_are_the_grid_on_that_augmented_observation() {
+    // simple_push's good agent: [vel, goal − pos, colour (3), 2 landmarks − pos, 2 colours (6),
+    // other − pos], 19 components whose relative positions start at 2, 7, 9 and 17
+    let (n, offsets) = (19, [2, 7, 9, 17]);
+    let mut rng = Pcg64::seed_from_u64(11);
+    let set = makrl_rbf::OffsetSet::new(&offsets).unwrap();
+    let with = RbfConfig { stopping_point_offsets: Some(set), ..config(Some(COAST), 1.0) };
+    let mut with = with.build(5, n, &mut rng).unwrap();
+    let mut by_hand = config(None, 1.0).build(5, n + 8, &mut rng).unwrap();
+    assert_eq!((with.obs_dim(), with.rbf_dim(), with.n_rbf()), (n, n + 8, 13 * 9 + 3));
+    assert_eq!(with.banks()[0].stop_offsets(), Some(offsets.to_vec()));
+    let theta: Vec<f64> = (0..with.len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let block = with.block_len();
+    for _ in 0..20 {
+        let s: Vec<f64> = (0..n).map(|_| rng.random_range(-1.5..1.5)).collect();
+        let a = augmented_at(&s, &offsets);
+        for action in 0..5 {
+            let (mut x, mut y) = (vec![0.0; block], vec![0.0; block]);
+            with.block_into(&s, action, &mut x).unwrap();
+            by_hand.block_into(&a, action, &mut y).unwrap();
+            assert_eq!(x, y);
+        }
+        let terms = [GradTerm { x: &s, action: 2, coef: 0.9 }];
+        let hand_terms = [GradTerm { x: &a, action: 2, coef: 0.9 }];
+        assert_eq!(with.gradient(&terms, &theta), by_hand.gradient(&hand_terms, &theta));
+        let params = RgdParams::principled(1e-2);
+        assert_eq!(
+            rgd_step(&mut with, &terms, &theta, 1.0, 0.5, &params),
+            rgd_step(&mut by_hand, &hand_terms, &theta, 1.0, 0.5, &params)
+        );
+    }
+    // through serde, and the every-vector form's offsets
+    let bank = &with.banks()[0];
+    let back: makrl_rbf::RbfBank = serde_json::from_str(&serde_json::to_string(bank).unwrap()).unwrap();
+    assert_eq!((&back, back.input_dim()), (bank, n));
+    let (every, _) = maps(7, 1.0);
+    assert_eq!(every.banks()[0].stop_offsets(), Some(vec![2, 4]));
+    let cfg: RbfConfig = serde_json::from_str(&serde_json::to_string(&with_cfg(set)).unwrap()).unwrap();
+    assert_eq!(cfg.stopping_point_offsets.map(|o| o.iter().collect::<Vec<_>>()), Some(offsets.to_vec()));
+}
+
+fn with_cfg(set: makrl_rbf::OffsetSet) -> RbfConfig {
+    RbfConfig { stopping_point_offsets: Some(set), ..config(Some(COAST), 1.0) }
+}
+
+#[test]
+fn bad_stop_offsets_are_typed_errors() {
+    let mut rng = Pcg64::seed_from_u64(5);
+    let build = |offsets: &[usize], n: usize| {
+        let set = makrl_rbf::OffsetSet::new(offsets)?;
+        RbfConfig { stopping_point_offsets: Some(set), ..config(Some(COAST), 1.0) }.build(
+            5,
+            n,
+            &mut Pcg64::seed_from_u64(1),
+        )
+    };
+    let offsets_error = |r: Result<Features, RbfError>| match r {
+        Err(RbfError::Shape { what: "stopping-point offsets" | "stopping_point_offsets", message }) => message,
+        other => panic!("expected an offsets error, got {other:?}"),
+    };
+    // on the velocity, past the observation's end, none, and past MAX_DIM
+    assert!(offsets_error(build(&[0, 4], 8)).contains("2..=6"));
+    assert!(offsets_error(build(&[2, 7], 8)).contains("2..=6"));
+    assert!(offsets_error(build(&[], 8)).contains("one or more"));
+    assert!(offsets_error(build(&[64], 80)).contains("not below 64"));
+    // offsets without a coefficient
+    let no_coefficient =
+        RbfConfig { stopping_point_offsets: Some(makrl_rbf::OffsetSet::new(&[2]).unwrap()), ..config(None, 1.0) };
+    assert!(offsets_error(no_coefficient.build(5, 8, &mut rng)).contains("coasting coefficient"));
+    assert!(build(&[2, 4], 8).is_ok());
+}

@@ -102,6 +102,16 @@ fn two() -> usize {
     2
 }
 
+/// Which 2-D vectors of an observation get a stopping point (`overrides.stopping_points_on`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StopsOn {
+    /// Every 2-D vector after the own velocity (`makrl_rbf::RbfBank::with_stopping_points`).
+    EveryVector,
+    /// The relative positions only (`makrl_rbf::RbfBank::with_stopping_points_at`).
+    RelativePositions,
+}
+
 /// An override struct of one Kalman learner: the parameters MAK-TD and MAK-SR share, then the
 /// learner's own. Unset fields are not serialised.
 macro_rules! kalman_overrides {
@@ -141,6 +151,12 @@ macro_rules! kalman_overrides {
             /// on the additive grid (`makrl_rbf::RbfBank::with_stopping_points`).
             #[serde(skip_serializing_if = "Option::is_none")]
             pub stopping_points: Option<f64>,
+            /// Which 2-D vectors of each agent's observation get a stopping point:
+            /// `"every-vector"` (every one after the own velocity, the default) or
+            /// `"relative-positions"` (only the positions of other bodies relative to the
+            /// agent, from the scenario's `makrl_mpe::Env::observation_layout`).
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub stopping_points_on: Option<StopsOn>,
             /// RGD step size of the centres.
             #[serde(skip_serializing_if = "Option::is_none")]
             pub rgd_lr_mu: Option<f64>,
@@ -199,6 +215,11 @@ macro_rules! kalman_overrides {
                 }
                 if let Some(c) = self.stopping_points {
                     rbf.stopping_points = Some(c);
+                } else if self.stopping_points_on.is_some() {
+                    return Err((
+                        "overrides.stopping_points_on".into(),
+                        "says where stopping points go, but `stopping_points` (their coefficient) is not set".into(),
+                    ));
                 }
                 rgd.lr_mu = self.rgd_lr_mu.unwrap_or(rgd.lr_mu);
                 rgd.lr_sigma = self.rgd_lr_sigma.unwrap_or(rgd.lr_sigma);
@@ -518,6 +539,15 @@ impl AlgorithmConfig {
                 PresetName::Baseline(preset)
             }
             Self::Reference { preset } => PresetName::Reference(preset),
+        }
+    }
+
+    /// Where this entry's stopping points go, if it overrides that.
+    pub fn stops_on(&self) -> Option<StopsOn> {
+        match self {
+            Self::MakTd { overrides, .. } => overrides.stopping_points_on,
+            Self::MakSr { overrides, .. } => overrides.stopping_points_on,
+            _ => None,
         }
     }
 

@@ -115,6 +115,14 @@ impl ScenarioFile {
                 ));
             }
             a.resolve().map_err(|(key, message)| (format!("algorithms.{name}.{key}"), message))?;
+            if a.stops_on() == Some(crate::algorithms::StopsOn::RelativePositions) {
+                let env = makrl_mpe::Env::new(self.environment.clone())
+                    .map_err(|e| ("environment".to_string(), e.to_string()))?;
+                for i in 0..env.obs_dims().len() {
+                    crate::learners::relative_position_offsets(&env, i)
+                        .map_err(|e| (format!("algorithms.{name}.overrides.stopping_points_on"), e.to_string()))?;
+                }
+            }
         }
         // no done rule guarantees an end (an agent that never leaves the arena is never done)
         if self.environment.max_cycles.is_none() {

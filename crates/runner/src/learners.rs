@@ -7,12 +7,12 @@ use makrl_core::{
     Action, FeatureUsage, Independent, JointTransition, LearnerError, Lookahead, Mode, MultiAgentLearner, SeedTree,
     StepDiagnostics,
 };
-use makrl_mpe::Env;
-use makrl_sr::MakSr;
-use makrl_td::MakTd;
+use makrl_mpe::{Env, ObsPart};
+use makrl_sr::{MakSr, MakSrParams};
+use makrl_td::{MakTd, MakTdParams};
 
 use crate::RunnerError;
-use crate::algorithms::{AlgorithmConfig, BaselinePreset, LearnerParams, PresetName};
+use crate::algorithms::{AlgorithmConfig, BaselinePreset, LearnerParams, PresetName, StopsOn};
 use crate::reference::Reference;
 
 /// The learners of one repeat: one per agent (MAK-TD, MAK-SR, DQN, DDPG), one joint learner
@@ -214,6 +214,23 @@ fn param_error(e: impl std::fmt::Display) -> LearnerError {
     LearnerError::Unsupported(e.to_string())
 }
 
+/// Where agent `i`'s relative positions start in its observation, for stopping points on
+/// them (`overrides.stopping_points_on = "relative-positions"`); the observation must start
+/// with the agent's own velocity, from which the stops are formed.
+pub(crate) fn relative_position_offsets(env: &Env, i: usize) -> Result<makrl_rbf::OffsetSet, LearnerError> {
+    let layout = env.observation_layout(i);
+    let name = env.agent_names().nth(i).unwrap_or("?").to_string();
+    let refuse = |why: &str| param_error(format!("agent {i} ({name}) {why}"));
+    if !matches!(layout.first(), Some(s) if s.part == ObsPart::OwnVelocity && s.start == 0) {
+        return Err(refuse("has no own velocity at the start of its observation, to form stopping points from"));
+    }
+    let offsets: Vec<usize> = layout.iter().filter(|s| s.part == ObsPart::RelativePosition).map(|s| s.start).collect();
+    if offsets.is_empty() {
+        return Err(refuse("observes no relative position"));
+    }
+    makrl_rbf::OffsetSet::new(&offsets).map_err(|e| refuse(&e.to_string()))
+}
+
 /// One learner for every agent of `env`, with random streams under `seed`, from an algorithm
 /// entry (its preset with the overrides applied).
 ///
@@ -226,16 +243,29 @@ pub fn build_learner(cfg: &AlgorithmConfig, env: &Env, seed: SeedTree) -> Result
     let agent_seed = |i: usize| seed.labelled("agent", i as u64);
     let lineage = cfg.preset() == PresetName::Baseline(BaselinePreset::PaperLineage);
     let bounds: Vec<f64> = (0..dims.len()).map(|i| if lineage && env.is_adversary(i) { 0.8 } else { 1.0 }).collect();
+    let stops_on_relative = cfg.stops_on() == Some(StopsOn::RelativePositions);
+    let rbf_for = |rbf: &makrl_rbf::RbfConfig, i: usize| -> Result<makrl_rbf::RbfConfig, LearnerError> {
+        if !stops_on_relative {
+            return Ok(*rbf);
+        }
+        Ok(makrl_rbf::RbfConfig { stopping_point_offsets: Some(relative_position_offsets(env, i)?), ..*rbf })
+    };
     Ok(Learners(match params {
         LearnerParams::Td(p) => {
             let agents = (0..dims.len())
-                .map(|i| MakTd::new(p.clone(), n_actions[i], dims[i], agent_seed(i)).map_err(param_error))
+                .map(|i| {
+                    let p = MakTdParams { rbf: rbf_for(&p.rbf, i)?, ..p.clone() };
+                    MakTd::new(p, n_actions[i], dims[i], agent_seed(i)).map_err(param_error)
+                })
                 .collect::<Result<Vec<_>, _>>()?;
             Family::MakTd(Independent::new(agents))
         }
         LearnerParams::Sr(p) => {
             let agents = (0..dims.len())
-                .map(|i| MakSr::new(p.clone(), n_actions[i], dims[i], agent_seed(i)).map_err(param_error))
+                .map(|i| {
+                    let p = MakSrParams { rbf: rbf_for(&p.rbf, i)?, ..p.clone() };
+                    MakSr::new(p, n_actions[i], dims[i], agent_seed(i)).map_err(param_error)
+                })
                 .collect::<Result<Vec<_>, _>>()?;
             Family::MakSr(Independent::new(agents))
         }
@@ -254,4 +284,43 @@ pub fn build_learner(cfg: &AlgorithmConfig, env: &Env, seed: SeedTree) -> Result
         LearnerParams::Maddpg(p) => Family::Maddpg(Box::new(Maddpg::new(p, &dims, 5, &bounds, seed)?)),
         LearnerParams::Reference(policy) => Family::Reference(Reference::new(policy, env, seed)),
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The MAK-* entry `overrides` on simple_push (a good agent and an adversary of different
+    /// layouts), its stopping points' offsets per agent.
+    fn stop_offsets(learner: &str, overrides: &str) -> Vec<Option<Vec<usize>>> {
+        let cfg: AlgorithmConfig =
+            toml::from_str(&format!("learner = '{learner}'\npreset = 'principled'\noverrides = {overrides}")).unwrap();
+        let env = Env::new(toml::from_str("scenario = { name = 'simple_push' }").unwrap()).unwrap();
+        let learners = build_learner(&cfg, &env, makrl_core::SeedTree::new(1)).unwrap();
+        let banks: Vec<&makrl_rbf::RbfBank> = match &learners.0 {
+            Family::MakTd(l) => l.agents().iter().map(|a| &a.features().banks()[0]).collect(),
+            Family::MakSr(l) => l.agents().iter().map(|a| &a.features().banks()[0]).collect(),
+            _ => unreachable!(),
+        };
+        banks.into_iter().map(makrl_rbf::RbfBank::stop_offsets).collect()
+    }
+
+    #[test]
+    fn stops_on_relative_positions_follow_each_agents_layout() {
+        // the adversary: [vel, 2 landmarks − pos, other − pos]; the good agent: [vel, goal −
+        // pos, colour (3), 2 landmarks − pos, 2 colours (6), other − pos]
+        let relative = "{ stopping_points = 0.4, stopping_points_on = 'relative-positions' }";
+        for learner in ["mak-td", "mak-sr"] {
+            assert_eq!(stop_offsets(learner, relative), [Some(vec![2, 4, 6]), Some(vec![2, 7, 9, 17])]);
+        }
+        // every vector after the velocity, colours and all: 8 and 19 components
+        let every = "{ stopping_points = 0.4 }";
+        assert_eq!(stop_offsets("mak-td", every), [Some(vec![2, 4, 6]), Some((1..9).map(|k| 2 * k).collect())]);
+        assert_eq!(
+            stop_offsets("mak-td", "{ stopping_points = 0.4, stopping_points_on = 'every-vector' }")[1]
+                .as_ref()
+                .map(Vec::len),
+            Some(8)
+        );
+    }
 }

@@ -14,7 +14,7 @@
 //! deep-copies its generator into the world), so they never advance the reset stream.
 
 use super::common::{Writer, blas_norm, body, overlap, rel};
-use super::{Built, EpisodeDraws, Kind, SortScratch, TreasureState};
+use super::{Built, EpisodeDraws, Kind, ObsPart, SortScratch, TreasureState};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
 
@@ -170,8 +170,8 @@ pub(super) fn observation(
     let st = &world.state;
     let ts = &draws.treasure;
     let me = st.agents[i];
-    w.put2(me.p_pos);
-    w.put2(me.p_vel);
+    w.put2_as(ObsPart::OwnPosition, me.p_pos);
+    w.put2_as(ObsPart::OwnVelocity, me.p_vel);
     if i < collectors {
         put_one_hot(w, ts.holding[i], n_types);
     }
@@ -180,8 +180,8 @@ pub(super) fn observation(
     scratch.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     for &(_, k) in scratch.iter() {
         let a = st.agents[k];
-        w.put2(rel(a.p_pos, me.p_pos));
-        w.put2(a.p_vel);
+        w.put2_as(ObsPart::RelativePosition, rel(a.p_pos, me.p_pos));
+        w.put2_as(ObsPart::OtherVelocity, a.p_vel);
         let (deposit, holding) = if k < collectors { (None, ts.holding[k]) } else { (Some(k - collectors), None) };
         put_one_hot(w, deposit, n_types);
         put_one_hot(w, holding, n_types);
@@ -193,10 +193,11 @@ pub(super) fn observation(
     scratch.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     for &(_, j) in scratch.iter() {
         if ts.alive[j] {
-            w.put2(rel(st.landmarks[j].p_pos, me.p_pos));
+            w.put2_as(ObsPart::RelativePosition, rel(st.landmarks[j].p_pos, me.p_pos));
             put_one_hot(w, Some(ts.kind[j]), n_types);
         } else {
-            w.put2([0.0, 0.0]);
+            // a collected treasure's slot: no position to see
+            w.put2_as(ObsPart::RelativePosition, [0.0, 0.0]);
             put_one_hot(w, None, n_types);
         }
     }

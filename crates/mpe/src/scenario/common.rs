@@ -1,6 +1,7 @@
 //! Helpers every scenario shares: agent naming, body and landmark constructors, the palette,
 //! the observation [`Writer`], relative positions and the uniform reset of positions.
 
+use super::{ObsPart, ObsSegment};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World};
 
@@ -75,26 +76,43 @@ pub(super) fn reset_positions(world: &mut World, rng: &mut ResetRng, landmark_li
     reset_landmarks(world, rng, 0..nl, landmark_lim);
 }
 
-/// Writes values into a fixed-length buffer (an agent's observation, no allocation).
+/// Writes values into a fixed-length buffer (an agent's observation, no allocation), and,
+/// when asked for the layout, what each stretch of it holds.
 pub(super) struct Writer<'a> {
     /// The buffer, of the agent's observation length.
     pub(super) out: &'a mut [f64],
     /// How many values have been written.
     pub(super) at: usize,
+    /// The layout being recorded ([`crate::Scenario::observation_layout`]), if any.
+    pub(super) layout: Option<&'a mut Vec<ObsSegment>>,
 }
 
 impl Writer<'_> {
-    /// Append a 2-vector.
+    /// Note that the next `len` values hold `part` (consecutive [`ObsPart::Other`] values
+    /// merge into one segment).
     #[inline]
-    pub(super) fn put2(&mut self, v: [f64; 2]) {
+    fn note(&mut self, part: ObsPart, len: usize) {
+        if let Some(layout) = self.layout.as_deref_mut() {
+            match layout.last_mut() {
+                Some(last) if part == ObsPart::Other && last.part == ObsPart::Other => last.len += len,
+                _ => layout.push(ObsSegment { part, start: self.at, len }),
+            }
+        }
+    }
+
+    /// Append a 2-vector that holds `part`.
+    #[inline]
+    pub(super) fn put2_as(&mut self, part: ObsPart, v: [f64; 2]) {
+        self.note(part, 2);
         self.out[self.at] = v[0];
         self.out[self.at + 1] = v[1];
         self.at += 2;
     }
 
-    /// Append a slice.
+    /// Append a slice of no kind the layout names (colours, communication, flags).
     #[inline]
     pub(super) fn put(&mut self, vals: &[f64]) {
+        self.note(ObsPart::Other, vals.len());
         self.out[self.at..self.at + vals.len()].copy_from_slice(vals);
         self.at += vals.len();
     }
@@ -104,10 +122,10 @@ impl Writer<'_> {
 /// relative to it (`[vel, pos, landmarks − pos]`).
 pub(super) fn put_self_and_landmarks(world: &World, i: usize, w: &mut Writer<'_>) {
     let me = world.state.agents[i];
-    w.put2(me.p_vel);
-    w.put2(me.p_pos);
+    w.put2_as(ObsPart::OwnVelocity, me.p_vel);
+    w.put2_as(ObsPart::OwnPosition, me.p_pos);
     for l in &world.state.landmarks {
-        w.put2(rel(l.p_pos, me.p_pos));
+        w.put2_as(ObsPart::RelativePosition, rel(l.p_pos, me.p_pos));
     }
 }
 
@@ -116,7 +134,7 @@ pub(super) fn put_others(world: &World, i: usize, w: &mut Writer<'_>) {
     let me = world.state.agents[i].p_pos;
     for (k, a) in world.state.agents.iter().enumerate() {
         if k != i {
-            w.put2(rel(a.p_pos, me));
+            w.put2_as(ObsPart::RelativePosition, rel(a.p_pos, me));
         }
     }
 }

@@ -243,6 +243,33 @@ pub struct EpisodeDraws {
 /// Scratch space of the observations that sort entities by distance (collect_treasure).
 pub(crate) type SortScratch = Vec<(f64, usize)>;
 
+/// What a stretch of an agent's observation holds ([`crate::Env::observation_layout`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ObsPart {
+    /// The agent's own velocity (2 values).
+    OwnVelocity,
+    /// The agent's own absolute position (2 values).
+    OwnPosition,
+    /// Another body's position minus the agent's own (2 values): a landmark, a goal, an
+    /// obstacle, another agent, a treasure; zeros when the scenario hides that body.
+    RelativePosition,
+    /// Another agent's velocity (2 values; zeros when hidden).
+    OtherVelocity,
+    /// Anything else: colours, communication, one-hot codes, flags.
+    Other,
+}
+
+/// A stretch `start..start + len` of an observation that holds one [`ObsPart`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct ObsSegment {
+    /// What it holds.
+    pub part: ObsPart,
+    /// Its first component.
+    pub start: usize,
+    /// Its length.
+    pub len: usize,
+}
+
 /// A scenario with its team layout resolved.
 #[derive(Clone, Debug)]
 pub(crate) struct Built {
@@ -490,23 +517,46 @@ impl Built {
 
     /// Write agent `i`'s observation into `out` (its length is [`Built::obs_dim`]).
     pub fn observe(&self, world: &World, draws: &EpisodeDraws, i: usize, out: &mut [f64], scratch: &mut SortScratch) {
-        let mut w = Writer { out, at: 0 };
-        match self.kind {
-            Kind::Simple => simple::observation(world, i, &mut w),
-            Kind::Spread { .. } => simple_spread::observation(world, self.dim_c, i, &mut w),
-            Kind::Adversary { .. } => simple_adversary::observation(world, draws, self.num_adv, i, &mut w),
-            Kind::Push => simple_push::observation(world, draws, self.num_adv, i, &mut w),
-            Kind::Tag { .. } => simple_tag::observation(world, self.num_adv, i, &mut w),
-            Kind::Reference { .. } => simple_reference::observation(world, draws, i, &mut w),
-            Kind::SpeakerListener => simple_speaker_listener::observation(world, draws, i, &mut w),
-            Kind::Crypto => simple_crypto::observation(world, draws, i, &mut w),
-            Kind::WorldComm { layout } => simple_world_comm::observation(world, layout, self.num_adv, i, &mut w),
-            Kind::Treasure { collectors } => {
-                collect_treasure::observation(world, draws, collectors, i, &mut w, scratch);
-            }
-            Kind::Formation { .. } | Kind::Line { .. } => simple_formation::observation(world, i, &mut w),
-        }
+        let mut w = Writer { out, at: 0, layout: None };
+        self.write_observation(world, draws, i, &mut w, scratch);
         debug_assert_eq!(w.at, w.out.len());
+    }
+
+    /// What each stretch of agent `i`'s observation holds, in order, covering all of it:
+    /// its own velocity and position, other bodies' positions relative to it, their
+    /// velocities, and the rest ([`ObsPart::Other`]: colours, communication, flags). The
+    /// layout does not depend on the state (a body out of sight keeps its slot, as zeros).
+    pub fn observation_layout(&self, world: &World, draws: &EpisodeDraws, i: usize) -> Vec<ObsSegment> {
+        let mut out = vec![0.0; self.obs_dim(world, i)];
+        let mut layout = Vec::new();
+        let mut w = Writer { out: &mut out, at: 0, layout: Some(&mut layout) };
+        self.write_observation(world, draws, i, &mut w, &mut SortScratch::default());
+        layout
+    }
+
+    fn write_observation(
+        &self,
+        world: &World,
+        draws: &EpisodeDraws,
+        i: usize,
+        w: &mut Writer<'_>,
+        scratch: &mut SortScratch,
+    ) {
+        match self.kind {
+            Kind::Simple => simple::observation(world, i, w),
+            Kind::Spread { .. } => simple_spread::observation(world, self.dim_c, i, w),
+            Kind::Adversary { .. } => simple_adversary::observation(world, draws, self.num_adv, i, w),
+            Kind::Push => simple_push::observation(world, draws, self.num_adv, i, w),
+            Kind::Tag { .. } => simple_tag::observation(world, self.num_adv, i, w),
+            Kind::Reference { .. } => simple_reference::observation(world, draws, i, w),
+            Kind::SpeakerListener => simple_speaker_listener::observation(world, draws, i, w),
+            Kind::Crypto => simple_crypto::observation(world, draws, i, w),
+            Kind::WorldComm { layout } => simple_world_comm::observation(world, layout, self.num_adv, i, w),
+            Kind::Treasure { collectors } => {
+                collect_treasure::observation(world, draws, collectors, i, w, scratch);
+            }
+            Kind::Formation { .. } | Kind::Line { .. } => simple_formation::observation(world, i, w),
+        }
     }
 
     /// Scenario logic between the physics step and the rewards (collect_treasure's pickups,

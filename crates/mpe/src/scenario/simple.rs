@@ -3,7 +3,7 @@
 //! The only scenario without communication (`dim_c = 0`) and without collisions.
 
 use super::common::{Writer, agent_name, body, landmark, rel, reset_positions};
-use super::{Built, EpisodeDraws, Kind};
+use super::{Built, EpisodeDraws, Kind, ObsPart};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World};
 
@@ -29,8 +29,8 @@ pub(super) fn obs_dim() -> usize {
 pub(super) fn observation(world: &World, i: usize, w: &mut Writer<'_>) {
     let st = &world.state;
     let me = st.agents[i];
-    w.put2(me.p_vel);
-    w.put2(rel(st.landmarks[0].p_pos, me.p_pos));
+    w.put2_as(ObsPart::OwnVelocity, me.p_vel);
+    w.put2_as(ObsPart::RelativePosition, rel(st.landmarks[0].p_pos, me.p_pos));
 }
 
 /// −(squared distance from the agent to the landmark).

@@ -7,7 +7,7 @@
 //! (mpe-legacy.md §8, [`RewardVariant::Original`]).
 
 use super::common::{ADV_COLOR, Writer, agent_name, body, landmark, rel, reset_positions};
-use super::{Built, EpisodeDraws, Kind, RewardVariant};
+use super::{Built, EpisodeDraws, Kind, ObsPart, RewardVariant};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
 
@@ -46,14 +46,14 @@ pub(super) fn observation(world: &World, draws: &EpisodeDraws, num_adv: usize, i
     let me = st.agents[i];
     if i >= num_adv {
         let goal = draws.goal.unwrap_or(0);
-        w.put2(rel(st.landmarks[goal].p_pos, me.p_pos));
+        w.put2_as(ObsPart::RelativePosition, rel(st.landmarks[goal].p_pos, me.p_pos));
     }
     for l in &st.landmarks {
-        w.put2(rel(l.p_pos, me.p_pos));
+        w.put2_as(ObsPart::RelativePosition, rel(l.p_pos, me.p_pos));
     }
     for (k, a) in st.agents.iter().enumerate() {
         if k != i {
-            w.put2(rel(a.p_pos, me.p_pos));
+            w.put2_as(ObsPart::RelativePosition, rel(a.p_pos, me.p_pos));
         }
     }
 }

@@ -4,7 +4,7 @@
 //! adversary sees only the landmarks and must infer the goal from the good agent's motion.
 
 use super::common::{Writer, agent_name, body, landmark, rel, reset_positions};
-use super::{Built, EpisodeDraws, Kind};
+use super::{Built, EpisodeDraws, Kind, ObsPart};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
 
@@ -44,17 +44,17 @@ pub(super) fn obs_dim(world: &World, num_adv: usize, i: usize) -> usize {
 pub(super) fn observation(world: &World, draws: &EpisodeDraws, num_adv: usize, i: usize, w: &mut Writer<'_>) {
     let st = &world.state;
     let me = st.agents[i];
-    w.put2(me.p_vel);
+    w.put2_as(ObsPart::OwnVelocity, me.p_vel);
     if i < num_adv {
         for l in &st.landmarks {
-            w.put2(rel(l.p_pos, me.p_pos));
+            w.put2_as(ObsPart::RelativePosition, rel(l.p_pos, me.p_pos));
         }
     } else {
         let goal = draws.goal.unwrap_or(0);
-        w.put2(rel(st.landmarks[goal].p_pos, me.p_pos));
+        w.put2_as(ObsPart::RelativePosition, rel(st.landmarks[goal].p_pos, me.p_pos));
         w.put(&push_color_for_goal(goal));
         for l in &st.landmarks {
-            w.put2(rel(l.p_pos, me.p_pos));
+            w.put2_as(ObsPart::RelativePosition, rel(l.p_pos, me.p_pos));
         }
         for lb in &world.landmarks {
             w.put(&lb.color);
@@ -62,7 +62,7 @@ pub(super) fn observation(world: &World, draws: &EpisodeDraws, num_adv: usize, i
     }
     for (k, a) in st.agents.iter().enumerate() {
         if k != i {
-            w.put2(rel(a.p_pos, me.p_pos));
+            w.put2_as(ObsPart::RelativePosition, rel(a.p_pos, me.p_pos));
         }
     }
 }

@@ -7,7 +7,7 @@
 //! team's mean, where an agent's term is −(the *other* agent's distance to this agent's goal).
 
 use super::common::{Writer, body, landmark, rel, reset_positions};
-use super::{Built, EpisodeDraws, Kind};
+use super::{Built, EpisodeDraws, Kind, ObsPart};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
 
@@ -47,9 +47,9 @@ pub(super) fn obs_dim(world: &World) -> usize {
 pub(super) fn observation(world: &World, draws: &EpisodeDraws, i: usize, w: &mut Writer<'_>) {
     let st = &world.state;
     let me = st.agents[i];
-    w.put2(me.p_vel);
+    w.put2_as(ObsPart::OwnVelocity, me.p_vel);
     for l in &st.landmarks {
-        w.put2(rel(l.p_pos, me.p_pos));
+        w.put2_as(ObsPart::RelativePosition, rel(l.p_pos, me.p_pos));
     }
     w.put(&world.landmarks[draws.agent_goals[i]].color);
     w.put(world.comm(1 - i));

@@ -3,7 +3,7 @@
 //! and must reach the goal. Both share −(listener's squared distance to the goal).
 
 use super::common::{Writer, body, landmark, rel, reset_positions};
-use super::{Built, EpisodeDraws, Kind};
+use super::{Built, EpisodeDraws, Kind, ObsPart};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World};
 
@@ -44,9 +44,9 @@ pub(super) fn observation(world: &World, draws: &EpisodeDraws, i: usize, w: &mut
     }
     let st = &world.state;
     let me = st.agents[i];
-    w.put2(me.p_vel);
+    w.put2_as(ObsPart::OwnVelocity, me.p_vel);
     for l in &st.landmarks {
-        w.put2(rel(l.p_pos, me.p_pos));
+        w.put2_as(ObsPart::RelativePosition, rel(l.p_pos, me.p_pos));
     }
     w.put(world.comm(0));
 }

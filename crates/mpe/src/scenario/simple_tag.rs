@@ -10,7 +10,7 @@ use super::common::{
     ADV_COLOR, GOOD_COLOR, LANDMARK_COLOR, Writer, agent_name, body, boundary_penalty, landmark, put_others,
     put_self_and_landmarks, reset_positions,
 };
-use super::{Built, EpisodeDraws, Kind};
+use super::{Built, EpisodeDraws, Kind, ObsPart};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
 
@@ -79,7 +79,7 @@ pub(super) fn observation(world: &World, num_adv: usize, i: usize, w: &mut Write
     put_others(world, i, w);
     for (k, a) in world.state.agents.iter().enumerate() {
         if k != i && k >= num_adv {
-            w.put2(a.p_vel);
+            w.put2_as(ObsPart::OtherVelocity, a.p_vel);
         }
     }
 }

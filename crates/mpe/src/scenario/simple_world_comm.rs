@@ -11,7 +11,7 @@
 use super::common::{
     Writer, body, boundary_penalty, landmark, overlap, put_self_and_landmarks, rel, reset_agents, reset_landmarks,
 };
-use super::{Built, EpisodeDraws, Kind};
+use super::{Built, EpisodeDraws, Kind, ObsPart};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
 
@@ -127,13 +127,16 @@ pub(super) fn observation(world: &World, layout: Layout, num_adv: usize, i: usiz
     put_self_and_landmarks(world, i, w);
     for (k, a) in st.agents.iter().enumerate() {
         if k != i {
-            w.put2(if sees(world, layout, i, k) { rel(a.p_pos, me.p_pos) } else { [0.0, 0.0] });
+            w.put2_as(
+                ObsPart::RelativePosition,
+                if sees(world, layout, i, k) { rel(a.p_pos, me.p_pos) } else { [0.0, 0.0] },
+            );
         }
     }
     let prey_velocities = |w: &mut Writer<'_>| {
         for (k, a) in st.agents.iter().enumerate().skip(num_adv) {
             if k != i {
-                w.put2(if sees(world, layout, i, k) { a.p_vel } else { [0.0, 0.0] });
+                w.put2_as(ObsPart::OtherVelocity, if sees(world, layout, i, k) { a.p_vel } else { [0.0, 0.0] });
             }
         }
     };
