@@ -65,3 +65,42 @@ def test_equal_to_mpe2(name, continuous):
     rewards = len(SEEDS) * STEPS * len(importlib.import_module(f"mpe2.{name}").parallel_env().possible_agents)
     print(f"{name} continuous={continuous}: {not_bitwise} of {rewards} rewards differ in the last bits")
     assert not_bitwise <= limit * rewards, not_bitwise
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_observation_layout_names_what_mpe2_observes(name):
+    """Every relative position of the layout is, in mpe2's own world after a few steps, some
+    body's position minus the agent's (or zeros, a body out of sight); the own velocity and
+    position are the agent's; the segments tile the observation."""
+    ours = importlib.import_module(f"makrl.mpe.{name}").parallel_env()
+    ref = importlib.import_module(f"mpe2.{name}").parallel_env()
+    ref.reset(seed=5)
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        obs, *_ = ref.step({a: int(rng.integers(ref.action_space(a).n)) for a in ref.agents})
+    world = ref.unwrapped.world
+    bodies = [e.state.p_pos for e in world.agents + world.landmarks]
+    for agent, body in zip(ref.possible_agents, world.agents):
+        layout = ours.observation_layout(agent)
+        assert sum(n for _, _, n in layout) == ours.observation_space(agent).shape[0]
+        assert [s for _, s, _ in layout] == list(np.cumsum([0] + [n for _, _, n in layout])[:-1])
+        o = obs[agent].astype(np.float64)
+        for part, start, n in layout:
+            v = o[start : start + n]
+            if part == "own_velocity":
+                assert np.allclose(v, body.state.p_vel, atol=1e-6), (agent, start)
+            elif part == "own_position":
+                assert np.allclose(v, body.state.p_pos, atol=1e-6), (agent, start)
+            elif part == "relative_position":
+                assert n == 2
+                rel = [p - body.state.p_pos for p in bodies]
+                assert not v.any() or any(np.allclose(v, r, atol=1e-6) for r in rel), (agent, start, v)
+            else:
+                assert part in ("other_velocity", "other"), part
+
+
+def test_simple_push_layout():
+    env = importlib.import_module("makrl.mpe.simple_push_v3").parallel_env()
+    rel = [s for p, s, _ in env.observation_layout("agent_0") if p == "relative_position"]
+    assert rel == [2, 7, 9, 17]
+    assert env.observation_layout("adversary_0")[0] == ("own_velocity", 0, 2)

@@ -12,7 +12,7 @@
 
 use makrl_baselines::{Dqn, DqnParams};
 use makrl_core::{ActContext, Action, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
-use makrl_mpe::{BoxAction, Env, EnvConfig, MpeAction, Scenario, VecActions, VecEnv};
+use makrl_mpe::{BoxAction, Env, EnvConfig, MpeAction, ObsPart, Scenario, VecActions, VecEnv};
 use makrl_sr::{MakSr, MakSrParams};
 use makrl_td::{MakTd, MakTdParams};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -110,6 +110,29 @@ impl PyEnv {
     /// `(discrete size, continuous length)` of every agent's action space.
     fn action_sizes(&self) -> Vec<(usize, usize)> {
         self.env.action_spaces().iter().map(|s| (s.discrete(), s.continuous())).collect()
+    }
+
+    /// What each stretch of agent `i`'s observation holds: `(part, start, length)` with part
+    /// one of `own_velocity`, `own_position`, `relative_position`, `other_velocity`, `other`.
+    fn observation_layout(&self, i: usize) -> PyResult<Vec<(&'static str, usize, usize)>> {
+        if i >= self.env.num_agents() {
+            return Err(PyValueError::new_err(format!("agent {i} is not below {}", self.env.num_agents())));
+        }
+        Ok(self
+            .env
+            .observation_layout(i)
+            .into_iter()
+            .map(|s| {
+                let part = match s.part {
+                    ObsPart::OwnVelocity => "own_velocity",
+                    ObsPart::OwnPosition => "own_position",
+                    ObsPart::RelativePosition => "relative_position",
+                    ObsPart::OtherVelocity => "other_velocity",
+                    ObsPart::Other => "other",
+                };
+                (part, s.start, s.len)
+            })
+            .collect())
     }
 
     /// Whether each agent speaks (has a word channel).

@@ -86,6 +86,13 @@ class MpeParallelEnv(ParallelEnv):
     def action_space(self, agent: str) -> spaces.Space:
         return self.action_spaces[agent]
 
+    def observation_layout(self, agent: str) -> list[tuple[str, int, int]]:
+        """What each stretch of ``agent``'s observation holds, in order and covering all of it:
+        ``(part, start, length)`` with part one of ``own_velocity``, ``own_position``,
+        ``relative_position`` (another body's position minus the agent's), ``other_velocity``
+        and ``other`` (colours, communication, flags). The same for every state."""
+        return self._native.observation_layout(self.possible_agents.index(agent))
+
     def _observe(self, i: int) -> np.ndarray:
         return np.frombuffer(self._native.observation(i), dtype=np.float32).copy()
 
