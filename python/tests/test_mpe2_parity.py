@@ -95,8 +95,11 @@ def test_observation_layout_names_what_mpe2_observes(name):
                 assert n == 2
                 rel = [p - body.state.p_pos for p in bodies]
                 assert not v.any() or any(np.allclose(v, r, atol=1e-6) for r in rel), (agent, start, v)
+            elif part == "other_velocity":
+                others = [a.state.p_vel for a in world.agents if a is not body]
+                assert not v.any() or any(np.allclose(v, u, atol=1e-6) for u in others), (agent, start, v)
             else:
-                assert part in ("other_velocity", "other"), part
+                assert part == "other", part
 
 
 def test_simple_push_layout():

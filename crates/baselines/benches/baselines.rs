@@ -273,7 +273,7 @@ fn products(c: &mut Criterion) {
 }
 
 /// Three paper-lineage DQN agents stepped in turn with full 10⁴-transition replay memories, as
-/// in the paper protocol's three-agent environments: their 6.3 MB of replay does not fit in
+/// in the paper protocol's three-agent environments: their 3.2 MB of replay (f32 rows) does not fit in
 /// the L2, so the batch gathers pay what they pay in a real run (the single-agent benchmark
 /// above keeps 2000 transitions, in cache).
 fn dqn_three_agents_full_replay(c: &mut Criterion) {

@@ -72,8 +72,9 @@ pub struct Replay {
     terminals: Vec<bool>,
 }
 
-/// [`Replay`] as a snapshot stores it: the filled prefix of each array.
-#[derive(serde::Serialize, serde::Deserialize)]
+/// [`Replay`] as a snapshot stores it: the filled prefix of each array (read by this, written
+/// by [`StoredReplayOut`]).
+#[derive(serde::Deserialize)]
 struct StoredReplay<'a> {
     obs_dim: usize,
     act_dim: usize,
@@ -86,23 +87,59 @@ struct StoredReplay<'a> {
     terminals: std::borrow::Cow<'a, [bool]>,
 }
 
+/// One array of [`StoredReplay`] written straight from the rows, each value widened to f64
+/// (no copy of the memory is made to save it).
+struct Widened<'a> {
+    replay: &'a Replay,
+    part: fn(&Replay, usize) -> &[f32],
+}
+
+impl serde::Serialize for Widened<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let r = self.replay;
+        // the length up front, so the encoding is the definite-length array a slice gives
+        let per = if r.len == 0 { 0 } else { (self.part)(r, 0).len() };
+        let mut seq = s.serialize_seq(Some(r.len * per))?;
+        for i in 0..r.len {
+            for &v in (self.part)(r, i) {
+                seq.serialize_element(&f64::from(v))?;
+            }
+        }
+        seq.end()
+    }
+}
+
+/// [`StoredReplay`]'s fields, in its order, as a save writes them.
+#[derive(serde::Serialize)]
+struct StoredReplayOut<'a> {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    next: usize,
+    obs: Widened<'a>,
+    next_obs: Widened<'a>,
+    actions: Widened<'a>,
+    rewards: Widened<'a>,
+    terminals: &'a [bool],
+}
+
 impl serde::Serialize for Replay {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        use std::borrow::Cow::{Borrowed, Owned};
-        let filled = 0..self.len;
-        let widened = |part: fn(&Replay, usize) -> &[f32]| -> Vec<f64> {
-            filled.clone().flat_map(|i| part(self, i).iter().map(|&v| f64::from(v))).collect()
-        };
-        StoredReplay {
+        let widened = |part: fn(&Replay, usize) -> &[f32]| Widened { replay: self, part };
+        StoredReplayOut {
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
             capacity: self.capacity,
             next: self.next,
-            obs: Owned(widened(Replay::obs)),
-            next_obs: Owned(widened(Replay::next_obs)),
-            actions: Owned(widened(Replay::action)),
-            rewards: Owned(filled.clone().map(|i| f64::from(self.reward(i))).collect()),
-            terminals: Borrowed(&self.terminals[..self.len]),
+            obs: widened(Replay::obs),
+            next_obs: widened(Replay::next_obs),
+            actions: widened(Replay::action),
+            rewards: widened(|r, i| {
+                let row = r.row(i);
+                &row[row.len() - 1..]
+            }),
+            terminals: &self.terminals[..self.len],
         }
         .serialize(s)
     }
@@ -335,6 +372,20 @@ mod snapshot_tests {
         let bytes = makrl_snapshot::write("t", 1, &(), &r).unwrap();
         let (_, back): ((), Replay) = makrl_snapshot::read(&bytes, "t", 1).unwrap();
         assert_eq!(makrl_snapshot::write("t", 1, &(), &back).unwrap(), bytes);
+        // the bytes of the f64 arrays a save has always written (the ring wrapped: entries 4, 5
+        // overwrote 0, 1)
+        let arrays = Raw {
+            obs_dim: 2,
+            act_dim: 1,
+            capacity: 4,
+            next: 2,
+            obs: vec![4.0, 1.0, 5.0, 1.0, 2.0, 1.0, 3.0, 1.0],
+            next_obs: vec![0.0; 8],
+            actions: vec![1.0; 4],
+            rewards: vec![-4.0, -5.0, -2.0, -3.0],
+            terminals: vec![false, true, false, false],
+        };
+        assert_eq!(makrl_snapshot::write("t", 1, &(), &arrays).unwrap(), bytes);
         assert!(load(&raw(4, 2, 3, 3)).is_ok());
         for (what, bad) in [
             ("capacity 0", raw(0, 2, 0, 0)),

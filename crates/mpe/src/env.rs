@@ -533,8 +533,15 @@ impl Env {
     /// What each stretch of agent `i`'s observation holds, in order, covering all of it
     /// (the same for every state: a hidden body keeps its slot). Learners use it to treat
     /// relative positions as such, e.g. `makrl_rbf`'s stopping points.
+    /// Before the first reset the episode's draws (goals, treasures) do not exist yet, so the
+    /// layout is read off a copy reset with seed 0; the environment itself is not touched.
     pub fn observation_layout(&self, i: usize) -> Vec<ObsSegment> {
-        self.built.observation_layout(&self.world, &self.draws, i)
+        if self.started {
+            return self.built.observation_layout(&self.world, &self.draws, i);
+        }
+        let mut reset = self.clone();
+        reset.reset(Some(0));
+        reset.built.observation_layout(&reset.world, &reset.draws, i)
     }
 
     /// Agent `i`'s observation cast to f32 (what mpe2 returns), written into `out`.

@@ -7,6 +7,12 @@ fn env(scenario: &str) -> Env {
     let scenario: Scenario = toml::from_str(scenario).unwrap();
     let mut env = Env::new(EnvConfig::mpe2(scenario)).unwrap();
     env.reset(Some(3));
+    // a few steps, so that velocities are not all zero
+    for t in 0..3 {
+        let actions: Vec<makrl_mpe::MpeAction> =
+            (0..env.obs_dims().len()).map(|i| makrl_mpe::MpeAction::Discrete((i + t) % env.action_count(i))).collect();
+        env.step(&actions).unwrap();
+    }
     env
 }
 
@@ -50,6 +56,20 @@ fn layouts_follow_the_documented_observations() {
 }
 
 #[test]
+fn a_layout_is_there_before_the_first_reset_and_does_not_reset_the_env() {
+    // simple_reference and collect_treasure observe draws (goals, treasures) made at reset
+    for scenario in ["name = 'simple_reference'", "name = 'collect_treasure'", "name = 'simple_push'"] {
+        let fresh = Env::new(EnvConfig::mpe2(toml::from_str(scenario).unwrap())).unwrap();
+        let reset = env(scenario);
+        for i in 0..fresh.obs_dims().len() {
+            assert_eq!(fresh.observation_layout(i), reset.observation_layout(i), "{scenario}, agent {i}");
+        }
+        assert_eq!(fresh.steps(), 0);
+        assert!(fresh.observations().iter().all(|o| o.iter().all(|v| *v == 0.0)), "{scenario}: untouched");
+    }
+}
+
+#[test]
 fn every_layout_tiles_its_observation_and_its_parts_hold_what_they_say() {
     for scenario in [
         "name = 'simple'",
@@ -81,6 +101,7 @@ fn every_layout_tiles_its_observation_and_its_parts_hold_what_they_say() {
             // body's position minus the agent's (or zeros, a hidden body)
             let obs = &env.observations()[i];
             let me = world.state.agents[i];
+            let velocities: Vec<[f64; 2]> = world.state.agents.iter().map(|b| b.p_vel).collect();
             let bodies: Vec<[f64; 2]> =
                 world.state.agents.iter().chain(&world.state.landmarks).map(|b| b.p_pos).collect();
             for s in &layout {
@@ -93,7 +114,12 @@ fn every_layout_tiles_its_observation_and_its_parts_hold_what_they_say() {
                         "{scenario}, agent {i}: {v:?} at {} is no body's relative position",
                         s.start
                     ),
-                    OtherVelocity | Other => {}
+                    OtherVelocity => assert!(
+                        v == [0.0, 0.0] || velocities.iter().enumerate().any(|(k, u)| k != i && *u == v),
+                        "{scenario}, agent {i}: {v:?} at {} is no other agent's velocity",
+                        s.start
+                    ),
+                    Other => {}
                 }
             }
         }

@@ -97,6 +97,7 @@ fn tri(i: usize) -> usize {
 /// holds 6.5 KB instead of 21 KB. Restricted-gradient steps shrink Σ_n by rank-one terms and
 /// are applied to L_n by rank-one downdates in O(d²) (no refactorisation).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "StoredBank")]
 pub struct RbfBank {
     d: usize,
     kind: CovarianceKind,
@@ -120,6 +121,61 @@ pub struct RbfBank {
     stop_offsets: Option<Vec<usize>>,
     /// scratch for a factorisation (d²) and a saved factor (d(d+1)/2), so updates never allocate
     scratch: Vec<f64>,
+}
+
+/// [`RbfBank`] as a saved file holds it, checked before it becomes a bank: a damaged or
+/// hand-made file is a typed error, not a panic at the first evaluation.
+#[derive(serde::Deserialize)]
+struct StoredBank {
+    d: usize,
+    kind: CovarianceKind,
+    mu: Vec<f64>,
+    chol: Vec<f64>,
+    inv_diag: Vec<f64>,
+    scale: Vec<f64>,
+    #[serde(default)]
+    stopping_point: Option<f64>,
+    #[serde(default)]
+    stop_offsets: Option<Vec<usize>>,
+}
+
+impl TryFrom<StoredBank> for RbfBank {
+    type Error = String;
+
+    fn try_from(b: StoredBank) -> Result<Self, String> {
+        let d = b.d;
+        if !(1..=MAX_DIM).contains(&d) || b.mu.is_empty() || b.mu.len() % d != 0 {
+            return Err(format!("RBF bank: {} centre values do not make RBFs of dimension {d}", b.mu.len()));
+        }
+        let n_b = b.mu.len() / d;
+        let stored = match b.kind {
+            CovarianceKind::Full => tri(d),
+            CovarianceKind::Diagonal => d,
+        };
+        if b.chol.len() != n_b * stored || b.inv_diag.len() != n_b * d {
+            return Err(format!("RBF bank: factors of the wrong size for {n_b} RBFs of dimension {d}"));
+        }
+        let mut bank = RbfBank {
+            d,
+            kind: b.kind,
+            mu: b.mu,
+            chol: b.chol,
+            inv_diag: b.inv_diag,
+            scale: Vec::new(),
+            stopping_point: None,
+            stop_offsets: None,
+            scratch: vec![0.0; d * d + tri(d)],
+        };
+        bank = match (b.stopping_point, b.stop_offsets) {
+            (None, None) => bank,
+            (Some(c), None) => bank.with_stopping_points(c).map_err(|e| format!("RBF bank: {e}"))?,
+            (Some(c), Some(offsets)) => {
+                bank.with_stopping_points_at(c, offsets).map_err(|e| format!("RBF bank: {e}"))?
+            }
+            (None, Some(_)) => return Err("RBF bank: stop offsets without a coefficient".into()),
+        };
+        if b.scale.is_empty() { Ok(bank) } else { bank.with_input_scale(b.scale).map_err(|e| format!("RBF bank: {e}")) }
+    }
 }
 
 /// Equal parameters and factors (the scratch does not count).
@@ -287,6 +343,20 @@ impl RbfBank {
         Ok(self)
     }
 
+    /// A finite coefficient, on a bank that has neither stopping points nor an input scale yet.
+    fn check_stopping_points_settable(&self, coefficient: f64) -> Result<(), RbfError> {
+        if !coefficient.is_finite() {
+            return Err(RbfError::NonFinite { what: "stopping-point coefficient" });
+        }
+        if self.stopping_point.is_some() || !self.scale.is_empty() {
+            return Err(RbfError::Shape {
+                what: "stopping points",
+                message: "must be set once, before any input scale".into(),
+            });
+        }
+        Ok(())
+    }
+
     /// Put this bank's RBFs on the observation augmented with stopping points, an extension
     /// beyond the paper. An MPE observation x = (x₀, x₁, …) of n components starts with the
     /// agent's own velocity x₀ and continues with 2-D vectors (positions, relative positions,
@@ -308,15 +378,7 @@ impl RbfBank {
     /// augmented dimension (m ≥ 2) and no input scale yet; it then takes observations of n
     /// components.
     pub fn with_stopping_points(mut self, coefficient: f64) -> Result<Self, RbfError> {
-        if !coefficient.is_finite() {
-            return Err(RbfError::NonFinite { what: "stopping-point coefficient" });
-        }
-        if self.stopping_point.is_some() || !self.scale.is_empty() {
-            return Err(RbfError::Shape {
-                what: "stopping points",
-                message: "must be set once, before any input scale".into(),
-            });
-        }
+        self.check_stopping_points_settable(coefficient)?;
         match observation_dim(self.d) {
             Some(_) => {
                 self.stopping_point = Some(coefficient);
@@ -345,15 +407,7 @@ impl RbfBank {
     /// (the velocity is x₀ = (x₀, x₁)) and inside the observation; the bank must already
     /// have the augmented dimension and no input scale yet.
     pub fn with_stopping_points_at(mut self, coefficient: f64, offsets: Vec<usize>) -> Result<Self, RbfError> {
-        if !coefficient.is_finite() {
-            return Err(RbfError::NonFinite { what: "stopping-point coefficient" });
-        }
-        if self.stopping_point.is_some() || !self.scale.is_empty() {
-            return Err(RbfError::Shape {
-                what: "stopping points",
-                message: "must be set once, before any input scale".into(),
-            });
-        }
+        self.check_stopping_points_settable(coefficient)?;
         let n = self.d.checked_sub(2 * offsets.len()).filter(|n| *n >= 4);
         let Some(n) = n else {
             return Err(RbfError::Shape {
@@ -365,12 +419,13 @@ impl RbfBank {
                 ),
             });
         };
-        let increasing = offsets.windows(2).all(|w| w[0] < w[1]);
+        // each vector takes two components, so the next starts at least two further on
+        let increasing = offsets.windows(2).all(|w| w[0] + 2 <= w[1]);
         if offsets.is_empty() || !increasing || offsets[0] < 2 || offsets[offsets.len() - 1] + 2 > n {
             return Err(RbfError::Shape {
                 what: "stopping-point offsets",
                 message: format!(
-                    "{offsets:?} must be one or more increasing offsets in 2..={} of a {n}-component observation",
+                    "{offsets:?} must be one or more offsets in 2..={}, each at least 2 past the one before, of a {n}-component observation",
                     n - 2
                 ),
             });

@@ -195,3 +195,29 @@ fn bad_stop_offsets_are_typed_errors() {
     assert!(offsets_error(no_coefficient.build(5, 8, &mut rng)).contains("coasting coefficient"));
     assert!(build(&[2, 4], 8).is_ok());
 }
+
+#[test]
+fn a_damaged_saved_bank_is_an_error_not_a_panic() {
+    let (with, _) = maps(6, 1.0);
+    let json: serde_json::Value = serde_json::to_value(&with.banks()[0]).unwrap();
+    type Edit = dyn Fn(&mut serde_json::Value);
+    let load = |edit: &Edit| {
+        let mut v = json.clone();
+        edit(&mut v);
+        serde_json::from_value::<makrl_rbf::RbfBank>(v)
+    };
+    assert!(load(&|_| {}).is_ok());
+    let bad: [(&str, &Edit); 5] = [
+        ("an offset past the observation", &|v| v["stop_offsets"] = serde_json::json!([2, 9])),
+        ("more offsets than the dimension holds", &|v| v["stop_offsets"] = serde_json::json!([2, 4, 6, 8, 10, 12])),
+        ("offsets without a coefficient", &|v| {
+            v["stop_offsets"] = serde_json::json!([2]);
+            v.as_object_mut().unwrap().remove("stopping_point");
+        }),
+        ("a centre cut short", &|v| v["mu"].as_array_mut().unwrap().truncate(5)),
+        ("an input scale of the wrong length", &|v| v["scale"] = serde_json::json!([1.0, 1.0])),
+    ];
+    for (what, edit) in bad {
+        assert!(load(edit).unwrap_err().to_string().contains("RBF bank"), "{what}");
+    }
+}
