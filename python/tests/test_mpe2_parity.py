@@ -55,6 +55,25 @@ def run_pair(name, continuous, seed):
     return not_bitwise
 
 
+def numpy_norm_is_fused():
+    """Whether ``np.linalg.norm`` of a 2-vector is ``sqrt(fma(y, y, x*x))`` on this CPU.
+
+    numpy takes the norm through OpenBLAS's ``ddot``, and OpenBLAS (DYNAMIC_ARCH) picks its
+    kernel per CPU: the AVX-512 (SkylakeX) kernel fuses the second product into the sum, the
+    AVX2 (Haswell / Zen) kernel does not. makrl follows the fused form on every machine, so
+    that its own results do not depend on the CPU; mpe2's rewards that go through a norm do.
+    For x = 1 + 2^-30, x*x rounds away 2^-60, which the fused form keeps."""
+    x = 1.0 + 2.0**-30
+    return np.linalg.norm(np.array([x, x])) != np.sqrt(x * x + x * x)
+
+
+# the scenarios whose rewards take a norm (collect_treasure's distances, the formation and line
+# costs): on a CPU whose OpenBLAS kernel does not fuse, their last bits differ from makrl's in
+# a few per cent of the rewards (measured on an AVX2 EPYC: 1.4 % of collect_treasure's, 6-7.5 %
+# of simple_formation's and simple_line's), within the 1e-15 relative bound all the same
+NORM_REWARDS = ("collect_treasure_v1", "simple_formation_v1", "simple_line_v1")
+
+
 @pytest.mark.parametrize("name", NAMES)
 @pytest.mark.parametrize("continuous", [False, True])
 def test_equal_to_mpe2(name, continuous):
@@ -62,6 +81,8 @@ def test_equal_to_mpe2(name, continuous):
     # last-bit reward differences only where numpy's exp / arctan2 enter (module docs):
     # measured, at most 2.4 % of simple_formation's rewards, a few in the tag-like scenarios
     limit = {"simple_formation_v1": 0.05, "simple_tag_v3": 0.01, "simple_world_comm_v3": 0.01}.get(name, 0.0)
+    if name in NORM_REWARDS and not numpy_norm_is_fused():
+        limit = 0.10
     rewards = len(SEEDS) * STEPS * len(importlib.import_module(f"mpe2.{name}").parallel_env().possible_agents)
     print(f"{name} continuous={continuous}: {not_bitwise} of {rewards} rewards differ in the last bits")
     assert not_bitwise <= limit * rewards, not_bitwise

@@ -137,6 +137,8 @@ struct StoredBank {
     stopping_point: Option<f64>,
     #[serde(default)]
     stop_offsets: Option<Vec<usize>>,
+    /// kept as saved, so that a loaded bank writes the bytes it was read from
+    scratch: Vec<f64>,
 }
 
 impl TryFrom<StoredBank> for RbfBank {
@@ -164,7 +166,7 @@ impl TryFrom<StoredBank> for RbfBank {
             scale: Vec::new(),
             stopping_point: None,
             stop_offsets: None,
-            scratch: vec![0.0; d * d + tri(d)],
+            scratch: if b.scratch.len() == d * d + tri(d) { b.scratch } else { vec![0.0; d * d + tri(d)] },
         };
         bank = match (b.stopping_point, b.stop_offsets) {
             (None, None) => bank,

@@ -158,9 +158,12 @@ pub(super) fn rel(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     [a[0] - b[0], a[1] - b[1]]
 }
 
-/// `np.linalg.norm` of a 2-vector: numpy takes `sqrt(x·x)` through BLAS `ddot`, which fuses
-/// the second product into the sum (`sqrt(fma(y, y, x·x))`; checked against numpy 2.4 with
-/// OpenBLAS on 20 000 random vectors, where the unfused form differs in 8 % of them).
+/// `np.linalg.norm` of a 2-vector: numpy takes `sqrt(x·x)` through BLAS `ddot`, whose
+/// AVX-512 OpenBLAS kernel fuses the second product into the sum (`sqrt(fma(y, y, x·x))`;
+/// checked against numpy 2.4 on 20 000 random vectors, where the unfused form differs in 8 %
+/// of them). OpenBLAS picks its kernel per CPU, and its AVX2 kernel does not fuse, so mpe2's
+/// own norm-based rewards differ in the last bit between machines; this form is fixed here, so
+/// makrl's do not.
 #[inline]
 pub(super) fn blas_norm(v: [f64; 2]) -> f64 {
     v[1].mul_add(v[1], v[0] * v[0]).sqrt()
