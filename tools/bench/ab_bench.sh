@@ -16,7 +16,7 @@ for r in $(seq "$rounds"); do
   for side in before after; do
     bin=$before; [ "$side" = after ] && bin=$after
     "$bin" --bench --warm-up-time 1 --measurement-time 2 --noplot $filter 2>&1 |
-      awk '/^[A-Za-z_0-9\/]+$/{n=$1} /time:/{ if ($1!="time:") {n=$1}; print n, $0}' >"$out/$r-$side.txt"
+      awk '/^[A-Za-z_0-9\/]+$/{n=$1} /time:/ && !/%/{ if ($1!="time:") {n=$1}; print n, $0}' >"$out/$r-$side.txt"
   done
 done
 python3 - "$out" "$rounds" <<'PY'

@@ -90,13 +90,10 @@ pub(super) struct Writer<'a> {
 impl Writer<'_> {
     /// Note that the next `len` values hold `part` (consecutive [`ObsPart::Other`] values
     /// merge into one segment).
-    #[inline]
+    #[inline(always)]
     fn note(&mut self, part: ObsPart, len: usize) {
         if let Some(layout) = self.layout.as_deref_mut() {
-            match layout.last_mut() {
-                Some(last) if part == ObsPart::Other && last.part == ObsPart::Other => last.len += len,
-                _ => layout.push(ObsSegment { part, start: self.at, len }),
-            }
+            record(layout, ObsSegment { part, start: self.at, len });
         }
     }
 
@@ -109,12 +106,30 @@ impl Writer<'_> {
         self.at += 2;
     }
 
+    /// Append `n` zeros of no kind the layout names (silent agents' communication).
+    #[inline]
+    pub(super) fn put_zeros(&mut self, n: usize) {
+        self.note(ObsPart::Other, n);
+        self.out[self.at..self.at + n].fill(0.0);
+        self.at += n;
+    }
+
     /// Append a slice of no kind the layout names (colours, communication, flags).
     #[inline]
     pub(super) fn put(&mut self, vals: &[f64]) {
         self.note(ObsPart::Other, vals.len());
         self.out[self.at..self.at + vals.len()].copy_from_slice(vals);
         self.at += vals.len();
+    }
+}
+
+/// Append `segment` to a layout being recorded (off the observation's hot path).
+#[cold]
+#[inline(never)]
+fn record(layout: &mut Vec<ObsSegment>, segment: ObsSegment) {
+    match layout.last_mut() {
+        Some(last) if segment.part == ObsPart::Other && last.part == ObsPart::Other => last.len += segment.len,
+        _ => layout.push(segment),
     }
 }
 

@@ -49,9 +49,7 @@ pub(super) fn observation(world: &World, dim_c: usize, i: usize, w: &mut Writer<
     put_self_and_landmarks(world, i, w);
     put_others(world, i, w);
     // silent agents: every comm slot is zero
-    for _ in 0..(world.state.agents.len() - 1) * dim_c {
-        w.put(&[0.0]);
-    }
+    w.put_zeros((world.state.agents.len() - 1) * dim_c);
 }
 
 /// Global term −Σ_landmarks min_agents distance; modern: mixed per agent with the local
