@@ -6,9 +6,14 @@
 //!   `results-suite/`, `docs/results/suite.md` and its figures; the arguments go to `makrl suite`.
 //! * `bench [criterion args]`: every criterion benchmark of the workspace, in release mode.
 //! * `test`: the README's test command: `cargo test --workspace`, then `python-test`.
-//! * `python-test`: build the `makrl` wheel (maturin) into a venv under `target/venv-py`
-//!   (created, with python/requirements-test.txt, if missing) and run pytest on python/tests.
+//! * `python-test`: build the `makrl` wheel (maturin, with the tests' profile settings) into a
+//!   venv under `target/venv-py` (created, with python/requirements-test.txt, if missing) and
+//!   run pytest on python/tests.
 //! * `ci`: the checks of `.ci/run` (fmt, clippy, tests, benches in test mode, rustdoc).
+//!
+//! The two run commands build `makrl` in the release profile; `--build-profile test` builds it
+//! with the tests' profile instead, which CI uses for the quick forms so that it compiles the
+//! workspace once rather than twice.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
@@ -42,9 +47,21 @@ fn python_tests() -> Result<(), String> {
     program(&python, &["-m", "pip", "install", "-q", "-r", &requirements.to_string_lossy()])?;
     let wheels = root.join("target/wheels");
     let _ = std::fs::remove_dir_all(&wheels);
-    // pyproject.toml at the root names the crate (crates/py) and the Python sources (python/)
+    // pyproject.toml at the root names the crate (crates/py) and the Python sources (python/).
+    // The wheel under test is built with the settings of `[profile.test]` (the dev profile at
+    // opt-level 2 with line tables), so it reuses the dependencies `cargo test` compiled instead
+    // of a second, release build of the whole tree; debug assertions stay on under pytest too.
     let maturin = venv.join("bin/maturin");
-    program(&maturin, &["build", "--release", "-q", "-i", &python.to_string_lossy(), "-o", &wheels.to_string_lossy()])?;
+    let status = Command::new(&maturin)
+        .args(["build", "--profile", "dev", "-q", "-i", &python.to_string_lossy(), "-o", &wheels.to_string_lossy()])
+        .env("CARGO_PROFILE_DEV_OPT_LEVEL", "2")
+        .env("CARGO_PROFILE_DEV_DEBUG", "line-tables-only")
+        .current_dir(&root)
+        .status()
+        .map_err(|e| format!("could not start {}: {e}", maturin.display()))?;
+    if !status.success() {
+        return Err(format!("`{} build` failed ({status})", maturin.display()));
+    }
     let wheel = std::fs::read_dir(&wheels)
         .map_err(|e| format!("{}: {e}", wheels.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -52,6 +69,22 @@ fn python_tests() -> Result<(), String> {
         .ok_or_else(|| format!("maturin wrote no wheel into {}", wheels.display()))?;
     program(&python, &["-m", "pip", "install", "-q", "--force-reinstall", "--no-deps", &wheel.to_string_lossy()])?;
     program(&python, &["-m", "pytest", "-q", "-p", "no:cacheprovider", &root.join("python/tests").to_string_lossy()])
+}
+
+/// Split `--build-profile NAME` (the cargo profile the `makrl` binary is built with; `release`
+/// unless given) off a run command's arguments; the rest go to `makrl`.
+fn build_profile(args: &[String]) -> Result<(&str, Vec<&str>), String> {
+    let mut profile = "release";
+    let mut rest = Vec::with_capacity(args.len());
+    let mut it = args.iter();
+    while let Some(arg) = it.next() {
+        if arg == "--build-profile" {
+            profile = it.next().ok_or("--build-profile needs a cargo profile name (release, test, …)")?;
+        } else {
+            rest.push(arg.as_str());
+        }
+    }
+    Ok((profile, rest))
 }
 
 fn cargo(args: &[&str]) -> Result<(), String> {
@@ -82,8 +115,9 @@ fn usage() -> &'static str {
     "usage: cargo xtask <command>\n\n\
      commands:\n  \
      reproduce-tables [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
-                    [--save-agents [--save-every K]] [--tensorboard DIR]\n                    run the four paper environments; write docs/results/tables.md, .csv, report.md, figures/\n                    (--quick: a smoke run into target/quick/, never over a full run)\n  \
-     benchmark-suite [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]\n                    run configs/suite/ (results-suite/); write docs/results/suite.md, suite-figures/\n  \
+                    [--save-agents [--save-every K]] [--tensorboard DIR] [--build-profile P]\n                    run the four paper environments; write docs/results/tables.md, .csv, report.md, figures/\n                    (--quick: a smoke run into target/quick/, never over a full run)\n  \
+     benchmark-suite [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
+                    [--build-profile P]\n                    run configs/suite/ (results-suite/); write docs/results/suite.md, suite-figures/\n  \
      bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
      test           cargo test --workspace, then python-test (the README's test command)\n  \
      python-test    build the makrl wheel into target/venv-py and run pytest on python/tests\n  \
@@ -93,15 +127,18 @@ fn usage() -> &'static str {
 fn run(args: &[String]) -> Result<(), String> {
     match args.first().map(String::as_str) {
         Some("reproduce-tables") => {
-            let mut a = vec!["run", "--release", "--quiet", "-p", "makrl-runner", "--bin", "makrl", "--", "tables"];
+            let (profile, rest) = build_profile(&args[1..])?;
+            let mut a =
+                vec!["run", "--profile", profile, "--quiet", "-p", "makrl-runner", "--bin", "makrl", "--", "tables"];
             a.extend(PAPER_CONFIGS);
-            a.extend(args[1..].iter().map(String::as_str));
+            a.extend(rest);
             cargo(&a)
         }
         Some("benchmark-suite") => {
-            let mut a = vec!["run", "--release", "--quiet", "-p", "makrl-runner", "--bin", "makrl", "--", "suite"];
+            let (profile, rest) = build_profile(&args[1..])?;
+            let mut a =
+                vec!["run", "--profile", profile, "--quiet", "-p", "makrl-runner", "--bin", "makrl", "--", "suite"];
             a.extend(SUITE_CONFIGS);
-            let rest: Vec<&str> = args[1..].iter().map(String::as_str).collect();
             // the suite's results live apart from the paper protocol's
             if !rest.contains(&"--out") && !rest.contains(&"--quick") {
                 a.extend(["--out", "results-suite"]);
@@ -123,7 +160,9 @@ fn run(args: &[String]) -> Result<(), String> {
             cargo(&["fmt", "--all", "--check"])?;
             cargo(&["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"])?;
             cargo(&["test", "--workspace"])?;
-            cargo(&["bench", "--workspace", "--", "--test"])?;
+            // criterion runs each benchmark once when cargo test starts it (no `--bench` argument);
+            // the test profile reuses the tests' build instead of a second, release one
+            cargo(&["test", "--workspace", "--benches"])?;
             cargo(&["doc", "--workspace", "--no-deps"])
         }
         Some("-h" | "--help" | "help") | None => {
