@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -67,7 +68,11 @@ def run(scenario: str | os.PathLike[str], out: str | os.PathLike[str] | None = N
     text, computed, summary = _native.run(
         os.fspath(scenario), os.fspath(out), int(jobs), bool(quick), bool(save_agents),
         None if save_every is None else int(save_every), None if tensorboard is None else os.fspath(tensorboard))
-    return RunResults(json.loads(text), computed, summary, os.fspath(out))
+    results = json.loads(text)
+    if save_agents and computed < len(results):
+        warnings.warn(f"[makrl] {len(results) - computed} repeats were resumed from their finished results, so "
+                      "save_agents saved no agents for them (remove their repeat_*.json files to train and save them)")
+    return RunResults(results, computed, summary, os.fspath(out))
 
 
 def evaluate(scenario: str | os.PathLike[str], agents: str | os.PathLike[str], episodes: int = 10, seed: int = 0,

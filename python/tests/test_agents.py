@@ -1,6 +1,8 @@
 """makrl.agents: MAK-TD learns CartPole-v1 (python/examples/cartpole_mak_td.py; 150 training
 episodes, chosen on seed 0, checked here on seeds 1-3), and every learner keeps the interface."""
 
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -44,6 +46,24 @@ def test_interface_and_determinism(cls):
         agent.learn(np.zeros(4), 2, 0.0, np.zeros(4), False, False)
     with pytest.raises(ValueError):
         cls(obs_dim=4, n_actions=2, preset="no-such-preset")
+    # non-finite or f32-overflowing inputs are refused and leave the agent's state as it was
+    before = pickle.dumps(agent)
+    with pytest.raises(ValueError):
+        agent.act(np.full(4, np.nan))
+    with pytest.raises(ValueError):
+        agent.learn(np.zeros(4), 1, np.nan, np.zeros(4), False, False)
+    if cls is Dqn:
+        with pytest.raises(ValueError):
+            agent.learn(np.zeros(4), 1, 1e39, np.zeros(4), False, False)
+    assert pickle.dumps(agent) == before
+
+
+@pytest.mark.parametrize("cls", [MakTd, MakSr])
+def test_faithful_preset_is_refused_with_the_reason(cls):
+    # the paper's action rule simulates every action in the environment, which an agent in
+    # the user's own loop cannot do
+    with pytest.raises(ValueError, match="lookahead"):
+        cls(obs_dim=4, n_actions=2, preset="faithful")
 
 
 def _run(agent, env, steps, seed):

@@ -24,6 +24,9 @@ def test_run_returns_the_results_it_writes_and_resumes(tmp_path):
     # resumed: nothing computed, the same results; another thread count: the same results
     again = makrl.run(SIMPLE, out=tmp_path / "a", jobs=1, quick=True)
     assert again.computed == 0 and again.results == first.results
+    # asking for agents of resumed repeats says that none were saved
+    with pytest.warns(UserWarning, match="saved no agents"):
+        makrl.run(SIMPLE, out=tmp_path / "a", jobs=1, quick=True, save_agents=True)
     other = makrl.run(SIMPLE, out=tmp_path / "b", jobs=1, quick=True)
     assert other.results == first.results
     rewards = first.test_reward_per_step("dqn")
@@ -57,5 +60,11 @@ def test_bad_input_raises_typed_errors(tmp_path):
         makrl.run(bad, out=tmp_path / "out", jobs=1)
     with pytest.raises(ValueError, match="jobs"):
         makrl.run(SIMPLE, out=tmp_path / "out", jobs=0)
+    with pytest.raises(ValueError, match="jobs"):
+        makrl.run(SIMPLE, out=tmp_path / "out", jobs=10**6)
+    # checkpoints are of saved agents: asked for alone they would silently not be written
+    with pytest.raises(ValueError, match="save_agents"):
+        makrl.run(SIMPLE, out=tmp_path / "out", jobs=1, quick=True, save_every=2)
+    assert not (tmp_path / "out").exists(), "refused before any work"
     with pytest.raises(OSError):
         makrl.evaluate(SIMPLE, tmp_path / "missing.agents")

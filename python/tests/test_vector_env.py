@@ -48,8 +48,32 @@ def test_vector_env_shapes_and_errors():
     assert obs["agent_0"].shape == (16, 18) and obs["agent_0"].dtype == np.float32
     with pytest.raises(ValueError):
         vec.step({a: np.full(16, 7) for a in vec.agents})
+    # the native accessors refuse an agent index that does not exist (no panic)
+    for get in ("observations", "final_observations", "rewards", "terminations", "truncations"):
+        with pytest.raises(ValueError, match="3 agents"):
+            getattr(vec._native, get)(3)
+    # float indices would be truncated, NaN cast to some integer
+    with pytest.raises(ValueError, match="integer"):
+        vec.step({a: np.full(16, 2.7) for a in vec.agents})
     with pytest.raises(ValueError):
         makrl.mpe.vector_env("no_such_env", num_envs=2)
+    cont = makrl.mpe.vector_env("simple_spread_v3", num_envs=4, seed=0, continuous_actions=True)
+    cont.reset()
+    ok = {a: np.full((4, 5), 0.5, dtype=np.float32) for a in cont.agents}
+    # a transposed or flat array of the right size would hand actions to the wrong environments
+    for bad in (np.full((5, 4), 0.5), np.full(20, 0.5)):
+        with pytest.raises(ValueError, match="shape"):
+            cont.step({**ok, "agent_0": bad})
+    with pytest.raises(ValueError, match="finite"):
+        cont.step({**ok, "agent_0": np.full((4, 5), np.nan)})
+    with pytest.warns(UserWarning, match="clipped"):
+        cont.step({**ok, "agent_0": np.full((4, 5), 1.5)})
+    # the clipped step is the step of the clipped actions
+    twin = makrl.mpe.vector_env("simple_spread_v3", num_envs=4, seed=0, continuous_actions=True)
+    twin.reset()
+    other, *_ = twin.step({**ok, "agent_0": np.ones((4, 5), dtype=np.float32)})
+    mine = cont._obs()
+    assert all(np.array_equal(mine[a], other[a]) for a in cont.agents)
     with pytest.raises(ValueError, match="keep_awake_us"):
         makrl.mpe.vector_env("simple_spread_v3", num_envs=2, keep_awake_us=-1)
     assert simple_spread_v3.parallel_env().metadata["name"] == "simple_spread_v3"

@@ -10,7 +10,7 @@ use makrl_core::{
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
 use crate::mlp::{Activation, Cache, Mlp, empty_mat, resize};
 use crate::noise::{Noise, NoiseKind};
-use crate::replay::{Replay, check_hidden, check_replay, copy_rounded};
+use crate::replay::{Replay, check_hidden, check_replay, copy_rounded, fits_f32};
 
 /// DDPG hyper-parameters.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -151,7 +151,7 @@ impl Ddpg {
             act_dim,
             bound,
             nets: ActorCritic::new(actor, critic, params.actor_lr, params.critic_lr),
-            replay: Replay::new(params.replay_capacity, obs_dim, act_dim),
+            replay: Replay::try_new(params.replay_capacity, obs_dim, act_dim)?,
             noise: Noise::new(params.noise, act_dim),
             rng: seed.purpose(Purpose::Exploration).rng(),
             steps: 0,
@@ -260,8 +260,8 @@ impl AgentLearner for Ddpg {
                 got: a.as_slice().len(),
             });
         }
-        if !t.reward.is_finite() || !t.observation.iter().chain(t.next_observation).all(|v| v.is_finite()) {
-            return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "transition".into() });
+        if !fits_f32(std::iter::once(&t.reward).chain(t.observation).chain(t.next_observation)) {
+            return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "transition (beyond f32)".into() });
         }
         self.replay.push(t.observation, a.as_slice(), t.reward, t.next_observation, t.terminal);
         self.steps += 1;

@@ -9,7 +9,7 @@ use makrl_core::{
 use rand::RngExt;
 
 use crate::mlp::{Activation, Adam, Backprop, Cache, Grads, Mlp, Real, empty_mat, huber_term, resize};
-use crate::replay::{Replay, check_hidden, check_replay, copy_rounded};
+use crate::replay::{Replay, check_hidden, check_replay, copy_rounded, fits_f32};
 
 /// The TD loss.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -136,6 +136,8 @@ impl Dqn {
     /// A DQN for `n_actions` actions on `obs_dim`-dimensional observations.
     pub fn new(params: DqnParams, n_actions: usize, obs_dim: usize, seed: SeedTree) -> Result<Self, LearnerError> {
         let params = params.check()?;
+        // the largest allocation, refused first if it is too large
+        let replay = Replay::try_new(params.replay_capacity, obs_dim, 1)?;
         let mut sizes = vec![obs_dim];
         sizes.extend(&params.hidden);
         sizes.push(n_actions);
@@ -144,7 +146,7 @@ impl Dqn {
             target: q.clone(),
             adam: Adam::new(&q, params.lr),
             grads: Grads::zeros_like(&q),
-            replay: Replay::new(params.replay_capacity, obs_dim, 1),
+            replay,
             rng: seed.purpose(Purpose::Exploration).rng(),
             greedy: params.greedy_start,
             steps: 0,
@@ -216,6 +218,10 @@ impl Dqn {
             col.fill(0.0);
             col[a] = slope / n;
         }
+        if !loss.is_finite() {
+            // diverged: reported by `learn`, and the weights are left as they were
+            return f64::from(loss);
+        }
         self.q.backward_into(&self.cache, &self.d_out, Some(&mut self.grads), &mut self.backprop, false);
         if let Some(c) = p.grad_clip {
             self.grads.clip_norm(f32::of(c));
@@ -229,6 +235,17 @@ impl Dqn {
 
 impl AgentLearner for Dqn {
     fn act(&mut self, observation: &[f64], mode: Mode, _ctx: ActContext<'_>) -> Result<Action, LearnerError> {
+        if observation.len() != self.replay.obs_dim() {
+            return Err(LearnerError::Dimension {
+                what: "DQN observation",
+                expected: self.replay.obs_dim(),
+                got: observation.len(),
+            });
+        }
+        // a NaN Q-value would make the greedy action silently 0
+        if !fits_f32(observation) {
+            return Err(LearnerError::NonFinite { agent: None, what: "observation (beyond f32)".into() });
+        }
         let a = match mode {
             Mode::Test => self.greedy_action(observation),
             Mode::Train => {
@@ -249,8 +266,8 @@ impl AgentLearner for Dqn {
         if a >= self.n_actions {
             return Err(LearnerError::InvalidAction { reason: format!("action {a} is not below {}", self.n_actions) });
         }
-        if !t.reward.is_finite() || !t.observation.iter().chain(t.next_observation).all(|v| v.is_finite()) {
-            return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "transition".into() });
+        if !fits_f32(std::iter::once(&t.reward).chain(t.observation).chain(t.next_observation)) {
+            return Err(LearnerError::NonFinite { agent: Some(t.agent), what: "transition (beyond f32)".into() });
         }
         self.replay.push(t.observation, &[a as f64], t.reward, t.next_observation, t.terminal);
         self.steps += 1;

@@ -11,7 +11,7 @@ use rand::RngExt;
 use crate::actor_critic::{ActorCritic, layer_sizes, scale_in_place};
 use crate::mlp::{Activation, Cache, Mlp, empty_mat, resize, softmax_backward_in_place, softmax_in_place};
 use crate::noise::{Noise, NoiseKind};
-use crate::replay::{Replay, check_hidden, check_replay, copy_rounded};
+use crate::replay::{Replay, check_hidden, check_replay, copy_rounded, fits_f32};
 
 /// How an actor's output becomes the action vector.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -232,7 +232,10 @@ impl Maddpg {
             })
             .collect();
         Ok(Self {
-            replays: obs_dims.iter().map(|d| Replay::new(params.replay_capacity, *d, act_dim)).collect(),
+            replays: obs_dims
+                .iter()
+                .map(|d| Replay::try_new(params.replay_capacity, *d, act_dim))
+                .collect::<Result<_, _>>()?,
             rng: seed.purpose(Purpose::Exploration).rng(),
             params,
             act_dim,
@@ -364,13 +367,18 @@ impl MultiAgentLearner for Maddpg {
     fn learn(&mut self, t: &JointTransition<'_>, diagnostics: &mut [StepDiagnostics]) -> Result<(), LearnerError> {
         let n = self.agents.len();
         t.check_len(n)?;
+        // every agent's part is checked before any is stored, so the memories stay aligned
         for i in 0..n {
-            let Action::Continuous(a) = t.actions[i] else {
+            if !matches!(t.actions[i], Action::Continuous(_)) {
                 return Err(LearnerError::InvalidAction { reason: "MADDPG takes continuous action vectors".into() });
-            };
-            if !t.rewards[i].is_finite() {
-                return Err(LearnerError::NonFinite { agent: Some(i), what: "reward".into() });
             }
+            let values = std::iter::once(&t.rewards[i]).chain(&t.observations[i]).chain(&t.next_observations[i]);
+            if !fits_f32(values) {
+                return Err(LearnerError::NonFinite { agent: Some(i), what: "transition (beyond f32)".into() });
+            }
+        }
+        for i in 0..n {
+            let Action::Continuous(a) = t.actions[i] else { unreachable!("checked above") };
             self.replays[i].push(
                 &t.observations[i],
                 a.as_slice(),

@@ -1,6 +1,6 @@
 //! A fixed-capacity replay memory with seeded uniform sampling.
 
-use makrl_core::{ParamCheck, ParamError};
+use makrl_core::{LearnerError, ParamCheck, ParamError};
 use rand::{Rng, RngExt};
 
 /// The replay settings every replay learner checks alike: an update every ≥ 1 steps and a
@@ -48,6 +48,8 @@ pub const MAX_REPLAY: usize = 10_000_000;
 pub const MAX_LAYERS: usize = 16;
 /// Widest hidden layer.
 pub const MAX_WIDTH: usize = 4096;
+/// Most values a replay memory holds (4 GiB of f32).
+pub const MAX_REPLAY_VALUES: usize = 1 << 30;
 
 /// A ring buffer of (s, a, r, s', terminal).
 ///
@@ -176,7 +178,7 @@ impl TryFrom<StoredReplay<'static>> for Replay {
             ));
         }
         let (d, k) = (s.obs_dim, s.act_dim);
-        let mut r = Replay::new(s.capacity, d, k);
+        let mut r = Replay::try_new(s.capacity, d, k).map_err(|e| e.to_string())?;
         for i in 0..len {
             r.write_row(
                 i,
@@ -196,16 +198,27 @@ impl TryFrom<StoredReplay<'static>> for Replay {
 impl Replay {
     /// A memory of `capacity` transitions with observations of `obs_dim` and actions stored as
     /// `act_dim` reals (a discrete action is stored as one value).
-    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
-        Self {
+    ///
+    /// A memory of more than [`MAX_REPLAY_VALUES`] values (the capacity times the values of a
+    /// transition) is refused: a large observation times a large capacity would otherwise ask
+    /// the allocator for more than the machine has and abort the process.
+    pub fn try_new(capacity: usize, obs_dim: usize, act_dim: usize) -> Result<Self, LearnerError> {
+        let row = 2 * obs_dim.min(MAX_REPLAY_VALUES) + act_dim.min(MAX_REPLAY_VALUES) + 1;
+        let values = capacity.checked_mul(row).filter(|v| *v <= MAX_REPLAY_VALUES).ok_or_else(|| {
+            LearnerError::Unsupported(format!(
+                "a replay memory of {capacity} transitions of {row} values each is more than {MAX_REPLAY_VALUES} values ({} GiB of f32)",
+                (MAX_REPLAY_VALUES * 4) >> 30
+            ))
+        })?;
+        Ok(Self {
             obs_dim,
             act_dim,
             capacity,
             len: 0,
             next: 0,
-            rows: vec![0.0; capacity * (2 * obs_dim + act_dim + 1)],
+            rows: vec![0.0; values],
             terminals: vec![false; capacity],
-        }
+        })
     }
 
     /// Values per stored transition: s, s', a and r.
@@ -296,6 +309,13 @@ impl Replay {
     }
 }
 
+/// Whether every value survives the rounding to f32 that the replay memory and the networks
+/// apply: finite, and no larger in magnitude than `f32::MAX` (1e39 is a finite f64 but an
+/// infinite f32, which would turn the first batch that samples it into NaN weights).
+pub(crate) fn fits_f32<'a>(values: impl IntoIterator<Item = &'a f64>) -> bool {
+    values.into_iter().all(|v| v.abs() <= f64::from(f32::MAX))
+}
+
 /// Copy `src` (an observation or action, f64 as the environment gives it) into `dst`, a column
 /// of an f32 network batch, rounding each entry.
 pub(crate) fn copy_rounded(dst: &mut [f32], src: &[f64]) {
@@ -343,7 +363,7 @@ mod snapshot_tests {
 
     #[test]
     fn a_transition_is_kept_as_the_f32_values_the_networks_read() {
-        let mut r = Replay::new(3, 2, 1);
+        let mut r = Replay::try_new(3, 2, 1).unwrap();
         r.push(&[0.1, -1.0 / 3.0], &[2.0], -0.7, &[1e-3, 5.0], true);
         assert_eq!(r.obs(0), &[0.1f32, -1.0f32 / 3.0]);
         assert_eq!(r.next_obs(0), &[1e-3f32, 5.0]);
@@ -365,7 +385,7 @@ mod snapshot_tests {
 
     #[test]
     fn a_stored_memory_round_trips_and_a_bad_one_is_refused() {
-        let mut r = Replay::new(4, 2, 1);
+        let mut r = Replay::try_new(4, 2, 1).unwrap();
         for k in 0..6 {
             r.push(&[k as f64, 1.0], &[1.0], -(k as f64), &[0.0, 0.0], k == 5);
         }

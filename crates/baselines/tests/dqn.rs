@@ -96,10 +96,72 @@ fn bad_parameters_and_actions_are_errors() {
         episode_end: false,
     };
     assert!(d.learn(&t, &mut diag).is_err());
+    // 10⁴ transitions of 2 × 10⁶ observation values: 80 GB, refused before anything is allocated
+    let huge = Dqn::new(DqnParams::paper_lineage(), 3, 1_000_000, SeedTree::new(0)).err().unwrap();
+    assert!(huge.to_string().contains("replay memory of 10000 transitions"), "{huge}");
     let t = AgentTransition { reward: f64::NAN, action: Action::Discrete(0), ..t };
     assert!(d.learn(&t, &mut diag).is_err());
     // 2×50 network (1→50→50→3: 2,753 parameters), its target and Adam's two moments, all f32,
     // plus a 10⁴-entry replay of 1-d observations (s, s', a, r as f32, the terminal flag as a byte)
     let params = 50 + 50 + 50 * 50 + 50 + 50 * 3 + 3;
     assert_eq!(d.memory_bytes(), 4 * params * 4 + 10_000 * 4 * 4 + 10_000);
+}
+
+/// Values that are finite in f64 but not in the f32 the replay memory keeps are refused before
+/// they are stored, and a refused transition leaves the agent exactly as it was.
+#[test]
+fn values_beyond_f32_are_refused_and_change_nothing() {
+    let params = DqnParams { learning_starts: 32, batch_size: 32, ..DqnParams::paper_lineage() };
+    fn transition(k: usize, reward: f64, x: &[f64]) -> AgentTransition<'_> {
+        AgentTransition {
+            agent: 0,
+            observation: &[0.0],
+            action: Action::Discrete(k % 3),
+            reward,
+            next_observation: x,
+            terminal: false,
+            episode_end: false,
+        }
+    }
+    let mut clean = Dqn::new(params.clone(), 3, 1, SeedTree::new(5)).unwrap();
+    let mut fed = Dqn::new(params, 3, 1, SeedTree::new(5)).unwrap();
+    let mut diag = StepDiagnostics::default();
+    for k in 0..80 {
+        let x = 0.01 * k as f64;
+        clean.learn(&transition(k, -x, &[x]), &mut diag).unwrap();
+        assert!(fed.learn(&transition(k, 1e39, &[x]), &mut diag).is_err(), "a reward of 1e39 is stored as inf");
+        assert!(fed.learn(&transition(k, -x, &[-1e39]), &mut diag).is_err(), "an observation of -1e39");
+        fed.learn(&transition(k, -x, &[x]), &mut diag).unwrap();
+    }
+    assert_eq!(clean.q_values(&[0.3]), fed.q_values(&[0.3]));
+    let ctx = || ActContext { agent: 0, lookahead: None };
+    assert!(fed.act(&[f64::NAN], Mode::Test, ctx()).is_err(), "a NaN observation would give action 0");
+    assert!(fed.act(&[0.0, 0.0], Mode::Test, ctx()).is_err(), "an observation of the wrong length");
+}
+
+/// A batch whose loss overflows (rewards near f32::MAX) is reported, and the update it would
+/// have made is not applied: the network is still finite afterwards.
+#[test]
+fn a_diverged_batch_is_reported_and_not_applied() {
+    let params = DqnParams { learning_starts: 32, batch_size: 32, ..DqnParams::paper_lineage() };
+    let mut d = Dqn::new(params, 3, 1, SeedTree::new(9)).unwrap();
+    let mut diag = StepDiagnostics::default();
+    let before = d.q_values(&[0.5]);
+    let mut refused = 0;
+    for k in 0..64 {
+        let t = AgentTransition {
+            agent: 0,
+            observation: &[0.5],
+            action: Action::Discrete(k % 3),
+            reward: 3e38,
+            next_observation: &[0.5],
+            terminal: false,
+            episode_end: false,
+        };
+        if d.learn(&t, &mut diag).is_err() {
+            refused += 1;
+        }
+    }
+    assert!(refused > 0, "a sum of 32 losses near f32::MAX overflows");
+    assert_eq!(d.q_values(&[0.5]), before, "no overflowing update reached the weights");
 }

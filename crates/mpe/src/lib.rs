@@ -32,5 +32,5 @@ pub use env::{
     ActionSpace, BoxAction, Core, DoneRule, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError, StepOutput,
 };
 pub use scenario::{GuidedVariant, MAX_ENTITIES, ObsPart, ObsSegment, RewardVariant, Scenario};
-pub use vec_env::{DEFAULT_KEEP_AWAKE, PARALLEL_MIN_ENVS, VecActions, VecEnv, VecEnvError};
+pub use vec_env::{DEFAULT_KEEP_AWAKE, MAX_ENVS, MAX_THREADS, PARALLEL_MIN_ENVS, VecActions, VecEnv, VecEnvError};
 pub use world::{AgentBody, EntityState, Integrator, LandmarkBody, Physics, World, WorldState, dist};

@@ -64,6 +64,16 @@ pub enum VecEnvError {
     /// `num_envs` is zero.
     #[error("num_envs must be at least 1")]
     NoEnvironments,
+    /// `num_envs` or `threads` is beyond its limit ([`MAX_ENVS`], [`MAX_THREADS`]).
+    #[error("{what} = {got} is more than the limit of {max}")]
+    TooMany {
+        /// `num_envs` or `threads`.
+        what: &'static str,
+        /// The number asked for.
+        got: usize,
+        /// The limit.
+        max: usize,
+    },
     /// The configuration is invalid.
     #[error(transparent)]
     Config(MpeError),
@@ -187,6 +197,12 @@ impl Drop for Workers {
     }
 }
 
+/// Most environments one [`VecEnv`] holds (each holds its world; beyond this a batch is
+/// gigabytes, and a typo of a few zeros would abort the process in the allocator).
+pub const MAX_ENVS: usize = 1 << 20;
+/// Most threads one [`VecEnv`] steps on.
+pub const MAX_THREADS: usize = 1024;
+
 impl VecEnv {
     /// `num_envs` environments of `config` (not yet reset): on one thread below
     /// [`PARALLEL_MIN_ENVS`] environments, else on as many threads as the global rayon pool
@@ -201,6 +217,11 @@ impl VecEnv {
     pub fn with_threads(config: EnvConfig, num_envs: usize, threads: usize) -> Result<Self, VecEnvError> {
         if num_envs == 0 {
             return Err(VecEnvError::NoEnvironments);
+        }
+        for (what, got, max) in [("num_envs", num_envs, MAX_ENVS), ("threads", threads, MAX_THREADS)] {
+            if got > max {
+                return Err(VecEnvError::TooMany { what, got, max });
+            }
         }
         let workers = if threads > 1 {
             let pool = rayon::ThreadPoolBuilder::new()

@@ -163,4 +163,9 @@ fn bad_action_buffers_are_refused_before_anything_steps() {
         assert_eq!(vec.env(k).steps(), 0);
     }
     assert_eq!(VecEnv::new(EnvConfig::mpe2(Scenario::Simple {}), 0).unwrap_err(), VecEnvError::NoEnvironments);
+    // a few zeros too many are refused before anything is cloned or spawned
+    let too_many = VecEnv::new(EnvConfig::mpe2(Scenario::Simple {}), 100_000_000).unwrap_err();
+    assert_eq!(too_many, VecEnvError::TooMany { what: "num_envs", got: 100_000_000, max: makrl_mpe::MAX_ENVS });
+    let threads = VecEnv::with_threads(EnvConfig::mpe2(Scenario::Simple {}), 4, 1_000_000).unwrap_err();
+    assert!(threads.to_string().contains("threads = 1000000"), "{threads}");
 }

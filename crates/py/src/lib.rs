@@ -255,6 +255,14 @@ struct PyVecEnv {
     continuous: Vec<Vec<f32>>,
 }
 
+impl PyVecEnv {
+    /// `a` if it names an agent, else a ValueError.
+    fn agent(&self, a: usize) -> PyResult<usize> {
+        let n = self.discrete.len();
+        if a < n { Ok(a) } else { Err(PyValueError::new_err(format!("agent {a}: there are {n} agents"))) }
+    }
+}
+
 #[pymethods]
 impl PyVecEnv {
     /// `VecEnv(scenario_json, max_cycles, num_envs, threads=None, keep_awake_us=None)`.
@@ -339,27 +347,27 @@ impl PyVecEnv {
 
     /// Agent `a`'s observations, f32 bytes `[num_envs, obs_dim]`.
     fn observations<'py>(&self, py: Python<'py>, a: usize) -> PyResult<Bound<'py, PyBytes>> {
-        f32_bytes(py, self.vec.observations(a))
+        f32_bytes(py, self.vec.observations(self.agent(a)?))
     }
 
     /// Agent `a`'s final observations of the episodes that ended in the last step.
     fn final_observations<'py>(&self, py: Python<'py>, a: usize) -> PyResult<Bound<'py, PyBytes>> {
-        f32_bytes(py, self.vec.final_observations(a))
+        f32_bytes(py, self.vec.final_observations(self.agent(a)?))
     }
 
     /// Agent `a`'s rewards, f64 bytes `[num_envs]`.
     fn rewards<'py>(&self, py: Python<'py>, a: usize) -> PyResult<Bound<'py, PyBytes>> {
-        f64_bytes(py, self.vec.rewards(a))
+        f64_bytes(py, self.vec.rewards(self.agent(a)?))
     }
 
     /// Agent `a`'s termination flags, one byte per environment.
-    fn terminations<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
-        bool_bytes(py, self.vec.terminations(a))
+    fn terminations<'py>(&self, py: Python<'py>, a: usize) -> PyResult<Bound<'py, PyBytes>> {
+        Ok(bool_bytes(py, self.vec.terminations(self.agent(a)?)))
     }
 
     /// Agent `a`'s truncation flags, one byte per environment.
-    fn truncations<'py>(&self, py: Python<'py>, a: usize) -> Bound<'py, PyBytes> {
-        bool_bytes(py, self.vec.truncations(a))
+    fn truncations<'py>(&self, py: Python<'py>, a: usize) -> PyResult<Bound<'py, PyBytes>> {
+        Ok(bool_bytes(py, self.vec.truncations(self.agent(a)?)))
     }
 
     /// Which environments ended an episode in the last step, one byte each.
@@ -420,14 +428,20 @@ fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u
     let seed = SeedTree::new(seed);
     let unknown =
         |what: &str, known: &str| PyValueError::new_err(format!("unknown {what} {preset:?} (one of {known})"));
+    if preset == "faithful" && (family == "mak-td" || family == "mak-sr") {
+        return Err(PyValueError::new_err(
+            "preset \"faithful\" acts by the paper's rule, which simulates every action in the environment \
+             (a lookahead that an agent in your own loop does not have): run it on a scenario file with \
+             makrl.run, or pick principled, principled-lstd or principled-kalman",
+        ));
+    }
     Ok(match family {
         "mak-td" => {
             let builder = match preset {
                 "principled" => MakTdParams::principled(),
                 "principled-lstd" => MakTdParams::principled_lstd(),
                 "principled-kalman" => MakTdParams::principled_kalman(),
-                "faithful" => MakTdParams::faithful(),
-                _ => return Err(unknown("MAK-TD preset", "principled, principled-lstd, principled-kalman, faithful")),
+                _ => return Err(unknown("MAK-TD preset", "principled, principled-lstd, principled-kalman")),
             };
             let params = builder.check().map_err(value_error)?;
             Learner::MakTd(Box::new(MakTd::new(params, n_actions, obs_dim, seed).map_err(value_error)?))
@@ -437,8 +451,7 @@ fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u
                 "principled" => MakSrParams::principled(),
                 "principled-lstd" => MakSrParams::principled_lstd(),
                 "principled-kalman" => MakSrParams::principled_kalman(),
-                "faithful" => MakSrParams::faithful(),
-                _ => return Err(unknown("MAK-SR preset", "principled, principled-lstd, principled-kalman, faithful")),
+                _ => return Err(unknown("MAK-SR preset", "principled, principled-lstd, principled-kalman")),
             };
             let params = builder.check().map_err(value_error)?;
             Learner::MakSr(Box::new(MakSr::new(params, n_actions, obs_dim, seed).map_err(value_error)?))
@@ -497,6 +510,10 @@ impl PyAgent {
                 observation.len(),
                 self.obs_dim
             )));
+        }
+        // refused before an episode would begin (which may draw from the posterior)
+        if !observation.iter().all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err("observation: every entry must be finite"));
         }
         let mode = if explore { Mode::Train } else { Mode::Test };
         let learner = self.learner.get_mut().unwrap_or_else(std::sync::PoisonError::into_inner).get_mut();
@@ -627,17 +644,12 @@ fn run(
     save_every: Option<usize>,
     tensorboard: Option<std::path::PathBuf>,
 ) -> PyResult<(String, usize, String)> {
-    if jobs == 0 {
-        return Err(PyValueError::new_err("jobs must be at least 1"));
-    }
-    if save_every == Some(0) {
-        return Err(PyValueError::new_err("save_every must be at least 1"));
-    }
-    let s = load_scenario(&scenario, quick)?;
     let mut opts = makrl_runner::RunOptions::new(out, jobs);
     opts.save_agents = save_agents;
     opts.save_every = save_every;
     opts.tensorboard = tensorboard;
+    opts.check().map_err(runner_error)?;
+    let s = load_scenario(&scenario, quick)?;
     let (results, computed) = py.detach(|| makrl_runner::run_experiment(&s, &opts)).map_err(runner_error)?;
     let json = serde_json::to_string(&results).map_err(value_error)?;
     Ok((json, computed, makrl_runner::summary_markdown(&s.name, &results)))

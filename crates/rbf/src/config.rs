@@ -47,6 +47,10 @@ pub const FLAT_VARIANCE_FACTOR: f64 = 1e6;
 /// Most RBFs an additive grid may have per bank (the dense filters are O(L²)).
 pub const MAX_GRID_RBFS: usize = 1024;
 
+/// Most features L = D·(N_b + 1) a feature map may have: the learners keep L × L matrices,
+/// 512 MiB each in f64 at this size, and beyond it the allocator would abort the process.
+pub const MAX_FEATURES: usize = 8192;
+
 impl Layout {
     /// The number of RBFs this layout puts on a `obs_dim`-dimensional observation (`n_rbf` for
     /// the random layout).
@@ -220,6 +224,14 @@ impl RbfConfig {
             return Err(RbfError::Shape {
                 what: "layout",
                 message: format!("the grid has {count} RBFs on {obs_dim} components, more than {MAX_GRID_RBFS}"),
+            });
+        }
+        if n_actions.checked_mul(count + 1).is_none_or(|l| l > MAX_FEATURES) {
+            return Err(RbfError::Shape {
+                what: "features",
+                message: format!(
+                    "{n_actions} actions × ({count} RBFs + 1) features is more than {MAX_FEATURES} (the learners keep L × L matrices)"
+                ),
             });
         }
         let banks = (0..banks)

@@ -73,4 +73,8 @@ fn bad_grids_are_typed_errors() {
     let big = with(Layout::AdditiveGrid { group: 6, per_axis: 4, range: 1.5, width: 1.0 });
     let err = big.build(5, 6, &mut Pcg64::seed_from_u64(1)).unwrap_err();
     assert!(err.to_string().contains("4096 RBFs"), "{err}");
+    // 10⁵ actions × (9 RBFs + 1): a million features, whose L × L matrices would be 8 TB
+    let err = RbfConfig::default().build(100_000, 4, &mut Pcg64::seed_from_u64(1)).unwrap_err();
+    assert!(matches!(err, RbfError::Shape { what: "features", .. }), "{err:?}");
+    assert!(RbfConfig::default().build(800, 4, &mut Pcg64::seed_from_u64(1)).is_ok(), "8000 features are allowed");
 }

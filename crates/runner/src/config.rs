@@ -102,6 +102,9 @@ impl ScenarioFile {
         if self.algorithms.is_empty() {
             return Err(("algorithms".into(), "no algorithm is listed (add an [algorithms.<name>] table)".into()));
         }
+        // built once, to build every learner for it below
+        let env =
+            makrl_mpe::Env::new(self.environment.clone()).map_err(|e| ("environment".to_string(), e.to_string()))?;
         for (name, a) in &self.algorithms {
             if let Some(why) = name_problem(name) {
                 return Err((format!("algorithms.{name}"), format!("the algorithm name {name:?} {why}")));
@@ -116,13 +119,15 @@ impl ScenarioFile {
             }
             a.resolve().map_err(|(key, message)| (format!("algorithms.{name}.{key}"), message))?;
             if a.stops_on() == Some(crate::algorithms::StopsOn::RelativePositions) {
-                let env = makrl_mpe::Env::new(self.environment.clone())
-                    .map_err(|e| ("environment".to_string(), e.to_string()))?;
                 for i in 0..env.obs_dims().len() {
                     crate::learners::relative_position_offsets(&env, i)
                         .map_err(|e| (format!("algorithms.{name}.overrides.stopping_points_on"), e.to_string()))?;
                 }
             }
+            // what only the environment's sizes decide (an observation too long for an RBF
+            // grid, too many RBFs) fails here, not in every repeat of the run
+            crate::learners::build_learner(a, &env, makrl_core::SeedTree::new(0))
+                .map_err(|e| (format!("algorithms.{name}"), format!("cannot be built for this environment: {e}")))?;
         }
         // no done rule guarantees an end (an agent that never leaves the arena is never done)
         if self.environment.max_cycles.is_none() {

@@ -578,12 +578,15 @@ pub fn render_episode_gif(
     frames_gif(&env, &frames, size)
 }
 
-/// Refuse a GIF side below 16 pixels (an `--size` argument error).
+/// Largest GIF side, in pixels (a frame is kept in memory for every state of the episode).
+pub const MAX_GIF_SIZE: u16 = 2048;
+
+/// Refuse a GIF side below 16 or above [`MAX_GIF_SIZE`] pixels (an `--size` argument error).
 pub fn check_gif_size(size: u16) -> Result<(), crate::RunnerError> {
-    if size < 16 {
+    if !(16..=MAX_GIF_SIZE).contains(&size) {
         return Err(crate::RunnerError::Argument {
             argument: "--size".into(),
-            message: format!("{size} pixels is too small (at least 16)"),
+            message: format!("{size} pixels: between 16 and {MAX_GIF_SIZE}"),
         });
     }
     Ok(())

@@ -80,8 +80,11 @@ pub fn evaluate_agents(
     episodes: usize,
     seed: u64,
 ) -> Result<AgentsEvaluation, RunnerError> {
-    if episodes == 0 {
-        return Err(RunnerError::Argument { argument: "--episodes".into(), message: "at least 1".into() });
+    if episodes == 0 || episodes > crate::config::MAX_EPISODES {
+        return Err(RunnerError::Argument {
+            argument: "--episodes".into(),
+            message: format!("{episodes}: between 1 and {}", crate::config::MAX_EPISODES),
+        });
     }
     let mut env = environment(scenario)?;
     let (meta, mut learners) = AgentsFile::load(agents, &env)?;

@@ -68,11 +68,36 @@ pub struct RunOptions<'a> {
     /// ([`crate::checkpoint_path`]).
     pub save_every: Option<usize>,
     /// Write each computed repeat's TensorBoard scalars under
-    /// `<dir>/<scenario>/<algorithm>/repeat_<r>/`.
+    /// `<dir>/<scenario>/<algorithm>/repeat_<r>/` (a `--quick` scenario's under
+    /// `<dir>/quick/<scenario>/…`, [`QUICK_TENSORBOARD`]).
     pub tensorboard: Option<PathBuf>,
 }
 
+/// The folder, inside the TensorBoard directory, that a smoke run's event files go to: a
+/// repeat's folder keeps one run's events, so a smoke run there would replace a full run's.
+pub const QUICK_TENSORBOARD: &str = "quick";
+
+/// The most worker threads a run takes (each repeat runs on one).
+pub const MAX_JOBS: usize = 1024;
+
 impl RunOptions<'_> {
+    /// Refuse options that cannot mean what they say, naming the option: no or too many
+    /// workers, a checkpoint interval of 0, or checkpoints without `save_agents`.
+    pub fn check(&self) -> Result<(), RunnerError> {
+        let refuse =
+            |argument: &str, message: String| Err(RunnerError::Argument { argument: argument.into(), message });
+        if self.jobs == 0 || self.jobs > MAX_JOBS {
+            return refuse("jobs", format!("{} worker threads: between 1 and {MAX_JOBS}", self.jobs));
+        }
+        match self.save_every {
+            Some(0) => refuse("save_every", "must be at least 1".into()),
+            Some(_) if !self.save_agents => {
+                refuse("save_every", "saves checkpoints of agents: it needs save_agents on".into())
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// All work, `jobs` threads, no progress reports.
     pub fn new(out: impl Into<PathBuf>, jobs: usize) -> Self {
         Self {
@@ -99,6 +124,22 @@ fn beside_result(out: &Path, scenario: &str, algorithm: &str, repeat: usize, suf
 /// Write `bytes` to `path` atomically: a temporary file in the same folder, then a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunnerError> {
     use std::io::Write;
+    replace_atomically(path, "tmp", |tmp| {
+        let mut f = std::fs::OpenOptions::new().write(true).create_new(true).open(tmp)?;
+        f.write_all(bytes)
+    })
+}
+
+/// Replace `path` by what `fill` writes to a fresh temporary file beside it (named
+/// `<path>.<pid>.<n>.<suffix>`, so that no other writer, thread or process, uses it), synced,
+/// renamed over `path`, then the folder synced. On failure the temporary file is removed and
+/// `path` is untouched. `fill` must create the file; [`write_atomic`] does so with
+/// `create_new`, which refuses an existing file or a planted link rather than following it.
+pub(crate) fn replace_atomically(
+    path: &Path,
+    suffix: &str,
+    fill: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> Result<(), RunnerError> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static NEXT: AtomicU64 = AtomicU64::new(0);
     let io = |source| RunnerError::Io { path: path.to_path_buf(), source };
@@ -106,15 +147,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunnerError> {
     if let Some(dir) = dir {
         std::fs::create_dir_all(dir).map_err(io)?;
     }
-    // a name no other writer (thread or process) uses; `create_new` refuses an existing file
-    // or a planted link rather than following it
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".{}.{}.tmp", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed)));
+    tmp.push(format!(".{}.{}.{suffix}", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed)));
     let tmp = PathBuf::from(tmp);
-    let written = std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp).and_then(|mut f| {
-        f.write_all(bytes)?;
-        f.sync_all()
-    });
+    let written = fill(&tmp).and_then(|()| std::fs::File::open(&tmp)?.sync_all());
     let renamed = written.and_then(|()| std::fs::rename(&tmp, path));
     if let Err(e) = renamed {
         let _ = std::fs::remove_file(&tmp);
@@ -294,6 +330,7 @@ pub fn run_experiments(
     scenarios: &[Scenario],
     opts: &RunOptions,
 ) -> Result<Vec<(Vec<RepeatResult>, usize)>, RunnerError> {
+    opts.check()?;
     // every scenario writes to `<out>/<name>/`: two files of one name would share a folder
     for (i, s) in scenarios.iter().enumerate() {
         if let Some(other) = scenarios[..i].iter().find(|o| o.name == s.name) {
@@ -392,8 +429,11 @@ pub fn run_experiments(
         let started = std::time::Instant::now();
         let metrics = beside_result(&opts.out, name, algorithm, *repeat, "metrics.jsonl");
         let agents = beside_result(&opts.out, name, algorithm, *repeat, "agents");
-        let tensorboard =
-            opts.tensorboard.as_ref().map(|d| d.join(name).join(algorithm).join(format!("repeat_{repeat:03}")));
+        // a smoke run's scalars go to `<dir>/quick/`, so that it never replaces a full run's
+        let tensorboard = opts.tensorboard.as_ref().map(|d| {
+            let d = if scenario.quick { d.join(QUICK_TENSORBOARD) } else { d.clone() };
+            d.join(name).join(algorithm).join(format!("repeat_{repeat:03}"))
+        });
         let outputs = RepeatOutputs {
             metrics: Some(&metrics),
             tensorboard: tensorboard.as_deref(),
@@ -484,8 +524,16 @@ pub fn collect_results(scenario: &Scenario, dirs: &[PathBuf], out: &Path) -> Res
     let found = gather_results(scenario, dirs)?;
     // the repeats' metrics and saved agents go with them, read before anything is written
     let mut extra = Vec::new();
+    // per repeat copied from elsewhere: its result in `out` and the companions that go with it
+    let mut moved = Vec::new();
     for (r, _, source) in &found {
-        for companion in companions(source, r.repeat)? {
+        let list = companions(source, r.repeat)?;
+        let target = result_path(out, &scenario.name, &r.algorithm, r.repeat);
+        if target != *source {
+            let names: Vec<_> = list.iter().filter_map(|c| c.file_name().map(ToOwned::to_owned)).collect();
+            moved.push((target, r.repeat, names));
+        }
+        for companion in list {
             let bytes =
                 std::fs::read(&companion).map_err(|e| RunnerError::Io { path: companion.clone(), source: e })?;
             extra.push((r.algorithm.clone(), companion, bytes));
@@ -503,6 +551,15 @@ pub fn collect_results(scenario: &Scenario, dirs: &[PathBuf], out: &Path) -> Res
         let target = out.join(&scenario.name).join(algorithm).join(companion.file_name().unwrap_or_default());
         if target != companion && std::fs::read(&target).ok().as_deref() != Some(&bytes[..]) {
             write_atomic(&target, &bytes)?;
+        }
+    }
+    // a repeat's metrics and agents that `out` held from another run would sit beside the
+    // merged result as if they were its own
+    for (target, repeat, names) in moved {
+        for stale in companions(&target, repeat)? {
+            if stale.file_name().is_some_and(|n| !names.iter().any(|k| k == n)) {
+                std::fs::remove_file(&stale).map_err(|source| RunnerError::Io { path: stale.clone(), source })?;
+            }
         }
     }
     Ok(results)

@@ -229,9 +229,9 @@ pub(crate) fn write_chart(
     crate::write_atomic(&svg_path, svg.as_bytes())?;
     // the encoder picks the format from the extension, so the temporary file ends in .png
     let png_path = dir.join(format!("{stem}.png"));
-    let tmp = dir.join(format!("{stem}.tmp.png"));
-    draw(BitMapBackend::new(&tmp, (960, 540)).into_drawing_area(), spec, curves).map_err(|m| io(&png_path, m))?;
-    std::fs::rename(&tmp, &png_path).map_err(|source| RunnerError::Io { path: png_path.clone(), source })?;
+    crate::experiment::replace_atomically(&png_path, "tmp.png", |tmp| {
+        draw(BitMapBackend::new(tmp, (960, 540)).into_drawing_area(), spec, curves).map_err(std::io::Error::other)
+    })?;
     Ok([svg_path, png_path])
 }
 

@@ -7,7 +7,7 @@ use makrl_core::{
     Action, FeatureUsage, Independent, JointTransition, LearnerError, Lookahead, Mode, MultiAgentLearner, SeedTree,
     StepDiagnostics,
 };
-use makrl_mpe::{Env, ObsPart};
+use makrl_mpe::{Core, Env, ObsPart};
 use makrl_sr::{MakSr, MakSrParams};
 use makrl_td::{MakTd, MakTdParams};
 
@@ -141,6 +141,11 @@ pub struct AgentsFile {
     pub action_counts: Vec<usize>,
     /// The makrl version that wrote the file.
     pub makrl_version: String,
+    /// The environment core the agents acted in: the cores give the same action indices
+    /// opposite directions, so agents are refused on the other one. `None` in files written
+    /// before it was recorded (they are loaded unchecked).
+    #[serde(default)]
+    pub core: Option<Core>,
 }
 
 /// The snapshot kind of an agents file.
@@ -174,6 +179,7 @@ impl AgentsFile {
             obs_dims: env.obs_dims(),
             action_counts: (0..n).map(|i| env.action_count(i)).collect(),
             makrl_version: env!("CARGO_PKG_VERSION").to_string(),
+            core: Some(env.config().core),
         }
     }
 
@@ -201,6 +207,14 @@ impl AgentsFile {
                 meta.action_counts,
                 env.obs_dims(),
                 action_counts
+            )));
+        }
+        if let Some(core) = meta.core
+            && core != env.config().core
+        {
+            return Err(err(format!(
+                "the agents were trained on the {core:?} core (`environment.core`), this environment is {:?}: the same action indices move the other way",
+                env.config().core
             )));
         }
         if meta.family != learners.family() {

@@ -35,8 +35,8 @@ pub use episode::{
 };
 pub use evaluate::{AgentStats, AgentsEvaluation, agents_episode_states, evaluate_agents};
 pub use experiment::{
-    PaperValues, Progress, RunOptions, Shard, Summary, check_results, collect_results, paper_tables, run_experiment,
-    run_experiments, summarise, summary_markdown, work_list, write_atomic,
+    MAX_JOBS, PaperValues, Progress, QUICK_TENSORBOARD, RunOptions, Shard, Summary, check_results, collect_results,
+    paper_tables, run_experiment, run_experiments, summarise, summary_markdown, work_list, write_atomic,
 };
 pub use figures::{write_figures, write_learning_curves};
 pub use learners::{AgentsFile, Learners, build_learner};

@@ -191,6 +191,11 @@ fn two_shards_and_aggregate_equal_one_unsharded_run() {
     let (s1, s2) = (files(&root.join("shard1")), files(&root.join("shard2")));
     assert_eq!((s1.len(), s2.len()), (2 * 5, 2 * 4), "9 work items split round-robin, a result and metrics each");
     assert!(s1.iter().all(|f| !s2.iter().any(|g| g.0 == f.0)), "shards overlap");
+    // agents an earlier run left in the merge's folder do not belong to the merged repeats
+    let result = s1.iter().find(|f| f.0.extension().is_some_and(|e| e == "json")).unwrap().0.clone();
+    let stale = root.join("merged").join(result.with_extension("agents"));
+    std::fs::create_dir_all(stale.parent().unwrap()).unwrap();
+    std::fs::write(&stale, "agents of another run").unwrap();
     makrl(&[
         "aggregate",
         &p("shard1"),
@@ -204,6 +209,7 @@ fn two_shards_and_aggregate_equal_one_unsharded_run() {
         "--paper",
         &pp,
     ]);
+    assert!(!stale.exists(), "a stale companion of a merged repeat is removed");
     assert!(files(&root.join("whole")) == files(&root.join("merged")), "merged results differ");
     let (t1, t2) = (files(&root.join("whole_tables")), files(&root.join("merged_tables")));
     assert_eq!(t1.len(), 3 + 3 * 2, "tables.md, tables.csv, report.md and 3 figures as PNG + SVG");
@@ -288,6 +294,8 @@ fn render_gif_has_one_raster_frame_per_state() {
     }
     assert_eq!(k, states.len());
     assert!(makrl_runner::render_episode_gif(&s, "dqn", 1, 2, 8).unwrap_err().to_string().contains("--size"));
+    // 60000² pixels a frame would be 10.8 GB, every frame kept
+    assert!(makrl_runner::render_episode_gif(&s, "dqn", 1, 2, 60000).unwrap_err().to_string().contains("--size"));
     let dir = scratch("render-gif");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("tiny.toml"), TINY).unwrap();
@@ -298,6 +306,26 @@ fn render_gif_has_one_raster_frame_per_state() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let written = std::fs::read(dir.join("episode_1.gif")).unwrap();
+    // SVG frames into a folder that holds a longer episode's: its extra frames go, other files stay
+    std::fs::write(dir.join("frame_0999.svg"), "old").unwrap();
+    std::fs::write(dir.join("frame_notes.svg"), "mine").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_makrl"))
+        .args(["render", &dir.join("tiny.toml").to_string_lossy(), "--episode", "1", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let first = s.file.algorithms.keys().next().unwrap();
+    let (_, drawn) = makrl_runner::episode_states(&s, first, 0, 1).unwrap();
+    let frames = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter(|e| {
+            let n = e.as_ref().unwrap().file_name().into_string().unwrap();
+            n.starts_with("frame_") && n[6..].trim_end_matches(".svg").bytes().all(|b| b.is_ascii_digit())
+        })
+        .count();
+    assert_eq!(frames, drawn.len(), "one frame per state and none left over");
+    assert!(!dir.join("frame_0999.svg").exists() && dir.join("frame_notes.svg").exists());
     assert!(written.starts_with(b"GIF89a"));
 }
 

@@ -202,6 +202,11 @@ fn damaged_and_mismatched_files_are_typed_errors() {
     let tag = Env::new(scenario(&ALL.replace("variant = \"2v1\"", "variant = \"1v2\"")).file.environment).unwrap();
     let m = message(load(&bytes, &tag));
     assert!(m.contains("observation lengths"), "{m}");
+    // the same scenario on the other core: same shapes, but its action indices move the other way
+    let modern = Env::new(scenario(&ALL.replace("core = \"legacy\"\n", "")).file.environment).unwrap();
+    assert_eq!((modern.obs_dims(), modern.config().core), (env.obs_dims(), makrl_mpe::Core::Modern));
+    let m = message(load(&bytes, &modern));
+    assert!(m.contains("`environment.core`"), "{m}");
     // a missing file is an I/O error naming it
     let missing = dir.join("missing.agents");
     assert!(matches!(AgentsFile::load(&missing, &env), Err(RunnerError::Io { path, .. }) if path == missing));
@@ -406,5 +411,22 @@ fn a_real_run_saves_agents_logs_metrics_and_evaluates_them() {
     assert!(!full.join("tiny/dqn/repeat_000.agents").exists());
     assert!(!full.join("tiny/dqn/repeat_000.episode_00004.agents").exists());
     assert!(full.join("tiny/dqn/repeat_001.agents").exists(), "another repeat's agents stay");
+    // a smoke run with the same TensorBoard folder writes under its quick/ and leaves the full
+    // run's event files as they were
+    let full_events = files(&tb);
+    let quick = dir.join("quick");
+    makrl_ok(&[
+        "run".as_ref(),
+        toml.as_os_str(),
+        "--quick".as_ref(),
+        "--out".as_ref(),
+        &o(&quick),
+        "--tensorboard".as_ref(),
+        &o(&tb),
+    ]);
+    let after: Vec<_> =
+        files(&tb).into_iter().filter(|(p, _)| !p.starts_with(makrl_runner::QUICK_TENSORBOARD)).collect();
+    assert_eq!(after, full_events, "the full run's event files are untouched");
+    assert!(tb.join("quick/tiny/dqn/repeat_001").read_dir().unwrap().count() == 1, "the smoke run's events");
     let _ = std::fs::remove_dir_all(dir);
 }

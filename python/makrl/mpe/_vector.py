@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from typing import Any
 
 import numpy as np
@@ -70,11 +71,25 @@ class VectorEnv:
         for a in self.agents:
             x = np.asarray(actions[a])
             if self.continuous_actions:
-                x = np.clip(np.asarray(x, dtype=np.float32), 0.0, 1.0).reshape(self.num_envs, self._act_dims[a])
+                shape = (self.num_envs, self._act_dims[a])
+                # a transposed or flat array of the right size would hand actions to the wrong envs
+                if x.shape != shape:
+                    raise ValueError(f"{a}: expected actions of shape {shape}, got {x.shape}")
+                if not np.issubdtype(x.dtype, np.number) or np.issubdtype(x.dtype, np.complexfloating):
+                    raise ValueError(f"{a}: expected real actions, got dtype {x.dtype}")
+                x = np.asarray(x, dtype=np.float32)
+                if not np.isfinite(x).all():
+                    raise ValueError(f"{a}: actions must be finite")
+                if x.min(initial=0.0) < 0.0 or x.max(initial=0.0) > 1.0:
+                    warnings.warn(f"[makrl] {a}: actions outside Box(0, 1) are clipped (as mpe2 does)")
+                    x = np.clip(x, 0.0, 1.0)
                 buffers.append(np.ascontiguousarray(x, dtype="<f4").tobytes())
             else:
                 if x.shape != (self.num_envs,):
                     raise ValueError(f"{a}: expected actions of shape ({self.num_envs},), got {x.shape}")
+                # a float array would be truncated (2.7 → 2) and NaN cast to some integer
+                if not np.issubdtype(x.dtype, np.integer):
+                    raise ValueError(f"{a}: expected integer actions, got dtype {x.dtype}")
                 n = self.single_action_spaces[a].n
                 if x.min(initial=0) < 0 or x.max(initial=0) >= n:
                     raise ValueError(f"{a}: actions must be in 0..{n}")

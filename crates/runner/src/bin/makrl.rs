@@ -13,8 +13,8 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use makrl_runner::{
-    PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results, paper_report,
-    paper_tables, run_experiment, run_experiments, suite_page, summary_markdown, work_list, write_atomic,
+    MAX_JOBS, PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results,
+    paper_report, paper_tables, run_experiment, run_experiments, suite_page, summary_markdown, work_list, write_atomic,
     write_figures, write_learning_curves, write_suite_figures,
 };
 
@@ -52,7 +52,8 @@ struct RunArgs {
     #[arg(long, value_name = "K", requires = "save_agents")]
     save_every: Option<usize>,
     /// Write TensorBoard scalars of each computed repeat under
-    /// `<DIR>/<scenario>/<algorithm>/repeat_<r>/` (`tensorboard --logdir DIR`).
+    /// `<DIR>/<scenario>/<algorithm>/repeat_<r>/` (`tensorboard --logdir DIR`); a `--quick`
+    /// run's under `<DIR>/quick/`, never over a full run's.
     #[arg(long, value_name = "DIR")]
     tensorboard: Option<PathBuf>,
 }
@@ -447,6 +448,7 @@ fn execute(command: Command) -> Result<(), Failure> {
                 opts.jobs,
                 opts.out.display()
             ));
+            warn_unsaved_agents(&opts, results.len() - computed, &reporter);
         }
         Command::Tables { scenarios, run, tables } => run_files(&scenarios, &run, &tables, Pages::Paper, &reporter)?,
         Command::Suite { scenarios, run, tables } => run_files(&scenarios, &run, &tables, Pages::Suite, &reporter)?,
@@ -542,10 +544,49 @@ fn execute(command: Command) -> Result<(), Failure> {
             for (k, svg) in svgs.iter().enumerate() {
                 write_atomic(&out.join(format!("frame_{k:04}.svg")), svg.as_bytes())?;
             }
-            reporter.log(&format!("wrote {} SVG frames of episode {episode} to {}", svgs.len(), out.display()));
+            let stale = remove_frames_from(&out, svgs.len())?;
+            reporter.log(&format!(
+                "wrote {} SVG frames of episode {episode} to {}{}",
+                svgs.len(),
+                out.display(),
+                if stale > 0 {
+                    format!(" (and removed {stale} frames of a longer episode drawn there before)")
+                } else {
+                    String::new()
+                }
+            ));
         }
     }
     Ok(())
+}
+
+/// Say that `--save-agents` saved nothing for the `resumed` repeats: they were read from
+/// their results, not trained again.
+fn warn_unsaved_agents(opts: &RunOptions, resumed: usize, reporter: &Reporter) {
+    if opts.save_agents && resumed > 0 {
+        reporter.log(&format!(
+            "note: {resumed} repeats were resumed from their finished results, so --save-agents saved no agents for them (remove their repeat_*.json files to train and save them)"
+        ));
+    }
+}
+
+/// Remove the files `frame_<k>.svg` of `dir` with `k ≥ first`: the frames of a longer episode
+/// rendered there before, which would otherwise follow this episode's. Returns how many.
+fn remove_frames_from(dir: &Path, first: usize) -> Result<usize, Failure> {
+    let io = |source| RunnerError::Io { path: dir.to_path_buf(), source };
+    let mut removed = 0;
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let path = entry.map_err(io)?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let index = name.strip_prefix("frame_").and_then(|n| n.strip_suffix(".svg"));
+        if let Some(k) = index.filter(|k| k.bytes().all(|b| b.is_ascii_digit())).and_then(|k| k.parse::<usize>().ok())
+            && k >= first
+        {
+            std::fs::remove_file(&path).map_err(|source| RunnerError::Io { path: path.clone(), source })?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
 }
 
 /// `tables` and `suite`: run every file in one pool, then write the pages (not for a shard).
@@ -570,11 +611,14 @@ fn run_files(
         reporter.plan(s, opts.shard);
     }
     // one pool for every file, so the cores stay busy across environments
+    let mut resumed = 0;
     for (s, (results, computed)) in loaded.iter().zip(run_experiments(&loaded, &opts)?) {
         reporter.log(&format!("{}: {} repeats ({computed} computed)", s.name, results.len()));
+        resumed += results.len() - computed;
         envs.push((s.name.clone(), results));
     }
     reporter.finish();
+    warn_unsaved_agents(&opts, resumed, reporter);
     match opts.shard {
         Some(sh) => reporter.log(&format!(
             "shard {}/{} done in {}; merge all shards with `makrl aggregate`",
@@ -587,9 +631,6 @@ fn run_files(
     reporter.log(&format!("finished in {:.1} s with {} jobs", reporter.start.elapsed().as_secs_f64(), opts.jobs));
     Ok(())
 }
-
-/// Most worker threads a run starts.
-const MAX_JOBS: usize = 1024;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
