@@ -68,7 +68,10 @@ fn python_tests() -> Result<(), String> {
         .find(|p| p.extension().is_some_and(|x| x == "whl"))
         .ok_or_else(|| format!("maturin wrote no wheel into {}", wheels.display()))?;
     program(&python, &["-m", "pip", "install", "-q", "--force-reinstall", "--no-deps", &wheel.to_string_lossy()])?;
-    program(&python, &["-m", "pytest", "-q", "-p", "no:cacheprovider", &root.join("python/tests").to_string_lossy()])
+    // one pytest worker per core (pytest-xdist): the tests are independent, each in its own
+    // temporary folder
+    let tests = root.join("python/tests");
+    program(&python, &["-m", "pytest", "-q", "-p", "no:cacheprovider", "-n", "auto", &tests.to_string_lossy()])
 }
 
 /// Split `--build-profile NAME` (the cargo profile the `makrl` binary is built with; `release`
@@ -162,7 +165,7 @@ fn run(args: &[String]) -> Result<(), String> {
             cargo(&["test", "--workspace"])?;
             // criterion runs each benchmark once when cargo test starts it (no `--bench` argument);
             // the test profile reuses the tests' build instead of a second, release one
-            cargo(&["test", "--workspace", "--benches"])?;
+            cargo(&["test", "--workspace", "--bench", "*"])?;
             cargo(&["doc", "--workspace", "--no-deps"])
         }
         Some("-h" | "--help" | "help") | None => {
