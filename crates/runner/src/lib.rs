@@ -29,7 +29,7 @@ pub use algorithms::{
 };
 pub use config::{Protocol, Scenario, ScenarioFile};
 pub use episode::{
-    EpisodeRecord, EvalPoint, MetricsLine, RepeatOutputs, RepeatResult, check_gif_size, checkpoint_path,
+    EpisodeRecord, EvalPoint, MAX_GIF_SIZE, MetricsLine, RepeatOutputs, RepeatResult, check_gif_size, checkpoint_path,
     episode_states, frames_gif, frames_svg, render_episode, render_episode_gif, run_episode, run_repeat,
     run_repeat_observed, run_repeat_with_outputs,
 };

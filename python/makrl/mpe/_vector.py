@@ -22,6 +22,11 @@ class VectorEnv:
     its last observations reported in ``infos["final_observation"]`` (present in the steps where
     some episode ended) and the rows in ``infos["_final_observation"]``.
 
+    Actions: per agent an integer array ``(num_envs,)``, or with ``continuous_actions`` a real
+    array ``(num_envs, k)``; any other shape or dtype, NaN, or an index out of range raises
+    ``ValueError``, and continuous values outside ``Box(0, 1)`` are clipped with a warning (as
+    the Parallel env does). At most 2²⁰ environments and 1024 threads.
+
     ``threads`` defaults to all cores from 128 environments on (one thread below).
     Each thread keeps its own share of the environments. After a step the helper threads
     spin for ``keep_awake_us`` microseconds (default 1000) before they sleep, so a loop that
