@@ -11,8 +11,8 @@
 //!   run pytest on python/tests.
 //! * `ci`: the checks of `.ci/run` (fmt, clippy, tests, benches in test mode, rustdoc).
 //!
-//! The two run commands build `makrl` in the release profile; `--build-profile test` builds it
-//! with the tests' profile instead, which CI uses for the quick forms so that it compiles the
+//! The two run commands build `makrl` in the release profile; `--build-profile test` takes the
+//! binary of the tests' build instead, which CI uses for the quick forms so that it compiles the
 //! workspace once rather than twice.
 
 use std::path::{Path, PathBuf};
@@ -90,6 +90,20 @@ fn build_profile(args: &[String]) -> Result<(&str, Vec<&str>), String> {
     Ok((profile, rest))
 }
 
+/// Run `makrl` with `args`, built in `profile`. The `test` profile takes the binary of the
+/// tests' own build (`cargo test --workspace --no-run`, which the runner's tests need it in):
+/// a `cargo run -p makrl-runner` would resolve other features and compile much of it again.
+fn run_makrl(profile: &str, args: &[&str]) -> Result<(), String> {
+    if profile != "test" {
+        let mut a = vec!["run", "--profile", profile, "--quiet", "-p", "makrl-runner", "--bin", "makrl", "--"];
+        a.extend(args);
+        return cargo(&a);
+    }
+    cargo(&["test", "--workspace", "--no-run", "--quiet"])?;
+    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root().join("target"), PathBuf::from);
+    program(&target.join("debug").join(format!("makrl{}", std::env::consts::EXE_SUFFIX)), args)
+}
+
 fn cargo(args: &[&str]) -> Result<(), String> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     eprintln!("$ cargo {}", args.join(" "));
@@ -131,23 +145,21 @@ fn run(args: &[String]) -> Result<(), String> {
     match args.first().map(String::as_str) {
         Some("reproduce-tables") => {
             let (profile, rest) = build_profile(&args[1..])?;
-            let mut a =
-                vec!["run", "--profile", profile, "--quiet", "-p", "makrl-runner", "--bin", "makrl", "--", "tables"];
+            let mut a = vec!["tables"];
             a.extend(PAPER_CONFIGS);
             a.extend(rest);
-            cargo(&a)
+            run_makrl(profile, &a)
         }
         Some("benchmark-suite") => {
             let (profile, rest) = build_profile(&args[1..])?;
-            let mut a =
-                vec!["run", "--profile", profile, "--quiet", "-p", "makrl-runner", "--bin", "makrl", "--", "suite"];
+            let mut a = vec!["suite"];
             a.extend(SUITE_CONFIGS);
             // the suite's results live apart from the paper protocol's
             if !rest.contains(&"--out") && !rest.contains(&"--quick") {
                 a.extend(["--out", "results-suite"]);
             }
             a.extend(rest);
-            cargo(&a)
+            run_makrl(profile, &a)
         }
         Some("bench") => {
             let mut a = vec!["bench", "--workspace", "--"];
