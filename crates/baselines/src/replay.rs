@@ -203,13 +203,16 @@ impl Replay {
     /// transition) is refused: a large observation times a large capacity would otherwise ask
     /// the allocator for more than the machine has and abort the process.
     pub fn try_new(capacity: usize, obs_dim: usize, act_dim: usize) -> Result<Self, LearnerError> {
-        let row = 2 * obs_dim.min(MAX_REPLAY_VALUES) + act_dim.min(MAX_REPLAY_VALUES) + 1;
-        let values = capacity.checked_mul(row).filter(|v| *v <= MAX_REPLAY_VALUES).ok_or_else(|| {
+        let too_large = || {
             LearnerError::Unsupported(format!(
-                "a replay memory of {capacity} transitions of {row} values each is more than {MAX_REPLAY_VALUES} values ({} GiB of f32)",
+                "a replay memory of {capacity} transitions of 2 × {obs_dim} + {act_dim} + 1 values each is more than \
+                 {MAX_REPLAY_VALUES} values ({} GiB of f32)",
                 (MAX_REPLAY_VALUES * 4) >> 30
             ))
-        })?;
+        };
+        let row = obs_dim.checked_mul(2).and_then(|v| v.checked_add(act_dim)).and_then(|v| v.checked_add(1));
+        let values =
+            row.and_then(|row| capacity.checked_mul(row)).filter(|v| *v <= MAX_REPLAY_VALUES).ok_or_else(too_large)?;
         Ok(Self {
             obs_dim,
             act_dim,

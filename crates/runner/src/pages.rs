@@ -639,8 +639,9 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
         }
     }
     md.push_str(&per_task_comparisons(tasks, scenarios, &scores, &norm));
-    md.push_str(&sample_efficiency(tasks, &names, &norm));
-    md.push_str(&early_per_task(tasks, &names, &norm, EARLY_SHARE));
+    let curves = curve_scores(tasks, &norm);
+    md.push_str(&sample_efficiency(&curves, &names, &norm));
+    md.push_str(&early_per_task(tasks, &curves, &names, &norm, EARLY_SHARE));
     md.push_str(&warmups(scenarios, tasks));
     Ok(md)
 }
@@ -671,11 +672,10 @@ fn curve_scores(tasks: &[(String, Vec<RepeatResult>)], norm: &BTreeMap<String, N
 }
 
 fn sample_efficiency(
-    tasks: &[(String, Vec<RepeatResult>)],
+    (curves, fractions): &CurveScores,
     names: &[String],
     norm: &BTreeMap<String, Normaliser>,
 ) -> String {
-    let (curves, fractions) = curve_scores(tasks, norm);
     if curves.is_empty() {
         return String::new();
     }
@@ -710,11 +710,11 @@ const EARLY_SHARE: f64 = 0.2;
 /// normalised greedy return, IQM over the task's strata and runs with its 95 % interval.
 fn early_per_task(
     tasks: &[(String, Vec<RepeatResult>)],
+    (curves, fractions): &CurveScores,
     names: &[String],
     norm: &BTreeMap<String, Normaliser>,
     share: f64,
 ) -> String {
-    let (curves, fractions) = curve_scores(tasks, norm);
     let trained = fractions.iter().filter(|(_, at)| **at > 0.0);
     let Some((&point, &at)) = trained.min_by(|a, b| (a.1 - share).abs().total_cmp(&(b.1 - share).abs())) else {
         return String::new();

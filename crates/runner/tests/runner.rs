@@ -534,22 +534,25 @@ fn atomic_writes_use_private_temporaries() {
     let _ = std::fs::remove_file(&outside);
 }
 
-/// An absurd `--jobs` is refused before any work, with exit code 2 and the limit named.
+/// Absurd run options are refused before any work, with exit code 2 and the flag named:
+/// `--jobs` beyond the limit or 0, and `--save-every 0`.
 #[test]
-fn too_many_jobs_are_refused_up_front() {
+fn absurd_run_options_are_refused_up_front() {
     let out = scratch("jobs");
     let cfg = workspace().join("configs/simple_cooperation.toml");
-    let stderr = makrl_refuses(&[
-        "run".as_ref(),
-        "--quick".as_ref(),
-        "--jobs".as_ref(),
-        "100000".as_ref(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        cfg.as_os_str(),
-    ]);
-    assert!(stderr.contains("--jobs") && stderr.contains("1024"), "{stderr}");
-    assert!(!out.exists());
+    let cases: [(&[&str], &str, &str); 3] = [
+        (&["--jobs", "100000"], "--jobs", "1024"),
+        (&["--jobs", "0"], "--jobs", "between 1 and"),
+        (&["--save-agents", "--save-every", "0"], "--save-every", "at least 1"),
+    ];
+    for (flags, flag, says) in cases {
+        let mut args: Vec<&std::ffi::OsStr> = vec!["run".as_ref(), "--quick".as_ref()];
+        args.extend(flags.iter().map(std::ffi::OsStr::new));
+        args.extend([std::ffi::OsStr::new("--out"), out.as_os_str(), cfg.as_os_str()]);
+        let stderr = makrl_refuses(&args);
+        assert!(stderr.contains(flag) && stderr.contains(says), "{flags:?}: {stderr}");
+        assert!(!out.exists(), "{flags:?}");
+    }
 }
 
 /// A results folder held by a running makrl (its lock names a live pid) is refused at once

@@ -13,8 +13,8 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use makrl_runner::{
-    MAX_JOBS, PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results,
-    paper_report, paper_tables, run_experiment, run_experiments, suite_page, summary_markdown, work_list, write_atomic,
+    PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results, paper_report,
+    paper_tables, run_experiment, run_experiments, suite_page, summary_markdown, work_list, write_atomic,
     write_figures, write_learning_curves, write_suite_figures,
 };
 
@@ -304,23 +304,8 @@ fn load(path: &Path, quick: bool) -> Result<Scenario, Failure> {
 
 fn options<'a>(run: &RunArgs, progress: &'a Reporter) -> Result<RunOptions<'a>, Failure> {
     let jobs = run.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if jobs == 0 {
-        return Err(RunnerError::Argument { argument: "--jobs".into(), message: "must be at least 1".into() }.into());
-    }
-    if jobs > MAX_JOBS {
-        return Err(RunnerError::Argument {
-            argument: "--jobs".into(),
-            message: format!("{jobs} is more than {MAX_JOBS} worker threads (each repeat runs on one)"),
-        }
-        .into());
-    }
     let shard = run.shard.as_deref().map(Shard::parse).transpose()?;
-    if run.save_every == Some(0) {
-        return Err(
-            RunnerError::Argument { argument: "--save-every".into(), message: "must be at least 1".into() }.into()
-        );
-    }
-    Ok(RunOptions {
+    let opts = RunOptions {
         out: results_dir(run.out.as_ref(), run.quick),
         jobs,
         shard,
@@ -328,7 +313,15 @@ fn options<'a>(run: &RunArgs, progress: &'a Reporter) -> Result<RunOptions<'a>, 
         save_agents: run.save_agents,
         save_every: run.save_every,
         tensorboard: run.tensorboard.clone(),
-    })
+    };
+    // The library checks the options for every caller; here they are named as the flags.
+    opts.check().map_err(|e| match e {
+        RunnerError::Argument { argument, message } => {
+            RunnerError::Argument { argument: format!("--{}", argument.replace('_', "-")), message }
+        }
+        other => other,
+    })?;
+    Ok(opts)
 }
 
 /// Where results go: as given, else `results` (a smoke run: `target/quick/results`).
