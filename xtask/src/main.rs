@@ -9,7 +9,9 @@
 //! * `python-test`: build the `makrl` wheel (maturin, with the tests' profile settings) into a
 //!   venv under `target/venv-py` (created, with python/requirements-test.txt, if missing) and
 //!   run pytest on python/tests.
-//! * `ci`: the checks of `.ci/run` (fmt, clippy, tests, benches in test mode, rustdoc).
+//! * `ci`: fmt, clippy `-D warnings`, the test command (Rust and Python), the benches in test
+//!   mode and rustdoc with warnings denied: `.ci/run`'s checks, without its quick runs of the
+//!   two run commands.
 //!
 //! The two run commands build `makrl` in the release profile; `--build-profile test` takes the
 //! binary of the tests' build instead, which CI uses for the quick forms so that it compiles the
@@ -104,6 +106,18 @@ fn run_makrl(profile: &str, args: &[&str]) -> Result<(), String> {
     program(&target.join("debug").join(format!("makrl{}", std::env::consts::EXE_SUFFIX)), args)
 }
 
+/// `cargo doc --workspace --no-deps` with rustdoc's warnings denied, as `.ci/run` runs it.
+fn rustdoc_denying_warnings() -> Result<(), String> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    eprintln!("$ RUSTDOCFLAGS=\"-D warnings\" cargo doc --workspace --no-deps");
+    let status = Command::new(&cargo)
+        .args(["doc", "--workspace", "--no-deps"])
+        .env("RUSTDOCFLAGS", "-D warnings")
+        .status()
+        .map_err(|e| format!("could not start {cargo}: {e}"))?;
+    if status.success() { Ok(()) } else { Err(format!("`cargo doc` failed ({status})")) }
+}
+
 fn cargo(args: &[&str]) -> Result<(), String> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     eprintln!("$ cargo {}", args.join(" "));
@@ -138,7 +152,7 @@ fn usage() -> &'static str {
      bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
      test           cargo test --workspace, then python-test (the README's test command)\n  \
      python-test    build the makrl wheel into target/venv-py and run pytest on python/tests\n  \
-     ci             fmt --check, clippy -D warnings, tests, benches in test mode, rustdoc"
+     ci             fmt --check, clippy -D warnings, the test command, benches in test mode, rustdoc -D warnings"
 }
 
 fn run(args: &[String]) -> Result<(), String> {
@@ -175,10 +189,11 @@ fn run(args: &[String]) -> Result<(), String> {
             cargo(&["fmt", "--all", "--check"])?;
             cargo(&["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"])?;
             cargo(&["test", "--workspace"])?;
+            python_tests()?;
             // criterion runs each benchmark once when cargo test starts it (no `--bench` argument);
             // the test profile reuses the tests' build instead of a second, release one
             cargo(&["test", "--workspace", "--bench", "*"])?;
-            cargo(&["doc", "--workspace", "--no-deps"])
+            rustdoc_denying_warnings()
         }
         Some("-h" | "--help" | "help") | None => {
             println!("{}", usage());

@@ -4,8 +4,8 @@
 //! faer ([`mlp`]): for now **DQN** ([`Dqn`]), independent per agent, with the `paper-lineage`
 //! preset, and **DDPG** ([`Ddpg`]), independent per agent, over real action vectors with OU or
 //! Gaussian noise, and **MADDPG** ([`Maddpg`]) with centralised critics and tanh or
-//! Gumbel-softmax actors. Presets: `paper_lineage()` (the code the paper's baselines came
-//! from) and, for MADDPG, `openai_maddpg()` (the MADDPG paper's defaults).
+//! Gumbel-softmax actors. Presets, for all three: `paper_lineage()` (the code the paper's
+//! baselines came from) and `openai_maddpg()` (the MADDPG paper's defaults).
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 mod actor_critic;

@@ -300,6 +300,38 @@ impl InstrumentalSr {
     /// One update with instrument `z`, regressor `g`, target `phi` and noise `r`; zero entries
     /// of z and g are skipped. On error (sizes, non-finite input, r + gᵀPz ≤ 0) nothing changes.
     pub fn update(&mut self, z: &[f64], g: &[f64], phi: &[f64], r: f64) -> Result<IvSrUpdate, KalmanError> {
+        self.update_with(z, g, phi, r, None)
+    }
+
+    /// [`InstrumentalSr::update`], then w = M̂ᵀθ into `out` from the updated M̂ in the same pass
+    /// over it: bit for bit `update` followed by [`InstrumentalSr::transpose_times`]. On error
+    /// nothing changes, `out` included.
+    pub fn update_and_transpose_times(
+        &mut self,
+        z: &[f64],
+        g: &[f64],
+        phi: &[f64],
+        r: f64,
+        theta: &[f64],
+        out: &mut [f64],
+    ) -> Result<IvSrUpdate, KalmanError> {
+        let l = self.dim();
+        for (what, len) in [("weights θ", theta.len()), ("output w", out.len())] {
+            if len != l {
+                return Err(KalmanError::Dimension { what, expected: l, got: len });
+            }
+        }
+        self.update_with(z, g, phi, r, Some((theta, out)))
+    }
+
+    fn update_with(
+        &mut self,
+        z: &[f64],
+        g: &[f64],
+        phi: &[f64],
+        r: f64,
+        product: Option<(&[f64], &mut [f64])>,
+    ) -> Result<IvSrUpdate, KalmanError> {
         let l = self.dim();
         if phi.len() != l {
             return Err(KalmanError::Dimension { what: "feature φ", expected: l, got: phi.len() });
@@ -324,7 +356,10 @@ impl InstrumentalSr {
         for (k, p) in self.k.iter_mut().zip(&self.gain.pz) {
             *k = p * inv;
         }
-        crate::kernels::rank1_add(&mut self.m, &self.e, &self.k);
+        match product {
+            Some((theta, out)) => crate::kernels::rank1_add_dot_columns(&mut self.m, &self.e, &self.k, theta, out),
+            None => crate::kernels::rank1_add(&mut self.m, &self.e, &self.k),
+        }
         self.gain.commit(denominator);
         Ok(IvSrUpdate { innovation_sq_norm, denominator })
     }
@@ -484,6 +519,42 @@ pub(crate) mod tests {
             assert!((got - want).abs() < 1e-9 * (1.0 + want.abs()), "{got} vs {want}");
         }
         assert!(td.mean().iter().any(|x| x.abs() > 0.1), "a non-trivial solution");
+    }
+
+    /// The fused step, `update_and_transpose_times`, gives `update` then `transpose_times` bit
+    /// for bit (M̂, P and w) over a block-sparse stream with θ changing every step; a wrong θ
+    /// or output length is a typed error that changes nothing.
+    #[test]
+    fn the_fused_update_and_product_equal_the_two_calls_bit_for_bit() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(21);
+        let (n, block, p0, r, gamma) = (30, 6, 10.0, 2.0, 0.9);
+        let mut two = InstrumentalSr::isotropic(n, 0.0, p0);
+        let mut fused = two.clone();
+        let (mut w_two, mut w_fused) = (vec![0.0; n], vec![0.0; n]);
+        for _ in 0..100 {
+            let (z, g) = lstd_pair(&mut rng, n, block, gamma);
+            let theta: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let a = two.update(&z, &g, &z, r).unwrap();
+            two.transpose_times(&theta, &mut w_two);
+            let b = fused.update_and_transpose_times(&z, &g, &z, r, &theta, &mut w_fused).unwrap();
+            assert_eq!(a, b);
+            assert!(w_two.iter().zip(&w_fused).all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+        let bits = |m: &Mat<f64>| (0..n).flat_map(|j| m.col_as_slice(j).to_vec()).map(f64::to_bits).collect::<Vec<_>>();
+        assert_eq!(bits(two.mean()), bits(fused.mean()));
+        assert_eq!(bits(two.gain_matrix()), bits(fused.gain_matrix()));
+        assert!(w_two.iter().any(|x| x.abs() > 0.1), "a non-trivial product");
+        let (z, g) = lstd_pair(&mut rng, n, block, gamma);
+        let mut out = vec![7.0; n];
+        for (theta_len, out_len, what) in [(n - 1, n, "weights θ"), (n, n + 1, "output w")] {
+            let mut out = vec![7.0; out_len];
+            let e = fused.update_and_transpose_times(&z, &g, &z, r, &vec![1.0; theta_len], &mut out);
+            assert!(matches!(e, Err(KalmanError::Dimension { what: w, .. }) if w == what), "{e:?}");
+            assert!(out.iter().all(|&v| v == 7.0));
+        }
+        assert!(fused.update_and_transpose_times(&z, &g, &z, -r, &vec![1.0; n], &mut out).is_err());
+        assert!(out.iter().all(|&v| v == 7.0));
+        assert_eq!(bits(two.mean()), bits(fused.mean()));
     }
 
     #[test]

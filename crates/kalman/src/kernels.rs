@@ -140,6 +140,97 @@ pub fn dot_columns(a: &Mat<f64>, x: &[f64], out: &mut [f64]) {
     }
 }
 
+/// A += x yᵀ, then out_j = [`dot`]`(a.col(j), theta)` for every column j of the updated A: bit
+/// for bit [`rank1_add`] followed by [`dot_columns`], in one pass over A instead of two. Four
+/// columns go at once: each entry is updated, stored and multiplied into its column's four
+/// accumulators while it is in a register, so A is read once and written once. A column with
+/// y_j = 0 is left as it is (as [`rank1_add`] leaves it).
+pub fn rank1_add_dot_columns(a: &mut Mat<f64>, x: &[f64], y: &[f64], theta: &[f64], out: &mut [f64]) {
+    const COLS: usize = 4;
+    let (rows, n) = (a.nrows(), a.ncols());
+    debug_assert!(x.len() == rows && theta.len() == rows && y.len() == n && out.len() == n);
+    let (x, theta) = (&x[..rows], &theta[..rows]);
+    let mut columns =
+        a.col_iter_mut().map(|c| c.try_as_col_major_mut().expect("a Mat's columns are contiguous").as_slice_mut());
+    let mut j = 0;
+    while j + COLS <= n {
+        let mut block: [&mut [f64]; COLS] = std::array::from_fn(|_| columns.next().expect("n columns"));
+        let ys: [f64; COLS] = std::array::from_fn(|k| y[j + k]);
+        let dots = if ys.iter().all(|&v| v != 0.0) {
+            update_and_dot_four::<true>(&mut block, &ys, x, theta)
+        } else {
+            // some coefficients are zero (early on, while P is still block-sparse): their
+            // columns stay as they are, and the four products are taken after the updates
+            for (col, &yk) in block.iter_mut().zip(&ys) {
+                if yk != 0.0 {
+                    axpy(yk, x, col);
+                }
+            }
+            update_and_dot_four::<false>(&mut block, &ys, x, theta)
+        };
+        out[j..j + COLS].copy_from_slice(&dots);
+        j += COLS;
+    }
+    for (col, (&yj, o)) in columns.zip(y[j..].iter().zip(&mut out[j..])) {
+        if yj != 0.0 {
+            axpy(yj, x, col);
+        }
+        *o = dot(col, theta);
+    }
+}
+
+/// Rows that [`update_and_dot_four`] updates in each of its four columns before it takes their
+/// products: four tiles of 1 KiB stay in L1 between the two.
+const TILE: usize = 128;
+
+/// [`dot`]`(col_k, theta)` of four columns, their sixteen accumulators interleaved as in
+/// [`dot_columns`]; with `UPDATE`, each column first becomes col_k + y_k x (as [`axpy`]
+/// computes it), tile by tile, so that each tile is still in L1 when it is multiplied and A
+/// crosses the memory bus once. (The update and the product fused per entry, in registers,
+/// measured no faster.)
+#[inline(always)]
+fn update_and_dot_four<const UPDATE: bool>(
+    block: &mut [&mut [f64]; 4],
+    ys: &[f64; 4],
+    x: &[f64],
+    theta: &[f64],
+) -> [f64; 4] {
+    let rows = theta.len();
+    let chunks = rows / 4;
+    let mut acc = [[0.0f64; 4]; 4];
+    let mut start = 0;
+    while start < 4 * chunks {
+        let end = (start + TILE).min(4 * chunks);
+        if UPDATE {
+            for (col, &yk) in block.iter_mut().zip(ys) {
+                axpy(yk, &x[start..end], &mut col[start..end]);
+            }
+        }
+        for c in start / 4..end / 4 {
+            let ts = &theta[4 * c..4 * c + 4];
+            for (acc_k, col) in acc.iter_mut().zip(block.iter()) {
+                let vs = &col[4 * c..4 * c + 4];
+                for m in 0..4 {
+                    acc_k[m] += vs[m] * ts[m];
+                }
+            }
+        }
+        start = end;
+    }
+    std::array::from_fn(|k| {
+        let col = &mut block[k];
+        let mut tail = 0.0;
+        for i in 4 * chunks..rows {
+            if UPDATE {
+                col[i] += ys[k] * x[i];
+            }
+            tail += col[i] * theta[i];
+        }
+        let a = &acc[k];
+        (a[0] + a[1]) + (a[2] + a[3]) + tail
+    })
+}
+
 /// A -= alpha u uᵀ (exactly symmetric in floating point if A is).
 #[inline]
 pub fn sym_rank1_sub(a: &mut Mat<f64>, alpha: f64, u: &[f64]) {
@@ -269,6 +360,25 @@ mod tests {
                     dot(a.col_as_slice(j), &x).to_bits(),
                     "dot_columns: {rows} × {cols}, column {j}"
                 );
+            }
+        }
+        // the fused update-and-product against the two passes, with zero coefficients among y
+        for (rows, cols) in [(37, 29), (485, 485), (3, 5), (4, 4), (9, 13)] {
+            let a = Mat::from_fn(rows, cols, |_, _| entry(&mut rng));
+            let x: Vec<f64> = (0..rows).map(|_| entry(&mut rng)).collect();
+            let y: Vec<f64> = (0..cols).map(|_| entry(&mut rng)).collect();
+            let theta: Vec<f64> = (0..rows).map(|_| entry(&mut rng)).collect();
+            let (mut want_a, mut got_a) = (a.clone(), a);
+            rank1_add(&mut want_a, &x, &y);
+            let mut want = vec![f64::NAN; cols];
+            dot_columns(&want_a, &theta, &mut want);
+            let mut got = vec![f64::NAN; cols];
+            rank1_add_dot_columns(&mut got_a, &x, &y, &theta, &mut got);
+            for j in 0..cols {
+                assert_eq!(got[j].to_bits(), want[j].to_bits(), "fused product: {rows} × {cols}, column {j}");
+                for (g, w) in got_a.col_as_slice(j).iter().zip(want_a.col_as_slice(j)) {
+                    assert_eq!(g.to_bits(), w.to_bits(), "fused update: {rows} × {cols}, column {j}");
+                }
             }
         }
         // an empty row set gives the empty sum, −0.0, as the iterator does

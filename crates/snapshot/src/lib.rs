@@ -1,6 +1,6 @@
 //! Versioned, checksummed snapshots of learner state.
 //!
-//! A snapshot file is three parts, in this order:
+//! A snapshot file is four parts, in this order:
 //!
 //! 1. the line `makrl-snapshot 1` (the magic word and the container version, [`FORMAT_VERSION`]);
 //! 2. one line of JSON, the [`Header`]: what the body holds (`kind`), the version of that

@@ -462,10 +462,22 @@ impl MakSr {
     /// Alg. 2 l.13 (Eq. 11, Kronecker, SSpace): one SR filter step on φ = M g + n with φ(s,a)
     /// in `q.phi` and g in `q.g` (φ(s,a) is also the instrument of the instrumental estimator).
     /// Returns ‖φ − M⁻g‖², or `None` for an instrumental step skipped (and counted in `diag`)
-    /// for a non-positive denominator r + gᵀPz.
-    fn update_successor_matrix(&mut self, diag: &mut StepDiagnostics) -> Result<Option<f64>, LearnerError> {
-        let (p, phi, g) = (&self.params, &self.q.phi, &self.q.g);
-        match &mut self.q.sr {
+    /// for a non-positive denominator r + gᵀPz. An instrumental step also writes w = M̂ᵀθ̂ (the
+    /// updated M̂ and θ̂) in the same pass over M̂ and sets `w_current`; any other step clears it.
+    fn update_successor_matrix(
+        &mut self,
+        diag: &mut StepDiagnostics,
+        w_current: &mut bool,
+    ) -> Result<Option<f64>, LearnerError> {
+        let SuccessorQ { phi, g, theta, w, sr, .. } = &mut self.q;
+        let p = &self.params;
+        *w_current = false;
+        let mut fused = |f: &mut InstrumentalSr, r: f64, w_current: &mut bool| {
+            let step = f.update_and_transpose_times(phi, g, phi, r, theta.mean(), w);
+            *w_current = step.is_ok();
+            counted_skip(step, diag)
+        };
+        match sr {
             SrFilter::Structured(f) => {
                 f.predict(p.sr_transition, &ProcessNoise::Isotropic(p.q_m)).map_err(num)?;
                 match &mut self.sr_bank {
@@ -482,12 +494,12 @@ impl MakSr {
             }
             SrFilter::Instrumental(f, r) => {
                 f.predict(p.sr_transition, p.q_m).map_err(num)?;
-                counted_skip(f.update(phi, g, phi, *r), diag)
+                fused(f, *r, w_current)
             }
             SrFilter::Posterior(f, r, forgetting, _) => {
                 f.predict(p.sr_transition, 0.0).map_err(num)?;
                 f.forget(*forgetting).map_err(num)?;
-                counted_skip(f.update(phi, g, phi, *r), diag)
+                fused(f, *r, w_current)
             }
         }
     }
@@ -510,7 +522,7 @@ impl MakSr {
     /// Alg. 2 l.13 with its target (item 8): the greedy a* now, or the next action taken —
     /// then the previous step's update runs now that its next action a is known, and this
     /// step's waits (at an episode's end it bootstraps with a*, or is cut). Returns the last
-    /// update's ‖φ − M⁻g‖², if one ran.
+    /// update's ‖φ − M⁻g‖², if one ran, and whether it left w = M̂ᵀθ̂ current.
     fn sr_step(
         &mut self,
         s: &[f64],
@@ -518,7 +530,8 @@ impl MakSr {
         cut: bool,
         episode_end: bool,
         diag: &mut StepDiagnostics,
-    ) -> Result<Option<f64>, LearnerError> {
+    ) -> Result<(Option<f64>, bool), LearnerError> {
+        let mut w_current = false;
         let mut sr_err = None;
         if self.params.sr_target == SrTarget::NextActionTaken {
             if let Some((s_prev, a_prev)) = self.pending.take() {
@@ -528,15 +541,16 @@ impl MakSr {
                 q.previous.set_next_block(q.pair.current(), a);
                 q.previous.write_current(&mut q.phi);
                 q.previous.write_difference(q.gamma, &mut q.g);
-                sr_err = self.update_successor_matrix(diag)?;
+                sr_err = self.update_successor_matrix(diag, &mut w_current)?;
             }
             if !(episode_end || cut) {
                 self.pending = Some((s.to_vec(), a));
-                return Ok(sr_err);
+                return Ok((sr_err, w_current));
             }
         }
         self.q.write_greedy_target(cut);
-        self.update_successor_matrix(diag)
+        let sr_err = self.update_successor_matrix(diag, &mut w_current)?;
+        Ok((sr_err, w_current))
     }
 
     /// Alg. 2 l.14: RGD on the reward loss Eq. 30, (φ(s,a)ᵀθ − r)², at the updated θ̂ (the
@@ -580,8 +594,10 @@ impl AgentLearner for MakSr {
         // l.12: the reward weights
         self.update_reward_weights(r).map_err(agent)?;
         // l.13: the successor matrix, then w = Mᵀθ
-        let sr_err = self.sr_step(s, a, cut, t.episode_end, diag).map_err(agent)?;
-        self.q.refresh_w();
+        let (sr_err, w_current) = self.sr_step(s, a, cut, t.episode_end, diag).map_err(agent)?;
+        if !w_current {
+            self.q.refresh_w();
+        }
         let td_error = r + if cut { 0.0 } else { self.params.gamma * q_greedy } - q_sa;
         self.update_w_meat(td_error).map_err(agent)?;
         // l.14: RGD on the RBFs

@@ -13,9 +13,10 @@
 //! * Q(s,a) = θᵀ M φ(s,a) (Eq. Q_estimation);
 //! * a restricted-gradient step on the RBFs on the reward loss Eq. 30 (Alg. 2 l.14).
 //!
-//! Presets [`MakSrParams::faithful`], [`MakSrParams::principled`] (the instrumental estimator)
-//! and [`MakSrParams::principled_kalman`] (the Kalman SR filter with UCB), overridable through
-//! [`MakSrBuilder`].
+//! Presets [`MakSrParams::faithful`], [`MakSrParams::principled`] (the posterior of w = Mᵀθ at
+//! the TD fixed point, posterior sampling), [`MakSrParams::principled_lstd`] (the instrumental
+//! point estimate with ε-greedy) and [`MakSrParams::principled_kalman`] (the Kalman SR filter
+//! with UCB), overridable through [`MakSrBuilder`].
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 mod algorithm;

@@ -12,9 +12,11 @@
 //! * the training action comes from the rule of [`makrl_core::ActionRule`]; the test action is
 //!   greedy (Alg. 1 testing phase).
 //!
-//! Two complete presets, [`MakTdParams::faithful`] (every paper-faithful choice of
-//! ambiguities.md) and [`MakTdParams::principled`], each overridable field by field through
-//! [`MakTdBuilder`]. `docs/algorithms.md` maps every equation to the code.
+//! Four complete presets, each overridable field by field through [`MakTdBuilder`]:
+//! [`MakTdParams::faithful`] (every paper-faithful choice of ambiguities.md),
+//! [`MakTdParams::principled`] (the posterior at the TD fixed point, posterior sampling),
+//! [`MakTdParams::principled_lstd`] (its point estimate, recursive LSTD, with ε-greedy) and
+//! [`MakTdParams::principled_kalman`] (the paper's Kalman filter with the principled choices). `docs/algorithms.md` maps every equation to the code.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 mod algorithm;
