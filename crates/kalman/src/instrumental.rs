@@ -545,13 +545,13 @@ pub(crate) mod tests {
         assert_eq!(bits(two.gain_matrix()), bits(fused.gain_matrix()));
         assert!(w_two.iter().any(|x| x.abs() > 0.1), "a non-trivial product");
         let (z, g) = lstd_pair(&mut rng, n, block, gamma);
-        let mut out = vec![7.0; n];
         for (theta_len, out_len, what) in [(n - 1, n, "weights θ"), (n, n + 1, "output w")] {
-            let mut out = vec![7.0; out_len];
-            let e = fused.update_and_transpose_times(&z, &g, &z, r, &vec![1.0; theta_len], &mut out);
+            let mut wrong = vec![7.0; out_len];
+            let e = fused.update_and_transpose_times(&z, &g, &z, r, &vec![1.0; theta_len], &mut wrong);
             assert!(matches!(e, Err(KalmanError::Dimension { what: w, .. }) if w == what), "{e:?}");
-            assert!(out.iter().all(|&v| v == 7.0));
+            assert!(wrong.iter().all(|&v| v == 7.0));
         }
+        let mut out = vec![7.0; n];
         assert!(fused.update_and_transpose_times(&z, &g, &z, -r, &vec![1.0; n], &mut out).is_err());
         assert!(out.iter().all(|&v| v == 7.0));
         assert_eq!(bits(two.mean()), bits(fused.mean()));

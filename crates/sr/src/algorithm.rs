@@ -462,27 +462,24 @@ impl MakSr {
     /// Alg. 2 l.13 (Eq. 11, Kronecker, SSpace): one SR filter step on φ = M g + n with φ(s,a)
     /// in `q.phi` and g in `q.g` (φ(s,a) is also the instrument of the instrumental estimator).
     /// Returns ‖φ − M⁻g‖², or `None` for an instrumental step skipped (and counted in `diag`)
-    /// for a non-positive denominator r + gᵀPz. An instrumental step also writes w = M̂ᵀθ̂ (the
-    /// updated M̂ and θ̂) in the same pass over M̂ and sets `w_current`; any other step clears it.
-    fn update_successor_matrix(
-        &mut self,
-        diag: &mut StepDiagnostics,
-        w_current: &mut bool,
-    ) -> Result<Option<f64>, LearnerError> {
+    /// for a non-positive denominator r + gᵀPz, and whether w = M̂ᵀθ̂ is current: an
+    /// instrumental step that is taken also writes w (the updated M̂ and θ̂) in the same pass
+    /// over M̂.
+    fn update_successor_matrix(&mut self, diag: &mut StepDiagnostics) -> Result<(Option<f64>, bool), LearnerError> {
         let SuccessorQ { phi, g, theta, w, sr, .. } = &mut self.q;
         let p = &self.params;
-        *w_current = false;
-        let mut fused = |f: &mut InstrumentalSr, r: f64, w_current: &mut bool| {
+        let mut fused = |f: &mut InstrumentalSr, r: f64| {
             let step = f.update_and_transpose_times(phi, g, phi, r, theta.mean(), w);
-            *w_current = step.is_ok();
-            counted_skip(step, diag)
+            let w_current = step.is_ok();
+            Ok((counted_skip(step, diag)?, w_current))
         };
+        let kalman = |sr_err: f64| Ok((Some(sr_err), false));
         match sr {
             SrFilter::Structured(f) => {
                 f.predict(p.sr_transition, &ProcessNoise::Isotropic(p.q_m)).map_err(num)?;
                 match &mut self.sr_bank {
-                    Some(bank) => Ok(Some(bank.update(f, g, phi).map_err(num)?.innovation_sq_norm)),
-                    None => Ok(Some(f.update(g, phi, p.r_m, p.covariance_form).map_err(num)?.innovation_sq_norm)),
+                    Some(bank) => kalman(bank.update(f, g, phi).map_err(num)?.innovation_sq_norm),
+                    None => kalman(f.update(g, phi, p.r_m, p.covariance_form).map_err(num)?.innovation_sq_norm),
                 }
             }
             SrFilter::Dense(f) => {
@@ -490,16 +487,16 @@ impl MakSr {
                 let q = Mat::from_fn(l, l, |i, j| if i == j { p.q_m } else { 0.0 });
                 f.predict(p.sr_transition, &q).map_err(num)?;
                 let up = f.update(g, phi, p.r_m, p.covariance_form).map_err(num)?;
-                Ok(Some(up.innovation.iter().map(|x| x * x).sum()))
+                kalman(up.innovation.iter().map(|x| x * x).sum())
             }
             SrFilter::Instrumental(f, r) => {
                 f.predict(p.sr_transition, p.q_m).map_err(num)?;
-                fused(f, *r, w_current)
+                fused(f, *r)
             }
             SrFilter::Posterior(f, r, forgetting, _) => {
                 f.predict(p.sr_transition, 0.0).map_err(num)?;
                 f.forget(*forgetting).map_err(num)?;
-                fused(f, *r, w_current)
+                fused(f, *r)
             }
         }
     }
@@ -531,8 +528,7 @@ impl MakSr {
         episode_end: bool,
         diag: &mut StepDiagnostics,
     ) -> Result<(Option<f64>, bool), LearnerError> {
-        let mut w_current = false;
-        let mut sr_err = None;
+        let mut last = (None, false);
         if self.params.sr_target == SrTarget::NextActionTaken {
             if let Some((s_prev, a_prev)) = self.pending.take() {
                 // g = φ(s⁻, a⁻) − γ φ(s, a), φ(s, a) from this step's block
@@ -541,16 +537,15 @@ impl MakSr {
                 q.previous.set_next_block(q.pair.current(), a);
                 q.previous.write_current(&mut q.phi);
                 q.previous.write_difference(q.gamma, &mut q.g);
-                sr_err = self.update_successor_matrix(diag, &mut w_current)?;
+                last = self.update_successor_matrix(diag)?;
             }
             if !(episode_end || cut) {
                 self.pending = Some((s.to_vec(), a));
-                return Ok((sr_err, w_current));
+                return Ok(last);
             }
         }
         self.q.write_greedy_target(cut);
-        let sr_err = self.update_successor_matrix(diag, &mut w_current)?;
-        Ok((sr_err, w_current))
+        self.update_successor_matrix(diag)
     }
 
     /// Alg. 2 l.14: RGD on the reward loss Eq. 30, (φ(s,a)ᵀθ − r)², at the updated θ̂ (the
