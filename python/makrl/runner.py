@@ -65,13 +65,12 @@ def run(scenario: str | os.PathLike[str], out: str | os.PathLike[str] | None = N
         out = "target/quick/results" if quick else "results"
     if jobs is None:
         jobs = os.cpu_count() or 1
-    text, computed, summary = _native.run(
+    text, computed, summary, unsaved_note = _native.run(
         os.fspath(scenario), os.fspath(out), int(jobs), bool(quick), bool(save_agents),
         None if save_every is None else int(save_every), None if tensorboard is None else os.fspath(tensorboard))
     results = json.loads(text)
-    if save_agents and computed < len(results):
-        warnings.warn(f"[makrl] {len(results) - computed} repeats were resumed from their finished results, so "
-                      "save_agents saved no agents for them (remove their repeat_*.json files to train and save them)")
+    if unsaved_note is not None:
+        warnings.warn(f"[makrl] {unsaved_note}")
     return RunResults(results, computed, summary, os.fspath(out))
 
 

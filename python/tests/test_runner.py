@@ -25,7 +25,7 @@ def test_run_returns_the_results_it_writes_and_resumes(tmp_path):
     again = makrl.run(SIMPLE, out=tmp_path / "a", jobs=1, quick=True)
     assert again.computed == 0 and again.results == first.results
     # asking for agents of resumed repeats says that none were saved
-    with pytest.warns(UserWarning, match="saved no agents"):
+    with pytest.warns(UserWarning, match=rf"{len(first.results)} repeats were resumed .*, so no agents were saved for them"):
         makrl.run(SIMPLE, out=tmp_path / "a", jobs=1, quick=True, save_agents=True)
     other = makrl.run(SIMPLE, out=tmp_path / "b", jobs=1, quick=True)
     assert other.results == first.results

@@ -44,8 +44,12 @@ impl IvGain {
                 self.p.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= a2);
             }
         }
-        for i in 0..self.dim() {
-            self.p[(i, i)] += q;
+        // q = 0 leaves P as it is (as in `ProcessNoise::add_to`), without a strided pass over its
+        // diagonal
+        if q != 0.0 {
+            for i in 0..self.dim() {
+                self.p[(i, i)] += q;
+            }
         }
         Ok(())
     }

@@ -630,7 +630,7 @@ fn load_scenario(path: &std::path::Path, quick: bool) -> PyResult<makrl_runner::
 
 /// Run every algorithm and repeat of a scenario file (finished repeats are resumed), with the
 /// GIL released; returns (the results as JSON, how many repeats were computed, the summary
-/// table in markdown).
+/// table in markdown, the note for resumed repeats whose agents were not saved, if any).
 #[pyfunction]
 #[pyo3(signature = (scenario, out, jobs, quick=false, save_agents=false, save_every=None, tensorboard=None))]
 #[allow(clippy::too_many_arguments)]
@@ -643,7 +643,7 @@ fn run(
     save_agents: bool,
     save_every: Option<usize>,
     tensorboard: Option<std::path::PathBuf>,
-) -> PyResult<(String, usize, String)> {
+) -> PyResult<(String, usize, String, Option<String>)> {
     let mut opts = makrl_runner::RunOptions::new(out, jobs);
     opts.save_agents = save_agents;
     opts.save_every = save_every;
@@ -652,7 +652,8 @@ fn run(
     let s = load_scenario(&scenario, quick)?;
     let (results, computed) = py.detach(|| makrl_runner::run_experiment(&s, &opts)).map_err(runner_error)?;
     let json = serde_json::to_string(&results).map_err(value_error)?;
-    Ok((json, computed, makrl_runner::summary_markdown(&s.name, &results)))
+    let note = opts.unsaved_agents_note(results.len() - computed);
+    Ok((json, computed, makrl_runner::summary_markdown(&s.name, &results), note))
 }
 
 /// Greedy episodes of saved runner agents on a scenario file's environment (`makrl evaluate`),

@@ -792,12 +792,17 @@ impl RbfBank {
     }
 }
 
+/// Mahalanobis norms beyond which exp(−q/2) is 0 in f64: e^−746 ≈ 1.1e−324 is below half the
+/// smallest subnormal (4.9e−324), so it rounds to 0. Returning 0 there is what `exp` returns,
+/// without the library's slow underflow path.
+const UNDERFLOW_NORM: f64 = 1492.0;
+
 /// exp(−q/2), with the limit 0 when the Mahalanobis norm q overflowed (a centre or a width driven
 /// to extreme values by the paper's inflated RGD step: the triangular solve then yields inf or
 /// NaN, whose true value is a huge q).
 #[inline]
 fn far_limit(q: f64) -> f64 {
-    if q.is_finite() { (-0.5 * q).exp() } else { 0.0 }
+    if q <= UNDERFLOW_NORM { (-0.5 * q).exp() } else { 0.0 }
 }
 
 /// Whether a Cholesky diagonal (or the standard deviations) keeps Σ's condition number below
@@ -847,6 +852,20 @@ mod tests {
 
     /// The rank-one downdates of the factor give the covariance Σ − step·Σ c_k v_k v_kᵀ computed
     /// densely (≤ 1e-12 relative), and a refused step leaves the factor bit for bit unchanged.
+    #[test]
+    fn the_underflow_shortcut_returns_what_exp_returns() {
+        // on both sides of the cut-off, and where exp's result becomes subnormal and then 0
+        for k in 0..=40_000 {
+            let q = 1410.0 + k as f64 * 0.0025;
+            assert_eq!(far_limit(q).to_bits(), (-0.5 * q).exp().to_bits(), "q = {q}");
+        }
+        assert!((-0.5 * UNDERFLOW_NORM).exp() == 0.0);
+        assert!((-0.5 * 1490.0f64).exp() > 0.0, "the cut-off is not far past the last subnormal");
+        for q in [f64::INFINITY, f64::NAN, 1e300] {
+            assert_eq!(far_limit(q), 0.0);
+        }
+    }
+
     #[test]
     fn downdated_factor_matches_the_dense_update() {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);

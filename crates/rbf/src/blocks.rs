@@ -123,7 +123,9 @@ impl TdBlocks {
 }
 
 /// Every action's block at one observation, kept until the features change.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+///
+/// The default cache is empty; [`fill`](Self::fill) sizes it for the features it is given.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BlockCache {
     obs: Vec<f64>,
     blocks: Vec<f64>,
@@ -144,11 +146,27 @@ impl BlockCache {
 
     /// Evaluate every action's block at `s` (a shared bank once).
     pub fn fill(&mut self, features: &Features, s: &[f64]) -> Result<(), RbfError> {
+        self.valid = false;
+        // no-ops once sized: a cache made by `new` or filled before never reallocates
+        self.block_len = features.block_len();
+        self.blocks.resize(features.len(), 0.0);
+        self.obs.resize(features.obs_dim(), 0.0);
         let (blocks, bl) = (&mut self.blocks, self.block_len);
         features.for_each_block(s, |a, block| blocks[a * bl..(a + 1) * bl].copy_from_slice(block))?;
         self.obs.copy_from_slice(s);
         self.valid = true;
         Ok(())
+    }
+
+    /// Make the cache hold `s`: [`fill`](Self::fill) unless it already does. A decision that
+    /// scores every action at one observation evaluates the features there once this way.
+    pub fn hold(&mut self, features: &Features, s: &[f64]) -> Result<(), RbfError> {
+        if self.holds(s) { Ok(()) } else { self.fill(features, s) }
+    }
+
+    /// Whether the cache holds the blocks of observation `s`.
+    pub fn holds(&self, s: &[f64]) -> bool {
+        self.valid && self.obs == s
     }
 
     /// Forget the blocks (call whenever the features change).
@@ -158,7 +176,7 @@ impl BlockCache {
 
     /// The block of action `a` if the cache holds observation `s`.
     pub fn block(&self, s: &[f64], a: usize) -> Option<&[f64]> {
-        (self.valid && self.obs == s).then(|| &self.blocks[a * self.block_len..(a + 1) * self.block_len])
+        self.holds(s).then(|| &self.blocks[a * self.block_len..(a + 1) * self.block_len])
     }
 
     /// The blocks of every action in order, with their actions (after [`fill`](Self::fill)).
@@ -234,5 +252,43 @@ mod tests {
         assert!(cache.block(&[0.5, 0.6], 2).is_none());
         cache.invalidate();
         assert!(cache.block(&s, 2).is_none());
+    }
+
+    #[test]
+    fn holding_an_observation_fills_once_and_refills_when_stale() {
+        let f = features();
+        let (s, t) = ([0.5, 0.5], [-0.2, 0.9]);
+        // an empty default cache sizes itself on its first fill
+        let mut cache = BlockCache::default();
+        cache.hold(&f, &s).unwrap();
+        let mut made = BlockCache::new(&f);
+        made.fill(&f, &s).unwrap();
+        assert_eq!(cache, made);
+        // holding s again keeps its blocks even if the features have changed meanwhile:
+        // the owner must invalidate the cache when it changes them
+        let mut moved = f.clone();
+        moved.banks_mut()[0] = features_with_width(3.0).banks()[0].clone();
+        cache.hold(&moved, &s).unwrap();
+        assert_eq!(cache, made);
+        cache.invalidate();
+        cache.hold(&moved, &s).unwrap();
+        let mut direct = vec![0.0; moved.block_len()];
+        moved.block_into(&s, 1, &mut direct).unwrap();
+        assert_eq!(cache.block(&s, 1).unwrap(), &direct[..]);
+        assert_ne!(cache.block(&s, 1).unwrap(), made.block(&s, 1).unwrap());
+        // another observation is evaluated afresh
+        cache.hold(&moved, &t).unwrap();
+        assert!(!cache.holds(&s) && cache.holds(&t));
+        moved.block_into(&t, 1, &mut direct).unwrap();
+        assert_eq!(cache.block(&t, 1).unwrap(), &direct[..]);
+        // a non-finite observation is refused and leaves nothing held
+        assert!(cache.hold(&moved, &[f64::NAN, 0.0]).is_err());
+        assert!(!cache.holds(&t));
+    }
+
+    fn features_with_width(width: f64) -> Features {
+        RbfConfig { n_rbf: 4, width: crate::WidthInit::Fixed(width), ..RbfConfig::default() }
+            .build(3, 2, &mut rand_pcg::Pcg64::seed_from_u64(5))
+            .unwrap()
     }
 }

@@ -3,7 +3,7 @@
 //! counting the living ones tells whether a feature map has degenerated to its bias terms
 //! (e.g. centres carried far outside the observed range by large gradient steps).
 
-use crate::{Features, RbfError};
+use crate::{BlockCache, Features, RbfError};
 
 /// The alive flags of every RBF of a feature map (bank-major: bank b's unit n is at
 /// `b · N_b + n`), accumulated over the states passed to [`AliveTracker::visit`] since the last
@@ -26,24 +26,50 @@ impl AliveTracker {
     }
 
     /// Record a training step's visited states: `s`, and `s_next` too when the episode ends
-    /// there (no later step will visit it).
+    /// there (no later step will visit it). The blocks of `s` come from `cache` when it holds
+    /// them (the decision at `s` evaluated them with the same features).
     pub fn visit_step(
         &mut self,
         features: &Features,
+        cache: Option<&BlockCache>,
         s: &[f64],
         s_next: &[f64],
         episode_end: bool,
     ) -> Result<(), RbfError> {
-        self.visit(features, s)?;
+        self.visit(features, cache, s)?;
         if episode_end {
-            self.visit(features, s_next)?;
+            self.visit(features, None, s_next)?;
         }
         Ok(())
     }
 
-    /// Record the visited state `s`: every bank is evaluated there (a shared bank once).
+    /// Record the visited state `s`: its blocks from `cache` when it holds them (evaluated
+    /// with these features), else every bank is evaluated there (a shared bank once).
     /// Allocation-free for N_b < 256.
-    pub fn visit(&mut self, features: &Features, s: &[f64]) -> Result<(), RbfError> {
+    pub fn visit(&mut self, features: &Features, cache: Option<&BlockCache>, s: &[f64]) -> Result<(), RbfError> {
+        if let Some(held) = cache.filter(|c| c.holds(s)) {
+            return self.visit_blocks(features, held.blocks());
+        }
+        self.check(features)?;
+        let (threshold, nb, alive) = (self.threshold, features.n_rbf(), &mut self.alive);
+        features.for_each_block(s, |a, block| mark(alive, features.bank_of(a), nb, threshold, block))
+    }
+
+    /// Record a visited state from its blocks `[1, φ(s)…]`, one per action.
+    fn visit_blocks<'a>(
+        &mut self,
+        features: &Features,
+        blocks: impl Iterator<Item = (usize, &'a [f64])>,
+    ) -> Result<(), RbfError> {
+        self.check(features)?;
+        let (threshold, nb) = (self.threshold, features.n_rbf());
+        for (a, block) in blocks {
+            mark(&mut self.alive, features.bank_of(a), nb, threshold, block);
+        }
+        Ok(())
+    }
+
+    fn check(&self, features: &Features) -> Result<(), RbfError> {
         let nb = features.n_rbf();
         if self.alive.len() != features.banks().len() * nb {
             return Err(RbfError::Shape {
@@ -55,19 +81,19 @@ impl AliveTracker {
                 ),
             });
         }
-        let threshold = self.threshold;
-        let alive = &mut self.alive;
-        features.for_each_block(s, |a, block| {
-            let bank = features.bank_of(a);
-            for (flag, phi) in alive[bank * nb..(bank + 1) * nb].iter_mut().zip(&block[1..]) {
-                *flag |= *phi > threshold;
-            }
-        })
+        Ok(())
     }
 
     /// (alive, total) units since the last reset.
     pub fn usage(&self) -> (usize, usize) {
         (self.alive.iter().filter(|a| **a).count(), self.alive.len())
+    }
+}
+
+/// Flag bank `bank`'s units whose value in `block` (`[1, φ…]`) exceeds `threshold`.
+fn mark(alive: &mut [bool], bank: usize, nb: usize, threshold: f64, block: &[f64]) {
+    for (flag, phi) in alive[bank * nb..(bank + 1) * nb].iter_mut().zip(&block[1..]) {
+        *flag |= *phi > threshold;
     }
 }
 
@@ -89,17 +115,17 @@ mod tests {
         let mut t = AliveTracker::new(&f, 1e-12);
         assert_eq!(t.usage(), (0, 3));
         // at s = 0: φ = (1, e^{−12.5} ≈ 3.7e−6, e^{−800} = 0)
-        t.visit(&f, &[0.0]).unwrap();
+        t.visit(&f, None, &[0.0]).unwrap();
         assert_eq!(t.usage(), (2, 3));
         // exp(−½·7.4²) ≈ 1.3e−12 > 1e−12 for the unit at 5 seen from 12.4, the unit at −40 still dead
-        t.visit(&f, &[12.4]).unwrap();
+        t.visit(&f, None, &[12.4]).unwrap();
         assert_eq!(t.usage(), (2, 3));
-        t.visit(&f, &[-39.0]).unwrap();
+        t.visit(&f, None, &[-39.0]).unwrap();
         assert_eq!(t.usage(), (3, 3));
         t.reset();
         assert_eq!(t.usage(), (0, 3));
         // far from every centre: exp(−½·100²) underflows for all three
-        t.visit(&f, &[100.0]).unwrap();
+        t.visit(&f, None, &[100.0]).unwrap();
         assert_eq!(t.usage(), (0, 3));
     }
 
@@ -108,9 +134,34 @@ mod tests {
         let mut f = features(Sharing::PerAction, 2);
         f.banks_mut()[1].set_centre(0, &[1000.0]).unwrap();
         let mut t = AliveTracker::new(&f, 1e-12);
-        t.visit(&f, &[0.0]).unwrap();
+        t.visit(&f, None, &[0.0]).unwrap();
         // bank 0: units at 0 and 5 alive; bank 1: only the unit at 5
         assert_eq!(t.usage(), (3, 6));
-        assert!(t.visit(&features(Sharing::Shared, 2), &[0.0]).is_err());
+        assert!(t.visit(&features(Sharing::Shared, 2), None, &[0.0]).is_err());
+    }
+
+    #[test]
+    fn a_step_visited_through_a_cache_counts_what_an_evaluation_counts() {
+        for sharing in [Sharing::Shared, Sharing::PerAction] {
+            let mut f = features(sharing, 2);
+            if sharing == Sharing::PerAction {
+                f.banks_mut()[1].set_centre(0, &[1000.0]).unwrap();
+            }
+            let (s, s_next) = ([0.0], [-39.0]);
+            let mut cache = BlockCache::new(&f);
+            cache.fill(&f, &s).unwrap();
+            for episode_end in [false, true] {
+                let (mut cached, mut direct) = (AliveTracker::new(&f, 1e-12), AliveTracker::new(&f, 1e-12));
+                cached.visit_step(&f, Some(&cache), &s, &s_next, episode_end).unwrap();
+                direct.visit_step(&f, None, &s, &s_next, episode_end).unwrap();
+                assert_eq!(cached, direct, "{sharing:?}, episode end {episode_end}");
+                // a cache of another observation is not used for s
+                let (mut elsewhere, mut fresh) = (AliveTracker::new(&f, 1e-12), AliveTracker::new(&f, 1e-12));
+                elsewhere.visit_step(&f, Some(&cache), &[100.0], &s_next, episode_end).unwrap();
+                fresh.visit_step(&f, None, &[100.0], &s_next, episode_end).unwrap();
+                assert_eq!(elsewhere, fresh);
+                assert_ne!(elsewhere, direct);
+            }
+        }
     }
 }

@@ -510,7 +510,7 @@ pub fn episode_states(
     let p = &scenario.file.protocol;
     if repeat >= p.repeats {
         return Err(crate::RunnerError::Argument {
-            argument: "--repeat".into(),
+            argument: "repeat".into(),
             message: format!(
                 "{repeat} is past the last repeat (the protocol runs {} repeats, 0 to {})",
                 p.repeats,
@@ -521,7 +521,7 @@ pub fn episode_states(
     let total = p.train_episodes + p.test_episodes;
     if episode >= total {
         return Err(crate::RunnerError::Argument {
-            argument: "--episode".into(),
+            argument: "episode".into(),
             message: format!(
                 "{episode} is past the last episode ({} training + {} test)",
                 p.train_episodes, p.test_episodes
@@ -581,11 +581,12 @@ pub fn render_episode_gif(
 /// Largest GIF side, in pixels (a frame is kept in memory for every state of the episode).
 pub const MAX_GIF_SIZE: u16 = 2048;
 
-/// Refuse a GIF side below 16 or above [`MAX_GIF_SIZE`] pixels (an `--size` argument error).
+/// Refuse a GIF side below 16 or above [`MAX_GIF_SIZE`] pixels (an argument error naming
+/// `size`).
 pub fn check_gif_size(size: u16) -> Result<(), crate::RunnerError> {
     if !(16..=MAX_GIF_SIZE).contains(&size) {
         return Err(crate::RunnerError::Argument {
-            argument: "--size".into(),
+            argument: "size".into(),
             message: format!("{size} pixels: between 16 and {MAX_GIF_SIZE}"),
         });
     }
@@ -616,7 +617,7 @@ pub fn frames_gif(env: &Env, frames: &[WorldState], size: u16) -> Result<Vec<u8>
         })
         .collect();
     makrl_mpe::render::encode_gif(&rgb, size, size, 10)
-        .map_err(|message| crate::RunnerError::Argument { argument: "--gif".into(), message })
+        .map_err(|message| crate::RunnerError::Argument { argument: "gif".into(), message })
 }
 
 /// The repeat's loop; with `record = Some(k)` it stops after episode k and returns its states.

@@ -82,7 +82,7 @@ pub fn evaluate_agents(
 ) -> Result<AgentsEvaluation, RunnerError> {
     if episodes == 0 || episodes > crate::config::MAX_EPISODES {
         return Err(RunnerError::Argument {
-            argument: "--episodes".into(),
+            argument: "episodes".into(),
             message: format!("{episodes}: between 1 and {}", crate::config::MAX_EPISODES),
         });
     }

@@ -22,7 +22,7 @@ pub struct Shard {
 impl Shard {
     /// Parse `i/n` with 1 ≤ i ≤ n.
     pub fn parse(text: &str) -> Result<Self, RunnerError> {
-        let bad = |message: String| RunnerError::Argument { argument: "--shard".into(), message };
+        let bad = |message: String| RunnerError::Argument { argument: "shard".into(), message };
         let (i, n) = text.split_once('/').ok_or_else(|| bad(format!("`{text}` is not of the form i/n (e.g. 1/4)")))?;
         let parse = |v: &str, what: &str| {
             v.trim().parse::<usize>().map_err(|_| bad(format!("{what} `{v}` in `{text}` is not a whole number")))
@@ -109,6 +109,18 @@ impl RunOptions<'_> {
             save_every: None,
             tensorboard: None,
         }
+    }
+
+    /// What to tell the user when a run that saves agents resumed `resumed` repeats from their
+    /// finished results: those were read, not trained again, so no agents were saved for them.
+    /// `None` when there is nothing to say.
+    pub fn unsaved_agents_note(&self, resumed: usize) -> Option<String> {
+        (self.save_agents && resumed > 0).then(|| {
+            format!(
+                "{resumed} repeats were resumed from their finished results, so no agents were saved for them \
+                 (remove their repeat_*.json files to train and save them)"
+            )
+        })
     }
 }
 
@@ -202,7 +214,7 @@ impl RunLock {
                     let holder = std::fs::read_to_string(&path).ok().and_then(|t| t.trim().parse::<u32>().ok());
                     if let Some(pid) = holder.filter(|pid| process_alive(*pid)) {
                         return Err(RunnerError::Argument {
-                            argument: "--out".into(),
+                            argument: "out".into(),
                             message: format!(
                                 "{} is being written by another makrl run (pid {pid}, lock {}); wait for it, or give this run another --out",
                                 out.display(),
@@ -364,7 +376,7 @@ pub fn run_experiments(
         let path = result_path(&opts.out, &scenarios[*si].name, algorithm, *repeat);
         if scenarios[*si].quick && holds_full_result(&path) {
             return Err(RunnerError::Argument {
-                argument: "--out".into(),
+                argument: "out".into(),
                 message: format!(
                     "{} holds a full run's result; a --quick smoke run never writes over one (give it another --out)",
                     path.display()

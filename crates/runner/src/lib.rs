@@ -58,10 +58,11 @@ pub enum RunnerError {
         /// What is wrong, with a hint.
         message: String,
     },
-    /// A command-line argument is invalid.
+    /// An argument is invalid.
     #[error("argument `{argument}`: {message}")]
     Argument {
-        /// The argument.
+        /// The argument, named as the caller's field or parameter (`save_every`, `episodes`); the
+        /// `makrl` CLI shows it as its flag (`--save-every`).
         argument: String,
         /// What is wrong, with a hint.
         message: String,

@@ -267,7 +267,7 @@ fn render_writes_one_frame_per_state_of_the_recorded_episode() {
         assert!(frames[0].starts_with("<svg") && frames[steps].contains(&format!("step {steps}")));
     }
     let err = makrl_runner::render_episode(&s, "dqn", 1, 5).unwrap_err().to_string();
-    assert!(err.contains("--episode") && err.contains("past the last episode"), "{err}");
+    assert!(err.contains("`episode`") && err.contains("past the last episode"), "{err}");
     let err = makrl_runner::render_episode(&s, "nope", 0, 0).unwrap_err().to_string();
     assert!(err.contains("no such algorithm"), "{err}");
 }
@@ -293,9 +293,10 @@ fn render_gif_has_one_raster_frame_per_state() {
         k += 1;
     }
     assert_eq!(k, states.len());
-    assert!(makrl_runner::render_episode_gif(&s, "dqn", 1, 2, 8).unwrap_err().to_string().contains("--size"));
+    // the library names the parameter; the CLI names its flag
+    assert!(makrl_runner::render_episode_gif(&s, "dqn", 1, 2, 8).unwrap_err().to_string().contains("`size`"));
     // 60000² pixels a frame would be 10.8 GB, every frame kept
-    assert!(makrl_runner::render_episode_gif(&s, "dqn", 1, 2, 60000).unwrap_err().to_string().contains("--size"));
+    assert!(makrl_runner::render_episode_gif(&s, "dqn", 1, 2, 60000).unwrap_err().to_string().contains("`size`"));
     let dir = scratch("render-gif");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("tiny.toml"), TINY).unwrap();
@@ -306,6 +307,14 @@ fn render_gif_has_one_raster_frame_per_state() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let written = std::fs::read(dir.join("episode_1.gif")).unwrap();
+    let tiny = Command::new(env!("CARGO_BIN_EXE_makrl"))
+        .args(["render", &dir.join("tiny.toml").to_string_lossy(), "--episode", "1", "--gif", "--size", "8", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&tiny.stderr);
+    assert_eq!(tiny.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("argument `--size`: 8 pixels"), "{stderr}");
     // SVG frames into a folder that holds a longer episode's: its extra frames go, other files stay
     std::fs::write(dir.join("frame_0999.svg"), "old").unwrap();
     std::fs::write(dir.join("frame_notes.svg"), "mine").unwrap();
@@ -553,6 +562,20 @@ fn absurd_run_options_are_refused_up_front() {
         assert!(stderr.contains(flag) && stderr.contains(says), "{flags:?}: {stderr}");
         assert!(!out.exists(), "{flags:?}");
     }
+}
+
+/// The library names bad run options by their fields (as the Python keywords are), and says
+/// when resumed repeats had no agents saved; the CLI shows the fields as flags (above).
+#[test]
+fn run_options_name_their_fields_and_note_unsaved_agents() {
+    let opts = RunOptions { save_every: Some(0), save_agents: true, ..RunOptions::new("unused", 1) };
+    let err = opts.check().unwrap_err().to_string();
+    assert!(err.contains("argument `save_every`: must be at least 1"), "{err}");
+    let saving = RunOptions { save_agents: true, ..RunOptions::new("unused", 1) };
+    let note = saving.unsaved_agents_note(3).unwrap();
+    assert!(note.starts_with("3 repeats were resumed") && note.contains("no agents were saved"), "{note}");
+    assert_eq!(saving.unsaved_agents_note(0), None);
+    assert_eq!(RunOptions::new("unused", 1).unsaved_agents_note(3), None);
 }
 
 /// A results folder held by a running makrl (its lock names a live pid) is refused at once

@@ -10,6 +10,18 @@ use makrl_core::SeedTree;
 use makrl_sr::{MakSr, MakSrParams};
 
 fn step(c: &mut Criterion) {
+    // the faithful preset (9 random full-covariance RBFs, the paper's RGD step, L = 50) with
+    // the paper's action rule, as the paper protocol's `mak-sr` rows run it
+    learner_bench::bench_step(
+        c,
+        "mak_sr_faithful_step_L50_M8_d12",
+        "MAK-SR (faithful)",
+        &learner_bench::ALL_RULES[2..],
+        |rule| {
+            let params = MakSrParams::faithful().action_rule(rule);
+            MakSr::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
     // the paper's size: the Kalman SR filter (with its r_M bank) on 9 random RBFs
     learner_bench::bench_step(c, "mak_sr_step_L50_M8_d12", "MAK-SR", &learner_bench::ALL_RULES, |rule| {
         let kalman = MakSrParams::principled_kalman();

@@ -12,7 +12,7 @@ use makrl_core::{
 use makrl_kalman::faer::Mat;
 use makrl_kalman::{DenseSrReference, Gaussian, InstrumentalSr, KalmanError, MatrixNormal, ProcessNoise, SandwichMeat};
 use makrl_mmae::{Implementation, NoiseEstimate, ScalarBank, SrMergedBank};
-use makrl_rbf::{AliveTracker, Features, GradTerm, TdBlocks, rgd_step};
+use makrl_rbf::{AliveTracker, BlockCache, Features, GradTerm, TdBlocks, rgd_step};
 
 use crate::{M0, MakSrParams, SrError, SrEstimator, SrTarget};
 
@@ -103,6 +103,11 @@ pub struct SuccessorQ {
     w: Vec<f64>,
     gamma: f64,
     terminal: Terminal,
+    /// φ(s, ·) at the state of the last decision that scored every action, reused by the
+    /// update at that state; not saved with the agent (an empty cache only costs one
+    /// evaluation), stale once the RBFs change
+    #[serde(skip)]
+    decision: BlockCache,
     /// the two non-zero blocks of g = φ(s, a) − γφ(s', a*)
     pair: TdBlocks,
     /// the same for the SARSA target of the previous step (item 8 F)
@@ -163,7 +168,7 @@ impl SuccessorQ {
     /// Alg. 2 l.11: φ(s, a) dense in `self.phi` and as the current block, and the greedy next
     /// action a* = argmax_a' wᵀφ(s', a') with its block; returns (a*, Q(s', a*)).
     fn load_transition(&mut self, s: &[f64], a: usize, s_next: &[f64]) -> Result<(usize, f64), LearnerError> {
-        self.pair.set_current(&self.features, None, s, a).map_err(num)?;
+        self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
         self.pair.write_current(&mut self.phi);
         self.pair.set_greedy_next(&self.features, s_next, &self.w).map_err(num)
     }
@@ -181,8 +186,10 @@ impl SuccessorQ {
 }
 
 impl ValueModel for SuccessorQ {
+    /// argmax_a wᵀφ(s, a) through the decision cache (the update at s reuses its blocks).
     fn greedy(&mut self, s: &[f64]) -> Result<usize, LearnerError> {
-        Ok(self.greedy_value(s)?.0)
+        self.decision.hold(&self.features, s).map_err(num)?;
+        Ok(self.decision.greedy(&self.w))
     }
 
     fn q_values(&mut self, s: &[f64], q: &mut [f64]) -> Result<(), LearnerError> {
@@ -191,7 +198,8 @@ impl ValueModel for SuccessorQ {
 
     /// ‖g_a‖² (Alg. 2 l.9 with the lookahead of item 1 F; g, not h: item 4).
     fn td_feature_sq_norm(&mut self, s: &[f64], a: usize, next: &[f64], cut: bool) -> Result<f64, LearnerError> {
-        self.pair.set_current(&self.features, None, s, a).map_err(num)?;
+        self.decision.hold(&self.features, s).map_err(num)?;
+        self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
         if cut {
             return Ok(self.pair.current().iter().map(|v| v * v).sum());
         }
@@ -216,7 +224,8 @@ impl ValueModel for SuccessorQ {
     fn information_gain(&mut self, s: &[f64], a: usize, next: Option<(&[f64], bool)>) -> Result<f64, LearnerError> {
         match next {
             Some((next, cut)) => {
-                self.pair.set_current(&self.features, None, s, a).map_err(num)?;
+                self.decision.hold(&self.features, s).map_err(num)?;
+                self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
                 self.pair.set_greedy_next(&self.features, next, &self.w).map_err(num)?;
                 self.write_greedy_target(cut);
             }
@@ -255,7 +264,8 @@ impl ValueModel for SuccessorQ {
 
     /// argmax_a w̃ᵀφ(s, a).
     fn greedy_under_episode_draw(&mut self, s: &[f64]) -> Result<usize, LearnerError> {
-        Ok(self.features.greedy(s, &self.draw_w).map_err(num)?.0)
+        self.decision.hold(&self.features, s).map_err(num)?;
+        Ok(self.decision.greedy(&self.draw_w))
     }
 }
 
@@ -363,6 +373,7 @@ impl MakSr {
             makrl_core::ActionRule::Thompson | makrl_core::ActionRule::PosteriorSampling { .. }
         );
         let mut q = SuccessorQ {
+            decision: BlockCache::new(&features),
             pair: TdBlocks::new(&features),
             previous: TdBlocks::new(&features),
             phi: vec![0.0; l],
@@ -549,24 +560,28 @@ impl MakSr {
     }
 
     /// Alg. 2 l.14: RGD on the reward loss Eq. 30, (φ(s,a)ᵀθ − r)², at the updated θ̂ (the
-    /// block in hand is current: the features have not changed since it was evaluated).
+    /// block in hand is current: the features have not changed since it was evaluated); the
+    /// decision cache is stale afterwards.
     fn rgd_step(&mut self, s: &[f64], a: usize, r: f64) {
         let q = &mut self.q;
         let theta = q.theta.mean();
         let e = q.pair.current_value(theta) - r;
         let terms = [GradTerm { x: s, action: a, coef: e }];
         rgd_step(&mut q.features, &terms, theta, e + r, e, &self.params.rgd);
+        q.decision.invalidate();
     }
 }
 
 impl AgentLearner for MakSr {
     fn act(&mut self, observation: &[f64], mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError> {
-        if mode == Mode::Test {
-            // diagnostics: test episodes do not learn, so the visit is recorded here
-            self.alive.visit(&self.q.features, observation).map_err(num)?;
-        }
         // Alg. 2 l.9 in training; the greedy test policy argmax θᵀMφ (item 5)
-        self.explorer.act(&mut self.q, observation, mode, ctx, self.train_steps)
+        let action = self.explorer.act(&mut self.q, observation, mode, ctx, self.train_steps)?;
+        if mode == Mode::Test {
+            // diagnostics: test episodes do not learn, so the visit is recorded here (from the
+            // blocks the greedy decision evaluated)
+            self.alive.visit(&self.q.features, Some(&self.q.decision), observation).map_err(num)?;
+        }
+        Ok(action)
     }
 
     fn begin_episode(&mut self, mode: Mode) {
@@ -579,7 +594,10 @@ impl AgentLearner for MakSr {
         let (s, s_next, r) = (t.observation, t.next_observation, t.reward);
         let a = discrete_action(t, self.n_actions, "MAK-SR")?;
         let agent = |e: LearnerError| e.for_agent(t.agent);
-        self.alive.visit_step(&self.q.features, s, s_next, t.episode_end).map_err(num).map_err(agent)?;
+        self.alive
+            .visit_step(&self.q.features, Some(&self.q.decision), s, s_next, t.episode_end)
+            .map_err(num)
+            .map_err(agent)?;
         let cut = t.terminal && self.params.terminal == Terminal::Cut;
         // l.11: φ(s, a), and the greedy next action a* with Q(s', a*)
         let (_, q_greedy) = self.q.load_transition(s, a, s_next).map_err(agent)?;
@@ -628,6 +646,6 @@ impl AgentLearner for MakSr {
             SrFilter::Posterior(f, _, _, meat) => f.memory_bytes() + meat.memory_bytes(),
         };
         let draws = self.q.draw.len() + self.q.draw_w.len() + self.q.normals.len();
-        self.q.features.memory_bytes() + (l * l + l) * 8 + sr + (7 * l + draws) * 8
+        self.q.features.memory_bytes() + self.q.decision.memory_bytes() + (l * l + l) * 8 + sr + (7 * l + draws) * 8
     }
 }

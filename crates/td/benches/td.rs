@@ -9,6 +9,18 @@ use makrl_core::SeedTree;
 use makrl_td::{Estimator, MakTd, MakTdParams};
 
 fn step(c: &mut Criterion) {
+    // the faithful preset (9 random full-covariance RBFs, the paper's RGD step, L = 50) with
+    // the paper's action rule, as the paper protocol's `mak-td` rows run it
+    learner_bench::bench_step(
+        c,
+        "mak_td_faithful_step_L50_M8_d12",
+        "MAK-TD (faithful)",
+        &learner_bench::ALL_RULES[2..],
+        |rule| {
+            let params = MakTdParams::faithful().action_rule(rule);
+            MakTd::new(params.check().expect("params"), 5, 12, SeedTree::new(1)).expect("learner")
+        },
+    );
     // the paper's size: the Kalman estimator on 9 random RBFs (the previous principled preset)
     learner_bench::bench_step(c, "mak_td_step_L50_M8_d12", "MAK-TD", &learner_bench::ALL_RULES, |rule| {
         let params = MakTdParams::principled_kalman().action_rule(rule);

@@ -181,7 +181,7 @@ impl QFunction {
 impl ValueModel for QFunction {
     /// argmax_a φ(s, a)ᵀθ̂ through the decision cache (the update at s reuses its blocks).
     fn greedy(&mut self, s: &[f64]) -> Result<usize, LearnerError> {
-        self.decision.fill(&self.features, s).map_err(num)?;
+        self.decision.hold(&self.features, s).map_err(num)?;
         Ok(self.decision.greedy(self.theta.mean()))
     }
 
@@ -191,7 +191,8 @@ impl ValueModel for QFunction {
 
     /// ‖h_a‖² (Eq. 40 with the lookahead of item 1 F) from h's two blocks (algorithms.md §6).
     fn td_feature_sq_norm(&mut self, s: &[f64], a: usize, next: &[f64], cut: bool) -> Result<f64, LearnerError> {
-        self.pair.set_current(&self.features, None, s, a).map_err(num)?;
+        self.decision.hold(&self.features, s).map_err(num)?;
+        self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
         if cut {
             return Ok(self.pair.current().iter().map(|v| v * v).sum());
         }
@@ -205,7 +206,7 @@ impl ValueModel for QFunction {
 
     /// Q̂ and σ²_Q = φᵀΣφ, each from φ(s, a)'s block (Σ = P_θ for the Kalman estimator).
     fn q_values_and_variances(&mut self, s: &[f64], q: &mut [f64], variance: &mut [f64]) -> Result<(), LearnerError> {
-        self.decision.fill(&self.features, s).map_err(num)?;
+        self.decision.hold(&self.features, s).map_err(num)?;
         for (a, block) in self.decision.blocks() {
             let off = a * block.len();
             q[a] = block.iter().zip(&self.theta.mean()[off..off + block.len()]).map(|(x, t)| x * t).sum();
@@ -216,7 +217,8 @@ impl ValueModel for QFunction {
 
     /// h_aᵀP_θh_a (item 2 P), h_a = φ(s, a) − γφ(s'_a, a*) or φ(s, a) without a lookahead.
     fn information_gain(&mut self, s: &[f64], a: usize, next: Option<(&[f64], bool)>) -> Result<f64, LearnerError> {
-        self.pair.set_current(&self.features, None, s, a).map_err(num)?;
+        self.decision.hold(&self.features, s).map_err(num)?;
+        self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
         match next {
             Some((next, cut)) => {
                 self.pair.set_greedy_next(&self.features, next, self.theta.mean()).map_err(num)?;
@@ -241,7 +243,8 @@ impl ValueModel for QFunction {
 
     /// argmax_a φ(s, a)ᵀθ̃.
     fn greedy_under_episode_draw(&mut self, s: &[f64]) -> Result<usize, LearnerError> {
-        Ok(self.features.greedy(s, &self.draw).map_err(num)?.0)
+        self.decision.hold(&self.features, s).map_err(num)?;
+        Ok(self.decision.greedy(&self.draw))
     }
 }
 
@@ -417,12 +420,14 @@ impl MakTd {
 
 impl AgentLearner for MakTd {
     fn act(&mut self, observation: &[f64], mode: Mode, ctx: ActContext<'_>) -> Result<Action, LearnerError> {
-        if mode == Mode::Test {
-            // diagnostics: test episodes do not learn, so the visit is recorded here
-            self.alive.visit(&self.q.features, observation).map_err(num)?;
-        }
         // Alg. 1 l.7 in training; the testing phase's a = argmax_a φ(s,a)ᵀθ
-        self.explorer.act(&mut self.q, observation, mode, ctx, self.train_steps)
+        let action = self.explorer.act(&mut self.q, observation, mode, ctx, self.train_steps)?;
+        if mode == Mode::Test {
+            // diagnostics: test episodes do not learn, so the visit is recorded here (from the
+            // blocks the greedy decision evaluated)
+            self.alive.visit(&self.q.features, Some(&self.q.decision), observation).map_err(num)?;
+        }
+        Ok(action)
     }
 
     fn begin_episode(&mut self, mode: Mode) {
@@ -434,7 +439,10 @@ impl AgentLearner for MakTd {
         let (s, s_next, r) = (t.observation, t.next_observation, t.reward);
         let a = discrete_action(t, self.n_actions, "MAK-TD")?;
         let agent = |e: LearnerError| e.for_agent(t.agent);
-        self.alive.visit_step(&self.q.features, s, s_next, t.episode_end).map_err(num).map_err(agent)?;
+        self.alive
+            .visit_step(&self.q.features, Some(&self.q.decision), s, s_next, t.episode_end)
+            .map_err(num)
+            .map_err(agent)?;
         let gamma = self.q.discount(t.terminal);
         // l.9: φ(s, a) and the greedy next action a*
         self.q.load_transition(s, a, s_next).map_err(agent)?;

@@ -207,7 +207,18 @@ impl From<RunnerError> for Failure {
             | RunnerError::Agents { .. } => 2,
             _ => 1,
         };
-        Self { code, message: e.to_string() }
+        Self { code, message: named_as_flag(e).to_string() }
+    }
+}
+
+/// The library names a bad argument as its callers' field or parameter (`save_every`, as the
+/// Python binding's keyword is); the CLI names it as its flag (`--save-every`).
+fn named_as_flag(e: RunnerError) -> RunnerError {
+    match e {
+        RunnerError::Argument { argument, message } if !argument.starts_with("--") => {
+            RunnerError::Argument { argument: format!("--{}", argument.replace('_', "-")), message }
+        }
+        other => other,
     }
 }
 
@@ -314,13 +325,7 @@ fn options<'a>(run: &RunArgs, progress: &'a Reporter) -> Result<RunOptions<'a>, 
         save_every: run.save_every,
         tensorboard: run.tensorboard.clone(),
     };
-    // The library checks the options for every caller; here they are named as the flags.
-    opts.check().map_err(|e| match e {
-        RunnerError::Argument { argument, message } => {
-            RunnerError::Argument { argument: format!("--{}", argument.replace('_', "-")), message }
-        }
-        other => other,
-    })?;
+    opts.check()?;
     Ok(opts)
 }
 
@@ -556,10 +561,8 @@ fn execute(command: Command) -> Result<(), Failure> {
 /// Say that `--save-agents` saved nothing for the `resumed` repeats: they were read from
 /// their results, not trained again.
 fn warn_unsaved_agents(opts: &RunOptions, resumed: usize, reporter: &Reporter) {
-    if opts.save_agents && resumed > 0 {
-        reporter.log(&format!(
-            "note: {resumed} repeats were resumed from their finished results, so --save-agents saved no agents for them (remove their repeat_*.json files to train and save them)"
-        ));
+    if let Some(note) = opts.unsaved_agents_note(resumed) {
+        reporter.log(&format!("note: {note}"));
     }
 }
 
