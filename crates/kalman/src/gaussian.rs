@@ -73,9 +73,9 @@ impl ProcessNoise {
     /// P += Q (P is n×n).
     pub(crate) fn add_to(&self, p: &mut Mat<f64>) {
         match self {
-            // Q = 0 leaves P as it is: adding +0 could only turn a −0 diagonal entry into +0,
-            // and a covariance's diagonal is never −0. It saves a strided pass over P's diagonal
-            // (one cache line per entry) in every step of a stationary model.
+            // Q = 0 leaves P as it is: adding +0 could only turn a −0 diagonal entry into +0 (the
+            // same value), and a covariance's diagonal is never −0. It saves a strided pass over
+            // P's diagonal (one cache line per entry) in every step of a stationary model.
             ProcessNoise::Isotropic(q) if *q == 0.0 => {}
             ProcessNoise::Isotropic(q) => {
                 for i in 0..p.nrows() {

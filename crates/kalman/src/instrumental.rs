@@ -44,8 +44,9 @@ impl IvGain {
                 self.p.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= a2);
             }
         }
-        // q = 0 leaves P as it is (as in `ProcessNoise::add_to`), without a strided pass over its
-        // diagonal
+        // q = 0 leaves P as it is, without a strided pass over its diagonal: adding +0 could only
+        // turn a −0 entry into +0, the same value (P is not a covariance, and its diagonal may be
+        // negative, but −0 needs an underflow in the `a²` scaling above)
         if q != 0.0 {
             for i in 0..self.dim() {
                 self.p[(i, i)] += q;

@@ -850,8 +850,7 @@ mod tests {
         s
     }
 
-    /// The rank-one downdates of the factor give the covariance Σ − step·Σ c_k v_k v_kᵀ computed
-    /// densely (≤ 1e-12 relative), and a refused step leaves the factor bit for bit unchanged.
+    /// exp(−q/2) is 0 past the cut-off, so returning 0 there without `exp` changes nothing.
     #[test]
     fn the_underflow_shortcut_returns_what_exp_returns() {
         // on both sides of the cut-off, and where exp's result becomes subnormal and then 0
@@ -866,6 +865,8 @@ mod tests {
         }
     }
 
+    /// The rank-one downdates of the factor give the covariance Σ − step·Σ c_k v_k v_kᵀ computed
+    /// densely (≤ 1e-12 relative), and a refused step leaves the factor bit for bit unchanged.
     #[test]
     fn downdated_factor_matches_the_dense_update() {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);

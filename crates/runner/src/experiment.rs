@@ -216,7 +216,7 @@ impl RunLock {
                         return Err(RunnerError::Argument {
                             argument: "out".into(),
                             message: format!(
-                                "{} is being written by another makrl run (pid {pid}, lock {}); wait for it, or give this run another --out",
+                                "{} is being written by another makrl run (pid {pid}, lock {}); wait for it, or give this run another results folder",
                                 out.display(),
                                 path.display()
                             ),
@@ -378,7 +378,7 @@ pub fn run_experiments(
             return Err(RunnerError::Argument {
                 argument: "out".into(),
                 message: format!(
-                    "{} holds a full run's result; a --quick smoke run never writes over one (give it another --out)",
+                    "{} holds a full run's result; a quick smoke run never writes over one (give it another results folder)",
                     path.display()
                 ),
             });

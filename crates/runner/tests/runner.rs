@@ -234,6 +234,15 @@ fn two_shards_and_aggregate_equal_one_unsharded_run() {
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("4 of 9 repeats are missing"), "{stderr}");
     assert!(!root.join("pt").exists());
+    // no folders at all: the positional argument is named as such
+    let out = Command::new(env!("CARGO_BIN_EXE_makrl"))
+        .args(["aggregate", "--scenario", &sc, "--out", &p("none"), "--tables", &p("nt"), "--paper", &pp])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("argument `<dirs>`: name the shards' result folders"), "{stderr}");
+    assert!(!root.join("none").exists() && !root.join("nt").exists());
     let _ = std::fs::remove_dir_all(root);
 }
 

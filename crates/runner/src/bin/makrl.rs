@@ -212,10 +212,12 @@ impl From<RunnerError> for Failure {
 }
 
 /// The library names a bad argument as its callers' field or parameter (`save_every`, as the
-/// Python binding's keyword is); the CLI names it as its flag (`--save-every`).
+/// Python binding's keyword is); the CLI names it as its flag (`--save-every`). Flags and
+/// positional arguments (`<dirs>`) named by the CLI itself stay as they are.
 fn named_as_flag(e: RunnerError) -> RunnerError {
+    let is_field = |name: &str| !name.is_empty() && name.bytes().all(|b| b.is_ascii_lowercase() || b == b'_');
     match e {
-        RunnerError::Argument { argument, message } if !argument.starts_with("--") => {
+        RunnerError::Argument { argument, message } if is_field(&argument) => {
             RunnerError::Argument { argument: format!("--{}", argument.replace('_', "-")), message }
         }
         other => other,
