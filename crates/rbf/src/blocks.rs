@@ -48,6 +48,19 @@ impl TdBlocks {
         Ok(())
     }
 
+    /// φ(s, a)'s block from `cache`, which is made to hold `s` first ([`BlockCache::hold`]): a
+    /// decision that scores every action at s evaluates the features there once.
+    pub fn set_current_held(
+        &mut self,
+        features: &Features,
+        cache: &mut BlockCache,
+        s: &[f64],
+        a: usize,
+    ) -> Result<(), RbfError> {
+        cache.hold(features, s)?;
+        self.set_current(features, Some(cache), s, a)
+    }
+
     /// Evaluate φ(s', a')'s block for a given a'.
     pub fn set_next(&mut self, features: &Features, s_next: &[f64], a_next: usize) -> Result<(), RbfError> {
         features.block_into(s_next, a_next, &mut self.next)?;

@@ -198,8 +198,7 @@ impl ValueModel for SuccessorQ {
 
     /// ‖g_a‖² (Alg. 2 l.9 with the lookahead of item 1 F; g, not h: item 4).
     fn td_feature_sq_norm(&mut self, s: &[f64], a: usize, next: &[f64], cut: bool) -> Result<f64, LearnerError> {
-        self.decision.hold(&self.features, s).map_err(num)?;
-        self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
+        self.pair.set_current_held(&self.features, &mut self.decision, s, a).map_err(num)?;
         if cut {
             return Ok(self.pair.current().iter().map(|v| v * v).sum());
         }
@@ -224,8 +223,7 @@ impl ValueModel for SuccessorQ {
     fn information_gain(&mut self, s: &[f64], a: usize, next: Option<(&[f64], bool)>) -> Result<f64, LearnerError> {
         match next {
             Some((next, cut)) => {
-                self.decision.hold(&self.features, s).map_err(num)?;
-                self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
+                self.pair.set_current_held(&self.features, &mut self.decision, s, a).map_err(num)?;
                 self.pair.set_greedy_next(&self.features, next, &self.w).map_err(num)?;
                 self.write_greedy_target(cut);
             }

@@ -191,8 +191,7 @@ impl ValueModel for QFunction {
 
     /// ‖h_a‖² (Eq. 40 with the lookahead of item 1 F) from h's two blocks (algorithms.md §6).
     fn td_feature_sq_norm(&mut self, s: &[f64], a: usize, next: &[f64], cut: bool) -> Result<f64, LearnerError> {
-        self.decision.hold(&self.features, s).map_err(num)?;
-        self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
+        self.pair.set_current_held(&self.features, &mut self.decision, s, a).map_err(num)?;
         if cut {
             return Ok(self.pair.current().iter().map(|v| v * v).sum());
         }
@@ -217,8 +216,7 @@ impl ValueModel for QFunction {
 
     /// h_aᵀP_θh_a (item 2 P), h_a = φ(s, a) − γφ(s'_a, a*) or φ(s, a) without a lookahead.
     fn information_gain(&mut self, s: &[f64], a: usize, next: Option<(&[f64], bool)>) -> Result<f64, LearnerError> {
-        self.decision.hold(&self.features, s).map_err(num)?;
-        self.pair.set_current(&self.features, Some(&self.decision), s, a).map_err(num)?;
+        self.pair.set_current_held(&self.features, &mut self.decision, s, a).map_err(num)?;
         match next {
             Some((next, cut)) => {
                 self.pair.set_greedy_next(&self.features, next, self.theta.mean()).map_err(num)?;
