@@ -1,7 +1,9 @@
 //! Project automation: `cargo xtask <command>`.
 //!
 //! * `reproduce-tables [--quick] [--jobs N] [--shard i/n] ...`: the paper's four environments →
-//!   `docs/results/` (tables, report and figures); the arguments go to `makrl tables`.
+//!   `docs/results/` (tables, report and figures); the arguments go to `makrl tables`. With
+//!   `--variants`, the rows of earlier presets on the same environments and seeds
+//!   (`configs/paper_variants/`) → `results-variants/` and `docs/results/variants/`.
 //! * `benchmark-suite [--quick] ...`: the benchmark suite (`configs/suite/`) → results in
 //!   `results-suite/`, `docs/results/suite.md` and its figures; the arguments go to `makrl suite`.
 //! * `bench [criterion args]`: every criterion benchmark of the workspace, in release mode.
@@ -92,6 +94,11 @@ fn build_profile(args: &[String]) -> Result<(&str, Vec<&str>), String> {
     Ok((profile, rest))
 }
 
+/// Whether `flag` is among `args`, alone or as `flag=value`.
+fn given(args: &[&str], flag: &str) -> bool {
+    args.iter().any(|a| a.strip_prefix(flag).is_some_and(|rest| rest.is_empty() || rest.starts_with('=')))
+}
+
 /// Run `makrl` with `args`, built in `profile`. The `test` profile takes the binary of the
 /// tests' own build (`cargo test --workspace --no-run`, which the runner's tests need it in):
 /// a `cargo run -p makrl-runner` would resolve other features and compile much of it again.
@@ -133,6 +140,15 @@ const PAPER_CONFIGS: [&str; 4] = [
     "configs/predator_prey_2v1.toml",
 ];
 
+/// The rows of earlier presets on the paper's environments, one file per main file (same stem,
+/// environment and protocol, so the same seeds).
+const PAPER_VARIANT_CONFIGS: [&str; 4] = [
+    "configs/paper_variants/simple_cooperation.toml",
+    "configs/paper_variants/simple_competition.toml",
+    "configs/paper_variants/predator_prey_1v2.toml",
+    "configs/paper_variants/predator_prey_2v1.toml",
+];
+
 /// The benchmark suite's tasks (configs/suite/README.md).
 const SUITE_CONFIGS: [&str; 5] = [
     "configs/suite/simple.toml",
@@ -145,8 +161,8 @@ const SUITE_CONFIGS: [&str; 5] = [
 fn usage() -> &'static str {
     "usage: cargo xtask <command>\n\n\
      commands:\n  \
-     reproduce-tables [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
-                    [--save-agents [--save-every K]] [--tensorboard DIR] [--build-profile P]\n                    run the four paper environments; write docs/results/tables.md, .csv, report.md, figures/\n                    (--quick: a smoke run into target/quick/, never over a full run)\n  \
+     reproduce-tables [--quick] [--variants] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
+                    [--save-agents [--save-every K]] [--tensorboard DIR] [--build-profile P]\n                    run the four paper environments; write docs/results/tables.md, .csv, report.md, figures/\n                    (--quick: a smoke run into target/quick/, never over a full run;\n                    --variants: the earlier presets' rows, configs/paper_variants/ → results-variants/,\n                    docs/results/variants/)\n  \
      benchmark-suite [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
                     [--build-profile P]\n                    run configs/suite/ (results-suite/); write docs/results/suite.md, suite-figures/\n  \
      bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
@@ -158,9 +174,30 @@ fn usage() -> &'static str {
 fn run(args: &[String]) -> Result<(), String> {
     match args.first().map(String::as_str) {
         Some("reproduce-tables") => {
-            let (profile, rest) = build_profile(&args[1..])?;
+            let (profile, mut rest) = build_profile(&args[1..])?;
+            let variants = rest.contains(&"--variants");
+            rest.retain(|a| *a != "--variants");
             let mut a = vec!["tables"];
-            a.extend(PAPER_CONFIGS);
+            if variants {
+                a.extend(PAPER_VARIANT_CONFIGS);
+                // the variants' results and pages live apart from the main protocol's: their own
+                // tables and report, and a results folder (one run at a time holds its lock) that
+                // a main run and a variants run can fill at once
+                let quick = given(&rest, "--quick");
+                let (out, tables) = if quick {
+                    ("target/quick-variants/results", "target/quick-variants/tables")
+                } else {
+                    ("results-variants", "docs/results/variants")
+                };
+                if !given(&rest, "--out") {
+                    a.extend(["--out", out]);
+                }
+                if !given(&rest, "--tables") {
+                    a.extend(["--tables", tables]);
+                }
+            } else {
+                a.extend(PAPER_CONFIGS);
+            }
             a.extend(rest);
             run_makrl(profile, &a)
         }
@@ -169,7 +206,7 @@ fn run(args: &[String]) -> Result<(), String> {
             let mut a = vec!["suite"];
             a.extend(SUITE_CONFIGS);
             // the suite's results live apart from the paper protocol's
-            if !rest.contains(&"--out") && !rest.contains(&"--quick") {
+            if !given(&rest, "--out") && !given(&rest, "--quick") {
                 a.extend(["--out", "results-suite"]);
             }
             a.extend(rest);

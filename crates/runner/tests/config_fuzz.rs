@@ -10,7 +10,7 @@ use proptest::prelude::*;
 fn shipped() -> Vec<(PathBuf, String)> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
     let mut files = Vec::new();
-    for dir in [root.clone(), root.join("suite")] {
+    for dir in [root.clone(), root.join("suite"), root.join("paper_variants")] {
         for e in std::fs::read_dir(&dir).unwrap() {
             let p = e.unwrap().path();
             let stem = p.file_stem().unwrap().to_string_lossy().into_owned();

@@ -40,11 +40,40 @@ fn the_paper_configs_are_valid() {
         assert_eq!(s.file.protocol.repeats, 10, "{name}");
         assert_eq!(
             s.file.algorithms.len(),
-            12,
-            "{name}: the five of the tables + two principled-lstd rows + two posterior rows + three reference policies"
+            10,
+            "{name}: the five of the tables + two posterior rows + three reference policies"
         );
         assert_eq!(s.file.protocol.eval_every, Some(100), "{name}: a learning curve");
     }
+}
+
+/// Each file of configs/paper_variants/ runs on its main file's environment, protocol and seeds
+/// (a seed derives from the base seed, the file stem and the row's name), so its rows reproduce
+/// the published numbers of their presets; and no row is in both files.
+#[test]
+fn the_paper_variants_share_their_main_files_environment_and_seeds() {
+    let mut checked = 0;
+    for entry in std::fs::read_dir(workspace().join("configs/paper_variants")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let variant = Scenario::load(&path).unwrap();
+        let main = Scenario::load(&workspace().join(format!("configs/{}.toml", variant.name))).unwrap();
+        assert_eq!(variant.file.environment, main.file.environment, "{}", path.display());
+        assert_eq!(variant.file.protocol, main.file.protocol, "{}", path.display());
+        // the main file as it was with the row in it: the same config hash, so the same results
+        let mut with_rows = main.clone();
+        for (name, entry) in &variant.file.algorithms {
+            assert!(!main.file.algorithms.contains_key(name), "{}: {name} is in the main file too", path.display());
+            with_rows.file.algorithms.insert(name.clone(), entry.clone());
+        }
+        for name in variant.file.algorithms.keys() {
+            assert_eq!(variant.config_hash(name), with_rows.config_hash(name), "{}: {name}", path.display());
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 4);
 }
 
 /// Every other file in configs/ (the standard mpe2 scenarios) is valid and runs in its quick
