@@ -87,11 +87,31 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
          (50,000 resamples, `makrl-eval`); IQM is the interquartile mean over repeats of each \
          repeat's mean over its test episodes and agents.",
     );
-    if kinds.values().any(|k| k.0 == LearnerKind::Reference) {
-        md.push_str(
-            " Reference policies (`random`, `still`, `nearest-wall`) never learn: they measure what \
-             the reward structure itself rewards.",
-        );
+    // the reference policies this run has, by their preset names
+    let references: Vec<&str> = [
+        (ReferencePolicy::Random, "`random`"),
+        (ReferencePolicy::Still, "`still`"),
+        (ReferencePolicy::NearestWall, "`nearest-wall`"),
+    ]
+    .into_iter()
+    .filter(|(policy, _)| kinds.values().any(|k| k.1 == PresetName::Reference(*policy)))
+    .map(|(_, name)| name)
+    .collect();
+    match references.as_slice() {
+        [] => {}
+        [one] => {
+            let _ = write!(
+                md,
+                " The reference policy {one} never learns: it measures what the reward structure itself rewards."
+            );
+        }
+        many => {
+            let _ = write!(
+                md,
+                " Reference policies ({}) never learn: they measure what the reward structure itself rewards.",
+                many.join(", ")
+            );
+        }
     }
     md.push_str("\n\n");
     for (env, results) in envs {
