@@ -36,6 +36,15 @@ fn kinds(scenarios: &[Scenario]) -> BTreeMap<String, (LearnerKind, PresetName)> 
     scenarios.iter().flat_map(|s| s.file.algorithms.iter().map(|(n, a)| (n.clone(), (a.kind(), a.preset())))).collect()
 }
 
+/// The paper's best algorithm by test reward per step and its value, if this run has that
+/// algorithm: the report states and checks the paper's claim only for rows it ran.
+fn paper_best<'a>(paper_reward: Option<&'a BTreeMap<String, f64>>, names: &[String]) -> Option<(&'a String, f64)> {
+    paper_reward
+        .and_then(|pr| pr.iter().max_by(|a, b| a.1.total_cmp(b.1)))
+        .map(|(n, v)| (n, *v))
+        .filter(|(n, _)| names.contains(n))
+}
+
 fn algorithms_of(results: &[RepeatResult]) -> Vec<String> {
     let mut names: Vec<String> = results.iter().map(|r| r.algorithm.clone()).collect();
     names.sort();
@@ -121,10 +130,8 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
         // the paper's claim
         let paper_reward = paper.get("reward").and_then(|t| t.get(env));
         let paper_steps = paper.get("steps").and_then(|t| t.get(env));
-        if let Some(pr) = paper_reward {
-            let best = pr.iter().max_by(|a, b| a.1.total_cmp(b.1)).map(|(n, v)| (n.clone(), *v));
-            // said only where the paper's best algorithm is among this run's rows
-            if let Some((n, v)) = best.filter(|(n, _)| names.contains(n)) {
+        if paper_reward.is_some() {
+            if let Some((n, v)) = paper_best(paper_reward, &names) {
                 let _ = writeln!(
                     md,
                     "**The paper's claim.** {n} has the best test reward per step ({v}); the paper's values are in brackets below.\n"
@@ -360,12 +367,7 @@ fn findings(
         .max_by(|a, b| a.1.total_cmp(&b.1));
     if let Some((n, v)) = best {
         let _ = write!(out, "* Best test reward per step here: {n} ({v:.3}).");
-        // compared only where the paper's best algorithm is among this run's rows
-        let paper_best = paper_reward
-            .and_then(|pr| pr.iter().max_by(|a, b| a.1.total_cmp(b.1)))
-            .map(|(pn, _)| pn)
-            .filter(|pn| names.contains(pn));
-        match paper_best {
+        match paper_best(paper_reward, names).map(|(pn, _)| pn) {
             Some(pn) if pn == n => out.push_str(" The paper's ranking at the top is reproduced.\n"),
             Some(pn) => {
                 let _ = writeln!(out, " The paper's best ({pn}) is not reproduced.");
