@@ -192,9 +192,11 @@ impl BlockCache {
         self.holds(s).then(|| &self.blocks[a * self.block_len..(a + 1) * self.block_len])
     }
 
-    /// The blocks of every action in order, with their actions (after [`fill`](Self::fill)).
+    /// The blocks of every action in order, with their actions (after [`fill`](Self::fill));
+    /// none for a cache that was never sized.
     pub fn blocks(&self) -> impl Iterator<Item = (usize, &[f64])> {
-        self.blocks.chunks_exact(self.block_len).enumerate()
+        // an unsized (default) cache holds no blocks; `max(1)` keeps the chunk size legal
+        self.blocks.chunks_exact(self.block_len.max(1)).enumerate()
     }
 
     /// argmax_a φ(s, a)ᵀθ over the cached blocks (lowest index on ties).
@@ -223,6 +225,18 @@ mod tests {
 
     fn features() -> Features {
         RbfConfig { n_rbf: 4, ..RbfConfig::default() }.build(3, 2, &mut rand_pcg::Pcg64::seed_from_u64(5)).unwrap()
+    }
+
+    #[test]
+    fn an_unsized_cache_has_no_blocks_until_filled() {
+        let f = features();
+        let mut cache = BlockCache::default();
+        assert_eq!(cache.blocks().count(), 0);
+        let s: Vec<f64> = (0..f.obs_dim()).map(|i| 0.1 * i as f64 - 0.2).collect();
+        assert!(cache.block(&s, 0).is_none());
+        cache.fill(&f, &s).unwrap();
+        assert_eq!(cache.blocks().count(), f.len() / f.block_len());
+        assert!(cache.blocks().all(|(_, b)| b.len() == f.block_len()));
     }
 
     #[test]

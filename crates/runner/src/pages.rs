@@ -134,7 +134,12 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
             if let Some((n, v)) = paper_best(paper_reward, &names) {
                 let _ = writeln!(
                     md,
-                    "**The paper's claim.** {n} has the best test reward per step ({v}); the paper's values are in brackets below.\n"
+                    "**The paper's claim.** {n} has the best test reward per step ({v}); the paper's values are in the `paper` columns below.\n"
+                );
+            } else {
+                let _ = writeln!(
+                    md,
+                    "The paper's values, for the rows it has, are in the `paper` columns below; its best algorithm is not among this run's rows.\n"
                 );
             }
         } else {
@@ -394,13 +399,36 @@ fn findings(
                     .iter()
                     .filter_map(|n| measured.get(*n).and_then(|m| m.steps).map(|s| format!("{n} {s:.1}")))
                     .collect();
-                let _ = writeln!(
-                    out,
-                    " Leaving the arena is the return-maximising policy of this reward, so a learner that learns leaves, \
-                     and a higher reward per step ranks who leaves *slowest*, not who solves the task. Test episode \
-                     lengths (IQM): {}.",
-                    steps.join(", ")
-                );
+                // learners that return more than leaving at once while staying at least twice as long
+                let stayers: Vec<String> = learners
+                    .iter()
+                    .filter_map(|n| {
+                        let m = measured.get(*n)?;
+                        let (ret, steps) = (m.ret?, m.steps?);
+                        (ret > rw && steps >= 2.0 * sw).then(|| format!("{n} returns {ret:.1} in {steps:.1} steps"))
+                    })
+                    .collect();
+                if stayers.is_empty() {
+                    let _ = writeln!(
+                        out,
+                        " Leaving at once returns more than staying put, and no learner here returns more than leaving \
+                         does while staying at least twice as long, so a learner that learns leaves, and a higher reward \
+                         per step ranks who leaves *slowest*, not who solves the task. Test episode lengths (IQM): {}.",
+                        steps.join(", ")
+                    );
+                } else {
+                    let _ = writeln!(
+                        out,
+                        " Leaving at once returns more than staying put, but it is not this reward's best policy: \
+                         {} of the {} learners return more than leaving does while staying at least twice as long ({}). \
+                         Reward per step still mixes how well a learner plays with how long it stays. Test episode \
+                         lengths (IQM): {}.",
+                        stayers.len(),
+                        learners.len(),
+                        stayers.join("; "),
+                        steps.join(", ")
+                    );
+                }
             } else {
                 out.push_str(" Staying beats leaving, so the exit rule does not dominate the return here.\n");
             }
@@ -863,4 +891,50 @@ pub fn write_suite_figures(
     };
     written.extend(write_chart(dir, "suite_performance_profiles", &spec, &profiles)?);
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::BaselinePreset;
+
+    fn measured(ret: f64, steps: f64) -> Measured {
+        Measured { reward: Some(ret / steps), steps: Some(steps), ret: Some(ret), alive_last: None, ties: None }
+    }
+
+    /// The findings of one environment with a `still`, a `nearest-wall` and a DQN row.
+    fn exit_finding(dqn: Measured) -> String {
+        let kinds: BTreeMap<String, (LearnerKind, PresetName)> = [
+            ("dqn", (LearnerKind::Dqn, PresetName::Baseline(BaselinePreset::PaperLineage))),
+            ("still", (LearnerKind::Reference, PresetName::Reference(ReferencePolicy::Still))),
+            ("nearest-wall", (LearnerKind::Reference, PresetName::Reference(ReferencePolicy::NearestWall))),
+        ]
+        .into_iter()
+        .map(|(n, k)| (n.to_string(), k))
+        .collect();
+        let names: Vec<String> = kinds.keys().cloned().collect();
+        let measured: BTreeMap<String, Measured> = [
+            ("dqn".to_string(), dqn),
+            ("still".to_string(), measured(-1500.0, 180.0)),
+            ("nearest-wall".to_string(), measured(-40.0, 3.0)),
+        ]
+        .into_iter()
+        .collect();
+        findings("env", &names, &kinds, &measured, None)
+    }
+
+    #[test]
+    fn leaving_is_called_best_only_when_no_learner_beats_it_by_staying() {
+        // the learner leaves about as fast as the wall policy and returns less: leaving dominates
+        let leaves = exit_finding(measured(-45.0, 2.8));
+        assert!(leaves.contains("no learner here returns more than leaving does while staying"), "{leaves}");
+        assert!(!leaves.contains("not this reward's best policy"), "{leaves}");
+        // the learner stays 40 steps and returns more than leaving: leaving is not the best policy
+        let stays = exit_finding(measured(-10.0, 40.0));
+        assert!(stays.contains("not this reward's best policy: 1 of the 1 learners"), "{stays}");
+        assert!(stays.contains("dqn returns -10.0 in 40.0 steps"), "{stays}");
+        // more return but no longer stay (under 2 × 3 steps) is not counted as staying
+        let quick = exit_finding(measured(-39.0, 4.0));
+        assert!(quick.contains("no learner here returns more than leaving does while staying"), "{quick}");
+    }
 }
