@@ -551,6 +551,16 @@ impl AlgorithmConfig {
         }
     }
 
+    /// Whether the entry runs the paper's literal RGD step at the faithful presets' step sizes
+    /// (ambiguities.md items 11–15 F): the step the report's account of dying RBFs describes.
+    pub fn runs_faithful_rgd(&self) -> bool {
+        match self.resolve() {
+            Ok(LearnerParams::Td(p)) => p.rgd == MakTdParams::faithful().current().rgd,
+            Ok(LearnerParams::Sr(p)) => p.rgd == MakSrParams::faithful().current().rgd,
+            _ => false,
+        }
+    }
+
     /// Whether the entry overrides any parameter of its preset.
     pub fn has_overrides(&self) -> bool {
         match self {
@@ -618,4 +628,30 @@ impl AlgorithmConfig {
 /// [`AlgorithmConfig::replay_warm_up`] as a function.
 pub fn replay_warm_up(cfg: &AlgorithmConfig) -> Option<usize> {
     cfg.replay_warm_up()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(toml_text: &str) -> AlgorithmConfig {
+        toml::from_str(toml_text).unwrap()
+    }
+
+    #[test]
+    fn only_the_faithful_presets_unchanged_step_counts_as_the_papers_rgd() {
+        for learner in ["mak-td", "mak-sr"] {
+            let faithful = entry(&format!("learner = '{learner}'\npreset = 'faithful'"));
+            assert!(faithful.runs_faithful_rgd(), "{learner}");
+            // other overrides keep the paper's step
+            let other = entry(&format!("learner = '{learner}'\npreset = 'faithful'\noverrides = {{ gamma = 0.9 }}"));
+            assert!(other.runs_faithful_rgd(), "{learner}");
+            let slower =
+                entry(&format!("learner = '{learner}'\npreset = 'faithful'\noverrides = {{ rgd_lr_mu = 1.0 }}"));
+            assert!(!slower.runs_faithful_rgd(), "{learner}");
+            let principled = entry(&format!("learner = '{learner}'\npreset = 'principled'"));
+            assert!(!principled.runs_faithful_rgd(), "{learner}");
+        }
+        assert!(!entry("learner = 'dqn'\npreset = 'paper-lineage'").runs_faithful_rgd());
+    }
 }

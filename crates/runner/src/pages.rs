@@ -16,7 +16,7 @@ use crate::analysis::{
     Normaliser, bootstrap_seed, final_scores, fmt_interval, fmt_opt, iqm_interval, mean, normalisers,
     random_references, team_value, teams,
 };
-use crate::{KalmanPreset, LearnerKind, PaperValues, PresetName, ReferencePolicy, RepeatResult, RunnerError, Scenario};
+use crate::{LearnerKind, PaperValues, PresetName, ReferencePolicy, RepeatResult, RunnerError, Scenario};
 
 /// The rest of a markdown table's header after its first cell: one cell per column, then the
 /// separator row.
@@ -232,7 +232,7 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
         md.push_str(&alive_by_team(&names, &kinds, results));
         md.push_str(&findings(env, &names, &kinds, &measured, paper_reward));
     }
-    if kinds.values().any(|k| k.1 == PresetName::Kalman(KalmanPreset::Faithful)) {
+    if scenarios.iter().flat_map(|s| s.file.algorithms.values()).any(|a| a.runs_faithful_rgd()) {
         md.push_str(FAITHFUL_RGD);
     }
     md.push_str(
