@@ -29,9 +29,11 @@ fn assert_goes_to_the_landmark(params: MakSrParams) {
     assert!(mean > random + 0.4 * random.abs(), "mean {mean} does not beat random {random} by 40 %");
 }
 
-/// Measured over these 16 seeds (400 training episodes): every seed beats a uniform random
-/// policy (worst −25.9 vs −41.6), mean −19.61 (53 % better; standing still scores −35.3, a
-/// hand-written controller −8.3, DQN −8.4).
+/// The principled preset (the posterior at the TD fixed point, posterior sampling). Measured over
+/// these 16 seeds (400 training episodes): every seed beats a uniform random policy, the worst
+/// only just (−41.1 against −41.6), mean −23.02 (45 % better; standing still scores −35.3, a
+/// hand-written controller −8.3, DQN −8.4). The previous preset (`principled_lstd`) had worst
+/// −25.9, mean −19.61.
 #[test]
 fn principled_mak_sr_goes_to_the_landmark() {
     assert_goes_to_the_landmark(MakSrParams::principled().check().unwrap());
@@ -47,8 +49,10 @@ fn principled_kalman_mak_sr_goes_to_the_landmark() {
 /// The principled preset on guided tag 2v1: both teams learn together for 300 episodes, then
 /// each team's greedy policy plays 100 test episodes against uniform random opponents and is
 /// compared with a uniform random policy in its place (all else equal). Measured over these 16
-/// seeds: the predator gains +53.3 per episode on average (16 of 16 seeds positive; a random
-/// predator scores +3.8), the prey +6.62 each (14 of 16; a random prey scores −27.8).
+/// seeds with the principled (posterior) preset: the predator gains +52.7 per episode on average
+/// (15 of 16 seeds positive; a random predator scores +3.8), the prey +8.06 each (15 of 16; a
+/// random prey scores −27.8). The previous preset (`principled_lstd`): +53.3 (16 of 16), +6.62
+/// (14 of 16).
 #[test]
 fn principled_mak_sr_beats_random_on_guided_tag_2v1() {
     let gains = guided_2v1_gains(

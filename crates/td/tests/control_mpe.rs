@@ -19,10 +19,11 @@ fn learners(env: &Env, params: MakTdParams, seed: u64) -> Independent<MakTd> {
 
 const SEEDS: [u64; 16] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16];
 
-/// Measured over these 16 seeds (400 training episodes): every seed beats a uniform random
-/// policy (worst −25.9 vs −41.6), mean −19.75 (52 % better; standing still scores −35.3, a
-/// hand-written controller −8.3). The previous preset (Kalman estimator, UCB, 9 random RBFs)
-/// averaged −31.8 here; the grid with full covariances −20.26.
+/// The principled preset (the posterior at the TD fixed point, posterior sampling). Measured over
+/// these 16 seeds (400 training episodes): every seed beats a uniform random policy (worst −33.4
+/// against −41.6), mean −22.93 (45 % better; standing still scores −35.3, a hand-written
+/// controller −8.3). The `principled_lstd` preset had worst −25.9, mean −19.75; the Kalman
+/// estimator with UCB and 9 random RBFs averaged −31.8; the grid with full covariances −20.26.
 #[test]
 fn principled_mak_td_goes_to_the_landmark() {
     let random = random_returns(&EnvConfig::mpe2(Scenario::Simple {}), 100, TEST_SEED0)[0];
@@ -37,9 +38,10 @@ fn principled_mak_td_goes_to_the_landmark() {
 /// The principled preset on guided tag 2v1: both teams learn together for 300 episodes, then
 /// each team's greedy policy plays 100 test episodes against uniform random opponents and is
 /// compared with a uniform random policy in its place (all else equal). Measured over these 16
-/// seeds: the predator gains +49.4 per episode on average (16 of 16 seeds positive; a random
-/// predator scores +3.8), the prey +8.47 each (14 of 16; a random prey scores −27.8). With
-/// full-covariance grid RBFs: +37.5 (15 of 16) and +8.98 (14 of 16).
+/// seeds with the principled (posterior) preset: the predator gains +34.6 per episode on average
+/// (14 of 16 seeds positive; a random predator scores +3.8), the prey +5.12 each (14 of 16; a
+/// random prey scores −27.8): both just above the asserted bounds. The `principled_lstd` preset:
+/// +49.4 (16 of 16) and +8.47 (14 of 16); with full-covariance grid RBFs +37.5 and +8.98.
 #[test]
 fn principled_mak_td_beats_random_on_guided_tag_2v1() {
     let gains = guided_2v1_gains(

@@ -176,7 +176,7 @@ enum Command {
         /// The repeat (default 0).
         #[arg(long)]
         repeat: Option<usize>,
-        /// Output folder for the frames.
+        /// Output folder for the SVG frames or, with `--gif`, the GIF.
         #[arg(long, default_value = "frames")]
         out: PathBuf,
         /// Use the `--quick` form of the scenario.
