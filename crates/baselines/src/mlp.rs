@@ -59,6 +59,81 @@ fn matmul_into<T: Real>(dst: &mut Mat<T>, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>
     faer::linalg::matmul::matmul(dst.as_mut(), Accum::Replace, lhs, rhs, T::one(), Par::Seq);
 }
 
+/// Matrices whose padding is zero.
+///
+/// faer gives every column of a `Mat` room for a whole number of 64-byte SIMD vectors (16 f32,
+/// 8 f64) and leaves the rows past `nrows` uninitialised; its matmul micro-kernels load,
+/// multiply and then discard those padding lanes. When the allocator hands back memory that
+/// held subnormal bit patterns, every such multiply takes a microcode assist on Intel CPUs:
+/// the DQN's 5 × 50 × 128 output-layer product measured 580–640 µs on heap memory poisoned
+/// with subnormals against 5–8 µs with zeroed padding (2-core Xeon VM; docs/benchmarks.md).
+/// So every matrix the networks multiply is made here, with its padding zeroed once; the
+/// products' values do not depend on the padding, so results are unchanged.
+pub mod padded {
+    use super::Real;
+    use faer::{Mat, MatRef};
+
+    /// Entries per 64-byte vector: faer rounds a column's capacity up to a multiple of this.
+    fn lanes<T>() -> usize {
+        (64 / std::mem::size_of::<T>()).max(1)
+    }
+
+    /// A `rows × cols` matrix of zeros whose padding rows are zero too.
+    pub fn zeros<T: Real>(rows: usize, cols: usize) -> Mat<T> {
+        let mut m = Mat::zeros(rows.div_ceil(lanes::<T>()) * lanes::<T>(), cols);
+        m.truncate(rows, cols);
+        m
+    }
+
+    /// A copy of `src` with zeroed padding (what `Mat::clone` does not give).
+    pub fn copy<T: Real>(src: MatRef<'_, T>) -> Mat<T> {
+        let mut m = zeros(src.nrows(), src.ncols());
+        m.copy_from(src);
+        m
+    }
+
+    /// `dst ← src`, reusing `dst` when the shapes match (for `clone_from`).
+    pub fn assign<T: Real>(dst: &mut Mat<T>, src: &Mat<T>) {
+        super::resize(dst, src.nrows(), src.ncols());
+        dst.copy_from(src);
+    }
+
+    /// `#[serde(with = "padded::serde_mat")]`: `makrl_snapshot::mat`, read back with zeroed
+    /// padding.
+    pub mod serde_mat {
+        use super::Real;
+        use serde::{Deserializer, Serializer};
+
+        /// As `makrl_snapshot::mat::serialize`.
+        pub fn serialize<T: Real, S: Serializer>(m: &faer::Mat<T>, s: S) -> Result<S::Ok, S::Error> {
+            makrl_snapshot::mat::serialize(m, s)
+        }
+
+        /// As `makrl_snapshot::mat::deserialize`, with zeroed padding.
+        pub fn deserialize<'de, T: Real, D: Deserializer<'de>>(d: D) -> Result<faer::Mat<T>, D::Error> {
+            makrl_snapshot::mat::deserialize(d).map(|m: faer::Mat<T>| super::copy(m.as_ref()))
+        }
+    }
+
+    /// `#[serde(with = "padded::serde_mat_vec")]`: `makrl_snapshot::mat_vec`, read back with
+    /// zeroed padding.
+    pub mod serde_mat_vec {
+        use super::Real;
+        use serde::{Deserializer, Serializer};
+
+        /// As `makrl_snapshot::mat_vec::serialize`.
+        pub fn serialize<T: Real, S: Serializer>(ms: &[faer::Mat<T>], s: S) -> Result<S::Ok, S::Error> {
+            makrl_snapshot::mat_vec::serialize(ms, s)
+        }
+
+        /// As `makrl_snapshot::mat_vec::deserialize`, with zeroed padding.
+        pub fn deserialize<'de, T: Real, D: Deserializer<'de>>(d: D) -> Result<Vec<faer::Mat<T>>, D::Error> {
+            makrl_snapshot::mat_vec::deserialize(d)
+                .map(|ms: Vec<faer::Mat<T>>| ms.iter().map(|m| super::copy(m.as_ref())).collect())
+        }
+    }
+}
+
 /// Element-wise activation of a layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Activation {
@@ -71,11 +146,11 @@ pub enum Activation {
 }
 
 /// One dense layer y = f(W x + b).
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(bound = "")]
 pub struct Layer<T: Real = f32> {
     /// Weights, `out × in`.
-    #[serde(with = "makrl_snapshot::mat")]
+    #[serde(with = "padded::serde_mat")]
     pub w: Mat<T>,
     /// Biases, length `out`.
     pub b: Vec<T>,
@@ -84,15 +159,44 @@ pub struct Layer<T: Real = f32> {
 }
 
 /// Per-layer values a backward pass needs: pre-activations and outputs.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
 #[serde(bound = "")]
 pub struct Cache<T: Real = f32> {
-    #[serde(with = "makrl_snapshot::mat")]
+    #[serde(with = "padded::serde_mat")]
     input: Mat<T>,
-    #[serde(with = "makrl_snapshot::mat_vec")]
+    #[serde(with = "padded::serde_mat_vec")]
     pre: Vec<Mat<T>>,
-    #[serde(with = "makrl_snapshot::mat_vec")]
+    #[serde(with = "padded::serde_mat_vec")]
     out: Vec<Mat<T>>,
+}
+
+/// Copies of matrices with their padding zeroed ([`padded`]), which `Mat::clone` does not give.
+fn copies<T: Real>(ms: &[Mat<T>]) -> Vec<Mat<T>> {
+    ms.iter().map(|m| padded::copy(m.as_ref())).collect()
+}
+
+impl<T: Real> Clone for Layer<T> {
+    fn clone(&self) -> Self {
+        Self { w: padded::copy(self.w.as_ref()), b: self.b.clone(), act: self.act }
+    }
+}
+
+impl<T: Real> Clone for Cache<T> {
+    fn clone(&self) -> Self {
+        Self { input: padded::copy(self.input.as_ref()), pre: copies(&self.pre), out: copies(&self.out) }
+    }
+}
+
+impl<T: Real> Clone for Backprop<T> {
+    fn clone(&self) -> Self {
+        Self { deltas: copies(&self.deltas) }
+    }
+}
+
+impl<T: Real> Clone for Grads<T> {
+    fn clone(&self) -> Self {
+        Self { w: copies(&self.w), b: self.b.clone() }
+    }
 }
 
 impl<T: Real> Default for Cache<T> {
@@ -117,7 +221,7 @@ impl<T: Real> Cache<T> {
 
 /// Scratch of a backward pass: the δ at every layer's input (`deltas[k]`, `deltas[0]` being
 /// ∂ℒ/∂input) and at the output (`deltas[n]`), each kept at its own shape between calls.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct Backprop<T: Real = f32> {
     deltas: Vec<Mat<T>>,
 }
@@ -143,7 +247,7 @@ pub(crate) fn empty_mat() -> Mat<f32> {
 /// Give `m` the shape `rows × cols` (fresh zeros when the shape changes).
 pub fn resize<T: Real>(m: &mut Mat<T>, rows: usize, cols: usize) {
     if m.nrows() != rows || m.ncols() != cols {
-        *m = Mat::zeros(rows, cols);
+        *m = padded::zeros(rows, cols);
     }
 }
 
@@ -163,11 +267,11 @@ fn flush_subnormal<T: Real>(x: T) -> T {
 }
 
 /// Gradients (or any per-parameter quantity) with the network's shapes.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(bound = "")]
 pub struct Grads<T: Real = f32> {
     /// ∂/∂W per layer.
-    #[serde(with = "makrl_snapshot::mat_vec")]
+    #[serde(with = "padded::serde_mat_vec")]
     pub w: Vec<Mat<T>>,
     /// ∂/∂b per layer.
     pub b: Vec<Vec<T>>,
@@ -177,7 +281,7 @@ impl<T: Real> Grads<T> {
     /// Zeros shaped like `net`.
     pub fn zeros_like(net: &Mlp<T>) -> Self {
         Self {
-            w: net.layers.iter().map(|l| Mat::zeros(l.w.nrows(), l.w.ncols())).collect(),
+            w: net.layers.iter().map(|l| padded::zeros(l.w.nrows(), l.w.ncols())).collect(),
             b: net.layers.iter().map(|l| vec![T::zero(); l.b.len()]).collect(),
         }
     }
@@ -237,7 +341,7 @@ impl<T: Real> Mlp<T> {
                 let (i, o) = (sizes[k], sizes[k + 1]);
                 let bound = 1.0 / (i.max(1) as f64).sqrt();
                 Layer {
-                    w: Mat::from_fn(o, i, |_, _| T::of(rng.random_range(-bound..bound))),
+                    w: padded::copy(Mat::from_fn(o, i, |_, _| T::of(rng.random_range(-bound..bound))).as_ref()),
                     b: (0..o).map(|_| T::of(rng.random_range(-bound..bound))).collect(),
                     act: if k + 1 == n { output } else { hidden },
                 }
@@ -253,7 +357,7 @@ impl<T: Real> Mlp<T> {
                 .layers
                 .iter()
                 .map(|l| Layer {
-                    w: Mat::from_fn(l.w.nrows(), l.w.ncols(), |i, j| U::of(l.w[(i, j)].f64())),
+                    w: padded::copy(Mat::from_fn(l.w.nrows(), l.w.ncols(), |i, j| U::of(l.w[(i, j)].f64())).as_ref()),
                     b: l.b.iter().map(|v| U::of(v.f64())).collect(),
                     act: l.act,
                 })
@@ -283,7 +387,7 @@ impl<T: Real> Mlp<T> {
 
     /// Forward pass of a batch `x` (`in_dim × batch`); the output is `cache.output()`.
     pub fn forward(&self, x: &Mat<T>, cache: &mut Cache<T>) {
-        cache.input.clone_from(x);
+        padded::assign(&mut cache.input, x);
         self.forward_cached(cache);
     }
 
@@ -338,7 +442,7 @@ impl<T: Real> Mlp<T> {
     ) {
         let n = self.layers.len();
         scratch.deltas.resize(n + 1, Mat::zeros(0, 0));
-        scratch.deltas[n].clone_from(d_out);
+        padded::assign(&mut scratch.deltas[n], d_out);
         for k in (0..n).rev() {
             let layer = &self.layers[k];
             let (below, above) = scratch.deltas.split_at_mut(k + 1);
@@ -509,12 +613,12 @@ pub fn huber<T: Real>(pred: &Mat<T>, target: &Mat<T>) -> (T, Mat<T>) {
         loss += l;
         g / n
     });
-    (loss / n, grad)
+    (loss / n, padded::copy(grad.as_ref()))
 }
 
 /// Softmax of every column.
 pub fn softmax_columns<T: Real>(x: &Mat<T>) -> Mat<T> {
-    let mut y = x.clone();
+    let mut y = padded::copy(x.as_ref());
     for j in 0..y.ncols() {
         softmax_in_place(y.col_as_slice_mut(j));
     }
