@@ -1,5 +1,6 @@
 //! Criterion benchmarks: one DQN update at the paper-lineage size, an MLP forward pass at
-//! batch 1, and a forward+backward+Adam step at the openai-maddpg size (2×64, batch 1024).
+//! batch 1, a forward+backward+Adam step at the openai-maddpg size (2×64, batch 1024), the
+//! MLP's products, and the cost of uninitialised matrix padding on a heap of subnormals.
 
 use std::hint::black_box;
 
@@ -272,6 +273,39 @@ fn products(c: &mut Criterion) {
     }
 }
 
+/// Fill freed heap memory with a subnormal f32, as a long run's heap can be (freed Adam moments
+/// and activations): matrices allocated next start with it in their uninitialised padding.
+fn poison_heap_with_subnormals() {
+    let bufs: Vec<Vec<f32>> =
+        [64usize, 256, 1024, 4096, 16384, 65536].iter().flat_map(|&n| (0..8).map(move |_| vec![1e-40f32; n])).collect();
+    drop(black_box(bufs));
+}
+
+/// The DQN's products with faer's matrices as `Mat::zeros` / `Mat::from_fn` make them (padding
+/// rows uninitialised, here on a heap of subnormals) and as `mlp::padded` makes them (padding
+/// zeroed): faer's kernels multiply the padding lanes, and on Intel CPUs a subnormal there costs
+/// a microcode assist per operation.
+fn padding(c: &mut Criterion) {
+    use faer::{Accum, Par};
+    use makrl_baselines::mlp::padded;
+    let value = |i: usize, j: usize| ((i * 7 + j * 3) % 11) as f32 * 0.01 - 0.05;
+    for (m, k, n) in [(5, 50, 128), (50, 50, 128), (50, 12, 128)] {
+        let mut g = c.benchmark_group(format!("padding_{m}x{k}_batch{n}"));
+        poison_heap_with_subnormals();
+        let (w, x, mut z) =
+            (Mat::<f32>::from_fn(m, k, value), Mat::<f32>::from_fn(k, n, value), Mat::<f32>::zeros(m, n));
+        g.bench_function("uninitialised_padding_subnormal_heap", |b| {
+            b.iter(|| faer::linalg::matmul::matmul(z.as_mut(), Accum::Replace, w.as_ref(), x.as_ref(), 1.0, Par::Seq))
+        });
+        poison_heap_with_subnormals();
+        let (w, x, mut z) = (padded::copy(w.as_ref()), padded::copy(x.as_ref()), padded::zeros::<f32>(m, n));
+        g.bench_function("zeroed_padding_subnormal_heap", |b| {
+            b.iter(|| faer::linalg::matmul::matmul(z.as_mut(), Accum::Replace, w.as_ref(), x.as_ref(), 1.0, Par::Seq))
+        });
+        g.finish();
+    }
+}
+
 /// Three paper-lineage DQN agents stepped in turn with full 10⁴-transition replay memories, as
 /// in the paper protocol's three-agent environments: their 3.2 MB of replay (f32 rows) does not fit in
 /// the L2, so the batch gathers pay what they pay in a real run (the single-agent benchmark
@@ -317,5 +351,5 @@ fn dqn_three_agents_full_replay(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, dqn_step, dqn_three_agents_full_replay, mlp, maddpg_update, ddpg_update, products);
+criterion_group!(benches, dqn_step, dqn_three_agents_full_replay, mlp, maddpg_update, ddpg_update, products, padding);
 criterion_main!(benches);

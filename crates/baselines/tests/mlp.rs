@@ -263,3 +263,33 @@ fn adam_never_keeps_a_subnormal_moment() {
     assert_eq!(m.w[0][(0, 0)], 0.0);
     assert!(v.w[0][(0, 0)].is_normal() && v.b[0][1].is_normal());
 }
+
+/// The padded matrices have the shapes and entries asked for, and clones and snapshot round
+/// trips of a network (which go through `mlp::padded`) are equal to it and give the same outputs.
+#[test]
+fn padded_matrices_keep_shapes_entries_and_outputs() {
+    use makrl_baselines::mlp::{Activation as A, Cache as C, padded};
+    let z = padded::zeros::<f32>(5, 7);
+    assert_eq!((z.nrows(), z.ncols()), (5, 7));
+    assert!((0..7).all(|j| z.col_as_slice(j).iter().all(|&v| v == 0.0)));
+    let src = Mat::<f32>::from_fn(5, 3, |i, j| (i * 3 + j) as f32 - 4.5);
+    let c = padded::copy(src.as_ref());
+    assert_eq!(c, src);
+    let mut dst = padded::zeros::<f32>(2, 2);
+    padded::assign(&mut dst, &src);
+    assert_eq!(dst, src);
+    let net = Mlp::<f32>::new(&[12, 50, 50, 5], A::Relu, A::Identity, &mut rng(3));
+    let copy = net.clone();
+    assert_eq!(copy, net);
+    let bytes = makrl_snapshot::write("mlp", 1, &(), &net).unwrap();
+    let ((), back): ((), Mlp<f32>) = makrl_snapshot::read(&bytes, "mlp", 1).unwrap();
+    assert_eq!(back, net);
+    let x = Mat::<f32>::from_fn(12, 128, |i, j| ((i * 7 + j) % 13) as f32 * 0.1 - 0.6);
+    let outputs = |m: &Mlp<f32>| {
+        let mut cache = C::default();
+        m.forward(&x, &mut cache);
+        cache.output().clone()
+    };
+    assert_eq!(outputs(&copy), outputs(&net));
+    assert_eq!(outputs(&back), outputs(&net));
+}
