@@ -61,8 +61,8 @@ fn matmul_into<T: Real>(dst: &mut Mat<T>, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>
 
 /// Matrices whose padding is zero.
 ///
-/// faer gives every column of a `Mat` room for a whole number of 64-byte SIMD vectors (16 f32,
-/// 8 f64) and leaves the rows past `nrows` uninitialised; its matmul micro-kernels load,
+/// faer rounds every column of a `Mat` up to a multiple of 64 bytes (16 f32, 8 f64; its
+/// allocation alignment) and leaves the rows past `nrows` uninitialised; its matmul micro-kernels load,
 /// multiply and then discard those padding lanes. When the allocator hands back memory that
 /// held subnormal bit patterns, every such multiply takes a microcode assist on Intel CPUs:
 /// the DQN's 5 × 50 × 128 output-layer product measured 580–640 µs on heap memory poisoned

@@ -551,14 +551,11 @@ impl AlgorithmConfig {
         }
     }
 
-    /// Whether the entry runs the paper's literal RGD step at the faithful presets' step sizes
-    /// (ambiguities.md items 11–15 F): the step the report's account of dying RBFs describes.
+    /// Whether the entry runs a faithful preset unchanged: the paper's literal RGD step
+    /// (ambiguities.md items 11–13 and 15, F) with the loss, θ̂₀ and RBFs the report's account of
+    /// dying RBFs describes (an override of any of them could make that account wrong).
     pub fn runs_faithful_rgd(&self) -> bool {
-        match self.resolve() {
-            Ok(LearnerParams::Td(p)) => p.rgd == MakTdParams::faithful().current().rgd,
-            Ok(LearnerParams::Sr(p)) => p.rgd == MakSrParams::faithful().current().rgd,
-            _ => false,
-        }
+        self.preset() == PresetName::Kalman(KalmanPreset::Faithful) && !self.has_overrides()
     }
 
     /// Whether the entry overrides any parameter of its preset.
@@ -639,13 +636,13 @@ mod tests {
     }
 
     #[test]
-    fn only_the_faithful_presets_unchanged_step_counts_as_the_papers_rgd() {
+    fn only_an_unchanged_faithful_preset_counts_as_the_papers_rgd() {
         for learner in ["mak-td", "mak-sr"] {
             let faithful = entry(&format!("learner = '{learner}'\npreset = 'faithful'"));
             assert!(faithful.runs_faithful_rgd(), "{learner}");
-            // other overrides keep the paper's step
-            let other = entry(&format!("learner = '{learner}'\npreset = 'faithful'\noverrides = {{ gamma = 0.9 }}"));
-            assert!(other.runs_faithful_rgd(), "{learner}");
+            // any override may change what the account describes (here the number of RBFs)
+            let other = entry(&format!("learner = '{learner}'\npreset = 'faithful'\noverrides = {{ n_rbf = 4 }}"));
+            assert!(!other.runs_faithful_rgd(), "{learner}");
             let slower =
                 entry(&format!("learner = '{learner}'\npreset = 'faithful'\noverrides = {{ rgd_lr_mu = 1.0 }}"));
             assert!(!slower.runs_faithful_rgd(), "{learner}");

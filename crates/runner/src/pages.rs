@@ -136,7 +136,7 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
                     md,
                     "**The paper's claim.** {n} has the best test reward per step ({v}); the paper's values are in the `paper` columns below.\n"
                 );
-            } else {
+            } else if paper_reward.is_some_and(|pr| !pr.is_empty()) {
                 let _ = writeln!(
                     md,
                     "The paper's values, for the rows it has, are in the `paper` columns below; its best algorithm is not among this run's rows.\n"
@@ -170,6 +170,7 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
             let td = mean(per_repeat(&rs, train, |e| e.td_sq_error.iter().flatten().copied().collect()));
             let reward_iqm = iqm_of(&reward, &["report", env, n, "reward"]);
             let steps_iqm = iqm_of(&steps, &["report", env, n, "steps"]);
+            let ret_iqm = iqm_of(&ret, &["report", env, n, "return"]);
             // is the paper's cell inside our interval (mean-based, the paper's statistic)?
             let mean_ci = |xs: &[f64], what: &str| {
                 Scores::single_task(xs.to_vec()).ok().and_then(|s| {
@@ -188,7 +189,7 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
                 Measured {
                     reward: reward_iqm.map(|i| i.point),
                     steps: steps_iqm.map(|i| i.point),
-                    ret: mean(ret.iter().copied()),
+                    ret: ret_iqm.map(|i| i.point),
                     alive_last,
                     ties,
                 },
@@ -202,7 +203,7 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
                 "| {n} | {} | {} | {} | {} | {} | {alive} | {} | {} | {} | {} |",
                 fmt_interval(reward_iqm, 3),
                 paper_reward.and_then(|p| p.get(n)).map_or("–".into(), |v| v.to_string()),
-                fmt_interval(iqm_of(&ret, &["report", env, n, "return"]), 1),
+                fmt_interval(ret_iqm, 1),
                 fmt_opt(steps_iqm.map(|i| i.point), 1),
                 paper_steps.and_then(|p| p.get(n)).map_or("–".into(), |v| v.to_string()),
                 ties.map_or("–".into(), |t| format!("{:.0} %", 100.0 * t)),
@@ -347,7 +348,7 @@ struct Measured {
     reward: Option<f64>,
     /// IQM over repeats of the test steps per episode
     steps: Option<f64>,
-    /// mean over repeats of the test return per agent
+    /// IQM over repeats of the test return per agent (the table's column)
     ret: Option<f64>,
     /// share of RBFs alive in the last training episode
     alive_last: Option<f64>,
