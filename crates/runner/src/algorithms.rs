@@ -551,10 +551,10 @@ impl AlgorithmConfig {
         }
     }
 
-    /// Whether the entry runs a faithful preset unchanged: the paper's literal RGD step
-    /// (ambiguities.md items 11–13 and 15, F) with the loss, θ̂₀ and RBFs the report's account of
-    /// dying RBFs describes (an override of any of them could make that account wrong).
-    pub fn runs_faithful_rgd(&self) -> bool {
+    /// Whether the entry runs a faithful preset with no overrides: only then are its RGD step
+    /// (ambiguities.md items 11–13 and 15, F), loss, θ̂₀ and RBFs the ones the report's account
+    /// of dying RBFs describes.
+    pub fn runs_unchanged_faithful_preset(&self) -> bool {
         self.preset() == PresetName::Kalman(KalmanPreset::Faithful) && !self.has_overrides()
     }
 
@@ -639,16 +639,16 @@ mod tests {
     fn only_an_unchanged_faithful_preset_counts_as_the_papers_rgd() {
         for learner in ["mak-td", "mak-sr"] {
             let faithful = entry(&format!("learner = '{learner}'\npreset = 'faithful'"));
-            assert!(faithful.runs_faithful_rgd(), "{learner}");
+            assert!(faithful.runs_unchanged_faithful_preset(), "{learner}");
             // any override may change what the account describes (here the number of RBFs)
             let other = entry(&format!("learner = '{learner}'\npreset = 'faithful'\noverrides = {{ n_rbf = 4 }}"));
-            assert!(!other.runs_faithful_rgd(), "{learner}");
+            assert!(!other.runs_unchanged_faithful_preset(), "{learner}");
             let slower =
                 entry(&format!("learner = '{learner}'\npreset = 'faithful'\noverrides = {{ rgd_lr_mu = 1.0 }}"));
-            assert!(!slower.runs_faithful_rgd(), "{learner}");
+            assert!(!slower.runs_unchanged_faithful_preset(), "{learner}");
             let principled = entry(&format!("learner = '{learner}'\npreset = 'principled'"));
-            assert!(!principled.runs_faithful_rgd(), "{learner}");
+            assert!(!principled.runs_unchanged_faithful_preset(), "{learner}");
         }
-        assert!(!entry("learner = 'dqn'\npreset = 'paper-lineage'").runs_faithful_rgd());
+        assert!(!entry("learner = 'dqn'\npreset = 'paper-lineage'").runs_unchanged_faithful_preset());
     }
 }

@@ -233,7 +233,7 @@ pub fn paper_report(envs: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]
         md.push_str(&alive_by_team(&names, &kinds, results));
         md.push_str(&findings(env, &names, &kinds, &measured, paper_reward));
     }
-    if scenarios.iter().flat_map(|s| s.file.algorithms.values()).any(|a| a.runs_faithful_rgd()) {
+    if scenarios.iter().flat_map(|s| s.file.algorithms.values()).any(|a| a.runs_unchanged_faithful_preset()) {
         md.push_str(FAITHFUL_RGD);
     }
     md.push_str(
