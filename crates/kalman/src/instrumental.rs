@@ -500,6 +500,79 @@ pub(crate) mod tests {
         }
     }
 
+    /// Forgetting as a true factor on the SR system, in MAK-SR's order (`predict(a, 0)`, then
+    /// `forget(β)`, then the update): after T steps Mᵀ solves the discounted batch system
+    /// (κ^T A₀ + Σₜ κ^{T−t} z gᵀ/r) Mᵀ = λ^T A₀M₀ᵀ + Σₜ λ^{T−t} z φᵀ/r (t = 1…T) with κ = β/a²
+    /// and λ = β/a, because P ← a²P/β scales A = P⁻¹ by κ and M ← aM then scales A Mᵀ by λ;
+    /// and P = A⁻¹. With a = 1 (every preset) both are β: datum t weighs β^{T−t}, the prior β^T.
+    /// The undiscounted batch solution is far from the result, so the weights are what is checked.
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn sr_forgetting_equals_the_batch_solution_with_discounted_data() {
+        let (n, block, p0, r, gamma, steps) = (6, 3, 10.0, 2.0, 0.9, 48);
+        for (a_sr, beta) in [(1.0, 0.97), (0.98, 0.97)] {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(13);
+            // M₀ = I and φ = z (the SR case)
+            let mut iv = InstrumentalSr::isotropic(n, 1.0, p0);
+            let mut stream = Vec::with_capacity(steps);
+            for _ in 0..steps {
+                let (z, g) = lstd_pair(&mut rng, n, block, gamma);
+                iv.predict(a_sr, 0.0).unwrap();
+                iv.forget(beta).unwrap();
+                iv.update(&z, &g, &z, r).unwrap();
+                stream.push((z, g));
+            }
+            // the batch system with the prior weighed κ^T in A and λ^T on the right, datum t
+            // weighed κ^{T−t} and λ^{T−t}; rhs[c] is column c of the right-hand side
+            let batch = |kappa: f64, lambda: f64| {
+                let horizon = stream.len() as i32;
+                let mut a: Vec<Vec<f64>> = (0..n)
+                    .map(|i| (0..n).map(|j| if i == j { kappa.powi(horizon) / p0 } else { 0.0 }).collect())
+                    .collect();
+                let mut rhs: Vec<Vec<f64>> = (0..n)
+                    .map(|c| (0..n).map(|i| if i == c { lambda.powi(horizon) / p0 } else { 0.0 }).collect())
+                    .collect();
+                for (index, (z, g)) in stream.iter().enumerate() {
+                    let age = horizon - 1 - index as i32;
+                    let (in_a, in_rhs) = (kappa.powi(age) / r, lambda.powi(age) / r);
+                    for i in 0..n {
+                        for j in 0..n {
+                            a[i][j] += in_a * z[i] * g[j];
+                        }
+                        for c in 0..n {
+                            rhs[c][i] += in_rhs * z[i] * z[c];
+                        }
+                    }
+                }
+                // Mᵀ = A⁻¹ rhs (row c of M is column c of Mᵀ) and P = A⁻¹, column by column
+                let unit = |j: usize| (0..n).map(|i| if i == j { 1.0 } else { 0.0 }).collect::<Vec<_>>();
+                let m_rows: Vec<Vec<f64>> = rhs.iter().map(|col| solve(a.clone(), col.clone())).collect();
+                let p_cols: Vec<Vec<f64>> = (0..n).map(|j| solve(a.clone(), unit(j))).collect();
+                (m_rows, p_cols)
+            };
+            let (m_want, p_want) = batch(beta / (a_sr * a_sr), beta / a_sr);
+            for c in 0..n {
+                for i in 0..n {
+                    let (got, want) = (iv.mean()[(c, i)], m_want[c][i]);
+                    assert!((got - want).abs() < 1e-9 * (1.0 + want.abs()), "a = {a_sr}: M[{c},{i}] = {got} vs {want}");
+                    let (got, want) = (iv.gain_matrix()[(i, c)], p_want[c][i]);
+                    assert!((got - want).abs() < 1e-9 * (1.0 + want.abs()), "a = {a_sr}: P[{i},{c}] = {got} vs {want}");
+                }
+            }
+            // without the factor (every datum and the prior weighed 1) the solution is another one
+            let (m_flat, p_flat) = batch(1.0, 1.0);
+            let (mut m_gap, mut p_gap) = (0.0_f64, 0.0_f64);
+            for c in 0..n {
+                for i in 0..n {
+                    m_gap = m_gap.max((iv.mean()[(c, i)] - m_flat[c][i]).abs());
+                    p_gap = p_gap.max((iv.gain_matrix()[(i, c)] - p_flat[c][i]).abs());
+                }
+            }
+            assert!(m_gap > 1e-2, "a = {a_sr}: M̂ is within {m_gap:e} of the undiscounted solution");
+            assert!(p_gap > 1e-2, "a = {a_sr}: P is within {p_gap:e} of the undiscounted inverse");
+        }
+    }
+
     /// The successor-feature decomposition of LSTD: for any θ, M₀ = 0 and the same (z, g, r, q)
     /// stream, Mᵀθ equals the instrumental estimate on the fitted rewards y = φᵀθ, step by step,
     /// with forgetting (q > 0) too.

@@ -510,16 +510,21 @@ impl MakSr {
         }
     }
 
-    /// The meat of w's posterior: forget (β), then C += (v̂²/r²) φ φᵀ with v̂² the noise
-    /// estimate at the a-priori TD error e = r − (φ(s,a) − γ'φ(s',a*))ᵀw of the reward, the
-    /// innovation of w's TD measurement (e² for the robust sandwich of makrl_kalman's posterior
-    /// module; γ' = 0 when cut).
-    fn update_w_meat(&mut self, td_error: f64) -> Result<(), LearnerError> {
+    /// The meat of w's posterior: forget (β), then, if the SR step added its datum to A
+    /// (`added`), C += (v̂²/r²) φ φᵀ with v̂² the noise estimate at the a-priori TD error
+    /// e = r − (φ(s,a) − γ'φ(s',a*))ᵀw of the reward, the innovation of w's TD measurement (e²
+    /// for the robust sandwich of makrl_kalman's posterior module; γ' = 0 when cut). A and C
+    /// then carry the same data with the same weights, so Σ_w = P C Pᵀ is the batch sandwich.
+    fn update_w_meat(&mut self, td_error: f64, added: bool) -> Result<(), LearnerError> {
         let q = &mut self.q;
         if let SrFilter::Posterior(_, r, forgetting, meat) = &mut q.sr {
+            // the noise estimate sees every TD error, a skipped step's too
             let variance = self.noise.as_mut().map_or_else(|| makrl_kalman::robust(td_error), |n| n.variance(td_error));
-            q.pair.write_current(&mut q.scratch);
             meat.forget(*forgetting);
+            if !added {
+                return Ok(());
+            }
+            q.pair.write_current(&mut q.scratch);
             meat.add(&q.scratch, variance / (*r * *r)).map_err(num)?;
         }
         Ok(())
@@ -610,7 +615,9 @@ impl AgentLearner for MakSr {
             self.q.refresh_w();
         }
         let td_error = r + if cut { 0.0 } else { self.params.gamma * q_greedy } - q_sa;
-        self.update_w_meat(td_error).map_err(agent)?;
+        // a skipped SR step added nothing to A, so it adds nothing to the meat either (both
+        // were forgotten)
+        self.update_w_meat(td_error, sr_err.is_some()).map_err(agent)?;
         // l.14: RGD on the RBFs
         self.rgd_step(s, a, r);
         self.train_steps += 1;
@@ -645,5 +652,196 @@ impl AgentLearner for MakSr {
         };
         let draws = self.q.draw.len() + self.q.draw_w.len() + self.q.normals.len();
         self.q.features.memory_bytes() + self.q.decision.memory_bytes() + (l * l + l) * 8 + sr + (7 * l + draws) * 8
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use makrl_core::Action;
+    use makrl_kalman::faer::Side;
+    use makrl_kalman::faer::linalg::solvers::DenseSolveCore;
+    use makrl_mmae::PosteriorNoise;
+    use makrl_rbf::RbfConfig;
+    use rand::{RngExt, SeedableRng};
+
+    /// What one `learn` call feeds w's posterior: the instrument φ(s,a) and the regressor
+    /// g = φ(s,a) − γφ(s′,a*) of the SR system (g = φ when cut), and the meat weight v̂²/r².
+    struct Datum {
+        phi: Vec<f64>,
+        g: Vec<f64>,
+        meat_weight: f64,
+        /// false for a step the SR system skipped (non-positive denominator): forgotten like
+        /// the others, but in neither A nor C
+        kept: bool,
+    }
+
+    /// The datum `learner.learn(t)` will use, recomputed from its state before the step by the
+    /// definitions (greedy target): φ and g from the features before the step's RBF update, a*
+    /// greedy under w, the TD error e = r + γ'Q(s′,a*) − Q(s,a) at w (γ' = 0 when cut) and
+    /// v̂² from a copy of the noise estimate (a bank's estimate moves with every error it weighs).
+    fn upcoming_datum(learner: &MakSr, t: &AgentTransition<'_>, r: f64) -> Datum {
+        let (q, gamma) = (&learner.q, learner.params.gamma);
+        let l = q.w.len();
+        let Action::Discrete(a) = t.action else { unreachable!("a discrete stream") };
+        let cut = t.terminal && learner.params.terminal == Terminal::Cut;
+        let mut phi = vec![0.0; l];
+        q.features.dense_into(t.observation, a, &mut phi).unwrap();
+        let (a_star, q_next) = q.features.greedy(t.next_observation, &q.w).unwrap();
+        let mut g = phi.clone();
+        if !cut {
+            let mut phi_next = vec![0.0; l];
+            q.features.dense_into(t.next_observation, a_star, &mut phi_next).unwrap();
+            g.iter_mut().zip(&phi_next).for_each(|(x, y)| *x -= gamma * y);
+        }
+        let q_sa: f64 = phi.iter().zip(&q.w).map(|(x, w)| x * w).sum();
+        let td_error = t.reward + if cut { 0.0 } else { gamma * q_next } - q_sa;
+        let variance =
+            learner.noise.clone().expect("the posterior estimator keeps a noise estimate").variance(td_error);
+        Datum { phi, g, meat_weight: variance / (r * r), kept: true }
+    }
+
+    /// The batch sandwich of w = Mᵀθ from T data with forgetting β: A = β^T A₀ + Σₜ β^{T−t} φ gᵀ/r,
+    /// C = β^T A₀ + Σₜ β^{T−t} (v̂²/r²) φ φᵀ and B = Σₜ β^{T−t} φ φᵀ/r (M₀ = 0), A₀ = I/p₀;
+    /// returns (P = A⁻¹, C, Mᵀ = P B).
+    fn batch_posterior(data: &[Datum], p0: f64, r: f64, beta: f64) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+        let l = data[0].phi.len();
+        let horizon = data.len() as i32;
+        let prior = Mat::<f64>::from_fn(l, l, |i, j| if i == j { beta.powi(horizon) / p0 } else { 0.0 });
+        let (mut a, mut c, mut b) = (prior.clone(), prior, Mat::<f64>::zeros(l, l));
+        for (index, d) in data.iter().enumerate().filter(|(_, d)| d.kept) {
+            let weight = beta.powi(horizon - 1 - index as i32);
+            for j in 0..l {
+                for i in 0..l {
+                    a[(i, j)] += weight * d.phi[i] * d.g[j] / r;
+                    c[(i, j)] += weight * d.meat_weight * d.phi[i] * d.phi[j];
+                    b[(i, j)] += weight * d.phi[i] * d.phi[j] / r;
+                }
+            }
+        }
+        let p = a.full_piv_lu().inverse();
+        let m_transpose = &p * &b;
+        (p, c, m_transpose)
+    }
+
+    /// max |got − want| ≤ tol · max |want|.
+    fn assert_close(got: &Mat<f64>, want: &Mat<f64>, tol: f64, what: &str) {
+        let (gap, scale) = ((got - want).norm_max(), want.norm_max());
+        assert!(gap <= tol * scale, "{what}: max |got − want| = {gap:e}, max |want| = {scale:e}");
+    }
+
+    /// MAK-SR's posterior of w = M̂ᵀθ̂ is the batch sandwich Σ_w = A⁻¹ C A⁻ᵀ of the stream it
+    /// learned from: after a 40-step stream (episodes of 8 steps, some ending at a true terminal,
+    /// the RBFs moving by RGD), the learner's P, M̂, w, meat C and Σ_w = P C Pᵀ equal the batch
+    /// forms built from the data recomputed before each step ([`upcoming_datum`]), to 1e-9 of
+    /// the largest entry; so do the variance the UCB rules read (xᵀΣ_w x) and a posterior draw
+    /// (w + P chol(C) ξ for the learner's normals ξ). The principled preset (forgetting 1,
+    /// r = 100, the bank's pooled noise) on a 2 × 2 grid (L = 10), and with forgetting 0.97
+    /// under the robust noise (r = 1) and under a three-candidate bank (r = 2), where the
+    /// undiscounted batch sandwich is measurably different, so the test sees the forgetting;
+    /// and with r = 0.01, where some steps' denominators are not positive: those steps are
+    /// skipped and counted, and their data are in neither A nor C.
+    #[test]
+    fn the_w_posterior_equals_the_batch_sandwich_of_its_stream() {
+        let preset = MakSrParams::principled();
+        let SrEstimator::Posterior { r: preset_r, forgetting: preset_beta, noise: preset_noise } =
+            preset.current().estimator
+        else {
+            panic!("the principled preset has the posterior estimator")
+        };
+        let cases = [
+            (preset_beta, preset_r, preset_noise, preset.current().r_candidates.clone()),
+            (0.97, 1.0, PosteriorNoise::Robust, vec![1.0]),
+            (0.97, 2.0, PosteriorNoise::Bank, vec![0.25, 1.0, 4.0]),
+            (0.97, 0.01, PosteriorNoise::Robust, vec![1.0]),
+        ];
+        for (beta, r, noise, candidates) in cases {
+            let skips_expected = r < 0.1;
+            let params = preset
+                .clone()
+                .estimator(SrEstimator::Posterior { r, forgetting: beta, noise })
+                .r_candidates(candidates)
+                .rbf(RbfConfig::additive_grid(2, 1.5))
+                .check()
+                .unwrap();
+            assert_eq!(params.sr_target, SrTarget::Greedy, "upcoming_datum recomputes the greedy target");
+            assert_eq!(params.sr_transition, 1.0, "the batch forms have no SR transition");
+            let (n_actions, obs_dim, p0) = (2, 2, params.p_m0);
+            let mut learner = MakSr::new(params, n_actions, obs_dim, SeedTree::new(7)).unwrap();
+            let l = learner.q.w.len();
+            assert_eq!(l, 10, "two actions × (bias + 4 RBFs)");
+
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(17);
+            let mut data = Vec::new();
+            let mut s: Vec<f64> = (0..obs_dim).map(|_| rng.random_range(-1.5..1.5)).collect();
+            for step in 0..40 {
+                if step % 8 == 0 {
+                    learner.begin_episode(Mode::Train);
+                }
+                let s_next: Vec<f64> = s.iter().map(|x| (x + rng.random_range(-0.6..0.6)).clamp(-1.5, 1.5)).collect();
+                let episode_end = step % 8 == 7;
+                let t = AgentTransition {
+                    agent: 0,
+                    observation: &s,
+                    action: Action::Discrete(rng.random_range(0..n_actions)),
+                    reward: rng.random_range(-1.0..1.0),
+                    next_observation: &s_next,
+                    terminal: episode_end && step % 16 == 7,
+                    episode_end,
+                };
+                let mut datum = upcoming_datum(&learner, &t, r);
+                let mut diag = StepDiagnostics::default();
+                learner.learn(&t, &mut diag).unwrap();
+                datum.kept = diag.named.get(makrl_kalman::SKIPPED_STEP_DIAGNOSTIC).is_none();
+                assert!(datum.kept || skips_expected, "step {step} was skipped");
+                data.push(datum);
+                s = if episode_end { (0..obs_dim).map(|_| rng.random_range(-1.5..1.5)).collect() } else { s_next };
+            }
+
+            let skipped = data.iter().filter(|d| !d.kept).count();
+            assert!(!skips_expected || skipped > 0, "r = {r}: no step was skipped");
+            let (p_want, c_want, mt_want) = batch_posterior(&data, p0, r, beta);
+            let sigma_want = &p_want * &c_want * p_want.transpose();
+            let theta = learner.q.theta.mean().to_vec();
+            let w_want = Mat::<f64>::from_fn(l, 1, |i, _| (0..l).map(|k| mt_want[(i, k)] * theta[k]).sum());
+            let case = format!("β = {beta}, r = {r}, {noise:?}");
+            {
+                let SrFilter::Posterior(f, _, _, meat) = &learner.q.sr else { panic!("the posterior estimator") };
+                assert_close(f.gain_matrix(), &p_want, 1e-9, &format!("{case}: P"));
+                assert_close(&f.mean().transpose().to_owned(), &mt_want, 1e-9, &format!("{case}: M̂ᵀ"));
+                assert_close(&meat.meat(), &c_want, 1e-9, &format!("{case}: C"));
+                assert_close(&meat.covariance(f.gain_matrix()), &sigma_want, 1e-9, &format!("{case}: Σ_w"));
+            }
+            let w_got = Mat::<f64>::from_fn(l, 1, |i, _| learner.q.w[i]);
+            assert_close(&w_got, &w_want, 1e-9, &format!("{case}: w"));
+
+            // the variance the UCB and information rules read: φ(s,a)ᵀ Σ_w φ(s,a)
+            for a in 0..n_actions {
+                let got = learner.q.q_variance(&s, a).unwrap();
+                let x = Mat::<f64>::from_fn(l, 1, |i, _| learner.q.phi[i]);
+                let want = (x.transpose() * &sigma_want * &x)[(0, 0)];
+                assert!((got - want).abs() <= 1e-9 * want.abs(), "{case}: Var Q(s, {a}) = {got} vs {want}");
+            }
+            // a posterior draw: w̃ = w + P chol(C) (scale ξ) for the normals ξ the same random
+            // stream gives (the meat's factor √s R has a positive diagonal, so it is chol(C))
+            let scale = 1.5;
+            let draw_rng = SeedTree::new(99).purpose(Purpose::Exploration).rng();
+            let mut normals_rng = draw_rng.clone();
+            let normals: Vec<f64> = (0..l).map(|_| scale * standard_normal(&mut normals_rng)).collect();
+            let xi = Mat::<f64>::from_fn(l, 1, |i, _| normals[i]);
+            learner.q.redraw_episode_weights(scale, &mut draw_rng.clone()).unwrap();
+            let chol = c_want.llt(Side::Lower).unwrap().L().to_owned();
+            let draw_want = &w_want + &p_want * &chol * &xi;
+            let draw_got = Mat::<f64>::from_fn(l, 1, |i, _| learner.q.draw_w[i]);
+            assert_close(&draw_got, &draw_want, 1e-9, &format!("{case}: draw"));
+
+            if beta != 1.0 {
+                // the same data undiscounted give another posterior
+                let (p_flat, c_flat, _) = batch_posterior(&data, p0, r, 1.0);
+                let sigma_flat = &p_flat * &c_flat * p_flat.transpose();
+                let gap = (&sigma_flat - &sigma_want).norm_max() / sigma_want.norm_max();
+                assert!(gap > 1e-2, "{case}: forgetting changes Σ_w by only {gap:e}");
+            }
+        }
     }
 }

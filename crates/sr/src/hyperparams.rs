@@ -303,6 +303,15 @@ impl MakSrBuilder {
         c.non_negative("rgd.lr_sigma", p.rgd.lr_sigma)?;
         if let SrEstimator::Posterior { forgetting, .. } = p.estimator {
             c.forgetting("estimator.forgetting", forgetting)?;
+            // w's sandwich P C Pᵀ is exact only when A and C take each datum in the same step
+            // with the same weight: a delayed (next-action) target would add φ to C a step
+            // before A, and a transition a ≠ 1 would scale A by 1/a² a step but not C
+            if p.sr_target != SrTarget::Greedy {
+                return err("sr_target", "the posterior SR estimator needs the greedy target".into());
+            }
+            if p.sr_transition != 1.0 {
+                return err("sr_transition", "the posterior SR estimator needs sr_transition = 1".into());
+            }
         }
         if let SrEstimator::Instrumental { r } | SrEstimator::Posterior { r, .. } = p.estimator {
             c.positive("estimator", r)

@@ -207,6 +207,12 @@ fn presets_validate_and_bad_parameters_are_named() {
     });
     let err = err.check().unwrap_err();
     assert!(err.to_string().contains("`estimator.forgetting`"), "{err}");
+    // w's sandwich is exact only for the greedy target and sr_transition = 1
+    let err = MakSrParams::principled().sr_target(makrl_sr::SrTarget::NextActionTaken).check().unwrap_err();
+    assert!(err.to_string().contains("`sr_target`"), "{err}");
+    let err = MakSrParams::principled().sr_transition(0.9).check().unwrap_err();
+    assert!(err.to_string().contains("`sr_transition`"), "{err}");
+    assert!(MakSrParams::principled_lstd().sr_transition(0.9).check().is_ok());
     let iv = MakSrParams::principled_lstd().check().unwrap();
     let err = MakSr::with_backend(iv, 2, 2, SeedTree::new(1), SrBackend::Dense).unwrap_err();
     assert!(err.to_string().contains("`estimator`"), "{err}");
