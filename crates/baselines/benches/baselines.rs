@@ -1,6 +1,7 @@
 //! Criterion benchmarks: one DQN update at the paper-lineage size, an MLP forward pass at
 //! batch 1, a forward+backward+Adam step at the openai-maddpg size (2×64, batch 1024), the
-//! MLP's products, and the cost of uninitialised matrix padding on a heap of subnormals.
+//! MLP's products, the cost of uninitialised matrix padding on a heap of subnormals, and the
+//! products in a batch-major layout against the networks' feature-major one.
 
 use std::hint::black_box;
 
@@ -351,5 +352,59 @@ fn dqn_three_agents_full_replay(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, dqn_step, dqn_three_agents_full_replay, mlp, maddpg_update, ddpg_update, products, padding);
+/// The MLP's three products with the batch along the rows (batch-major, `batch × features`)
+/// against the layout the networks use (feature-major, `features × batch`), faer on both,
+/// padding zeroed. Before timing it asserts that the two layouts give the same bits at these
+/// shapes (faer sums each entry over k in the same order either way). W is stored out × in in
+/// both, so the batch-major W·X reads Wᵀ as a row-major operand.
+fn layout(c: &mut Criterion) {
+    use faer::{Accum, Par};
+    use makrl_baselines::mlp::padded;
+    let value = |i: usize, j: usize| ((i * 7 + j * 3) % 11) as f32 * 0.01 - 0.05;
+    for (m, k, n) in [(50, 12, 128), (50, 50, 128), (5, 50, 128), (64, 47, 32)] {
+        let mut g = c.benchmark_group(format!("layout_{m}x{k}_batch{n}"));
+        let w = padded::copy(Mat::<f32>::from_fn(m, k, value).as_ref());
+        let x = padded::copy(Mat::<f32>::from_fn(k, n, value).as_ref());
+        let d = padded::copy(Mat::<f32>::from_fn(m, n, |i, j| value(j, i)).as_ref());
+        let xb = padded::copy(x.transpose());
+        let db = padded::copy(d.transpose());
+        let (mut z, mut zb) = (padded::zeros::<f32>(m, n), padded::zeros::<f32>(n, m));
+        let (mut gw, mut gwb) = (padded::zeros::<f32>(m, k), padded::zeros::<f32>(m, k));
+        let (mut gx, mut gxb) = (padded::zeros::<f32>(k, n), padded::zeros::<f32>(n, k));
+        let mm = |dst: faer::MatMut<'_, f32>, a: faer::MatRef<'_, f32>, b: faer::MatRef<'_, f32>| {
+            faer::linalg::matmul::matmul(dst, Accum::Replace, a, b, 1.0, Par::Seq)
+        };
+        mm(z.as_mut(), w.as_ref(), x.as_ref());
+        mm(zb.as_mut(), xb.as_ref(), w.transpose());
+        mm(gw.as_mut(), d.as_ref(), x.transpose());
+        mm(gwb.as_mut(), db.transpose(), xb.as_ref());
+        mm(gx.as_mut(), w.transpose(), d.as_ref());
+        mm(gxb.as_mut(), db.as_ref(), w.as_ref());
+        let same = |a: faer::MatRef<'_, f32>, b: faer::MatRef<'_, f32>| {
+            (0..a.nrows()).all(|i| (0..a.ncols()).all(|j| a[(i, j)].to_bits() == b[(i, j)].to_bits()))
+        };
+        assert!(same(z.as_ref(), zb.transpose()), "W·X differs between the layouts at {m} × {k}, batch {n}");
+        assert!(same(gw.as_ref(), gwb.as_ref()), "Δ·Xᵀ differs between the layouts at {m} × {k}, batch {n}");
+        assert!(same(gx.as_ref(), gxb.transpose()), "Wᵀ·Δ differs between the layouts at {m} × {k}, batch {n}");
+        g.bench_function("fm_w_x", |b| b.iter(|| mm(z.as_mut(), w.as_ref(), x.as_ref())));
+        g.bench_function("bm_x_wt", |b| b.iter(|| mm(zb.as_mut(), xb.as_ref(), w.transpose())));
+        g.bench_function("fm_d_xt", |b| b.iter(|| mm(gw.as_mut(), d.as_ref(), x.transpose())));
+        g.bench_function("bm_dt_x", |b| b.iter(|| mm(gwb.as_mut(), db.transpose(), xb.as_ref())));
+        g.bench_function("fm_wt_d", |b| b.iter(|| mm(gx.as_mut(), w.transpose(), d.as_ref())));
+        g.bench_function("bm_d_w", |b| b.iter(|| mm(gxb.as_mut(), db.as_ref(), w.as_ref())));
+        g.finish();
+    }
+}
+
+criterion_group!(
+    benches,
+    dqn_step,
+    dqn_three_agents_full_replay,
+    mlp,
+    maddpg_update,
+    ddpg_update,
+    products,
+    padding,
+    layout
+);
 criterion_main!(benches);

@@ -331,12 +331,22 @@ impl MakSr {
             (SrBackend::Structured, SrEstimator::Instrumental { r }) => {
                 SrFilter::Instrumental(InstrumentalSr::isotropic(l, m_diag, params.p_m0), r)
             }
-            (SrBackend::Structured, SrEstimator::Posterior { r, forgetting, .. }) => SrFilter::Posterior(
-                InstrumentalSr::isotropic(l, m_diag, params.p_m0),
-                r,
-                forgetting,
-                Box::new(SandwichMeat::prior(l, params.p_m0)),
-            ),
+            (SrBackend::Structured, SrEstimator::Posterior { r, forgetting, .. }) => {
+                // as `check()` requires (the fields are public, so a hand-built or saved
+                // parameter set may not have been through it): w's sandwich is exact only then
+                if params.sr_target != SrTarget::Greedy {
+                    return Err(param("sr_target", "the posterior SR estimator needs the greedy target"));
+                }
+                if params.sr_transition != 1.0 {
+                    return Err(param("sr_transition", "the posterior SR estimator needs sr_transition = 1"));
+                }
+                SrFilter::Posterior(
+                    InstrumentalSr::isotropic(l, m_diag, params.p_m0),
+                    r,
+                    forgetting,
+                    Box::new(SandwichMeat::prior(l, params.p_m0)),
+                )
+            }
             (SrBackend::Dense, SrEstimator::Instrumental { .. } | SrEstimator::Posterior { .. }) => {
                 return Err(param(
                     "estimator",
@@ -511,19 +521,21 @@ impl MakSr {
     }
 
     /// The meat of w's posterior: forget (β), then, if the SR step added its datum to A
-    /// (`added`), C += (v̂²/r²) φ φᵀ with v̂² the noise estimate at the a-priori TD error
+    /// (`added`; a skipped step adds nothing here and is not shown to the noise estimate),
+    /// C += (v̂²/r²) φ φᵀ with v̂² the noise estimate at the a-priori TD error
     /// e = r − (φ(s,a) − γ'φ(s',a*))ᵀw of the reward, the innovation of w's TD measurement (e²
     /// for the robust sandwich of makrl_kalman's posterior module; γ' = 0 when cut). A and C
     /// then carry the same data with the same weights, so Σ_w = P C Pᵀ is the batch sandwich.
     fn update_w_meat(&mut self, td_error: f64, added: bool) -> Result<(), LearnerError> {
         let q = &mut self.q;
         if let SrFilter::Posterior(_, r, forgetting, meat) = &mut q.sr {
-            // the noise estimate sees every TD error, a skipped step's too
-            let variance = self.noise.as_mut().map_or_else(|| makrl_kalman::robust(td_error), |n| n.variance(td_error));
             meat.forget(*forgetting);
             if !added {
+                // a skipped step leaves no trace but the forgetting, in the noise estimate too
+                // (as in MAK-TD's LstdPosterior)
                 return Ok(());
             }
+            let variance = self.noise.as_mut().map_or_else(|| makrl_kalman::robust(td_error), |n| n.variance(td_error));
             q.pair.write_current(&mut q.scratch);
             meat.add(&q.scratch, variance / (*r * *r)).map_err(num)?;
         }
@@ -658,7 +670,6 @@ impl AgentLearner for MakSr {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use makrl_core::Action;
     use makrl_kalman::faer::Side;
     use makrl_kalman::faer::linalg::solvers::DenseSolveCore;
     use makrl_mmae::PosteriorNoise;
@@ -674,13 +685,23 @@ mod tests {
         /// false for a step the SR system skipped (non-positive denominator): forgotten like
         /// the others, but in neither A nor C
         kept: bool,
+        /// the SR step's denominator r + gᵀ(P/β)φ, from P before the step and the forgetting
+        denominator: f64,
     }
 
     /// The datum `learner.learn(t)` will use, recomputed from its state before the step by the
     /// definitions (greedy target): φ and g from the features before the step's RBF update, a*
     /// greedy under w, the TD error e = r + γ'Q(s′,a*) − Q(s,a) at w (γ' = 0 when cut) and
-    /// v̂² from a copy of the noise estimate (a bank's estimate moves with every error it weighs).
-    fn upcoming_datum(learner: &MakSr, t: &AgentTransition<'_>, r: f64) -> Datum {
+    /// v̂² from `noise`, the test's own copy of the noise estimate, fed only the steps that were
+    /// kept (a bank's estimate moves with every error it weighs): returned as it is after this
+    /// step's error, for the caller to keep if the step is kept.
+    fn upcoming_datum(
+        learner: &MakSr,
+        t: &AgentTransition<'_>,
+        r: f64,
+        beta: f64,
+        noise: &NoiseEstimate,
+    ) -> (Datum, NoiseEstimate) {
         let (q, gamma) = (&learner.q, learner.params.gamma);
         let l = q.w.len();
         let Action::Discrete(a) = t.action else { unreachable!("a discrete stream") };
@@ -696,9 +717,12 @@ mod tests {
         }
         let q_sa: f64 = phi.iter().zip(&q.w).map(|(x, w)| x * w).sum();
         let td_error = t.reward + if cut { 0.0 } else { gamma * q_next } - q_sa;
-        let variance =
-            learner.noise.clone().expect("the posterior estimator keeps a noise estimate").variance(td_error);
-        Datum { phi, g, meat_weight: variance / (r * r), kept: true }
+        let mut noise = noise.clone();
+        let variance = noise.variance(td_error);
+        let SrFilter::Posterior(f, ..) = &q.sr else { panic!("the posterior estimator") };
+        let p = f.gain_matrix();
+        let g_p_phi: f64 = (0..l).map(|i| g[i] * (0..l).map(|j| p[(i, j)] * phi[j]).sum::<f64>()).sum();
+        (Datum { phi, g, meat_weight: variance / (r * r), kept: true, denominator: r + g_p_phi / beta }, noise)
     }
 
     /// The batch sandwich of w = Mᵀθ from T data with forgetting β: A = β^T A₀ + Σₜ β^{T−t} φ gᵀ/r,
@@ -739,8 +763,9 @@ mod tests {
     /// r = 100, the bank's pooled noise) on a 2 × 2 grid (L = 10), and with forgetting 0.97
     /// under the robust noise (r = 1) and under a three-candidate bank (r = 2), where the
     /// undiscounted batch sandwich is measurably different, so the test sees the forgetting;
-    /// and with r = 0.01, where some steps' denominators are not positive: those steps are
-    /// skipped and counted, and their data are in neither A nor C.
+    /// and with r = 0.01 under both noise estimates, where some steps' denominators
+    /// r + gᵀ(P/β)φ are not positive: exactly those steps are skipped and counted, and their
+    /// data are in neither A nor C (nor in the bank's noise estimate).
     #[test]
     fn the_w_posterior_equals_the_batch_sandwich_of_its_stream() {
         let preset = MakSrParams::principled();
@@ -754,6 +779,7 @@ mod tests {
             (0.97, 1.0, PosteriorNoise::Robust, vec![1.0]),
             (0.97, 2.0, PosteriorNoise::Bank, vec![0.25, 1.0, 4.0]),
             (0.97, 0.01, PosteriorNoise::Robust, vec![1.0]),
+            (0.97, 0.01, PosteriorNoise::Bank, vec![0.25, 1.0, 4.0]),
         ];
         for (beta, r, noise, candidates) in cases {
             let skips_expected = r < 0.1;
@@ -766,8 +792,10 @@ mod tests {
                 .unwrap();
             assert_eq!(params.sr_target, SrTarget::Greedy, "upcoming_datum recomputes the greedy target");
             assert_eq!(params.sr_transition, 1.0, "the batch forms have no SR transition");
+            assert_eq!(params.m0, M0::Zero, "the batch forms start from M₀ = 0");
             let (n_actions, obs_dim, p0) = (2, 2, params.p_m0);
             let mut learner = MakSr::new(params, n_actions, obs_dim, SeedTree::new(7)).unwrap();
+            let mut noise = learner.noise.clone().expect("the posterior estimator keeps a noise estimate");
             let l = learner.q.w.len();
             assert_eq!(l, 10, "two actions × (bias + 4 RBFs)");
 
@@ -789,11 +817,15 @@ mod tests {
                     terminal: episode_end && step % 16 == 7,
                     episode_end,
                 };
-                let mut datum = upcoming_datum(&learner, &t, r);
+                let (mut datum, noise_after) = upcoming_datum(&learner, &t, r, beta, &noise);
                 let mut diag = StepDiagnostics::default();
                 learner.learn(&t, &mut diag).unwrap();
                 datum.kept = diag.named.get(makrl_kalman::SKIPPED_STEP_DIAGNOSTIC).is_none();
                 assert!(datum.kept || skips_expected, "step {step} was skipped");
+                assert_eq!(datum.kept, datum.denominator > 0.0, "step {step}: denominator {}", datum.denominator);
+                if datum.kept {
+                    noise = noise_after;
+                }
                 data.push(datum);
                 s = if episode_end { (0..obs_dim).map(|_| rng.random_range(-1.5..1.5)).collect() } else { s_next };
             }

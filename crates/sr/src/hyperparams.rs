@@ -37,7 +37,9 @@ pub enum SrEstimator {
     /// sandwich covariance Σ_w = P C Pᵀ with the estimator's gain P and the meat of the TD
     /// errors r − gᵀw ([`makrl_kalman::SandwichMeat`]), which the UCB, Thompson,
     /// posterior-sampling and information-gain rules use. Forgetting is a true factor β on
-    /// M's system and the meat, and replaces `q_m` (which it ignores).
+    /// M's system and the meat, and replaces `q_m` (which it ignores). Requires
+    /// [`SrTarget::Greedy`] and `sr_transition = 1` (the sandwich is exact only then);
+    /// `check()` and the learner's constructor reject anything else.
     Posterior {
         /// The measurement noise, as for `Instrumental`.
         r: f64,
@@ -74,7 +76,8 @@ pub struct MakSrParams {
     pub covariance_form: CovarianceForm,
     /// How M is estimated (the paper: [`SrEstimator::Kalman`]).
     pub estimator: SrEstimator,
-    /// SR transition M ← a·M (item 30: 1; AKF-SR 0.9).
+    /// SR transition M ← a·M (item 30: 1; AKF-SR 0.9). Must be 1 with
+    /// [`SrEstimator::Posterior`].
     pub sr_transition: f64,
     /// Q_M = q_M·I ⊗ I (item 26: 1e−2).
     pub q_m: f64,
@@ -87,7 +90,8 @@ pub struct MakSrParams {
     /// A merged bank over r_M with these candidates (item 25 P; algorithms.md §3a); `None`: a
     /// single filter with `r_m` (item 25 F).
     pub sr_bank: Option<Vec<f64>>,
-    /// The next action in g (item 8).
+    /// The next action in g (item 8). Must be [`SrTarget::Greedy`] with
+    /// [`SrEstimator::Posterior`].
     pub sr_target: SrTarget,
     /// Terminal handling (item 7).
     pub terminal: Terminal,
