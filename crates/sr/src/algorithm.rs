@@ -332,13 +332,10 @@ impl MakSr {
                 SrFilter::Instrumental(InstrumentalSr::isotropic(l, m_diag, params.p_m0), r)
             }
             (SrBackend::Structured, SrEstimator::Posterior { r, forgetting, .. }) => {
-                // as `check()` requires (the fields are public, so a hand-built or saved
-                // parameter set may not have been through it): w's sandwich is exact only then
-                if params.sr_target != SrTarget::Greedy {
-                    return Err(param("sr_target", "the posterior SR estimator needs the greedy target"));
-                }
-                if params.sr_transition != 1.0 {
-                    return Err(param("sr_transition", "the posterior SR estimator needs sr_transition = 1"));
+                // the fields are public, so a hand-built or saved parameter set may not have
+                // been through `check()`
+                if let Some((field, message)) = params.posterior_conflict() {
+                    return Err(param(field, message));
                 }
                 SrFilter::Posterior(
                     InstrumentalSr::isotropic(l, m_diag, params.p_m0),
@@ -627,8 +624,6 @@ impl AgentLearner for MakSr {
             self.q.refresh_w();
         }
         let td_error = r + if cut { 0.0 } else { self.params.gamma * q_greedy } - q_sa;
-        // a skipped SR step added nothing to A, so it adds nothing to the meat either (both
-        // were forgotten)
         self.update_w_meat(td_error, sr_err.is_some()).map_err(agent)?;
         // l.14: RGD on the RBFs
         self.rgd_step(s, a, r);

@@ -236,6 +236,22 @@ impl MakSrParams {
         };
         Capabilities { q_variance: covariance, information_gain: covariance, posterior_draw: true, estimator }
     }
+
+    /// The field (and why) that keeps the posterior SR estimator's sandwich P C Pᵀ from being
+    /// exact, if any: A and C must take each datum in the same step with the same weight, and a
+    /// delayed (next-action) target adds φ to C a step before A, a transition a ≠ 1 scales A by
+    /// 1/a² a step but not C. `None` for the other estimators.
+    pub(crate) fn posterior_conflict(&self) -> Option<(&'static str, &'static str)> {
+        if !matches!(self.estimator, SrEstimator::Posterior { .. }) {
+            None
+        } else if self.sr_target != SrTarget::Greedy {
+            Some(("sr_target", "the posterior SR estimator needs the greedy target"))
+        } else if self.sr_transition != 1.0 {
+            Some(("sr_transition", "the posterior SR estimator needs sr_transition = 1"))
+        } else {
+            None
+        }
+    }
 }
 
 impl MakSrBuilder {
@@ -307,15 +323,9 @@ impl MakSrBuilder {
         c.non_negative("rgd.lr_sigma", p.rgd.lr_sigma)?;
         if let SrEstimator::Posterior { forgetting, .. } = p.estimator {
             c.forgetting("estimator.forgetting", forgetting)?;
-            // w's sandwich P C Pᵀ is exact only when A and C take each datum in the same step
-            // with the same weight: a delayed (next-action) target would add φ to C a step
-            // before A, and a transition a ≠ 1 would scale A by 1/a² a step but not C
-            if p.sr_target != SrTarget::Greedy {
-                return err("sr_target", "the posterior SR estimator needs the greedy target".into());
-            }
-            if p.sr_transition != 1.0 {
-                return err("sr_transition", "the posterior SR estimator needs sr_transition = 1".into());
-            }
+        }
+        if let Some((field, message)) = p.posterior_conflict() {
+            return err(field, message.into());
         }
         if let SrEstimator::Instrumental { r } | SrEstimator::Posterior { r, .. } = p.estimator {
             c.positive("estimator", r)
