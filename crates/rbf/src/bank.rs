@@ -119,6 +119,10 @@ pub struct RbfBank {
     /// after the first
     #[serde(default, skip_serializing_if = "Option::is_none")]
     stop_offsets: Option<Vec<usize>>,
+    /// the one of `stop_offsets` at which the own absolute position starts, whose stop is
+    /// x + c·x₀ ([`RbfBank::with_own_position_stop`])
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    own_position_stop: Option<usize>,
     /// scratch for a factorisation (d²) and a saved factor (d(d+1)/2), so updates never allocate
     scratch: Vec<f64>,
 }
@@ -137,6 +141,8 @@ struct StoredBank {
     stopping_point: Option<f64>,
     #[serde(default)]
     stop_offsets: Option<Vec<usize>>,
+    #[serde(default)]
+    own_position_stop: Option<usize>,
     /// kept as saved, so that a loaded bank writes the bytes it was read from
     scratch: Vec<f64>,
 }
@@ -166,6 +172,7 @@ impl TryFrom<StoredBank> for RbfBank {
             scale: Vec::new(),
             stopping_point: None,
             stop_offsets: None,
+            own_position_stop: None,
             scratch: if b.scratch.len() == d * d + tri(d) { b.scratch } else { vec![0.0; d * d + tri(d)] },
         };
         bank = match (b.stopping_point, b.stop_offsets) {
@@ -176,6 +183,9 @@ impl TryFrom<StoredBank> for RbfBank {
             }
             (None, Some(_)) => return Err("RBF bank: stop offsets without a coefficient".into()),
         };
+        if let Some(o) = b.own_position_stop {
+            bank = bank.with_own_position_stop(o).map_err(|e| format!("RBF bank: {e}"))?;
+        }
         if b.scale.is_empty() { Ok(bank) } else { bank.with_input_scale(b.scale).map_err(|e| format!("RBF bank: {e}")) }
     }
 }
@@ -185,7 +195,8 @@ impl PartialEq for RbfBank {
     fn eq(&self, other: &Self) -> bool {
         (self.d, self.kind, &self.mu, &self.chol, &self.inv_diag, &self.scale)
             == (other.d, other.kind, &other.mu, &other.chol, &other.inv_diag, &other.scale)
-            && (self.stopping_point, &self.stop_offsets) == (other.stopping_point, &other.stop_offsets)
+            && (self.stopping_point, &self.stop_offsets, self.own_position_stop)
+                == (other.stopping_point, &other.stop_offsets, other.own_position_stop)
     }
 }
 
@@ -239,6 +250,7 @@ impl RbfBank {
             scale: Vec::new(),
             stopping_point: None,
             stop_offsets: None,
+            own_position_stop: None,
             scratch: vec![0.0; d * d + tri(d)],
         };
         for (n, cov) in covariances.iter().enumerate() {
@@ -437,6 +449,32 @@ impl RbfBank {
         Ok(self)
     }
 
+    /// Make the stop at observation offset `offset`, one of those given to
+    /// [`RbfBank::with_stopping_points_at`], the stop of the agent's own absolute position p:
+    /// p + c·x₀, the point where the agent comes to rest if it coasts (every other stop is
+    /// x − c·x₀, where another body would be relative to the agent at rest). Its grid then
+    /// sees how close the agent's rest point is to an arena's edge, which the position alone
+    /// cannot tell apart from the speed it is moving there at.
+    pub fn with_own_position_stop(mut self, offset: usize) -> Result<Self, RbfError> {
+        if !self.stop_offsets.as_ref().is_some_and(|offsets| offsets.contains(&offset)) {
+            return Err(RbfError::Shape {
+                what: "own-position stop",
+                message: format!(
+                    "offset {offset} is not among the bank's chosen stopping-point offsets {:?}",
+                    self.stop_offsets.as_deref().unwrap_or(&[])
+                ),
+            });
+        }
+        self.own_position_stop = Some(offset);
+        Ok(self)
+    }
+
+    /// Where the stop of the own absolute position starts in the observation, if the bank
+    /// has one ([`RbfBank::with_own_position_stop`]).
+    pub fn own_position_stop(&self) -> Option<usize> {
+        self.own_position_stop
+    }
+
     /// The coasting coefficient of the stopping-point inputs, if any.
     pub fn stopping_point(&self) -> Option<f64> {
         self.stopping_point
@@ -620,6 +658,9 @@ impl RbfBank {
                 }
                 Some(offsets) => {
                     for (stop, &o) in stops.chunks_exact_mut(2).zip(offsets) {
+                        // the own position's rest point is ahead of it; another body's
+                        // position relative to the agent at rest is behind
+                        let c = if self.own_position_stop == Some(o) { -c } else { c };
                         stop[0] = x[o] - c * x[0];
                         stop[1] = x[o + 1] - c * x[1];
                     }

@@ -93,6 +93,12 @@ pub struct RbfConfig {
     /// `None`: every 2-D vector after the first.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stopping_point_offsets: Option<OffsetSet>,
+    /// With `stopping_point_offsets`, the one among them where the agent's own absolute
+    /// position starts: its stop is x + c·x₀, where the agent itself comes to rest
+    /// ([`RbfBank::with_own_position_stop`]); every other stop is x − c·x₀. `None`: no such
+    /// stop.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub own_position_stop: Option<usize>,
 }
 
 impl Default for RbfConfig {
@@ -108,6 +114,7 @@ impl Default for RbfConfig {
             layout: Layout::Random,
             stopping_points: None,
             stopping_point_offsets: None,
+            own_position_stop: None,
         }
     }
 }
@@ -180,6 +187,14 @@ impl RbfConfig {
                 message: "offsets need a coasting coefficient (`stopping_points`)".into(),
             });
         }
+        if let Some(o) = self.own_position_stop
+            && !self.stopping_point_offsets.is_some_and(|offsets| offsets.iter().any(|x| x == o))
+        {
+            return Err(RbfError::Shape {
+                what: "own_position_stop",
+                message: format!("offset {o} is not among the stopping-point offsets (`stopping_point_offsets`)"),
+            });
+        }
         Ok(())
     }
 
@@ -248,6 +263,10 @@ impl RbfConfig {
                     (Some(c), Some(offsets)) => b.with_stopping_points_at(c, offsets.iter().collect())?,
                     (Some(c), None) => b.with_stopping_points(c)?,
                     (None, _) => b,
+                };
+                let b = match self.own_position_stop {
+                    Some(o) => b.with_own_position_stop(o)?,
+                    None => b,
                 };
                 if self.input_scale == 1.0 { Ok(b) } else { b.with_input_scale(vec![self.input_scale; obs_dim]) }
             })

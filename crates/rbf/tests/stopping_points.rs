@@ -1,6 +1,7 @@
 //! Stopping-point inputs: a feature map with them is exactly the additive grid on the
 //! observation augmented by hand (features, gradients and an RGD step, with and without an input
-//! scale), its input dimension is the observation's, and bad settings are typed errors.
+//! scale, with a stop on every vector, on chosen vectors, and with the own position's stop
+//! ahead of it), its input dimension is the observation's, and bad settings are typed errors.
 
 use makrl_rbf::{CovarianceKind, Features, GradTerm, Layout, RbfConfig, RbfError, RgdParams, Sharing, rgd_step};
 use rand::{RngExt, SeedableRng};
@@ -167,6 +168,79 @@ fn stops_on_chosen_vectors_are_the_grid_on_that_augmented_observation() {
 
 fn with_cfg(set: makrl_rbf::OffsetSet) -> RbfConfig {
     RbfConfig { stopping_point_offsets: Some(set), ..config(Some(COAST), 1.0) }
+}
+
+#[test]
+fn the_own_position_stop_is_the_rest_point_ahead_of_it() {
+    // guided tag 2v1's predator: [vel, pos, 2 prey − pos, 2 prey velocities], 12 components;
+    // the own position at 2 gets p + c·v, the relative positions at 4 and 6 get r − c·v
+    let (n, offsets, own) = (12, [2, 4, 6], 2);
+    let mut rng = Pcg64::seed_from_u64(13);
+    let set = makrl_rbf::OffsetSet::new(&offsets).unwrap();
+    let cfg = RbfConfig { own_position_stop: Some(own), ..with_cfg(set) };
+    let mut with = cfg.build(5, n, &mut rng).unwrap();
+    let mut by_hand = config(None, 1.0).build(5, n + 6, &mut rng).unwrap();
+    assert_eq!(
+        (with.banks()[0].own_position_stop(), with.banks()[0].stop_offsets()),
+        (Some(own), Some(offsets.to_vec()))
+    );
+    let augmented = |s: &[f64]| {
+        let mut out = Vec::new();
+        out.extend([s[2] + COAST * s[0], s[3] + COAST * s[1]]);
+        out.extend([s[4] - COAST * s[0], s[5] - COAST * s[1], s[6] - COAST * s[0], s[7] - COAST * s[1]]);
+        out.extend_from_slice(s);
+        out
+    };
+    let theta: Vec<f64> = (0..with.len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let block = with.block_len();
+    let mut differs_from_the_behind_form = false;
+    for _ in 0..20 {
+        let s: Vec<f64> = (0..n).map(|_| rng.random_range(-1.5..1.5)).collect();
+        let a = augmented(&s);
+        let behind = augmented_at(&s, &offsets);
+        for action in 0..5 {
+            let (mut x, mut y, mut z) = (vec![0.0; block], vec![0.0; block], vec![0.0; block]);
+            with.block_into(&s, action, &mut x).unwrap();
+            by_hand.block_into(&a, action, &mut y).unwrap();
+            by_hand.block_into(&behind, action, &mut z).unwrap();
+            assert_eq!(x, y);
+            differs_from_the_behind_form |= x != z;
+        }
+        let terms = [GradTerm { x: &s, action: 4, coef: -0.6 }];
+        let hand_terms = [GradTerm { x: &a, action: 4, coef: -0.6 }];
+        assert_eq!(with.gradient(&terms, &theta), by_hand.gradient(&hand_terms, &theta));
+        let params = RgdParams::principled(1e-2);
+        assert_eq!(
+            rgd_step(&mut with, &terms, &theta, 1.0, 0.5, &params),
+            rgd_step(&mut by_hand, &hand_terms, &theta, 1.0, 0.5, &params)
+        );
+    }
+    assert!(differs_from_the_behind_form, "the sign of the own position's stop is seen");
+    // through serde (the config and the bank), and a bank without it writes no new key
+    let bank = &with.banks()[0];
+    let back: makrl_rbf::RbfBank = serde_json::from_str(&serde_json::to_string(bank).unwrap()).unwrap();
+    assert_eq!((&back, back.own_position_stop()), (bank, Some(own)));
+    let cfg_back: RbfConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
+    assert_eq!(cfg_back.own_position_stop, Some(own));
+    let plain = with_cfg(set).build(5, n, &mut rng).unwrap();
+    assert!(!serde_json::to_string(&plain.banks()[0]).unwrap().contains("own_position_stop"));
+    assert!(!serde_json::to_string(&with_cfg(set)).unwrap().contains("own_position_stop"));
+    // an own position that is not one of the stops, or without chosen stops, is a typed error
+    let own_error = |r: Result<Features, RbfError>| match r {
+        Err(RbfError::Shape { what: "own_position_stop", message }) => message,
+        other => panic!("expected an own_position_stop error, got {other:?}"),
+    };
+    let off_the_list = RbfConfig { own_position_stop: Some(8), ..with_cfg(set) };
+    assert!(own_error(off_the_list.build(5, n, &mut rng)).contains("offset 8 is not among"));
+    let every_vector = RbfConfig { own_position_stop: Some(2), ..config(Some(COAST), 1.0) };
+    assert!(own_error(every_vector.build(5, n, &mut rng)).contains("not among"));
+    assert!(matches!(
+        plain.banks()[0].clone().with_own_position_stop(3),
+        Err(RbfError::Shape { what: "own-position stop", .. })
+    ));
+    let mut json: serde_json::Value = serde_json::to_value(bank).unwrap();
+    json["own_position_stop"] = serde_json::json!(8);
+    assert!(serde_json::from_value::<makrl_rbf::RbfBank>(json).unwrap_err().to_string().contains("RBF bank"));
 }
 
 #[test]

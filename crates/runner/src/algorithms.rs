@@ -110,6 +110,17 @@ pub enum StopsOn {
     EveryVector,
     /// The relative positions only (`makrl_rbf::RbfBank::with_stopping_points_at`).
     RelativePositions,
+    /// The relative positions and the agent's own absolute position, whose stop is its rest
+    /// point ahead of it, p + c·v (`makrl_rbf::RbfBank::with_own_position_stop`).
+    Positions,
+}
+
+impl StopsOn {
+    /// Whether the stops are chosen from each agent's observation layout (the relative
+    /// positions, and with [`StopsOn::Positions`] the own position).
+    pub fn uses_layout(self) -> bool {
+        matches!(self, Self::RelativePositions | Self::Positions)
+    }
 }
 
 /// An override struct of one Kalman learner: the parameters MAK-TD and MAK-SR share, then the
@@ -154,7 +165,9 @@ macro_rules! kalman_overrides {
             /// Which 2-D vectors of each agent's observation get a stopping point:
             /// `"every-vector"` (every one after the own velocity, the default) or
             /// `"relative-positions"` (only the positions of other bodies relative to the
-            /// agent, from the scenario's `makrl_mpe::Env::observation_layout`).
+            /// agent, from the scenario's `makrl_mpe::Env::observation_layout`) or
+            /// `"positions"` (those and the agent's own absolute position p, whose stop is
+            /// p + c·v, where the agent comes to rest).
             #[serde(skip_serializing_if = "Option::is_none")]
             pub stopping_points_on: Option<StopsOn>,
             /// RGD step size of the centres.

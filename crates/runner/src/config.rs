@@ -118,9 +118,9 @@ impl ScenarioFile {
                 ));
             }
             a.resolve().map_err(|(key, message)| (format!("algorithms.{name}.{key}"), message))?;
-            if a.stops_on() == Some(crate::algorithms::StopsOn::RelativePositions) {
+            if let Some(on) = a.stops_on().filter(|on| on.uses_layout()) {
                 for i in 0..env.obs_dims().len() {
-                    crate::learners::relative_position_offsets(&env, i)
+                    crate::learners::layout_stops(&env, i, on)
                         .map_err(|e| (format!("algorithms.{name}.overrides.stopping_points_on"), e.to_string()))?;
                 }
             }

@@ -228,21 +228,39 @@ fn param_error(e: impl std::fmt::Display) -> LearnerError {
     LearnerError::Unsupported(e.to_string())
 }
 
-/// Where agent `i`'s relative positions start in its observation, for stopping points on
-/// them (`overrides.stopping_points_on = "relative-positions"`); the observation must start
-/// with the agent's own velocity, from which the stops are formed.
-pub(crate) fn relative_position_offsets(env: &Env, i: usize) -> Result<makrl_rbf::OffsetSet, LearnerError> {
+/// The stopping points of agent `i` chosen from its observation layout: where its relative
+/// positions start (`overrides.stopping_points_on = "relative-positions"`), and with
+/// [`StopsOn::Positions`] also where its own position starts, returned as the own-position
+/// stop. The observation must start with the agent's own velocity, from which the stops are
+/// formed.
+pub(crate) fn layout_stops(
+    env: &Env,
+    i: usize,
+    on: StopsOn,
+) -> Result<(makrl_rbf::OffsetSet, Option<usize>), LearnerError> {
     let layout = env.observation_layout(i);
     let name = env.agent_names().nth(i).unwrap_or("?").to_string();
     let refuse = |why: &str| param_error(format!("agent {i} ({name}) {why}"));
     if !matches!(layout.first(), Some(s) if s.part == ObsPart::OwnVelocity && s.start == 0) {
         return Err(refuse("has no own velocity at the start of its observation, to form stopping points from"));
     }
-    let offsets: Vec<usize> = layout.iter().filter(|s| s.part == ObsPart::RelativePosition).map(|s| s.start).collect();
+    let mut offsets: Vec<usize> =
+        layout.iter().filter(|s| s.part == ObsPart::RelativePosition).map(|s| s.start).collect();
     if offsets.is_empty() {
         return Err(refuse("observes no relative position"));
     }
-    makrl_rbf::OffsetSet::new(&offsets).map_err(|e| refuse(&e.to_string()))
+    let own = match on {
+        StopsOn::Positions => {
+            let Some(own) = layout.iter().find(|s| s.part == ObsPart::OwnPosition) else {
+                return Err(refuse("does not observe its own position, for the stop of \"positions\""));
+            };
+            offsets.push(own.start);
+            Some(own.start)
+        }
+        StopsOn::RelativePositions | StopsOn::EveryVector => None,
+    };
+    let set = makrl_rbf::OffsetSet::new(&offsets).map_err(|e| refuse(&e.to_string()))?;
+    Ok((set, own))
 }
 
 /// One learner for every agent of `env`, with random streams under `seed`, from an algorithm
@@ -257,12 +275,13 @@ pub fn build_learner(cfg: &AlgorithmConfig, env: &Env, seed: SeedTree) -> Result
     let agent_seed = |i: usize| seed.labelled("agent", i as u64);
     let lineage = cfg.preset() == PresetName::Baseline(BaselinePreset::PaperLineage);
     let bounds: Vec<f64> = (0..dims.len()).map(|i| if lineage && env.is_adversary(i) { 0.8 } else { 1.0 }).collect();
-    let stops_on_relative = cfg.stops_on() == Some(StopsOn::RelativePositions);
+    let layout_stops_on = cfg.stops_on().filter(|on| on.uses_layout());
     let rbf_for = |rbf: &makrl_rbf::RbfConfig, i: usize| -> Result<makrl_rbf::RbfConfig, LearnerError> {
-        if !stops_on_relative {
+        let Some(on) = layout_stops_on else {
             return Ok(*rbf);
-        }
-        Ok(makrl_rbf::RbfConfig { stopping_point_offsets: Some(relative_position_offsets(env, i)?), ..*rbf })
+        };
+        let (offsets, own) = layout_stops(env, i, on)?;
+        Ok(makrl_rbf::RbfConfig { stopping_point_offsets: Some(offsets), own_position_stop: own, ..*rbf })
     };
     Ok(Learners(match params {
         LearnerParams::Td(p) => {
@@ -304,19 +323,48 @@ pub fn build_learner(cfg: &AlgorithmConfig, env: &Env, seed: SeedTree) -> Result
 mod tests {
     use super::*;
 
-    /// The MAK-* entry `overrides` on simple_push (a good agent and an adversary of different
-    /// layouts), its stopping points' offsets per agent.
-    fn stop_offsets(learner: &str, overrides: &str) -> Vec<Option<Vec<usize>>> {
+    /// The MAK-* entry `overrides` built for the environment `env` (TOML).
+    fn learners_on(learner: &str, overrides: &str, env: &str) -> Result<Learners, LearnerError> {
         let cfg: AlgorithmConfig =
             toml::from_str(&format!("learner = '{learner}'\npreset = 'principled'\noverrides = {overrides}")).unwrap();
-        let env = Env::new(toml::from_str("scenario = { name = 'simple_push' }").unwrap()).unwrap();
-        let learners = build_learner(&cfg, &env, makrl_core::SeedTree::new(1)).unwrap();
-        let banks: Vec<&makrl_rbf::RbfBank> = match &learners.0 {
+        let env = Env::new(toml::from_str(env).unwrap()).unwrap();
+        build_learner(&cfg, &env, makrl_core::SeedTree::new(1))
+    }
+
+    /// Each agent's first feature bank.
+    fn banks(learners: &Learners) -> Vec<&makrl_rbf::RbfBank> {
+        match &learners.0 {
             Family::MakTd(l) => l.agents().iter().map(|a| &a.features().banks()[0]).collect(),
             Family::MakSr(l) => l.agents().iter().map(|a| &a.features().banks()[0]).collect(),
             _ => unreachable!(),
-        };
-        banks.into_iter().map(makrl_rbf::RbfBank::stop_offsets).collect()
+        }
+    }
+
+    /// The MAK-* entry `overrides` on simple_push (a good agent and an adversary of different
+    /// layouts), its stopping points' offsets per agent.
+    fn stop_offsets(learner: &str, overrides: &str) -> Vec<Option<Vec<usize>>> {
+        let learners = learners_on(learner, overrides, "scenario = { name = 'simple_push' }").unwrap();
+        banks(&learners).into_iter().map(makrl_rbf::RbfBank::stop_offsets).collect()
+    }
+
+    #[test]
+    fn stops_on_positions_add_the_own_position_ahead() {
+        // guided tag 2v1 on the original core: the predator [vel, pos, 2 prey − pos, 2 prey
+        // velocities], each prey [vel, pos, predator − pos, other prey − pos, its velocity]
+        let env = "scenario = { name = 'guided_tag', variant = '2v1' }\ncore = 'legacy'";
+        let positions = "{ stopping_points = 0.3, stopping_points_on = 'positions' }";
+        let relative = "{ stopping_points = 0.3, stopping_points_on = 'relative-positions' }";
+        for learner in ["mak-td", "mak-sr"] {
+            let with = learners_on(learner, positions, env).unwrap();
+            let stops: Vec<_> = banks(&with).iter().map(|b| (b.stop_offsets(), b.own_position_stop())).collect();
+            assert_eq!(stops, vec![(Some(vec![2, 4, 6]), Some(2)); 3]);
+            let without = learners_on(learner, relative, env).unwrap();
+            let stops: Vec<_> = banks(&without).iter().map(|b| (b.stop_offsets(), b.own_position_stop())).collect();
+            assert_eq!(stops, vec![(Some(vec![4, 6]), None); 3]);
+        }
+        // simple_push's observations hold no own position: refused, naming the agent
+        let err = learners_on("mak-td", positions, "scenario = { name = 'simple_push' }").err().unwrap().to_string();
+        assert!(err.contains("agent 0 (adversary_0) does not observe its own position"), "{err}");
     }
 
     #[test]

@@ -331,13 +331,15 @@ fn quick_never_clobbers_a_full_run() {
     let scenario = TAG
         .replace("EVAL", "eval_every = 2")
         .replace("[algorithms.mak-sr-principled]\nlearner = \"mak-sr\"\npreset = \"principled\"\n", "");
-    std::fs::write(root.join("tag.toml"), scenario).unwrap();
+    // in the folder's configs/, whose pages the default docs/results is for
+    std::fs::create_dir_all(root.join("configs")).unwrap();
+    std::fs::write(root.join("configs/tag.toml"), scenario).unwrap();
     let paper = workspace().join("configs/paper_values.toml");
     let makrl = |args: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_makrl"))
             .current_dir(&root)
             .arg("tables")
-            .arg("tag.toml")
+            .arg("configs/tag.toml")
             .args(["--jobs", "2", "--paper"])
             .arg(&paper)
             .args(args)

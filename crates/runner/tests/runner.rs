@@ -275,6 +275,37 @@ fn two_shards_and_aggregate_equal_one_unsharded_run() {
     let _ = std::fs::remove_dir_all(root);
 }
 
+/// A full run of scenario files outside ./configs/ does not write its pages into the default
+/// docs/results (the published pages): it is refused before any work unless `--tables` is given.
+#[test]
+fn scratch_files_never_write_the_default_pages() {
+    let root = scratch("default_tables");
+    std::fs::create_dir_all(root.join("configs")).unwrap();
+    let elsewhere = root.join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    std::fs::write(elsewhere.join("tiny.toml"), TINY).unwrap();
+    std::fs::write(root.join("configs/tiny.toml"), TINY).unwrap();
+    let paper = workspace().join("configs/paper_values.toml").to_string_lossy().into_owned();
+    let makrl =
+        |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_makrl")).current_dir(&root).args(args).output().unwrap();
+    for command in ["tables", "suite"] {
+        let out = makrl(&[command, "elsewhere/tiny.toml", "--out", "r1", "--paper", &paper, "--no-figures"]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{command}: {stderr}");
+        assert!(stderr.contains("elsewhere/tiny.toml") && stderr.contains("give `--tables DIR`"), "{stderr}");
+        assert!(!root.join("docs").exists() && !root.join("r1").exists(), "{command}: refused before any work");
+    }
+    // with --tables it runs; a file in ./configs/ may use the default folder
+    let out =
+        makrl(&["tables", "elsewhere/tiny.toml", "--out", "r2", "--tables", "t2", "--paper", &paper, "--no-figures"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(root.join("t2/tables.md").exists() && !root.join("docs").exists());
+    let out = makrl(&["tables", "configs/tiny.toml", "--out", "r3", "--paper", &paper, "--no-figures"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(root.join("docs/results/tables.md").exists());
+    let _ = std::fs::remove_dir_all(root);
+}
+
 #[test]
 fn bad_shard_arguments_are_rejected_with_exit_code_2() {
     let sc = workspace().join("configs/simple_competition.toml");

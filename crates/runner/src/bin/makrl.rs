@@ -342,6 +342,34 @@ fn tables_dir(given: Option<&PathBuf>, quick: bool) -> PathBuf {
     given.cloned().unwrap_or_else(|| PathBuf::from(if quick { "target/quick/tables" } else { "docs/results" }))
 }
 
+/// Refuse, before any work, a full run that would write its pages into the default
+/// `docs/results` from scenario files outside `./configs/`: that folder holds the published
+/// pages of the repository's own files, and a run of scratch copies elsewhere would replace
+/// them with pages of other results. With `--tables` any folder may be written.
+fn guard_default_tables(scenarios: &[PathBuf], tables: &TableArgs, quick: bool) -> Result<(), Failure> {
+    if quick || tables.tables.is_some() {
+        return Ok(());
+    }
+    let configs = std::fs::canonicalize("configs").ok();
+    for path in scenarios {
+        let inside = match (&configs, std::fs::canonicalize(path)) {
+            (Some(configs), Ok(path)) => path.starts_with(configs),
+            _ => false,
+        };
+        if !inside {
+            return Err(Failure {
+                code: 2,
+                message: format!(
+                    "{}: the default `--tables` folder, {}, holds the pages of the scenario files in ./configs/; give `--tables DIR` for files elsewhere",
+                    path.display(),
+                    tables_dir(None, false).display()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The first line of every page a smoke run writes; a smoke run only writes over such pages.
 const QUICK_MARK: &str = "<!-- makrl --quick smoke run: not a result -->";
 
@@ -598,6 +626,7 @@ fn run_files(
     let loaded = scenarios.iter().map(|p| load(p, run.quick)).collect::<Result<Vec<_>, _>>()?;
     let opts = options(run, reporter)?;
     if opts.shard.is_none() {
+        guard_default_tables(scenarios, tables, run.quick)?;
         // a smoke run refuses a full run's pages before any work starts
         let dir = tables_dir(tables.tables.as_ref(), run.quick);
         for page in ["tables.md", "report.md", "suite.md"] {
