@@ -416,8 +416,9 @@ impl RbfBank {
     ///
     /// of n + 2s components for s offsets, the stops first in the order given. This is the
     /// principled form: the caller names the relative positions (for an MPE scenario,
-    /// `makrl_mpe::Env::observation_layout`), and no stop is formed from an absolute
-    /// position, a velocity, a colour or a message. The offsets must be increasing, at least 2
+    /// `makrl_mpe::Env::observation_layout`), and no stop is formed from a velocity, a colour
+    /// or a message. An absolute position gets a stop only as the agent's own, made its rest
+    /// point x + c·x₀ by [`RbfBank::with_own_position_stop`]. The offsets must be increasing, at least 2
     /// (the velocity is x₀ = (x₀, x₁)) and inside the observation; the bank must already
     /// have the augmented dimension and no input scale yet.
     pub fn with_stopping_points_at(mut self, coefficient: f64, offsets: Vec<usize>) -> Result<Self, RbfError> {

@@ -223,6 +223,7 @@ fn the_own_position_stop_is_the_rest_point_ahead_of_it() {
     let cfg_back: RbfConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
     assert_eq!(cfg_back.own_position_stop, Some(own));
     let plain = with_cfg(set).build(5, n, &mut rng).unwrap();
+    assert_ne!(&plain.banks()[0], bank, "the own-position stop is part of a bank's identity");
     assert!(!serde_json::to_string(&plain.banks()[0]).unwrap().contains("own_position_stop"));
     assert!(!serde_json::to_string(&with_cfg(set)).unwrap().contains("own_position_stop"));
     // an own position that is not one of the stops, or without chosen stops, is a typed error
@@ -238,8 +239,14 @@ fn the_own_position_stop_is_the_rest_point_ahead_of_it() {
         plain.banks()[0].clone().with_own_position_stop(3),
         Err(RbfError::Shape { what: "own-position stop", .. })
     ));
+    // a saved bank whose own-position stop is not one of its stops, or that has a stop on every
+    // vector (no chosen offsets), is refused on load
     let mut json: serde_json::Value = serde_json::to_value(bank).unwrap();
     json["own_position_stop"] = serde_json::json!(8);
+    assert!(serde_json::from_value::<makrl_rbf::RbfBank>(json).unwrap_err().to_string().contains("RBF bank"));
+    let (every, _) = maps(6, 1.0);
+    let mut json: serde_json::Value = serde_json::to_value(&every.banks()[0]).unwrap();
+    json["own_position_stop"] = serde_json::json!(2);
     assert!(serde_json::from_value::<makrl_rbf::RbfBank>(json).unwrap_err().to_string().contains("RBF bank"));
 }
 

@@ -275,8 +275,9 @@ fn two_shards_and_aggregate_equal_one_unsharded_run() {
     let _ = std::fs::remove_dir_all(root);
 }
 
-/// A full run of scenario files outside ./configs/ does not write its pages into the default
-/// docs/results (the published pages): it is refused before any work unless `--tables` is given.
+/// A full run or merge of scenario files outside ./configs/ does not write its pages into the
+/// default docs/results (the published pages): it is refused before any work unless `--tables`
+/// is given.
 #[test]
 fn scratch_files_never_write_the_default_pages() {
     let root = scratch("default_tables");
@@ -295,6 +296,11 @@ fn scratch_files_never_write_the_default_pages() {
         assert!(stderr.contains("elsewhere/tiny.toml") && stderr.contains("give `--tables DIR`"), "{stderr}");
         assert!(!root.join("docs").exists() && !root.join("r1").exists(), "{command}: refused before any work");
     }
+    let out = makrl(&["aggregate", "r0", "--scenario", "elsewhere/tiny.toml", "--out", "m1", "--paper", &paper]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "aggregate: {stderr}");
+    assert!(stderr.contains("give `--tables DIR`"), "{stderr}");
+    assert!(!root.join("docs").exists() && !root.join("m1").exists(), "aggregate: refused before any work");
     // with --tables it runs; a file in ./configs/ may use the default folder
     let out =
         makrl(&["tables", "elsewhere/tiny.toml", "--out", "r2", "--tables", "t2", "--paper", &paper, "--no-figures"]);

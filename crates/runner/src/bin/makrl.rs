@@ -342,8 +342,9 @@ fn tables_dir(given: Option<&PathBuf>, quick: bool) -> PathBuf {
     given.cloned().unwrap_or_else(|| PathBuf::from(if quick { "target/quick/tables" } else { "docs/results" }))
 }
 
-/// Refuse, before any work, a full run that would write its pages into the default
-/// `docs/results` from scenario files outside `./configs/`: that folder holds the published
+/// Refuse, before any work, a full run or merge that would write its pages into the default
+/// `docs/results` from scenario files outside `./configs/` (of the working directory, against
+/// which the default folder is resolved too): that folder holds the published
 /// pages of the repository's own files, and a run of scratch copies elsewhere would replace
 /// them with pages of other results. With `--tables` any folder may be written.
 fn guard_default_tables(scenarios: &[PathBuf], tables: &TableArgs, quick: bool) -> Result<(), Failure> {
@@ -488,6 +489,7 @@ fn execute(command: Command) -> Result<(), Failure> {
                 }
                 .into());
             }
+            guard_default_tables(&scenarios, &tables, quick)?;
             let out = results_dir(out.as_ref(), quick);
             let mut envs = Vec::new();
             let mut loaded = Vec::new();
