@@ -4,8 +4,12 @@
 //!   `docs/results/` (tables, report and figures); the arguments go to `makrl tables`. With
 //!   `--variants`, the rows of earlier presets on the same environments and seeds
 //!   (`configs/paper_variants/`) → `results-variants/` and `docs/results/variants/`.
-//! * `benchmark-suite [--quick] ...`: the benchmark suite (`configs/suite/`) → results in
-//!   `results-suite/`, `docs/results/suite.md` and its figures; the arguments go to `makrl suite`.
+//! * `benchmark-suite [--quick] ...`: the benchmark suite (`configs/suite/`) with saved agents →
+//!   results in `results-suite/`, then `makrl crossplay` of its competitive tasks →
+//!   `docs/results/suite.md` and its figures; the arguments go to `makrl suite`.
+//! * `tune [--quick] ...`: equal-budget tuning of every family of the suite
+//!   (`configs/tuning/suite.toml`) → results in `results-tuning/`, `docs/results/tuning.md`,
+//!   `docs/results/tuned_rows.toml` and the best-so-far figure; the arguments go to `makrl tune`.
 //! * `bench [criterion args]`: every criterion benchmark of the workspace, in release mode.
 //! * `test`: the README's test command: `cargo test --workspace`, then `python-test`.
 //! * `python-test`: build the `makrl` wheel (maturin, with the tests' profile settings) into a
@@ -94,6 +98,15 @@ fn build_profile(args: &[String]) -> Result<(&str, Vec<&str>), String> {
     Ok((profile, rest))
 }
 
+/// The value of `flag` among `args`: `flag value` or `flag=value`.
+fn value_of<'a>(args: &[&'a str], flag: &str) -> Option<&'a str> {
+    args.iter().enumerate().find_map(|(k, a)| match a.strip_prefix(flag) {
+        Some("") => args.get(k + 1).copied(),
+        Some(rest) => rest.strip_prefix('='),
+        None => None,
+    })
+}
+
 /// Whether `flag` is among `args`, alone or as `flag=value`.
 fn given(args: &[&str], flag: &str) -> bool {
     args.iter().any(|a| a.strip_prefix(flag).is_some_and(|rest| rest.is_empty() || rest.starts_with('=')))
@@ -158,13 +171,17 @@ const SUITE_CONFIGS: [&str; 5] = [
     "configs/suite/simple_push.toml",
 ];
 
+/// The benchmark suite's tuning file (every family's search space).
+const TUNING_FILE: &str = "configs/tuning/suite.toml";
+
 fn usage() -> &'static str {
     "usage: cargo xtask <command>\n\n\
      commands:\n  \
      reproduce-tables [--quick] [--variants] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
                     [--save-agents [--save-every K]] [--tensorboard DIR] [--build-profile P]\n                    run the four paper environments; write docs/results/tables.md, .csv, report.md, figures/\n                    (--quick: a smoke run into target/quick/, never over a full run;\n                    --variants: the earlier presets' rows, configs/paper_variants/ → results-variants/,\n                    docs/results/variants/)\n  \
      benchmark-suite [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
-                    [--build-profile P]\n                    run configs/suite/ (results-suite/); write docs/results/suite.md, suite-figures/\n  \
+                    [--build-profile P]\n                    run configs/suite/ with saved agents (results-suite/), then cross-play of its\n                    competitive tasks; write docs/results/suite.md, suite-figures/\n  \
+     tune [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--build-profile P]\n                    equal-budget tuning of every family (configs/tuning/suite.toml, results-tuning/);\n                    write docs/results/tuning.md, tuned_rows.toml, tuning-figures/\n  \
      bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
      test           cargo test --workspace, then python-test (the README's test command)\n  \
      python-test    build the makrl wheel into target/venv-py and run pytest on python/tests\n  \
@@ -206,9 +223,40 @@ fn run(args: &[String]) -> Result<(), String> {
             let mut a = vec!["suite"];
             a.extend(SUITE_CONFIGS);
             // the suite's results live apart from the paper protocol's
-            if !given(&rest, "--out") && !given(&rest, "--quick") {
-                a.extend(["--out", "results-suite"]);
+            let quick = given(&rest, "--quick");
+            let out = value_of(&rest, "--out").unwrap_or(if quick { "target/quick/results" } else { "results-suite" });
+            if !given(&rest, "--out") {
+                a.extend(["--out", out]);
             }
+            // cross-play reads every row's agents
+            if !given(&rest, "--save-agents") {
+                a.push("--save-agents");
+            }
+            a.extend(rest.iter().copied());
+            run_makrl(profile, &a)?;
+            if given(&rest, "--shard") {
+                eprintln!("a shard: run `makrl aggregate --suite`, then `makrl crossplay` on the merged folder");
+                return Ok(());
+            }
+            // cross-play of the competitive tasks from the saved agents, then the page again
+            let mut c = vec!["crossplay"];
+            c.extend(SUITE_CONFIGS);
+            c.extend(["--results", out]);
+            for flag in ["--tables", "--jobs", "--episodes"] {
+                if let Some(v) = value_of(&rest, flag) {
+                    c.extend([flag, v]);
+                }
+            }
+            for flag in ["--quick", "--no-figures"] {
+                if given(&rest, flag) {
+                    c.push(flag);
+                }
+            }
+            run_makrl(profile, &c)
+        }
+        Some("tune") => {
+            let (profile, rest) = build_profile(&args[1..])?;
+            let mut a = vec!["tune", TUNING_FILE];
             a.extend(rest);
             run_makrl(profile, &a)
         }

@@ -7,7 +7,7 @@
 //! to the preset's builder and validates the result (the learners' own `check()`), giving the
 //! [`LearnerParams`] a run is built from and its resume hash is taken of.
 
-use makrl_baselines::{DdpgParams, DqnParams, MaddpgParams};
+use makrl_baselines::{ActorOutput, DdpgParams, DqnParams, MaddpgParams, NoiseKind};
 use makrl_core::{ActionRule, LearnerError, ParamError};
 use makrl_sr::{MakSrBuilder, MakSrParams, SrError};
 use makrl_td::{MakTdBuilder, MakTdParams, TdError};
@@ -339,6 +339,22 @@ pub struct ReplayOverrides {
     /// scaled to the budget of a short run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub learning_starts: Option<usize>,
+    /// DQN: the probability of a random action at the first update, ε₀ (the preset's
+    /// `1 − greedy_start`; the lineage's 0.5).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub epsilon_start: Option<f64>,
+    /// DQN: the final probability of a random action, ε_end (the preset's `1 − greedy_max`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub epsilon_end: Option<f64>,
+    /// DQN: minibatch updates over which ε falls linearly from `epsilon_start` to
+    /// `epsilon_end` (the preset's `(greedy_max − greedy_start) / greedy_increment`: 40,000 for
+    /// the lineage, more than a 25,000-step run makes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub epsilon_decay_updates: Option<usize>,
+    /// DDPG and MADDPG: the standard deviation σ of the exploration noise (Ornstein–Uhlenbeck
+    /// or Gaussian, whichever the preset uses; not for MADDPG's Gumbel-softmax actors).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise_sigma: Option<f64>,
 }
 
 /// The fields every replay learner's parameters share, overridden on `$p`.
@@ -359,16 +375,79 @@ impl ReplayOverrides {
         self == &Self::default()
     }
 
-    /// The overrides on DQN's parameters.
-    pub fn apply_dqn(&self, mut p: DqnParams) -> DqnParams {
+    /// Refuse the DQN-only ε keys on an actor-critic learner, and `noise_sigma` on DQN.
+    fn refuse(&self, learner: &str, keys: &[(&str, bool)]) -> Result<(), KeyError> {
+        for &(key, set) in keys {
+            if set {
+                return Err((format!("overrides.{key}"), format!("{learner} has no `{key}`")));
+            }
+        }
+        Ok(())
+    }
+
+    fn epsilon_keys(&self) -> [(&'static str, bool); 3] {
+        [
+            ("epsilon_start", self.epsilon_start.is_some()),
+            ("epsilon_end", self.epsilon_end.is_some()),
+            ("epsilon_decay_updates", self.epsilon_decay_updates.is_some()),
+        ]
+    }
+
+    /// The overrides on DQN's parameters. The ε keys set the lineage's greedy schedule:
+    /// `greedy_start = 1 − ε₀`, `greedy_max = 1 − ε_end`, and `greedy_increment =
+    /// (ε₀ − ε_end) / epsilon_decay_updates`; a key not given keeps the preset's value.
+    pub fn apply_dqn(&self, mut p: DqnParams) -> Result<DqnParams, KeyError> {
+        self.refuse("DQN", &[("noise_sigma", self.noise_sigma.is_some())])?;
         apply_replay!(self, p);
         p.lr = self.lr.unwrap_or(p.lr);
         p.hidden = self.hidden.clone().unwrap_or(p.hidden);
-        p
+        if self.epsilon_keys().iter().any(|&(_, set)| set) {
+            let start = self.epsilon_start.unwrap_or(1.0 - p.greedy_start);
+            let end = self.epsilon_end.unwrap_or(1.0 - p.greedy_max);
+            for (key, v) in [("epsilon_start", start), ("epsilon_end", end)] {
+                if !(0.0..=1.0).contains(&v) {
+                    return Err((format!("overrides.{key}"), format!("{v} is not a probability in [0, 1]")));
+                }
+            }
+            if end > start {
+                return Err((
+                    "overrides.epsilon_end".into(),
+                    format!("{end} is above epsilon_start ({start}): ε only falls"),
+                ));
+            }
+            let updates = match self.epsilon_decay_updates {
+                Some(0) => {
+                    return Err(("overrides.epsilon_decay_updates".into(), "must be at least 1".into()));
+                }
+                Some(n) => n as f64,
+                None if p.greedy_increment > 0.0 => ((p.greedy_max - p.greedy_start) / p.greedy_increment).max(1.0),
+                None => 1.0,
+            };
+            p.greedy_start = 1.0 - start;
+            p.greedy_max = 1.0 - end;
+            p.greedy_increment = (start - end) / updates;
+        }
+        Ok(p)
+    }
+
+    /// The noise with `noise_sigma` applied, or an error naming the key when it has none.
+    fn noise(&self, learner: &str, kind: NoiseKind) -> Result<NoiseKind, KeyError> {
+        let Some(s) = self.noise_sigma else { return Ok(kind) };
+        if !(s.is_finite() && s >= 0.0) {
+            return Err(("overrides.noise_sigma".into(), format!("{s} is not a standard deviation (finite, ≥ 0)")));
+        }
+        match kind {
+            NoiseKind::OrnsteinUhlenbeck { theta, dt, .. } => Ok(NoiseKind::OrnsteinUhlenbeck { theta, sigma: s, dt }),
+            NoiseKind::Gaussian { .. } => Ok(NoiseKind::Gaussian { sigma: s }),
+            NoiseKind::None => {
+                Err(("overrides.noise_sigma".into(), format!("this {learner} preset adds no exploration noise")))
+            }
+        }
     }
 
     /// The overrides on DDPG's parameters (`lr` and `hidden` set actor and critic alike).
-    pub fn apply_ddpg(&self, mut p: DdpgParams) -> DdpgParams {
+    pub fn apply_ddpg(&self, mut p: DdpgParams) -> Result<DdpgParams, KeyError> {
+        self.refuse("DDPG", &self.epsilon_keys())?;
         apply_replay!(self, p);
         p.actor_lr = self.lr.unwrap_or(p.actor_lr);
         p.critic_lr = self.lr.unwrap_or(p.critic_lr);
@@ -376,18 +455,32 @@ impl ReplayOverrides {
             p.actor_hidden = h.clone();
             p.critic_hidden = h.clone();
         }
-        p
+        p.noise = self.noise("DDPG", p.noise)?;
+        Ok(p)
     }
 
     /// The overrides on MADDPG's parameters (`hidden` sets actors and critics alike).
-    pub fn apply_maddpg(&self, mut p: MaddpgParams) -> MaddpgParams {
+    pub fn apply_maddpg(&self, mut p: MaddpgParams) -> Result<MaddpgParams, KeyError> {
+        self.refuse("MADDPG", &self.epsilon_keys())?;
         apply_replay!(self, p);
         p.lr = self.lr.unwrap_or(p.lr);
         if let Some(h) = &self.hidden {
             p.actor_hidden = h.clone();
             p.critic_hidden = h.clone();
         }
-        p
+        p.output = match p.output {
+            ActorOutput::Tanh { noise, clip } => ActorOutput::Tanh { noise: self.noise("MADDPG", noise)?, clip },
+            other @ ActorOutput::GumbelSoftmax { .. } => {
+                if self.noise_sigma.is_some() {
+                    return Err((
+                        "overrides.noise_sigma".into(),
+                        "this MADDPG preset's Gumbel-softmax actors explore by sampling, with no added noise".into(),
+                    ));
+                }
+                other
+            }
+        };
+        Ok(p)
     }
 }
 
@@ -608,15 +701,15 @@ impl AlgorithmConfig {
             }
             Self::Dqn { preset, overrides } => {
                 let p = if lineage(preset) { DqnParams::paper_lineage() } else { DqnParams::openai_maddpg() };
-                LearnerParams::Dqn(overrides.apply_dqn(p).check().map_err(baseline_error)?)
+                LearnerParams::Dqn(overrides.apply_dqn(p)?.check().map_err(baseline_error)?)
             }
             Self::Ddpg { preset, overrides } => {
                 let p = if lineage(preset) { DdpgParams::paper_lineage() } else { DdpgParams::openai_maddpg() };
-                LearnerParams::Ddpg(overrides.apply_ddpg(p).check().map_err(baseline_error)?)
+                LearnerParams::Ddpg(overrides.apply_ddpg(p)?.check().map_err(baseline_error)?)
             }
             Self::Maddpg { preset, overrides } => {
                 let p = if lineage(preset) { MaddpgParams::paper_lineage() } else { MaddpgParams::openai_maddpg() };
-                LearnerParams::Maddpg(overrides.apply_maddpg(p).check().map_err(baseline_error)?)
+                LearnerParams::Maddpg(overrides.apply_maddpg(p)?.check().map_err(baseline_error)?)
             }
             Self::Reference { preset } => LearnerParams::Reference(*preset),
         })
@@ -663,5 +756,71 @@ mod tests {
             assert!(!principled.runs_unchanged_faithful_preset(), "{learner}");
         }
         assert!(!entry("learner = 'dqn'\npreset = 'paper-lineage'").runs_unchanged_faithful_preset());
+    }
+
+    fn resolved(text: &str) -> Result<LearnerParams, KeyError> {
+        entry(text).resolve()
+    }
+
+    #[test]
+    fn the_epsilon_keys_set_dqns_greedy_schedule() {
+        let p = match resolved(
+            "learner = 'dqn'\npreset = 'paper-lineage'\noverrides = { epsilon_start = 1.0, epsilon_end = 0.05, epsilon_decay_updates = 5000 }",
+        ) {
+            Ok(LearnerParams::Dqn(p)) => p,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(p.greedy_start, 0.0);
+        assert_eq!(p.greedy_max, 0.95);
+        assert_eq!(p.greedy_increment, 0.95 / 5000.0);
+        // ε after k updates is 1 − min(greedy_start + k·increment, greedy_max): 0.05 from 5000
+        let eps = |k: f64| 1.0 - (p.greedy_start + k * p.greedy_increment).min(p.greedy_max);
+        assert!((eps(2500.0) - 0.525).abs() < 1e-12 && (eps(6000.0) - 0.05).abs() < 1e-12);
+        // a key left out keeps the preset's: the lineage's 0.5 → 0.1 over 40,000 updates
+        let q = match resolved("learner = 'dqn'\npreset = 'paper-lineage'\noverrides = { epsilon_end = 0.1 }") {
+            Ok(LearnerParams::Dqn(q)) => q,
+            other => panic!("{other:?}"),
+        };
+        let lineage = DqnParams::paper_lineage();
+        assert!((q.greedy_start - lineage.greedy_start).abs() < 1e-15);
+        assert!((q.greedy_increment - lineage.greedy_increment).abs() < 1e-15);
+        for (bad, key) in [
+            ("epsilon_start = 0.1, epsilon_end = 0.2", "overrides.epsilon_end"),
+            ("epsilon_start = 1.5", "overrides.epsilon_start"),
+            ("epsilon_decay_updates = 0", "overrides.epsilon_decay_updates"),
+            ("noise_sigma = 0.2", "overrides.noise_sigma"),
+        ] {
+            let e =
+                resolved(&format!("learner = 'dqn'\npreset = 'paper-lineage'\noverrides = {{ {bad} }}")).unwrap_err();
+            assert_eq!(e.0, key, "{bad}: {e:?}");
+        }
+    }
+
+    #[test]
+    fn noise_sigma_sets_the_actor_critics_noise() {
+        match resolved("learner = 'ddpg'\npreset = 'paper-lineage'\noverrides = { noise_sigma = 0.1 }") {
+            Ok(LearnerParams::Ddpg(p)) => {
+                assert_eq!(p.noise, NoiseKind::OrnsteinUhlenbeck { theta: 0.15, sigma: 0.1, dt: 0.01 })
+            }
+            other => panic!("{other:?}"),
+        }
+        match resolved("learner = 'maddpg'\npreset = 'paper-lineage'\noverrides = { noise_sigma = 0.5 }") {
+            Ok(LearnerParams::Maddpg(p)) => assert_eq!(
+                p.output,
+                ActorOutput::Tanh {
+                    noise: NoiseKind::OrnsteinUhlenbeck { theta: 0.15, sigma: 0.5, dt: 0.01 },
+                    clip: 2.0
+                }
+            ),
+            other => panic!("{other:?}"),
+        }
+        for text in [
+            "learner = 'maddpg'\npreset = 'openai-maddpg'\noverrides = { noise_sigma = 0.5 }",
+            "learner = 'ddpg'\npreset = 'paper-lineage'\noverrides = { noise_sigma = -1.0 }",
+            "learner = 'ddpg'\npreset = 'paper-lineage'\noverrides = { epsilon_end = 0.1 }",
+        ] {
+            let e = resolved(text).unwrap_err();
+            assert!(e.0 == "overrides.noise_sigma" || e.0 == "overrides.epsilon_end", "{text}: {e:?}");
+        }
     }
 }

@@ -117,6 +117,14 @@ impl ScenarioFile {
                     "nearest-wall reads the agent's position from its observation, which only simple_spread, simple_tag and guided_tag observations start with (after the velocity)".into(),
                 ));
             }
+            if a.preset() == PresetName::Reference(ReferencePolicy::Greedy)
+                && !crate::reference::has_script(&self.environment.scenario)
+            {
+                return Err((
+                    format!("algorithms.{name}.preset"),
+                    "greedy has scripts for simple, simple_tag, simple_push and simple_adversary only".into(),
+                ));
+            }
             a.resolve().map_err(|(key, message)| (format!("algorithms.{name}.{key}"), message))?;
             if let Some(on) = a.stops_on().filter(|on| on.uses_layout()) {
                 for i in 0..env.obs_dims().len() {

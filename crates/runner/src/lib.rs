@@ -9,6 +9,7 @@
 mod algorithms;
 mod analysis;
 mod config;
+mod crossplay;
 mod episode;
 mod evaluate;
 mod experiment;
@@ -17,6 +18,7 @@ mod learners;
 mod pages;
 pub(crate) mod reference;
 pub mod tensorboard;
+mod tuning;
 
 use std::path::PathBuf;
 
@@ -28,6 +30,7 @@ pub use algorithms::{
     PresetName, ReplayOverrides, SrOverrides, TdOverrides, replay_warm_up,
 };
 pub use config::{Protocol, Scenario, ScenarioFile};
+pub use crossplay::{CrossPlay, CrossPlayCell, MAX_CROSSPLAY_EPISODES, crossplay, crossplay_path, stored_crossplay};
 pub use episode::{
     EpisodeRecord, EvalPoint, MAX_GIF_SIZE, MetricsLine, RepeatOutputs, RepeatResult, check_gif_size, checkpoint_path,
     episode_states, frames_gif, frames_svg, render_episode, render_episode_gif, run_episode, run_repeat,
@@ -40,8 +43,12 @@ pub use experiment::{
 };
 pub use figures::{write_figures, write_learning_curves};
 pub use learners::{AgentsFile, Learners, build_learner};
-pub use pages::{paper_report, suite_page, write_suite_figures};
+pub use pages::{paper_report, suite_page, suite_page_with, write_suite_figures};
 pub use reference::ReferencePolicy;
+pub use tuning::{
+    Distribution, FamilySpace, Rung, RungOutcome, Trial, TrialScore, Tuning, TuningFile, TuningOutcome, TuningProtocol,
+    USED_SELECTION_SEEDS, run_tuning, tuned_rows_toml, tuning_page, write_tuning_figure,
+};
 
 /// Everything that can go wrong in a run; each names the file or the algorithm concerned.
 #[derive(Debug, thiserror::Error)]

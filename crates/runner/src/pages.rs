@@ -490,7 +490,7 @@ fn normalised_scores(
 
 /// An algorithm's normalised final scores on `strata`, one task of [`Scores`] per stratum;
 /// `None` unless it has runs on all of them and each has a normaliser.
-fn normalised_on(
+pub(crate) fn normalised_on(
     scores: &crate::analysis::StratumScores,
     norm: &BTreeMap<String, Normaliser>,
     strata: &[&String],
@@ -582,11 +582,182 @@ fn per_task_comparisons(
     md
 }
 
-/// The benchmark suite's page.
-pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]) -> Result<String, RunnerError> {
+/// The final scores of every stratum with the competitive teams' replaced by their cross-play
+/// scores where `crossplay` has the task.
+pub(crate) fn with_crossplay(
+    self_play: &crate::analysis::StratumScores,
+    crossplay: &[crate::CrossPlay],
+) -> crate::analysis::StratumScores {
+    let mut scores = self_play.clone();
+    for cp in crossplay {
+        for (team, per_row) in cp.team_scores() {
+            scores.insert(crate::analysis::stratum_name(&cp.task, team), per_row);
+        }
+    }
+    scores
+}
+
+/// The suite's strata scores and their normalisers: self-play for cooperative tasks, cross-play
+/// for the competitive teams of the tasks `crossplay` has.
+pub(crate) fn suite_scores(
+    tasks: &[(String, Vec<RepeatResult>)],
+    scenarios: &[Scenario],
+    crossplay: &[crate::CrossPlay],
+) -> (crate::analysis::StratumScores, BTreeMap<String, Normaliser>) {
+    let scores = with_crossplay(&final_scores(tasks), crossplay);
+    let norm = normalisers(&scores, &random_references(&kinds(scenarios)));
+    (scores, norm)
+}
+
+/// The aggregate IQM with its interval of every row with scores on all strata of `norm`.
+fn aggregate_iqms(
+    scores: &crate::analysis::StratumScores,
+    norm: &BTreeMap<String, Normaliser>,
+    names: &[String],
+    label: &str,
+) -> BTreeMap<String, makrl_eval::Interval> {
+    names
+        .iter()
+        .filter_map(|n| {
+            let s = normalised_scores(scores, norm, n)?;
+            let i = Bootstrap::aggregates(bootstrap_seed(&["suite", label, n]))
+                .interval(&s, makrl_eval::aggregate_iqm)
+                .ok()?;
+            Some((n.clone(), i))
+        })
+        .collect()
+}
+
+/// Ranks (1 = best point estimate) of `iqms`.
+fn ranks(iqms: &BTreeMap<String, makrl_eval::Interval>) -> BTreeMap<String, usize> {
+    let mut order: Vec<(&String, f64)> = iqms.iter().map(|(n, i)| (n, i.point)).collect();
+    order.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(b.0)));
+    order.into_iter().enumerate().map(|(k, (n, _))| (n.clone(), k + 1)).collect()
+}
+
+/// The cross-play sections: what changed the ranking from self-play to cross-play (and from
+/// each family's presets to its tuned row), the self-play scores of the competitive teams, and
+/// each task's matrices.
+fn crossplay_sections(
+    tasks: &[(String, Vec<RepeatResult>)],
+    scenarios: &[Scenario],
+    crossplay: &[crate::CrossPlay],
+    names: &[String],
+) -> String {
+    let mut md = String::new();
     let kinds = kinds(scenarios);
-    let scores = final_scores(tasks);
-    let norm = normalisers(&scores, &random_references(&kinds));
+    let self_play = final_scores(tasks);
+    let self_norm = normalisers(&self_play, &random_references(&kinds));
+    let (cross, cross_norm) = suite_scores(tasks, scenarios, crossplay);
+    let before = aggregate_iqms(&self_play, &self_norm, names, "aggregate-self-play");
+    let after = aggregate_iqms(&cross, &cross_norm, names, "aggregate");
+    let (rank_before, rank_after) = (ranks(&before), ranks(&after));
+    md.push_str(
+        "\n## What changed the ranking\n\n\
+         **Self-play → cross-play.** Each row's aggregate IQM (normalised, all strata) with the competitive \
+         teams scored against their own row's opponents (self-play), then against the whole panel (cross-play, \
+         the headline above), with each rank.\n\n\
+         | algorithm | IQM, self-play | rank | IQM, cross-play | rank |\n|---|---|---|---|---|\n",
+    );
+    let rank = |r: &BTreeMap<String, usize>, n: &String| r.get(n).map_or("–".into(), |r| r.to_string());
+    for n in names {
+        if before.contains_key(n) || after.contains_key(n) {
+            let _ = writeln!(
+                md,
+                "| {n} | {} | {} | {} | {} |",
+                fmt_interval(before.get(n).copied(), 3),
+                rank(&rank_before, n),
+                fmt_interval(after.get(n).copied(), 3),
+                rank(&rank_after, n),
+            );
+        }
+    }
+    let tuned: Vec<&String> = names.iter().filter(|n| n.ends_with("-tuned")).collect();
+    if !tuned.is_empty() {
+        md.push_str(
+            "\n**Untuned → tuned.** Each family's tuned row (`makrl tune`, docs/results/tuning.md) beside the \
+             family's other rows (the presets and the earlier hand-chosen variants): cross-play aggregate IQM and \
+             rank.\n\n| family | row | IQM, cross-play | rank |\n|---|---|---|---|\n",
+        );
+        for t in tuned {
+            let Some(kind) = kinds.get(t).map(|k| k.0) else { continue };
+            for n in names.iter().filter(|n| kinds.get(*n).is_some_and(|k| k.0 == kind)) {
+                let _ = writeln!(
+                    md,
+                    "| {} | {n}{} | {} | {} |",
+                    t.trim_end_matches("-tuned"),
+                    if n == t { " (tuned)" } else { "" },
+                    fmt_interval(after.get(n).copied(), 3),
+                    rank(&rank_after, n),
+                );
+            }
+        }
+    }
+    // the competitive strata in self-play, for reference
+    let competitive: Vec<String> = crossplay
+        .iter()
+        .flat_map(|cp| ["adversaries", "agents"].map(|t| crate::analysis::stratum_name(&cp.task, t)))
+        .collect();
+    md.push_str(
+        "\n## Self-play scores of the competitive teams (for reference, not in the aggregates)\n\n\
+         Each team against its own row's opponents: return, IQM [95 % CI] (normalised by the self-play \
+         scores).\n\n| algorithm |",
+    );
+    push_columns(&mut md, competitive.iter().cloned());
+    for n in names {
+        let _ = write!(md, "| {n} |");
+        for stratum in &competitive {
+            let cell = self_play
+                .get(stratum)
+                .and_then(|per| per.get(n))
+                .and_then(|xs| Scores::single_task(xs.clone()).ok())
+                .map(|s| {
+                    let raw = iqm_interval(&s, &["suite", "self-play", stratum, n]);
+                    let normed = self_norm.get(stratum).map(|z| z.apply(makrl_eval::aggregate_iqm(&s)));
+                    format!("{}{}", fmt_interval(raw, 2), normed.map_or(String::new(), |v| format!(" ({v:.2})")))
+                });
+            let _ = write!(md, " {} |", cell.unwrap_or_else(|| "–".into()));
+        }
+        md.push('\n');
+    }
+    for cp in crossplay {
+        let _ = writeln!(
+            md,
+            "\n## Cross-play matrices: {}\n\n\
+             Mean return of the row's team (over {} seed indices, {} episodes a pairing on paired starting \
+             states) against the column's opposing team. Heatmaps: `suite-figures/{}_crossplay_<team>.png`.",
+            cp.task, cp.repeats, cp.episodes, cp.task
+        );
+        for team in ["adversaries", "agents"] {
+            let m = cp.matrix(team);
+            let _ = write!(md, "\n**{team}** (rows) against the opposing team of (columns)\n\n| {team} \\ opponent |");
+            push_columns(&mut md, cp.rows.iter().cloned());
+            for row in &cp.rows {
+                let _ = write!(md, "| {row} |");
+                for col in &cp.rows {
+                    let _ = write!(md, " {} |", fmt_opt(m.get(row).and_then(|r| r.get(col)).copied(), 2));
+                }
+                md.push('\n');
+            }
+        }
+    }
+    md
+}
+
+/// The benchmark suite's page, without cross-play ([`suite_page_with`]).
+pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario]) -> Result<String, RunnerError> {
+    suite_page_with(tasks, scenarios, &[])
+}
+
+/// The benchmark suite's page; the competitive teams of the tasks in `crossplay` are scored by
+/// cross-play ([`crate::crossplay`]), their self-play scores shown apart.
+pub fn suite_page_with(
+    tasks: &[(String, Vec<RepeatResult>)],
+    scenarios: &[Scenario],
+    crossplay: &[crate::CrossPlay],
+) -> Result<String, RunnerError> {
+    let kinds = kinds(scenarios);
+    let (scores, norm) = suite_scores(tasks, scenarios, crossplay);
     let mut names: Vec<String> = tasks.iter().flat_map(|(_, r)| algorithms_of(r)).collect();
     names.sort();
     names.dedup();
@@ -611,12 +782,23 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
         md,
         "Regenerated by `cargo xtask benchmark-suite`. Protocol per task: {}.\n\n\
          A run's score on a task is its mean return over the test episodes (greedy, after training), per team \
-         where teams compete (each team is its own stratum, named `task (team)`). Normalised score: 0 = the \
+         where teams compete (each team is its own stratum, named `task (team)`){}. Normalised score: 0 = the \
          uniformly random reference policy's mean return, 1 = the best run's return on that stratum in this \
          suite (any algorithm). Intervals: 95 % stratified-bootstrap percentile intervals over runs (rliable \
          defaults: 50,000 resamples for aggregates, 2,000 for probability of improvement and profiles), from \
          `makrl-eval`.\n",
-        protocol.join("; ")
+        protocol.join("; "),
+        if crossplay.is_empty() {
+            "; competitive teams are scored in self-play, against their own row's opponents".to_string()
+        } else {
+            let t: Vec<&str> = crossplay.iter().map(|c| c.task.as_str()).collect();
+            format!(
+                "; on {} a team's score is its cross-play score instead: its mean return against the opposing team of \
+                 every row of the suite under the same seed index (reference policies included, each opponent weighted \
+                 equally, paired starting states; self-play scores are in their own section below)",
+                t.join(", ")
+            )
+        }
     );
     // per stratum
     md.push_str("## Per task: return, IQM [95 % CI] (normalised IQM)\n\n| algorithm |");
@@ -662,7 +844,8 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
         // probability of improvement of each MAK-* over DQN and MADDPG
         let is = |n: &str, ks: &[LearnerKind]| kinds.get(n).is_some_and(|k| ks.contains(&k.0));
         let mak: Vec<&String> = names.iter().filter(|n| is(n, &[LearnerKind::MakTd, LearnerKind::MakSr])).collect();
-        let rivals: Vec<&String> = names.iter().filter(|n| is(n, &[LearnerKind::Dqn, LearnerKind::Maddpg])).collect();
+        let rivals: Vec<&String> =
+            names.iter().filter(|n| is(n, &[LearnerKind::Dqn, LearnerKind::Ddpg, LearnerKind::Maddpg])).collect();
         if !mak.is_empty() && !rivals.is_empty() {
             md.push_str(
                 "\n## Probability of improvement, P(X > Y) [95 % CI], over all strata\n\n\
@@ -699,9 +882,15 @@ pub fn suite_page(tasks: &[(String, Vec<RepeatResult>)], scenarios: &[Scenario])
         }
     }
     md.push_str(&per_task_comparisons(tasks, scenarios, &scores, &norm));
-    let curves = curve_scores(tasks, &norm);
-    md.push_str(&sample_efficiency(&curves, &names, &norm));
-    md.push_str(&early_per_task(tasks, &curves, &names, &norm, EARLY_SHARE));
+    // learning curves are greedy self-play episodes, normalised by the self-play scores
+    let curve_norm = normalisers(&final_scores(tasks), &random_references(&kinds));
+    let curves = curve_scores(tasks, &curve_norm);
+    md.push_str(&sample_efficiency(&curves, &names, &curve_norm));
+    md.push_str(&early_per_task(tasks, &curves, &names, &curve_norm, EARLY_SHARE));
+    md.push_str(&early_per_task(tasks, &curves, &names, &curve_norm, HALF_SHARE));
+    if !crossplay.is_empty() {
+        md.push_str(&crossplay_sections(tasks, scenarios, crossplay, &names));
+    }
     md.push_str(&warmups(scenarios, tasks));
     Ok(md)
 }
@@ -766,6 +955,9 @@ fn sample_efficiency(
 /// Kalman learners' claim of sample efficiency, made testable at one point.
 const EARLY_SHARE: f64 = 0.2;
 
+/// The second such point: half the budget.
+const HALF_SHARE: f64 = 0.5;
+
 /// Per task, at the evaluation point after some training nearest `share` of the training budget: each algorithm's
 /// normalised greedy return, IQM over the task's strata and runs with its 95 % interval.
 fn early_per_task(
@@ -828,70 +1020,197 @@ fn warmups(scenarios: &[Scenario], tasks: &[(String, Vec<RepeatResult>)]) -> Str
     if any { md } else { String::new() }
 }
 
-/// The suite's aggregate figures in `dir`: `suite_sample_efficiency.{png,svg}` (normalised
-/// greedy return, IQM over all strata's runs, against the share of the training budget, with a
-/// 95 % stratified-bootstrap band of 2,000 resamples a point) and
-/// `suite_performance_profiles.{png,svg}` (fraction of runs with normalised score > τ, with
-/// its band). Nothing is drawn without a random reference to normalise by.
+/// The suite's figures in `dir`, without cross-play ([`write_suite_figures_with`]).
 pub fn write_suite_figures(
     tasks: &[(String, Vec<RepeatResult>)],
     scenarios: &[Scenario],
     dir: &std::path::Path,
 ) -> Result<Vec<std::path::PathBuf>, RunnerError> {
-    use crate::figures::{Chart, Curve, register_font, write_chart};
-    let kinds = kinds(scenarios);
-    let scores = final_scores(tasks);
-    let norm = normalisers(&scores, &random_references(&kinds));
-    if norm.is_empty() {
-        return Ok(Vec::new());
-    }
+    write_suite_figures_with(tasks, scenarios, &[], dir)
+}
+
+/// The suite's figures in `dir`, each as PNG and SVG; the competitive teams of the tasks in
+/// `crossplay` are scored by cross-play, as on [`suite_page_with`]:
+///
+/// * `<task>_greedy_{episodes,steps}`: each task's learning curves (greedy return per agent,
+///   IQM over repeats with a 95 % bootstrap band of 2,000 resamples a point);
+/// * `suite_sample_efficiency`: normalised greedy return, IQM over all strata's runs, against
+///   the share of the training budget, with its band (normalised by the self-play scores, as
+///   the page's sample-efficiency table);
+/// * `suite_performance_profiles`: the fraction of runs with normalised score > τ, with its band;
+/// * `suite_interval_estimates`: rliable's interval estimates, the IQM, median, mean and
+///   optimality gap of each row's normalised scores across strata with their 95 % intervals,
+///   the numbers of the page's "Across tasks" table (same scores, same bootstrap seeds);
+/// * `suite_probability_of_improvement`: P(X > Y) with its interval for each pair of the
+///   page's "Probability of improvement" table, same seeds, a reference line at 0.5.
+///
+/// The first two and the profiles show the default rows ([`crate::figures::default_rows`]: the
+/// `-tuned` rows and the reference policies, or, in a run without tuned rows, every row that
+/// runs its preset unchanged); the same stem with `_all` shows every row. A row has the same
+/// colour in every figure. Only the learning curves are drawn without a random reference to
+/// normalise by.
+pub fn write_suite_figures_with(
+    tasks: &[(String, Vec<RepeatResult>)],
+    scenarios: &[Scenario],
+    crossplay: &[crate::CrossPlay],
+    dir: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>, RunnerError> {
+    use crate::figures::{
+        Chart, Curve, IntervalPanel, default_rows, palette_key, register_font, scenario_rows, write_interval_panels,
+        write_selected, write_suite_learning_curves,
+    };
     register_font();
     std::fs::create_dir_all(dir).map_err(|source| RunnerError::Io { path: dir.to_path_buf(), source })?;
+    let kinds = kinds(scenarios);
     let mut names: Vec<String> = tasks.iter().flat_map(|(_, r)| algorithms_of(r)).collect();
     names.sort();
     names.dedup();
-    let (curves, fractions) = curve_scores(tasks, &norm);
-    let mut efficiency: Vec<(String, Curve)> = Vec::new();
-    let mut profiles: Vec<(String, Curve)> = Vec::new();
-    let taus: Vec<f64> = (0..=40).map(|k| -1.0 + 0.05 * k as f64).collect();
-    for n in &names {
-        let curve: Curve = fractions
+    let default = default_rows(scenario_rows(scenarios));
+    let key = palette_key(&names, &default);
+    let mut written = Vec::new();
+    for (task, results) in tasks {
+        // a task's default rows are decided by its own file: a name may run other settings elsewhere
+        let own: Vec<&Scenario> = scenarios.iter().filter(|s| &s.name == task).collect();
+        let task_default = if own.is_empty() { default.clone() } else { default_rows(scenario_rows(own)) };
+        written.extend(write_suite_learning_curves(task, results, dir, &task_default, &key)?);
+    }
+    let (scores, norm) = suite_scores(tasks, scenarios, crossplay);
+    // learning curves are greedy self-play episodes, normalised by the self-play scores
+    let curve_norm = normalisers(&final_scores(tasks), &random_references(&kinds));
+    if !curve_norm.is_empty() {
+        let (curves, fractions) = curve_scores(tasks, &curve_norm);
+        let efficiency: Vec<(String, Curve)> = names
             .iter()
-            .filter_map(|(k, share)| {
-                let per = curves.get(&(n.clone(), *k)).filter(|per| per.len() == norm.len())?;
-                let s = Scores::new(per.values().cloned().collect()).ok()?;
-                let b = Bootstrap::comparisons(bootstrap_seed(&["suite-curve", n, &k.to_string()]));
-                let i = b.interval(&s, makrl_eval::aggregate_iqm).ok()?;
-                Some((100.0 * share, i.point, i.lower, i.upper))
+            .filter_map(|n| {
+                let curve: Curve = fractions
+                    .iter()
+                    .filter_map(|(k, share)| {
+                        let per = curves.get(&(n.clone(), *k)).filter(|per| per.len() == curve_norm.len())?;
+                        let s = Scores::new(per.values().cloned().collect()).ok()?;
+                        let b = Bootstrap::comparisons(bootstrap_seed(&["suite-curve", n, &k.to_string()]));
+                        let i = b.interval(&s, makrl_eval::aggregate_iqm).ok()?;
+                        Some((100.0 * share, i.point, i.lower, i.upper))
+                    })
+                    .collect();
+                (!curve.is_empty()).then(|| (n.clone(), curve))
             })
             .collect();
-        if !curve.is_empty() {
-            efficiency.push((n.clone(), curve));
-        }
-        if let Some(s) = normalised_scores(&scores, &norm, n) {
-            let b = Bootstrap::comparisons(bootstrap_seed(&["suite-profile-figure", n]));
-            if let Ok(band) = b.profile_band(&s, &taus) {
-                profiles
-                    .push((n.clone(), taus.iter().zip(band).map(|(t, i)| (*t, i.point, i.lower, i.upper)).collect()));
-            }
-        }
+        let spec = Chart {
+            title: "suite: normalised greedy return (IQM over strata and runs, 95 % bootstrap band)",
+            x_desc: "% of the training budget",
+            y_desc: "normalised greedy return",
+            boundary: None,
+        };
+        written.extend(write_selected(dir, "suite_sample_efficiency", &spec, &efficiency, &default, &key)?);
     }
-    let mut written = Vec::new();
-    let spec = Chart {
-        title: "suite: normalised greedy return (IQM over strata and runs, 95 % bootstrap band)",
-        x_desc: "% of the training budget",
-        y_desc: "normalised greedy return",
-        boundary: None,
-    };
-    written.extend(write_chart(dir, "suite_sample_efficiency", &spec, &efficiency)?);
+    if norm.is_empty() {
+        return Ok(written);
+    }
+    let taus: Vec<f64> = (0..=40).map(|k| -1.0 + 0.05 * k as f64).collect();
+    let profiles: Vec<(String, Curve)> = names
+        .iter()
+        .filter_map(|n| {
+            let s = normalised_scores(&scores, &norm, n)?;
+            let band =
+                Bootstrap::comparisons(bootstrap_seed(&["suite-profile-figure", n])).profile_band(&s, &taus).ok()?;
+            Some((n.clone(), taus.iter().zip(band).map(|(t, i)| (*t, i.point, i.lower, i.upper)).collect()))
+        })
+        .collect();
     let spec = Chart {
         title: "suite: performance profiles (fraction of runs with normalised score > τ)",
         x_desc: "τ (normalised score: 0 = the random policy, 1 = the best run)",
         y_desc: "fraction of runs",
         boundary: None,
     };
-    written.extend(write_chart(dir, "suite_performance_profiles", &spec, &profiles)?);
+    written.extend(write_selected(dir, "suite_performance_profiles", &spec, &profiles, &default, &key)?);
+    let rows = across_tasks_rows(&scores, &norm, &names, &key);
+    if !rows.is_empty() {
+        let panel = |title, x_desc| IntervalPanel { title, x_desc, range: None, reference: None };
+        let panels = [
+            panel("IQM", "normalised score"),
+            panel("median", "normalised score"),
+            panel("mean", "normalised score"),
+            panel("optimality gap", "1 − normalised score (lower is better)"),
+        ];
+        let title = format!(
+            "suite: aggregates of the normalised scores across {} strata (95 % stratified-bootstrap CI)",
+            norm.len()
+        );
+        written.extend(write_interval_panels(dir, "suite_interval_estimates", &title, &panels, &rows)?);
+    }
+    let rows = improvement_rows(&scores, &norm, &names, &kinds, &key);
+    if !rows.is_empty() {
+        let panels = [IntervalPanel {
+            title: "P(X > Y): X on the left, Y on the right",
+            x_desc: "probability of improvement",
+            range: Some((0.0, 1.0)),
+            reference: Some(0.5),
+        }];
+        let title = "suite: probability of improvement over all strata (95 % stratified-bootstrap CI)";
+        written.extend(write_interval_panels(dir, "suite_probability_of_improvement", title, &panels, &rows)?);
+    }
     Ok(written)
+}
+
+/// The rows of `suite_interval_estimates`: per row with normalised scores on every stratum,
+/// its IQM, median, mean and optimality gap (γ = 1) with their intervals, computed as the
+/// page's "Across tasks" table computes them (the same bootstrap seeds), styled by `key`.
+pub(crate) fn across_tasks_rows(
+    scores: &crate::analysis::StratumScores,
+    norm: &BTreeMap<String, Normaliser>,
+    names: &[String],
+    key: &[String],
+) -> Vec<crate::figures::IntervalRow> {
+    names
+        .iter()
+        .filter_map(|n| {
+            let s = normalised_scores(scores, norm, n)?;
+            let b = Bootstrap::aggregates(bootstrap_seed(&["suite", "aggregate", n]));
+            let cells = vec![
+                b.interval(&s, makrl_eval::aggregate_iqm).ok(),
+                b.interval(&s, makrl_eval::aggregate_median).ok(),
+                b.interval(&s, makrl_eval::aggregate_mean).ok(),
+                b.interval(&s, |s| makrl_eval::optimality_gap(s, 1.0)).ok(),
+            ];
+            let style = key.iter().position(|k| k == n).unwrap_or(key.len());
+            Some(crate::figures::IntervalRow { label: n.clone(), right_label: None, style, cells })
+        })
+        .collect()
+}
+
+/// The (X, Y) pairs of the page's "Probability of improvement" table: every MAK-* row over
+/// every DQN, DDPG and MADDPG row, in name order.
+pub(crate) fn improvement_pairs(
+    names: &[String],
+    kinds: &BTreeMap<String, (LearnerKind, PresetName)>,
+) -> Vec<(String, String)> {
+    let is = |n: &str, ks: &[LearnerKind]| kinds.get(n).is_some_and(|k| ks.contains(&k.0));
+    let mak = names.iter().filter(|n| is(n, &[LearnerKind::MakTd, LearnerKind::MakSr]));
+    let rivals: Vec<&String> =
+        names.iter().filter(|n| is(n, &[LearnerKind::Dqn, LearnerKind::Ddpg, LearnerKind::Maddpg])).collect();
+    mak.flat_map(|x| rivals.iter().map(move |y| (x.clone(), (*y).clone()))).collect()
+}
+
+/// The rows of `suite_probability_of_improvement`: P(X > Y) with its interval for each pair
+/// of [`improvement_pairs`] whose rows both have normalised scores on every stratum, with the
+/// page's bootstrap seeds; styled by X's place in `key`.
+pub(crate) fn improvement_rows(
+    scores: &crate::analysis::StratumScores,
+    norm: &BTreeMap<String, Normaliser>,
+    names: &[String],
+    kinds: &BTreeMap<String, (LearnerKind, PresetName)>,
+    key: &[String],
+) -> Vec<crate::figures::IntervalRow> {
+    improvement_pairs(names, kinds)
+        .into_iter()
+        .filter_map(|(x, y)| {
+            let (sx, sy) = (normalised_scores(scores, norm, &x)?, normalised_scores(scores, norm, &y)?);
+            let b = Bootstrap::comparisons(bootstrap_seed(&["suite", "poi", &x, &y]));
+            let cell = b.probability_of_improvement(&sx, &sy).ok()?;
+            let style = key.iter().position(|k| *k == x).unwrap_or(key.len());
+            Some(crate::figures::IntervalRow { label: x, right_label: Some(y), style, cells: vec![Some(cell)] })
+        })
+        .collect()
 }
 
 #[cfg(test)]

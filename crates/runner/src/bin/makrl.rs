@@ -14,8 +14,8 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use makrl_runner::{
     PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results, paper_report,
-    paper_tables, run_experiment, run_experiments, suite_page, summary_markdown, work_list, write_atomic,
-    write_figures, write_learning_curves, write_suite_figures,
+    paper_tables, run_experiment, run_experiments, summary_markdown, work_list, write_atomic, write_figures,
+    write_learning_curves, write_suite_figures,
 };
 
 #[derive(Parser)]
@@ -123,6 +123,60 @@ enum Command {
         /// The scenarios are a benchmark suite: write the suite page instead of the paper's tables.
         #[arg(long)]
         suite: bool,
+        #[command(flatten)]
+        tables: TableArgs,
+    },
+    /// Equal-budget tuning (`configs/suite/tuning.toml`): every family's trials drawn by the
+    /// same seeded random search and run through the same successive-halving schedule on the
+    /// tuning seeds; writes `<tables>/tuning.md`, `tuned_rows.toml` and the best-so-far figure,
+    /// and `<out>/tuning.json`. Finished repeats are resumed. With `--shard`, runs only that
+    /// shard's part of the first unfinished rung (copy the shards' folders into one, then run
+    /// again).
+    Tune {
+        /// The tuning file.
+        tuning: PathBuf,
+        /// Output folder of the trials' results (default: `results-tuning`, with `--quick`
+        /// `target/quick/tuning`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: all cores); results do not depend on it.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// A smoke run: two trials a family, rungs of at most 3 episodes, 2 seeds, a 50-step cap.
+        #[arg(long)]
+        quick: bool,
+        /// Run only shard i of n of the first unfinished rung.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Where the page and the rows go (default: `docs/results`, with `--quick`
+        /// `target/quick/tables`).
+        #[arg(long)]
+        tables: Option<PathBuf>,
+        /// Do not draw the figure.
+        #[arg(long)]
+        no_figures: bool,
+    },
+    /// Cross-play of a finished suite (run with `--save-agents`): on every task with two teams,
+    /// each row's adversaries against each row's good agents under the same seed index, from
+    /// the saved agents, no training. Writes `<results>/<task>/crossplay.json` and the suite
+    /// page with cross-play scores for the competitive teams, the matrices and their heatmaps.
+    Crossplay {
+        /// The suite's scenario files (one per task).
+        #[arg(required = true)]
+        scenarios: Vec<PathBuf>,
+        /// The finished suite's results folder (default: `results`, with `--quick`
+        /// `target/quick/results`).
+        #[arg(long)]
+        results: Option<PathBuf>,
+        /// Greedy episodes per pairing (paired starting states).
+        #[arg(long, default_value_t = 20)]
+        episodes: usize,
+        /// Worker threads (default: all cores); results do not depend on it.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Use the `--quick` form of the scenarios.
+        #[arg(long)]
+        quick: bool,
         #[command(flatten)]
         tables: TableArgs,
     },
@@ -402,6 +456,7 @@ enum Pages {
 fn write_outputs(
     envs: &[(String, Vec<RepeatResult>)],
     scenarios: &[Scenario],
+    results: &Path,
     args: &TableArgs,
     quick: bool,
     pages: Pages,
@@ -423,7 +478,15 @@ fn write_outputs(
                 (dir.join("report.md"), mark(report)),
             ]
         }
-        Pages::Suite => vec![(dir.join("suite.md"), mark(suite_page(envs, scenarios)?))],
+        Pages::Suite => {
+            let crossplay: Vec<makrl_runner::CrossPlay> =
+                scenarios.iter().filter_map(|s| makrl_runner::stored_crossplay(s, results)).collect();
+            if !crossplay.is_empty() {
+                let tasks: Vec<&str> = crossplay.iter().map(|c| c.task.as_str()).collect();
+                reporter.log(&format!("cross-play of {} from {}", tasks.join(", "), results.display()));
+            }
+            vec![(dir.join("suite.md"), mark(makrl_runner::suite_page_with(envs, scenarios, &crossplay)?))]
+        }
     };
     // every page is checked before any is written
     for (path, _) in &files {
@@ -504,7 +567,87 @@ fn execute(command: Command) -> Result<(), Failure> {
                 envs.push((s.name.clone(), collect_results(s, &dirs, &out)?));
             }
             reporter.log(&format!("merged {} folders into {}", dirs.len(), out.display()));
-            write_outputs(&envs, &loaded, &tables, quick, if suite { Pages::Suite } else { Pages::Paper }, &reporter)?;
+            write_outputs(
+                &envs,
+                &loaded,
+                &out,
+                &tables,
+                quick,
+                if suite { Pages::Suite } else { Pages::Paper },
+                &reporter,
+            )?;
+        }
+        Command::Crossplay { scenarios, results, episodes, jobs, quick, tables } => {
+            guard_default_tables(&scenarios, &tables, quick)?;
+            guard_page(&tables_dir(tables.tables.as_ref(), quick).join("suite.md"), quick)?;
+            let results = results_dir(results.as_ref(), quick);
+            let loaded = scenarios.iter().map(|p| load(p, quick)).collect::<Result<Vec<_>, _>>()?;
+            for s in &loaded {
+                makrl_runner::check_results(s, std::slice::from_ref(&results))?;
+            }
+            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            for s in &loaded {
+                let started = Instant::now();
+                if let Some(cp) = makrl_runner::crossplay(s, &results, episodes, jobs)? {
+                    let path = makrl_runner::crossplay_path(&results, &s.name);
+                    let json = serde_json::to_vec_pretty(&cp)
+                        .map_err(|e| Failure { code: 1, message: format!("cannot write the cross-play: {e}") })?;
+                    write_atomic(&path, &json)?;
+                    reporter.log(&format!(
+                        "{}: {} pairings in {:.1} s, {}",
+                        s.name,
+                        cp.cells.len(),
+                        started.elapsed().as_secs_f64(),
+                        path.display()
+                    ));
+                }
+            }
+            // the finished results, read back (nothing is computed: every repeat is there)
+            let opts = RunOptions::new(results.clone(), jobs);
+            let mut envs = Vec::new();
+            for (s, (rs, _)) in loaded.iter().zip(run_experiments(&loaded, &opts)?) {
+                envs.push((s.name.clone(), rs));
+            }
+            write_outputs(&envs, &loaded, &results, &tables, quick, Pages::Suite, &reporter)?;
+        }
+        Command::Tune { tuning, out, jobs, quick, shard, tables, no_figures } => {
+            let t = makrl_runner::Tuning::load(&tuning)?;
+            let t = if quick { t.quick() } else { t };
+            let dir = tables_dir(tables.as_ref(), quick);
+            let page = dir.join("tuning.md");
+            guard_page(&page, quick)?;
+            let run = RunArgs {
+                out: Some(
+                    out.unwrap_or_else(|| PathBuf::from(if quick { "target/quick/tuning" } else { "results-tuning" })),
+                ),
+                jobs,
+                quick,
+                shard,
+                save_agents: false,
+                save_every: None,
+                tensorboard: None,
+            };
+            let opts = options(&run, &reporter)?;
+            let Some(outcome) = makrl_runner::run_tuning(&t, &opts)? else {
+                reporter.log(&format!(
+                    "shard done in {}; copy every shard's folder into one and run `makrl tune` on it again",
+                    opts.out.display()
+                ));
+                return Ok(());
+            };
+            let mark = |text: String| if quick { format!("{QUICK_MARK}\n{text}") } else { text };
+            write_atomic(&page, mark(makrl_runner::tuning_page(&t, &outcome)).as_bytes())?;
+            let rows = dir.join("tuned_rows.toml");
+            write_atomic(&rows, makrl_runner::tuned_rows_toml(&t, &outcome).as_bytes())?;
+            reporter.log(&format!("wrote {} and {}", page.display(), rows.display()));
+            if !no_figures {
+                let written = makrl_runner::write_tuning_figure(&outcome, &dir.join("tuning-figures"))?;
+                reporter.log(&format!("wrote {} figure files", written.len()));
+            }
+            for (family, trial) in &outcome.chosen {
+                println!("{family}: {trial}");
+            }
+            reporter.log(&format!("finished in {:.1} s", reporter.start.elapsed().as_secs_f64()));
         }
         Command::Evaluate { scenario, agents, episodes, seed, quick, json } => {
             let s = load(&scenario, quick)?;
@@ -655,7 +798,7 @@ fn run_files(
             sh.count,
             opts.out.display()
         )),
-        None => write_outputs(&envs, &loaded, tables, run.quick, pages, reporter)?,
+        None => write_outputs(&envs, &loaded, &opts.out, tables, run.quick, pages, reporter)?,
     }
     reporter.log(&format!("finished in {:.1} s with {} jobs", reporter.start.elapsed().as_secs_f64(), opts.jobs));
     Ok(())
