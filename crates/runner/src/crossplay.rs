@@ -72,7 +72,7 @@ impl MultiAgentLearner for Matchup<'_> {
         }
         for ((a, s), adv) in actions.iter_mut().zip(&self.scratch).zip(&self.adversary) {
             if !adv {
-                *a = s.clone();
+                *a = *s;
             }
         }
         Ok(())
@@ -240,7 +240,7 @@ pub(crate) fn play(
 /// pairing `salt`, or a learner loaded from its saved agents, checked against the row's config.
 pub(crate) enum Side {
     /// Rebuilt for every pairing.
-    Reference(crate::AlgorithmConfig),
+    Reference(Box<crate::AlgorithmConfig>),
     /// Loaded once.
     Loaded(Box<Learners>),
 }
@@ -262,7 +262,7 @@ pub(crate) fn load_side(
         message: format!("{} has no algorithm {row:?}", scenario.path.display()),
     })?;
     if cfg.kind() == LearnerKind::Reference {
-        return Ok(Side::Reference(cfg.clone()));
+        return Ok(Side::Reference(Box::new(cfg.clone())));
     }
     let path = agents_path(results, &scenario.name, row, repeat);
     if !path.exists() {

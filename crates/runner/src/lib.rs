@@ -43,7 +43,9 @@ pub use experiment::{
 };
 pub use figures::{write_figures, write_learning_curves};
 pub use learners::{AgentsFile, Learners, build_learner};
-pub use pages::{paper_report, suite_page, suite_page_with, write_suite_figures};
+pub use pages::{
+    paper_report, suite_page, suite_page_with, write_crossplay_figures, write_suite_figures, write_suite_figures_with,
+};
 pub use reference::ReferencePolicy;
 pub use tuning::{
     Distribution, FamilySpace, Rung, RungOutcome, Trial, TrialScore, Tuning, TuningFile, TuningOutcome, TuningProtocol,

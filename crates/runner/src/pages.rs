@@ -515,14 +515,15 @@ fn strata_of<'a>(task: &str, strata: impl IntoIterator<Item = &'a String>) -> Ve
 }
 
 /// The (X, Y) pairs the per-task comparison reports on the task of `scenario`: every MAK-*
-/// row against every DQN and MADDPG row, and each MAK-* row that runs its preset unchanged
+/// row against every DQN, DDPG and MADDPG row, and each MAK-* row that runs its preset unchanged
 /// against every row of the same learner and preset with overrides (an ablation, such as
 /// ε-greedy in place of posterior sampling, or a changed setting). Decided per task: the same
 /// row name may run different settings on different tasks.
 fn comparison_pairs(scenario: &Scenario) -> Vec<(String, String)> {
     let algorithms = &scenario.file.algorithms;
     let is_mak = |a: &crate::AlgorithmConfig| matches!(a.kind(), LearnerKind::MakTd | LearnerKind::MakSr);
-    let is_rival = |a: &crate::AlgorithmConfig| matches!(a.kind(), LearnerKind::Dqn | LearnerKind::Maddpg);
+    let is_rival =
+        |a: &crate::AlgorithmConfig| matches!(a.kind(), LearnerKind::Dqn | LearnerKind::Ddpg | LearnerKind::Maddpg);
     let mut pairs = Vec::new();
     for (x, cx) in algorithms.iter().filter(|(_, a)| is_mak(a)) {
         pairs.extend(algorithms.iter().filter(|(_, a)| is_rival(a)).map(|(y, _)| (x.clone(), y.clone())));
@@ -556,7 +557,7 @@ fn per_task_comparisons(
     }
     let mut md = String::from(
         "\n## Probability of improvement per task, P(X > Y) [95 % CI]\n\n\
-         Each MAK-* row against each DQN and MADDPG row, and each MAK-* row that runs its preset unchanged \
+         Each MAK-* row against each DQN, DDPG and MADDPG row, and each MAK-* row that runs its preset unchanged \
          against every variant of it (the same learner and preset with overrides: an ablation, or a changed \
          setting). Mann–Whitney form per stratum, averaged over the task's \
          strata (its teams).\n\n| X > Y |",
@@ -742,6 +743,39 @@ fn crossplay_sections(
         }
     }
     md
+}
+
+/// The cross-play heatmaps of every task in `crossplay`, in `dir`:
+/// `<task>_crossplay_<team>.{png,svg}`, the mean return of the team of each row (y) against
+/// the opposing team of each row (x), as the page's matrices.
+pub fn write_crossplay_figures(
+    crossplay: &[crate::CrossPlay],
+    dir: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>, RunnerError> {
+    crate::figures::register_font();
+    let mut written = Vec::new();
+    for cp in crossplay {
+        for team in ["adversaries", "agents"] {
+            let m = cp.matrix(team);
+            let values: Vec<Vec<Option<f64>>> = cp
+                .rows
+                .iter()
+                .map(|r| cp.rows.iter().map(|c| m.get(r).and_then(|x| x.get(c)).copied()).collect())
+                .collect();
+            let title = format!("{}: mean return of the {team} (rows) against each row's opponents (columns)", cp.task);
+            written.extend(crate::figures::write_heatmap(
+                dir,
+                &format!("{}_crossplay_{team}", cp.task),
+                &title,
+                &cp.rows,
+                &cp.rows,
+                &values,
+                "opponent (the row whose opposing team played)",
+                &format!("{team} of"),
+            )?);
+        }
+    }
+    Ok(written)
 }
 
 /// The benchmark suite's page, without cross-play ([`suite_page_with`]).
@@ -1044,9 +1078,9 @@ pub fn write_suite_figures(
 /// * `suite_probability_of_improvement`: P(X > Y) with its interval for each pair of the
 ///   page's "Probability of improvement" table, same seeds, a reference line at 0.5.
 ///
-/// The first two and the profiles show the default rows ([`crate::figures::default_rows`]: the
+/// The learning curves, the sample efficiency and the profiles show the default rows (the
 /// `-tuned` rows and the reference policies, or, in a run without tuned rows, every row that
-/// runs its preset unchanged); the same stem with `_all` shows every row. A row has the same
+/// runs its preset unchanged on every task); the same stem with `_all` shows every row. A row has the same
 /// colour in every figure. Only the learning curves are drawn without a random reference to
 /// normalise by.
 pub fn write_suite_figures_with(
@@ -1130,24 +1164,23 @@ pub fn write_suite_figures_with(
             panel("IQM", "normalised score"),
             panel("median", "normalised score"),
             panel("mean", "normalised score"),
-            panel("optimality gap", "1 − normalised score (lower is better)"),
+            panel("optimality gap", "shortfall below 1 (lower is better)"),
         ];
         let title = format!(
             "suite: aggregates of the normalised scores across {} strata (95 % stratified-bootstrap CI)",
             norm.len()
         );
-        written.extend(write_interval_panels(dir, "suite_interval_estimates", &title, &panels, &rows)?);
+        written.extend(write_interval_panels(dir, "suite_interval_estimates", &title, &panels, &rows, 290)?);
     }
-    let rows = improvement_rows(&scores, &norm, &names, &kinds, &key);
+    let (rivals, rows) = improvement_rows(&scores, &norm, &names, &kinds, &key);
     if !rows.is_empty() {
-        let panels = [IntervalPanel {
-            title: "P(X > Y): X on the left, Y on the right",
-            x_desc: "probability of improvement",
-            range: Some((0.0, 1.0)),
-            reference: Some(0.5),
-        }];
-        let title = "suite: probability of improvement over all strata (95 % stratified-bootstrap CI)";
-        written.extend(write_interval_panels(dir, "suite_probability_of_improvement", title, &panels, &rows)?);
+        let titles: Vec<String> = rivals.iter().map(|y| format!("Y = {y}")).collect();
+        let panels: Vec<IntervalPanel<'_>> = titles
+            .iter()
+            .map(|title| IntervalPanel { title, x_desc: "P(X > Y)", range: Some((0.0, 1.0)), reference: Some(0.5) })
+            .collect();
+        let title = "suite: probability of improvement of X (rows) over Y (panels), all strata (95 % CI)";
+        written.extend(write_interval_panels(dir, "suite_probability_of_improvement", title, &panels, &rows, 210)?);
     }
     Ok(written)
 }
@@ -1173,7 +1206,7 @@ pub(crate) fn across_tasks_rows(
                 b.interval(&s, |s| makrl_eval::optimality_gap(s, 1.0)).ok(),
             ];
             let style = key.iter().position(|k| k == n).unwrap_or(key.len());
-            Some(crate::figures::IntervalRow { label: n.clone(), right_label: None, style, cells })
+            Some(crate::figures::IntervalRow { label: n.clone(), style, cells })
         })
         .collect()
 }
@@ -1191,26 +1224,43 @@ pub(crate) fn improvement_pairs(
     mak.flat_map(|x| rivals.iter().map(move |y| (x.clone(), (*y).clone()))).collect()
 }
 
-/// The rows of `suite_probability_of_improvement`: P(X > Y) with its interval for each pair
-/// of [`improvement_pairs`] whose rows both have normalised scores on every stratum, with the
-/// page's bootstrap seeds; styled by X's place in `key`.
+/// The panels and rows of `suite_probability_of_improvement`, laid out as the page's table:
+/// the Y rows (one panel each) and per X row its P(X > Y) with its interval in each panel,
+/// where both rows have normalised scores on every stratum, with the page's bootstrap seeds;
+/// styled by X's place in `key`. X and Y rows without any such pair are left out.
 pub(crate) fn improvement_rows(
     scores: &crate::analysis::StratumScores,
     norm: &BTreeMap<String, Normaliser>,
     names: &[String],
     kinds: &BTreeMap<String, (LearnerKind, PresetName)>,
     key: &[String],
-) -> Vec<crate::figures::IntervalRow> {
-    improvement_pairs(names, kinds)
+) -> (Vec<String>, Vec<crate::figures::IntervalRow>) {
+    let mut cells: BTreeMap<(String, String), makrl_eval::Interval> = BTreeMap::new();
+    let (mut xs, mut ys): (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
+    for (x, y) in improvement_pairs(names, kinds) {
+        let (Some(sx), Some(sy)) = (normalised_scores(scores, norm, &x), normalised_scores(scores, norm, &y)) else {
+            continue;
+        };
+        let b = Bootstrap::comparisons(bootstrap_seed(&["suite", "poi", &x, &y]));
+        if let Ok(cell) = b.probability_of_improvement(&sx, &sy) {
+            for (list, name) in [(&mut xs, &x), (&mut ys, &y)] {
+                if !list.contains(name) {
+                    list.push(name.clone());
+                }
+            }
+            cells.insert((x, y), cell);
+        }
+    }
+    ys.sort();
+    let rows = xs
         .into_iter()
-        .filter_map(|(x, y)| {
-            let (sx, sy) = (normalised_scores(scores, norm, &x)?, normalised_scores(scores, norm, &y)?);
-            let b = Bootstrap::comparisons(bootstrap_seed(&["suite", "poi", &x, &y]));
-            let cell = b.probability_of_improvement(&sx, &sy).ok()?;
+        .map(|x| {
             let style = key.iter().position(|k| *k == x).unwrap_or(key.len());
-            Some(crate::figures::IntervalRow { label: x, right_label: Some(y), style, cells: vec![Some(cell)] })
+            let row = ys.iter().map(|y| cells.get(&(x.clone(), y.clone())).copied()).collect();
+            crate::figures::IntervalRow { label: x, style, cells: row }
         })
-        .collect()
+        .collect();
+    (ys, rows)
 }
 
 #[cfg(test)]

@@ -21,7 +21,7 @@ pub enum ReferencePolicy {
     /// are done when they leave the arena, the quickest way out.
     NearestWall,
     /// A scripted opponent for each team, read off the agent's own observation
-    /// ([`Script`]): on `simple_tag` predators chase the nearest prey and prey flee the
+    /// (`reference::Script`): on `simple_tag` predators chase the nearest prey and prey flee the
     /// predators; on `simple_push` and `simple_adversary` good agents head for their goal and
     /// adversaries for the guard point, the landmark nearest the good agents; on `simple`
     /// the agent heads for the landmark. The fixed opponents of cross-play.

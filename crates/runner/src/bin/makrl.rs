@@ -15,7 +15,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use makrl_runner::{
     PaperValues, Progress, RepeatResult, RunOptions, RunnerError, Scenario, Shard, collect_results, paper_report,
     paper_tables, run_experiment, run_experiments, summary_markdown, work_list, write_atomic, write_figures,
-    write_learning_curves, write_suite_figures,
+    write_learning_curves,
 };
 
 #[derive(Parser)]
@@ -464,6 +464,10 @@ fn write_outputs(
 ) -> Result<(), Failure> {
     let dir = tables_dir(args.tables.as_ref(), quick);
     let mark = |text: String| if quick { format!("{QUICK_MARK}\n{text}") } else { text };
+    let crossplay: Vec<makrl_runner::CrossPlay> = match pages {
+        Pages::Suite => scenarios.iter().filter_map(|s| makrl_runner::stored_crossplay(s, results)).collect(),
+        Pages::Paper => Vec::new(),
+    };
     let files: Vec<(PathBuf, String)> = match pages {
         Pages::Paper => {
             let text = std::fs::read_to_string(&args.paper)
@@ -479,8 +483,6 @@ fn write_outputs(
             ]
         }
         Pages::Suite => {
-            let crossplay: Vec<makrl_runner::CrossPlay> =
-                scenarios.iter().filter_map(|s| makrl_runner::stored_crossplay(s, results)).collect();
             if !crossplay.is_empty() {
                 let tasks: Vec<&str> = crossplay.iter().map(|c| c.task.as_str()).collect();
                 reporter.log(&format!("cross-play of {} from {}", tasks.join(", "), results.display()));
@@ -505,10 +507,16 @@ fn write_outputs(
         let figures = dir.join(if pages == Pages::Suite { "suite-figures" } else { "figures" });
         let mut written = Vec::new();
         match pages {
-            Pages::Paper => written.extend(write_figures(envs, &figures)?),
-            Pages::Suite => written.extend(write_suite_figures(envs, scenarios, &figures)?),
+            Pages::Paper => {
+                written.extend(write_figures(envs, &figures)?);
+                written.extend(write_learning_curves(envs, &figures)?);
+            }
+            // the suite's learning curves (default rows and `_all`) are among its figures
+            Pages::Suite => {
+                written.extend(makrl_runner::write_suite_figures_with(envs, scenarios, &crossplay, &figures)?);
+                written.extend(makrl_runner::write_crossplay_figures(&crossplay, &figures)?);
+            }
         }
-        written.extend(write_learning_curves(envs, &figures)?);
         reporter.log(&format!("wrote {} figure files (PNG + SVG) to {}", written.len(), figures.display()));
     }
     Ok(())
