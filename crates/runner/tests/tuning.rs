@@ -84,6 +84,8 @@ fn tuning_reproduces_its_choice_from_scratch_and_across_shards() {
     assert!(rows.contains("[algorithms.dqn-tuned]") && rows.contains("[algorithms.mak-td-tuned]"), "{rows}");
     // the rows are scenario-file entries as they stand: a file with them is valid
     let text = std::fs::read_to_string(workspace().join("configs/suite/simple_tag.toml")).unwrap();
+    // the suite file without its own tuned rows
+    let text = text.split("# ---- The tuned rows").next().unwrap();
     let scenario_dir = dir.join("scenario");
     std::fs::create_dir_all(&scenario_dir).unwrap();
     let with_rows = scenario_dir.join("simple_tag.toml");
@@ -144,4 +146,22 @@ fn bad_tuning_files_are_refused_naming_the_key() {
         assert!(err.contains(key), "{key}: {err}");
     }
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Every suite file carries the `-tuned` rows of docs/results/tuned_rows.toml (what `cargo xtask
+/// tune` chose), entry for entry, and no other `-tuned` row.
+#[test]
+fn the_suite_files_carry_the_tuned_rows() {
+    let rows: toml::Table =
+        toml::from_str(&std::fs::read_to_string(workspace().join("docs/results/tuned_rows.toml")).unwrap()).unwrap();
+    let tuned = rows["algorithms"].as_table().unwrap();
+    assert_eq!(tuned.len(), 5, "{tuned:?}");
+    for task in ["simple", "simple_spread", "simple_adversary", "simple_tag", "simple_push"] {
+        let text = std::fs::read_to_string(workspace().join(format!("configs/suite/{task}.toml"))).unwrap();
+        let file: toml::Table = toml::from_str(&text).unwrap();
+        let algorithms = file["algorithms"].as_table().unwrap();
+        let in_file: toml::Table =
+            algorithms.iter().filter(|(k, _)| k.ends_with("-tuned")).map(|(k, v)| (k.clone(), v.clone())).collect();
+        assert_eq!(&in_file, tuned, "{task}");
+    }
 }
