@@ -295,6 +295,8 @@ impl Figure for LineChart<'_> {
             (y_lo, y_hi) = (0.0, 1.0);
         }
         let pad = ((y_hi - y_lo) * 0.05).max(1e-9);
+        // whole-number labels on a long axis or where every point sits at a whole number (counts)
+        let whole = x_max - x_min > 20.0 || self.series.iter().all(|(_, c, _)| c.iter().all(|p| p.0.fract() == 0.0));
         let mut chart = ChartBuilder::on(&plot)
             .caption(spec.title, ("sans-serif", 22))
             .margin(12)
@@ -307,7 +309,7 @@ impl Figure for LineChart<'_> {
             .x_desc(spec.x_desc)
             .y_desc(spec.y_desc)
             .label_style(("sans-serif", 14))
-            .x_label_formatter(&|x| if x_max - x_min > 20.0 { format!("{x:.0}") } else { format!("{x:.2}") })
+            .x_label_formatter(&|x| if whole { format!("{x:.0}") } else { format!("{x:.2}") })
             .light_line_style(RGBColor(245, 245, 245))
             .draw()
             .map_err(e)?;

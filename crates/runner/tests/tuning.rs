@@ -145,6 +145,10 @@ fn bad_tuning_files_are_refused_naming_the_key() {
         ]);
         assert!(err.contains(key), "{key}: {err}");
     }
+    // a full run of a tuning file outside ./configs/ may not write the default docs/results
+    let file = write(&dir, &tuning_file(38_001, ""));
+    let err = makrl_refuses(&[OsStr::new("tune"), file.as_os_str(), OsStr::new("--out"), dir.join("r").as_os_str()]);
+    assert!(err.contains("--tables"), "{err}");
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -619,6 +619,9 @@ fn execute(command: Command) -> Result<(), Failure> {
             write_outputs(&envs, &loaded, &results, &tables, quick, Pages::Suite, &reporter)?;
         }
         Command::Tune { tuning, out, jobs, quick, shard, tables, no_figures } => {
+            // the default docs/results holds the pages of ./configs/'s tuning file only
+            let table_args = TableArgs { tables: tables.clone(), paper: PathBuf::new(), no_figures };
+            guard_default_tables(std::slice::from_ref(&tuning), &table_args, quick)?;
             let t = makrl_runner::Tuning::load(&tuning)?;
             let t = if quick { t.quick() } else { t };
             let dir = tables_dir(tables.as_ref(), quick);
