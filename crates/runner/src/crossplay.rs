@@ -194,22 +194,26 @@ pub(crate) fn crossplay_seed(scenario: &Scenario, repeat: usize) -> u64 {
 
 /// The two teams' mean returns over `episodes` greedy episodes from one reset seeded `seed`,
 /// the adversaries played by `adversaries` and the good agents by `good` (`None`: the same
-/// learner plays both, self-play).
+/// learner plays both, self-play). A failure is named by `(pairing, repeat)`.
 pub(crate) fn play(
     env: &mut Env,
     adversaries: &mut dyn MultiAgentLearner,
     good: Option<&mut dyn MultiAgentLearner>,
     seed: u64,
     episodes: usize,
+    (pairing, repeat): (&str, usize),
 ) -> Result<[f64; 2], RunnerError> {
     let n = env.num_agents();
     let adversary: Vec<bool> = (0..n).map(|i| env.is_adversary(i)).collect();
-    let fail = |(l, e): (Option<LearnerError>, Option<makrl_mpe::MpeError>)| RunnerError::Argument {
-        argument: "crossplay".into(),
-        message: match (l, e) {
-            (Some(l), _) => format!("a learner failed: {l}"),
-            (None, Some(e)) => format!("the environment refused a step: {e}"),
-            (None, None) => "an episode failed".into(),
+    // a failure names the pairing as its algorithm: the learner or the environment failed, the
+    // input did not
+    let fail = |(l, e): (Option<LearnerError>, Option<makrl_mpe::MpeError>)| match (l, e) {
+        (Some(source), _) => RunnerError::Learner { algorithm: pairing.to_string(), repeat, source },
+        (None, Some(source)) => RunnerError::Env { algorithm: pairing.to_string(), repeat, source },
+        (None, None) => RunnerError::Learner {
+            algorithm: pairing.to_string(),
+            repeat,
+            source: LearnerError::Unsupported("an episode failed".into()),
         },
     };
     env.reset(Some(seed));
@@ -343,10 +347,10 @@ pub(crate) fn play_seed(
     for (adv, good) in pairs {
         let [a, g] = if adv == good {
             match sides.get_mut(adv) {
-                Some(Side::Loaded(l)) => play(&mut env, l.as_mut(), None, seed, episodes)?,
+                Some(Side::Loaded(l)) => play(&mut env, l.as_mut(), None, seed, episodes, (adv, repeat))?,
                 Some(Side::Reference(cfg)) => {
                     let mut l = rebuilt(cfg, &env, scenario, &[adv, good], repeat)?;
-                    play(&mut env, &mut l, None, seed, episodes)?
+                    play(&mut env, &mut l, None, seed, episodes, (adv, repeat))?
                 }
                 None => unreachable_side(adv)?,
             }
@@ -357,7 +361,7 @@ pub(crate) fn play_seed(
             let mut adv_ref = reference_of(&adv_side, &env, scenario, &[adv, good, "adversaries"], repeat)?;
             let mut good_ref = reference_of(&good_side, &env, scenario, &[adv, good, "agents"], repeat)?;
             let out = match (side_mut(&mut adv_side, adv_ref.as_mut()), side_mut(&mut good_side, good_ref.as_mut())) {
-                (Some(a), Some(g)) => play(&mut env, a, Some(g), seed, episodes),
+                (Some(a), Some(g)) => play(&mut env, a, Some(g), seed, episodes, (&format!("{adv} vs {good}"), repeat)),
                 _ => unreachable_side(if adv_side.is_none() { adv } else { good }),
             };
             for (row, side) in [(adv, adv_side), (good, good_side)] {
@@ -497,14 +501,14 @@ mod tests {
         std::fs::write(&path, AgentsFile::describe(&env, &l).encode(&l).unwrap()).unwrap();
         let (_, mut a) = AgentsFile::load(&path, &env).unwrap();
         let (_, mut b) = AgentsFile::load(&path, &env).unwrap();
-        let alone = play(&mut env, &mut l, None, 77, 3).unwrap();
-        let paired = play(&mut env, &mut a, Some(&mut b), 77, 3).unwrap();
+        let alone = play(&mut env, &mut l, None, 77, 3, ("dqn", 0)).unwrap();
+        let paired = play(&mut env, &mut a, Some(&mut b), 77, 3, ("dqn vs dqn", 0)).unwrap();
         assert_eq!(alone, paired);
         // and a different opponent changes the outcome
         let still = crate::AlgorithmConfig::Reference { preset: crate::ReferencePolicy::Still };
         let mut still = crate::build_learner(&still, &env, SeedTree::new(3)).unwrap();
         let (_, mut a) = AgentsFile::load(&path, &env).unwrap();
-        let against_still = play(&mut env, &mut a, Some(&mut still), 77, 3).unwrap();
+        let against_still = play(&mut env, &mut a, Some(&mut still), 77, 3, ("dqn vs still", 0)).unwrap();
         assert_ne!(alone, against_still);
         let _ = std::fs::remove_dir_all(dir);
     }
