@@ -6,7 +6,9 @@
 //!   (`configs/paper_variants/`) → `results-variants/` and `docs/results/variants/`.
 //! * `benchmark-suite [--quick] ...`: the benchmark suite (`configs/suite/`) with saved agents →
 //!   results in `results-suite/`, then `makrl crossplay` of its competitive tasks →
-//!   `docs/results/suite.md` and its figures; the arguments go to `makrl suite`.
+//!   `docs/results/suite.md` and its figures; the arguments go to `makrl suite`. With
+//!   `--variants`, the hand-chosen Kalman variants on the same tasks and seeds
+//!   (`configs/suite-variants/`) → `results-suite-variants/` and `docs/results/suite-variants/`.
 //! * `tune [--quick] ...`: equal-budget tuning of every family of the suite
 //!   (`configs/tuning/suite.toml`) → results in `results-tuning/`, `docs/results/tuning.md`,
 //!   `docs/results/tuned_rows.toml` and the best-so-far figure; the arguments go to `makrl tune`.
@@ -171,6 +173,16 @@ const SUITE_CONFIGS: [&str; 5] = [
     "configs/suite/simple_push.toml",
 ];
 
+/// The hand-chosen Kalman variants of the suite's tasks, one file per task (same stem,
+/// environment and protocol, so the same seeds; configs/suite-variants/README.md).
+const SUITE_VARIANT_CONFIGS: [&str; 5] = [
+    "configs/suite-variants/simple.toml",
+    "configs/suite-variants/simple_spread.toml",
+    "configs/suite-variants/simple_adversary.toml",
+    "configs/suite-variants/simple_tag.toml",
+    "configs/suite-variants/simple_push.toml",
+];
+
 /// The benchmark suite's tuning file (every family's search space).
 const TUNING_FILE: &str = "configs/tuning/suite.toml";
 
@@ -179,8 +191,8 @@ fn usage() -> &'static str {
      commands:\n  \
      reproduce-tables [--quick] [--variants] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
                     [--save-agents [--save-every K]] [--tensorboard DIR] [--build-profile P]\n                    run the four paper environments; write docs/results/tables.md, .csv, report.md, figures/\n                    (--quick: a smoke run into target/quick/, never over a full run;\n                    --variants: the earlier presets' rows, configs/paper_variants/ → results-variants/,\n                    docs/results/variants/)\n  \
-     benchmark-suite [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
-                    [--build-profile P]\n                    run configs/suite/ with saved agents (results-suite/), then cross-play of its\n                    competitive tasks; write docs/results/suite.md, suite-figures/\n  \
+     benchmark-suite [--quick] [--variants] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--no-figures]
+                    [--build-profile P]\n                    run configs/suite/ with saved agents (results-suite/), then cross-play of its\n                    competitive tasks; write docs/results/suite.md, suite-figures/\n                    (--variants: the hand-chosen Kalman variants, configs/suite-variants/ →\n                    results-suite-variants/, docs/results/suite-variants/)\n  \
      tune [--quick] [--jobs N] [--out DIR] [--tables DIR] [--shard i/n] [--build-profile P]\n                    equal-budget tuning of every family (configs/tuning/suite.toml, results-tuning/);\n                    write docs/results/tuning.md, tuned_rows.toml, tuning-figures/\n  \
      bench [ARGS]   run every criterion benchmark (ARGS go to criterion)\n  \
      test           cargo test --workspace, then python-test (the README's test command)\n  \
@@ -219,14 +231,29 @@ fn run(args: &[String]) -> Result<(), String> {
             run_makrl(profile, &a)
         }
         Some("benchmark-suite") => {
-            let (profile, rest) = build_profile(&args[1..])?;
+            let (profile, mut rest) = build_profile(&args[1..])?;
+            let variants = rest.contains(&"--variants");
+            rest.retain(|a| *a != "--variants");
+            let configs = if variants { SUITE_VARIANT_CONFIGS } else { SUITE_CONFIGS };
             let mut a = vec!["suite"];
-            a.extend(SUITE_CONFIGS);
-            // the suite's results live apart from the paper protocol's
+            a.extend(configs);
+            // the suite's results live apart from the paper protocol's, and the variants' from
+            // the suite's (their own folder, page and figures)
             let quick = given(&rest, "--quick");
-            let out = value_of(&rest, "--out").unwrap_or(if quick { "target/quick/results" } else { "results-suite" });
+            let out = value_of(&rest, "--out").unwrap_or(match (variants, quick) {
+                (false, true) => "target/quick/results",
+                (false, false) => "results-suite",
+                (true, true) => "target/quick-suite-variants/results",
+                (true, false) => "results-suite-variants",
+            });
             if !given(&rest, "--out") {
                 a.extend(["--out", out]);
+            }
+            if variants && !given(&rest, "--tables") {
+                a.extend([
+                    "--tables",
+                    if quick { "target/quick-suite-variants/tables" } else { "docs/results/suite-variants" },
+                ]);
             }
             // cross-play reads every row's agents
             if !given(&rest, "--save-agents") {
@@ -240,8 +267,14 @@ fn run(args: &[String]) -> Result<(), String> {
             }
             // cross-play of the competitive tasks from the saved agents, then the page again
             let mut c = vec!["crossplay"];
-            c.extend(SUITE_CONFIGS);
+            c.extend(configs);
             c.extend(["--results", out]);
+            if variants && !given(&rest, "--tables") {
+                c.extend([
+                    "--tables",
+                    if quick { "target/quick-suite-variants/tables" } else { "docs/results/suite-variants" },
+                ]);
+            }
             for flag in ["--tables", "--jobs", "--episodes"] {
                 if let Some(v) = value_of(&rest, flag) {
                     c.extend([flag, v]);

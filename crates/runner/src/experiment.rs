@@ -318,15 +318,16 @@ pub fn run_experiment(scenario: &Scenario, opts: &RunOptions) -> Result<(Vec<Rep
     Ok(out.pop().unwrap_or_default())
 }
 
-/// The expected cost rank of a learner: the replay-based networks train on every step and
-/// dominate a run, so they start first and the cores do not idle behind one late repeat.
+/// The expected cost rank of a learner: a Kalman learner's step costs O(L²) in its features, so
+/// its repeats are the longest of a run (tens to hundreds of seconds, the networks' a few;
+/// docs/benchmarks.md). They start first, so that the cores do not idle behind one late repeat.
 fn cost_rank(kind: LearnerKind) -> u8 {
     match kind {
-        LearnerKind::Dqn => 0,
-        LearnerKind::Maddpg => 1,
-        LearnerKind::Ddpg => 2,
-        LearnerKind::MakSr => 3,
-        LearnerKind::MakTd => 4,
+        LearnerKind::MakTd => 0,
+        LearnerKind::MakSr => 1,
+        LearnerKind::Dqn => 2,
+        LearnerKind::Maddpg => 3,
+        LearnerKind::Ddpg => 4,
         LearnerKind::Reference => 5,
     }
 }

@@ -295,7 +295,7 @@ preset = "paper-lineage"
 #[test]
 fn every_shipped_config_lets_its_learners_start_learning() {
     let mut checked = 0;
-    for dir in ["configs", "configs/suite", "configs/paper_variants"] {
+    for dir in ["configs", "configs/suite", "configs/suite-variants", "configs/paper_variants"] {
         for entry in std::fs::read_dir(workspace().join(dir)).unwrap() {
             let path = entry.unwrap().path();
             if path.extension().is_none_or(|e| e != "toml") || path.ends_with("paper_values.toml") {

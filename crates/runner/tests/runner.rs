@@ -6,7 +6,7 @@ use common::{files, makrl_refuses, scratch, workspace};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use makrl_runner::{RunOptions, Scenario, run_experiment};
+use makrl_runner::{LearnerKind, RunOptions, Scenario, run_experiment};
 
 /// Every file in tests/bad_configs is rejected by `makrl validate` with exit code 2, a message
 /// that names the file and contains the expected fragment, and no panic.
@@ -74,6 +74,50 @@ fn the_paper_variants_share_their_main_files_environment_and_seeds() {
         checked += 1;
     }
     assert_eq!(checked, 4);
+}
+
+/// Each file of configs/suite-variants/ runs on its suite task's environment, protocol and seeds,
+/// so its rows give the numbers they gave in the earlier suites; it carries the task's reference
+/// rows (the same entries) for normalisation, and no learner row of the suite.
+#[test]
+fn the_suite_variants_share_their_tasks_environment_and_seeds() {
+    let mut checked = 0;
+    for entry in std::fs::read_dir(workspace().join("configs/suite-variants")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let variant = Scenario::load(&path).unwrap();
+        let main = Scenario::load(&workspace().join(format!("configs/suite/{}.toml", variant.name))).unwrap();
+        assert_eq!(variant.file.environment, main.file.environment, "{}", path.display());
+        assert_eq!(variant.file.protocol, main.file.protocol, "{}", path.display());
+        let mut with_rows = main.clone();
+        let mut learners = 0;
+        for (name, entry) in &variant.file.algorithms {
+            match main.file.algorithms.get(name) {
+                Some(m) => {
+                    assert_eq!(
+                        entry.kind(),
+                        LearnerKind::Reference,
+                        "{}: learner row {name} is in the suite too",
+                        path.display()
+                    );
+                    assert_eq!(m, entry, "{}: reference {name} differs from the suite's", path.display());
+                }
+                None => learners += 1,
+            }
+            with_rows.file.algorithms.insert(name.clone(), entry.clone());
+        }
+        assert!(learners >= 5, "{}: {learners} variant rows", path.display());
+        for name in main.file.algorithms.keys().filter(|n| main.file.algorithms[*n].kind() == LearnerKind::Reference) {
+            assert!(variant.file.algorithms.contains_key(name), "{}: no reference row {name}", path.display());
+        }
+        for name in variant.file.algorithms.keys() {
+            assert_eq!(variant.config_hash(name), with_rows.config_hash(name), "{}: {name}", path.display());
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 5);
 }
 
 /// Every other file in configs/ (the standard mpe2 scenarios) is valid and runs in its quick
