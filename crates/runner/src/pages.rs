@@ -834,6 +834,16 @@ pub fn suite_page_with(
             )
         }
     );
+    // the tuned rows' verdict first: the curves are greedy self-play episodes, normalised by
+    // the self-play scores
+    let curve_norm = normalisers(&final_scores(tasks), &random_references(&kinds));
+    let curves = curve_scores(tasks, &curve_norm);
+    let verdict =
+        verdict_section(tasks, &kinds, (&scores, &norm), (&curves, &curve_norm), &names, !crossplay.is_empty());
+    if !verdict.is_empty() {
+        md.push_str(&verdict);
+        md.push('\n');
+    }
     // per stratum
     md.push_str("## Per task: return, IQM [95 % CI] (normalised IQM)\n\n| algorithm |");
     push_columns(&mut md, scores.keys().cloned());
@@ -916,9 +926,6 @@ pub fn suite_page_with(
         }
     }
     md.push_str(&per_task_comparisons(tasks, scenarios, &scores, &norm));
-    // learning curves are greedy self-play episodes, normalised by the self-play scores
-    let curve_norm = normalisers(&final_scores(tasks), &random_references(&kinds));
-    let curves = curve_scores(tasks, &curve_norm);
     md.push_str(&sample_efficiency(&curves, &names, &curve_norm));
     md.push_str(&early_per_task(tasks, &curves, &names, &curve_norm, EARLY_SHARE));
     md.push_str(&early_per_task(tasks, &curves, &names, &curve_norm, HALF_SHARE));
@@ -1001,10 +1008,7 @@ fn early_per_task(
     norm: &BTreeMap<String, Normaliser>,
     share: f64,
 ) -> String {
-    let trained = fractions.iter().filter(|(_, at)| **at > 0.0);
-    let Some((&point, &at)) = trained.min_by(|a, b| (a.1 - share).abs().total_cmp(&(b.1 - share).abs())) else {
-        return String::new();
-    };
+    let Some((point, at)) = point_near(fractions, share) else { return String::new() };
     let mut md = format!(
         "\n## Per task at {:.0} % of the training budget: normalised greedy return, IQM [95 % CI]\n\n\
          The learning-curve point nearest {:.0} % of the budget after some training; the IQM pools the task's strata (its teams) and \
@@ -1026,6 +1030,138 @@ fn early_per_task(
             let _ = write!(md, " {} |", fmt_interval(cell, 2));
         }
         md.push('\n');
+    }
+    md
+}
+
+/// The learning-curve point (index, share of the budget) after some training nearest `share`.
+fn point_near(fractions: &BTreeMap<usize, f64>, share: f64) -> Option<(usize, f64)> {
+    fractions
+        .iter()
+        .filter(|(_, at)| **at > 0.0)
+        .min_by(|a, b| (a.1 - share).abs().total_cmp(&(b.1 - share).abs()))
+        .map(|(k, at)| (*k, *at))
+}
+
+/// A row's normalised greedy returns at curve point `k`, one task of [`Scores`] per stratum
+/// (in the normalisers' order); `None` unless it has runs on every stratum.
+fn curve_point_scores(
+    (curves, _): &CurveScores,
+    norm: &BTreeMap<String, Normaliser>,
+    name: &str,
+    k: usize,
+) -> Option<Scores> {
+    let per = curves.get(&(name.to_string(), k))?;
+    let xs: Option<Vec<Vec<f64>>> = norm.keys().map(|st| per.get(st).cloned()).collect();
+    Scores::new(xs?).ok()
+}
+
+/// The verdict of the tuned rows: each `-tuned` row's aggregate IQM at 20 % and 50 % of the
+/// budget and after training, and the probability that each tuned MAK-* row improves on each
+/// tuned network row, over all strata at those three points and per task after training.
+/// Empty without tuned rows.
+fn verdict_section(
+    tasks: &[(String, Vec<RepeatResult>)],
+    kinds: &BTreeMap<String, (LearnerKind, PresetName)>,
+    (scores, norm): (&crate::analysis::StratumScores, &BTreeMap<String, Normaliser>),
+    (curves, curve_norm): (&CurveScores, &BTreeMap<String, Normaliser>),
+    names: &[String],
+    crossplay: bool,
+) -> String {
+    let tuned: Vec<&String> = names.iter().filter(|n| n.ends_with("-tuned")).collect();
+    if tuned.is_empty() || norm.is_empty() {
+        return String::new();
+    }
+    let points: Vec<(usize, f64)> =
+        [EARLY_SHARE, HALF_SHARE].iter().filter_map(|s| point_near(&curves.1, *s)).collect();
+    let mut md = format!(
+        "## The verdict: the tuned rows\n\n\
+         Each family's `-tuned` row is its chosen trial of the equal-budget tuning (`cargo xtask tune`: the same \
+         16 trials and the same schedule for every family, on tuning seeds disjoint from these; \
+         docs/results/tuning.md). Normalised aggregate IQM over the {} strata [95 % CI]. After training, the \
+         scores are the test episodes'{}; the columns at a share of the budget are the greedy evaluation episodes \
+         during training, where every team plays its own row's opponents (self-play, normalised by the self-play \
+         scores): the agents are saved only at the end, so cross-play exists after training only.\n\n| row |",
+        norm.len(),
+        if crossplay { ", competitive teams scored by cross-play" } else { "" }
+    );
+    push_columns(
+        &mut md,
+        points.iter().map(|(_, at)| format!("at {:.0} %", 100.0 * at)).chain(std::iter::once("after training".into())),
+    );
+    for n in &tuned {
+        let _ = write!(md, "| {n} |");
+        for (k, at) in &points {
+            let cell = curve_point_scores(curves, curve_norm, n, *k).and_then(|s| {
+                Bootstrap::aggregates(bootstrap_seed(&["suite", "verdict", &format!("{at}"), n]))
+                    .interval(&s, makrl_eval::aggregate_iqm)
+                    .ok()
+            });
+            let _ = write!(md, " {} |", fmt_interval(cell, 3));
+        }
+        let fin = normalised_scores(scores, norm, n).and_then(|s| {
+            Bootstrap::aggregates(bootstrap_seed(&["suite", "aggregate", n]))
+                .interval(&s, makrl_eval::aggregate_iqm)
+                .ok()
+        });
+        let _ = writeln!(md, " {} |", fmt_interval(fin, 3));
+    }
+    let is = |n: &str, ks: &[LearnerKind]| kinds.get(n).is_some_and(|k| ks.contains(&k.0));
+    let mak: Vec<&&String> = tuned.iter().filter(|n| is(n, &[LearnerKind::MakTd, LearnerKind::MakSr])).collect();
+    let rivals: Vec<&&String> =
+        tuned.iter().filter(|n| is(n, &[LearnerKind::Dqn, LearnerKind::Ddpg, LearnerKind::Maddpg])).collect();
+    if mak.is_empty() || rivals.is_empty() {
+        return md;
+    }
+    md.push_str(
+        "\nP(X > Y) [95 % CI] of each tuned Kalman row over each tuned network row: Mann–Whitney form per \
+         stratum (ties count one half), averaged over the strata; 0.5 = no difference, and an interval that \
+         excludes 0.5 is a difference the seeds resolve.\n\n| X > Y |",
+    );
+    push_columns(
+        &mut md,
+        points
+            .iter()
+            .map(|(_, at)| format!("all strata, at {:.0} %", 100.0 * at))
+            .chain(std::iter::once("all strata, after training".into()))
+            .chain(tasks.iter().map(|(t, _)| t.clone())),
+    );
+    for x in &mak {
+        for y in &rivals {
+            let _ = write!(md, "| {x} > {y} |");
+            for (k, at) in &points {
+                let cell = match (
+                    curve_point_scores(curves, curve_norm, x, *k),
+                    curve_point_scores(curves, curve_norm, y, *k),
+                ) {
+                    (Some(sx), Some(sy)) => {
+                        Bootstrap::comparisons(bootstrap_seed(&["suite", "verdict-poi", &format!("{at}"), x, y]))
+                            .probability_of_improvement(&sx, &sy)
+                            .ok()
+                    }
+                    _ => None,
+                };
+                let _ = write!(md, " {} |", fmt_interval(cell, 2));
+            }
+            let all = match (normalised_scores(scores, norm, x), normalised_scores(scores, norm, y)) {
+                (Some(sx), Some(sy)) => Bootstrap::comparisons(bootstrap_seed(&["suite", "poi", x, y]))
+                    .probability_of_improvement(&sx, &sy)
+                    .ok(),
+                _ => None,
+            };
+            let _ = write!(md, " {} |", fmt_interval(all, 2));
+            for (task, _) in tasks {
+                let strata = strata_of(task, norm.keys());
+                let cell = match (normalised_on(scores, norm, &strata, x), normalised_on(scores, norm, &strata, y)) {
+                    (Some(sx), Some(sy)) => Bootstrap::comparisons(bootstrap_seed(&["suite", "poi", task, x, y]))
+                        .probability_of_improvement(&sx, &sy)
+                        .ok(),
+                    _ => None,
+                };
+                let _ = write!(md, " {} |", fmt_interval(cell, 2));
+            }
+            md.push('\n');
+        }
     }
     md
 }

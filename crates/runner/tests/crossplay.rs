@@ -235,3 +235,91 @@ fn crossplay_of_saved_agents_matches_their_own_greedy_episodes() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A one-task suite with two tuned rows, learning curves every 2 episodes.
+const TUNED: &str = r#"
+[environment]
+scenario = { name = "simple" }
+core = "modern"
+max_cycles = 25
+
+[protocol]
+train_episodes = 20
+test_episodes = 4
+repeats = 4
+base_seed = 5
+eval_every = 2
+eval_episodes = 2
+
+[algorithms.dqn-tuned]
+learner = "dqn"
+preset = "paper-lineage"
+overrides = { learning_starts = 8, batch_size = 8 }
+
+[algorithms.mak-td-tuned]
+learner = "mak-td"
+preset = "faithful"
+
+[algorithms.random]
+learner = "reference"
+preset = "random"
+"#;
+
+/// The first number of `line`'s cell `k` (split on `|`, so the first cell is 1): an interval's point estimate.
+fn point_in(line: &str, k: usize) -> f64 {
+    let cell = line.split('|').nth(k).unwrap().trim();
+    cell.split_whitespace().next().unwrap().parse().unwrap()
+}
+
+/// The suite page's verdict section: its IQM after training and its P(X > Y) over all strata are
+/// the across-tasks table's and the all-strata comparison's, and its IQM at 20 % and 50 % of the
+/// budget is the per-task table's at that share (one task, so the same strata).
+#[test]
+fn the_suite_page_gives_the_tuned_rows_verdict() {
+    let dir = scratch("verdict");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("simple.toml");
+    std::fs::write(&path, TUNED).unwrap();
+    let (results, tables) = (dir.join("results"), dir.join("tables"));
+    let arg = |s: &Path| s.as_os_str().to_owned();
+    makrl_ok(&[
+        OsStr::new("suite"),
+        &arg(&path),
+        OsStr::new("--out"),
+        &arg(&results),
+        OsStr::new("--tables"),
+        &arg(&tables),
+        OsStr::new("--no-figures"),
+    ]);
+    let page = std::fs::read_to_string(tables.join("suite.md")).unwrap();
+    let verdict = &page[page.find("## The verdict: the tuned rows").expect("a verdict section")..];
+    let verdict = &verdict[..verdict.find("\n## ").unwrap()];
+    let section = |title: &str| {
+        let s = &page[page.find(title).unwrap_or_else(|| panic!("{title}"))..];
+        s[..s[1..].find("\n## ").map_or(s.len(), |e| e + 1)].to_string()
+    };
+    let row = |text: &str, start: &str| {
+        text.lines().find(|l| l.starts_with(start)).unwrap_or_else(|| panic!("{start} in {text}")).to_string()
+    };
+    let across = section("## Across tasks");
+    let poi = section("## Probability of improvement, P(X > Y) [95 % CI], over all strata");
+    let at20 = section("## Per task at 20 %");
+    let at50 = section("## Per task at 50 %");
+    for n in ["dqn-tuned", "mak-td-tuned"] {
+        let v = row(verdict, &format!("| {n} |"));
+        // cells: 1 the row, 2 at 20 %, 3 at 50 %, 4 after training
+        assert_eq!(point_in(&v, 4), point_in(&row(&across, &format!("| {n} |")), 2), "{n}: {v}");
+        assert!((point_in(&v, 2) - point_in(&row(&at20, &format!("| {n} |")), 2)).abs() < 0.006, "{n}: {v}");
+        assert!((point_in(&v, 3) - point_in(&row(&at50, &format!("| {n} |")), 2)).abs() < 0.006, "{n}: {v}");
+    }
+    // cells: 1 the pair, 2 at 20 %, 3 at 50 %, 4 after training over all strata, 5 simple's
+    let p = row(verdict, "| mak-td-tuned > dqn-tuned |");
+    let cell = |line: &str, k: usize| line.split('|').nth(k).unwrap().trim().to_string();
+    assert_eq!(cell(&p, 4), cell(&row(&poi, "| mak-td-tuned |"), 2), "{p}");
+    assert_eq!(cell(&p, 4), cell(&p, 5), "one task: all strata are the task's");
+    for k in 2..=5 {
+        let x = point_in(&p, k);
+        assert!((0.0..=1.0).contains(&x), "{p}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
