@@ -20,6 +20,12 @@ pub(crate) mod reference;
 pub mod tensorboard;
 mod tuning;
 
+/// The user's guide's Rust page (docs/guide/rust.md), included so that its code blocks run as
+/// doctests of this crate, which depends on every library crate.
+#[cfg(doctest)]
+#[doc = include_str!("../../../docs/guide/rust.md")]
+pub struct GuideRust;
+
 use std::path::PathBuf;
 
 /// FNV-1a, 64 bits: the resume hash and the result checksums.

@@ -547,13 +547,14 @@ fn the_principled_kalman_preset_resolves_to_the_kalman_learners() {
     }
 }
 
-/// The scenario-file example in README is a valid scenario file.
+/// The scenario-file example of the guide (docs/guide/scenario-files.md) is a valid scenario
+/// file whose override row has overrides.
 #[test]
-fn the_readme_scenario_example_is_valid() {
-    let readme = std::fs::read_to_string(workspace().join("README.md")).unwrap();
-    let start = readme.find("```toml\n[environment]").expect("README has a scenario example") + "```toml\n".len();
-    let len = readme[start..].find("```").unwrap();
-    let s = Scenario::parse(Path::new("README.md"), &readme[start..start + len]).unwrap();
+fn the_guides_scenario_example_is_valid() {
+    let page = std::fs::read_to_string(workspace().join("docs/guide/scenario-files.md")).unwrap();
+    let start = page.find("```toml\n[environment]").expect("the guide has a scenario example") + "```toml\n".len();
+    let len = page[start..].find("```").unwrap();
+    let s = Scenario::parse(Path::new("docs/guide/scenario-files.md"), &page[start..start + len]).unwrap();
     assert!(s.file.algorithms["mak-td-wide"].has_overrides());
 }
 
