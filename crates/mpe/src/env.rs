@@ -5,7 +5,7 @@ use thiserror::Error;
 
 use crate::rng::{Mt19937, NumpyPcg64, ResetRng};
 use crate::scenario::{Built, EpisodeDraws, Kind, ObsSegment, Scenario, SortScratch, push_color_for_goal};
-use crate::world::{Integrator, Physics, World, WorldState};
+use crate::world::{AgentBody, Integrator, LandmarkBody, Physics, World, WorldState};
 
 /// Which reference package the environment reproduces.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -756,6 +756,208 @@ impl Env {
             truncations: &self.truncations,
             episode_over: self.over,
         })
+    }
+}
+
+/// The whole state of an [`Env`] mid-episode, for copying it across processes (Python's
+/// pickle, a checkpoint): its configuration, the bodies (whose colours and sizes some scenarios
+/// redraw at reset), the world's positions, velocities and utterances, the scenario's
+/// per-episode draws, the reset stream, the last step's outputs and the step counters.
+/// [`Env::from_state`] gives an environment that continues bit-identically. [`Env::save_state`] takes it. Scratch buffers
+/// are not state: a restored environment rebuilds them. Serde gives the format; the shapes are
+/// checked by [`Env::from_state`], not by deserialisation.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EnvState {
+    config: EnvConfig,
+    agents: Vec<AgentBody>,
+    landmarks: Vec<LandmarkBody>,
+    world: WorldState,
+    draws: EpisodeDraws,
+    rng: ResetRng,
+    obs: Vec<Vec<f64>>,
+    raw_rewards: Vec<f64>,
+    rewards: Vec<f64>,
+    terminations: Vec<bool>,
+    truncations: Vec<bool>,
+    collisions: Vec<u32>,
+    forces: Vec<[f64; 2]>,
+    original_cam_range: f64,
+    steps: usize,
+    started: bool,
+    over: bool,
+}
+
+impl EnvState {
+    /// The configuration of the environment the state belongs to.
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+}
+
+impl Env {
+    /// The environment's whole state (see [`EnvState`]).
+    pub fn save_state(&self) -> EnvState {
+        EnvState {
+            config: self.config.clone(),
+            agents: self.world.agents.clone(),
+            landmarks: self.world.landmarks.clone(),
+            world: self.world.state.clone(),
+            draws: self.draws.clone(),
+            rng: self.rng.clone(),
+            obs: self.obs.clone(),
+            raw_rewards: self.raw_rewards.clone(),
+            rewards: self.rewards.clone(),
+            terminations: self.terminations.clone(),
+            truncations: self.truncations.clone(),
+            collisions: self.collisions.clone(),
+            forces: self.forces.clone(),
+            original_cam_range: self.original_cam_range,
+            steps: self.steps,
+            started: self.started,
+            over: self.over,
+        }
+    }
+
+    /// An environment in `state`, which continues exactly as the one [`Env::state`] was taken
+    /// from. A state whose shapes do not fit its configuration's scenario (entity counts,
+    /// observation lengths, per-agent vectors, the draws' indices), or whose reals are not
+    /// finite, is refused with [`MpeError::InvalidState`] naming the field.
+    pub fn from_state(state: EnvState) -> Result<Self, MpeError> {
+        let mut env = Env::new(state.config.clone())?;
+        let (n, m) = (env.world.agents.len(), env.world.landmarks.len());
+        let bad = |field: &str, why: String| MpeError::InvalidState(format!("{field}: {why}"));
+        let len = |field: &str, got: usize, want: usize| {
+            if got == want { Ok(()) } else { Err(bad(field, format!("length {got}, expected {want}"))) }
+        };
+        len("agents", state.agents.len(), n)?;
+        len("landmarks", state.landmarks.len(), m)?;
+        for (i, (a, fresh)) in state.agents.iter().zip(&env.world.agents).enumerate() {
+            // what the scenario fixed when it built the world stays; colours, sizes and masses
+            // are the state's (some scenarios redraw them)
+            if a.name != fresh.name
+                || a.adversary != fresh.adversary
+                || a.movable != fresh.movable
+                || a.silent != fresh.silent
+                || a.collide != fresh.collide
+            {
+                return Err(bad(&format!("agents[{i}]"), format!("is not the scenario's agent {:?}", fresh.name)));
+            }
+            all_finite(
+                &format!("agents[{i}]"),
+                [a.size, a.mass].into_iter().chain(a.color).chain(a.accel).chain(a.max_speed),
+            )?;
+            if !(a.size >= 0.0 && a.mass > 0.0) {
+                return Err(bad(
+                    &format!("agents[{i}]"),
+                    format!("size {} and mass {} (a mass must be positive)", a.size, a.mass),
+                ));
+            }
+        }
+        for (j, (l, fresh)) in state.landmarks.iter().zip(&env.world.landmarks).enumerate() {
+            if l.name != fresh.name || l.collide != fresh.collide {
+                return Err(bad(
+                    &format!("landmarks[{j}]"),
+                    format!("is not the scenario's landmark {:?}", fresh.name),
+                ));
+            }
+            all_finite(&format!("landmarks[{j}]"), std::iter::once(l.size).chain(l.color))?;
+        }
+        len("world.agents", state.world.agents.len(), n)?;
+        len("world.landmarks", state.world.landmarks.len(), m)?;
+        len("world.comm", state.world.comm.len(), env.world.state.comm.len())?;
+        let entities = state.world.agents.iter().chain(&state.world.landmarks);
+        all_finite(
+            "world",
+            entities.flat_map(|e| e.p_pos.into_iter().chain(e.p_vel)).chain(state.world.comm.iter().copied()),
+        )?;
+        len("obs", state.obs.len(), n)?;
+        for (i, (o, fresh)) in state.obs.iter().zip(&env.obs).enumerate() {
+            len(&format!("obs[{i}]"), o.len(), fresh.len())?;
+        }
+        all_finite("obs", state.obs.iter().flatten().copied())?;
+        len("raw_rewards", state.raw_rewards.len(), n)?;
+        len("rewards", state.rewards.len(), n)?;
+        len("terminations", state.terminations.len(), n)?;
+        len("truncations", state.truncations.len(), n)?;
+        len("collisions", state.collisions.len(), n)?;
+        len("forces", state.forces.len(), n)?;
+        all_finite("rewards", state.raw_rewards.iter().chain(&state.rewards).copied())?;
+        all_finite("forces", state.forces.iter().flatten().copied())?;
+        all_finite("original_cam_range", std::iter::once(state.original_cam_range))?;
+        // the draws index landmarks and agents; their lengths are those a reset gives
+        let d = &state.draws;
+        let mut probe = env.clone();
+        probe.reset(Some(0));
+        let p = &probe.draws;
+        for (field, got, want) in [
+            ("draws.agent_goals", d.agent_goals.len(), p.agent_goals.len()),
+            ("draws.targets", d.targets.len(), p.targets.len()),
+            ("draws.matched", d.matched.len(), p.matched.len()),
+            ("draws.treasure.holding", d.treasure.holding.len(), p.treasure.holding.len()),
+            ("draws.treasure.alive", d.treasure.alive.len(), p.treasure.alive.len()),
+            ("draws.treasure.kind", d.treasure.kind.len(), p.treasure.kind.len()),
+        ] {
+            // before the first reset a vector may still be empty, and the places and
+            // distances that simple_formation computes at each step have one entry per agent
+            let per_step = field == "draws.targets" || field == "draws.matched";
+            if got != want && !(got == 0 && !state.started) && !(per_step && want == 0 && got == n) {
+                return Err(bad(field, format!("length {got}, expected {want}")));
+            }
+        }
+        for (field, v) in [("draws.goal", d.goal), ("draws.key", d.key)] {
+            if v.is_some_and(|g| g >= m) {
+                return Err(bad(field, format!("landmark {} of {m}", v.unwrap_or_default())));
+            }
+        }
+        if let Some(g) = d.agent_goals.iter().find(|g| **g >= m) {
+            return Err(bad("draws.agent_goals", format!("landmark {g} of {m}")));
+        }
+        let types = match env.config.scenario {
+            Scenario::CollectTreasure { num_deposits, .. } => num_deposits,
+            _ => 0,
+        };
+        let held = d.treasure.holding.iter().flatten();
+        if let Some(t) = d.treasure.kind.iter().chain(held).find(|t| **t >= types) {
+            return Err(bad("draws.treasure", format!("treasure type {t} of {types}")));
+        }
+        all_finite(
+            "draws",
+            d.targets.iter().flatten().chain(&d.matched).copied().chain([d.treasure.collected, d.treasure.delivered]),
+        )?;
+        if d.step_rng.as_ref().is_some_and(|r| std::mem::discriminant(r) != std::mem::discriminant(&env.rng))
+            || std::mem::discriminant(&state.rng) != std::mem::discriminant(&env.rng)
+        {
+            return Err(bad("rng", "a stream of the other core".into()));
+        }
+        if state.over && !state.started {
+            return Err(bad("over", "an episode that is over but never started".into()));
+        }
+        env.world.agents = state.agents;
+        env.world.landmarks = state.landmarks;
+        env.world.state = state.world;
+        env.draws = state.draws;
+        env.rng = state.rng;
+        env.obs = state.obs;
+        env.raw_rewards = state.raw_rewards;
+        env.rewards = state.rewards;
+        env.terminations = state.terminations;
+        env.truncations = state.truncations;
+        env.collisions = state.collisions;
+        env.forces = state.forces;
+        env.original_cam_range = state.original_cam_range;
+        env.steps = state.steps;
+        env.started = state.started;
+        env.over = state.over;
+        Ok(env)
+    }
+}
+
+/// `Ok` when every value of `xs` is finite, else [`MpeError::InvalidState`] naming `field`.
+fn all_finite(field: &str, xs: impl IntoIterator<Item = f64>) -> Result<(), MpeError> {
+    if xs.into_iter().all(f64::is_finite) {
+        Ok(())
+    } else {
+        Err(MpeError::InvalidState(format!("{field}: holds a value that is not finite")))
     }
 }
 

@@ -29,7 +29,7 @@ mod vec_env;
 mod world;
 
 pub use env::{
-    ActionSpace, BoxAction, Core, DoneRule, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError, StepOutput,
+    ActionSpace, BoxAction, Core, DoneRule, Env, EnvConfig, EnvState, MAX_ACTION_DIM, MpeAction, MpeError, StepOutput,
 };
 pub use scenario::{GuidedVariant, MAX_ENTITIES, ObsPart, ObsSegment, RewardVariant, Scenario};
 pub use vec_env::{DEFAULT_KEEP_AWAKE, MAX_ENVS, MAX_THREADS, PARALLEL_MIN_ENVS, VecActions, VecEnv, VecEnvError};

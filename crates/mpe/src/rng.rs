@@ -73,7 +73,7 @@ pub fn seed_sequence_u64(entropy: u64, n: usize) -> Vec<u64> {
 }
 
 /// numpy's `Generator(PCG64(seed))` restricted to the draws MPE resets use.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct NumpyPcg64 {
     core: rand_pcg::Pcg64,
     /// The upper half of the last 64-bit output, kept for the next 32-bit draw (numpy's
@@ -135,10 +135,38 @@ impl NumpyPcg64 {
 }
 
 /// The legacy `np.random` Mersenne Twister (MT19937).
-#[derive(Clone)]
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "Mt19937State", into = "Mt19937State")]
 pub struct Mt19937 {
     mt: Box<[u32; 624]>,
     index: usize,
+}
+
+/// The serialised form of [`Mt19937`]: its 624 words and position, checked on the way in.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Mt19937State {
+    mt: Vec<u32>,
+    index: usize,
+}
+
+impl From<Mt19937> for Mt19937State {
+    fn from(m: Mt19937) -> Self {
+        Self { mt: m.mt.to_vec(), index: m.index }
+    }
+}
+
+impl TryFrom<Mt19937State> for Mt19937 {
+    type Error = String;
+    fn try_from(s: Mt19937State) -> Result<Self, String> {
+        let mt: Box<[u32; 624]> =
+            s.mt.into_boxed_slice()
+                .try_into()
+                .map_err(|v: Box<[u32]>| format!("MT19937 state of {} words, expected 624", v.len()))?;
+        if s.index > 624 {
+            return Err(format!("MT19937 index {}, at most 624", s.index));
+        }
+        Ok(Self { mt, index: s.index })
+    }
 }
 
 impl std::fmt::Debug for Mt19937 {
@@ -215,7 +243,7 @@ impl Mt19937 {
 }
 
 /// The reset stream of an environment, by core.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub enum ResetRng {
     /// mpe2 / PettingZoo: numpy PCG64 from SeedSequence.
     Numpy(NumpyPcg64),

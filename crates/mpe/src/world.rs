@@ -14,7 +14,7 @@ pub enum Integrator {
 }
 
 /// Static parameters of an agent.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AgentBody {
     /// Name, e.g. `"adversary_0"` (modern) or `"agent 0"` (legacy).
     pub name: String,
@@ -39,7 +39,7 @@ pub struct AgentBody {
 }
 
 /// Static parameters of a landmark (immovable in every scenario here).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LandmarkBody {
     /// Name, e.g. `"landmark 0"`.
     pub name: String,

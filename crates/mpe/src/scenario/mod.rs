@@ -203,7 +203,7 @@ pub enum Scenario {
 
 /// The hidden state of collect_treasure: what each collector holds and each treasure's type
 /// and liveness.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TreasureState {
     /// The treasure type each agent holds (always `None` for deposits).
     pub holding: Vec<Option<usize>>,
@@ -218,7 +218,7 @@ pub struct TreasureState {
 }
 
 /// Per-episode draws and hidden state a scenario keeps between steps.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct EpisodeDraws {
     /// The shared goal landmark (simple_adversary, simple_push, simple_speaker_listener,
     /// simple_crypto).
@@ -236,7 +236,9 @@ pub struct EpisodeDraws {
     /// The stream collect_treasure's respawns draw from: a copy of the reset stream taken
     /// before the reset's own draws, as mpe2 keeps one.
     pub step_rng: Option<ResetRng>,
-    /// Scratch of the assignment solver (formation, line).
+    /// Scratch of the assignment solver (formation, line): not state, so a restored
+    /// environment starts with empty buffers.
+    #[serde(skip)]
     pub assignment: assignment::Solver,
 }
 
