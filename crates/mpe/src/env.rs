@@ -900,7 +900,8 @@ impl Env {
             // before the first reset a vector may still be empty, and the places and
             // distances that simple_formation computes at each step have one entry per agent
             let per_step = field == "draws.targets" || field == "draws.matched";
-            if got != want && !(got == 0 && !state.started) && !(per_step && want == 0 && got == n) {
+            let allowed = got == want || (got == 0 && !state.started) || (per_step && want == 0 && got == n);
+            if !allowed {
                 return Err(bad(field, format!("length {got}, expected {want}")));
             }
         }

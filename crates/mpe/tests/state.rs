@@ -3,7 +3,7 @@
 //! serde's JSON form, so the serialised state is the whole state); states that do not fit
 //! their scenario are refused, naming the field.
 
-use makrl_mpe::{Core, Env, EnvConfig, EnvState, MpeAction, MpeError, Scenario};
+use makrl_mpe::{Env, EnvConfig, EnvState, MpeAction, MpeError, Scenario};
 
 /// Every scenario by its TOML name (the defaults of mpe2's keyword arguments), and the paper's
 /// guided tag in its three variants.
@@ -146,10 +146,13 @@ fn object_after<'a>(json: &'a str, key: &str) -> &'a str {
     panic!("no object after {key}")
 }
 
+/// An edit of a JSON state.
+type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+
 #[test]
 fn states_that_do_not_fit_their_scenario_are_refused_by_field() {
     assert!(restore_edited(|_| {}).is_ok(), "the unedited state restores");
-    let cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>)> = vec![
+    let cases: Vec<(&str, Edit)> = vec![
         ("obs[0]", Box::new(|v| v["obs"][0].as_array_mut().unwrap().truncate(3))),
         ("obs", Box::new(|v| v["obs"].as_array_mut().unwrap().pop().map(drop).unwrap())),
         ("rewards", Box::new(|v| v["rewards"].as_array_mut().unwrap().push(0.0.into()))),

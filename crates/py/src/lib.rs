@@ -59,7 +59,8 @@ fn bool_bytes<'py>(py: Python<'py>, v: &[bool]) -> Bound<'py, PyBytes> {
 }
 
 /// One MPE environment (makrl-mpe's `Env` with mpe2's semantics).
-#[pyclass(name = "Env", module = "makrl._native")]
+#[pyclass(name = "Env", module = "makrl._native", skip_from_py_object)]
+#[derive(Clone)]
 struct PyEnv {
     env: Env,
     actions: Vec<MpeAction>,
@@ -67,6 +68,41 @@ struct PyEnv {
     rewards: Vec<f64>,
     terminations: Vec<bool>,
     truncations: Vec<bool>,
+}
+
+/// The snapshot kind of a pickled environment, and its layout version.
+const ENV_KIND: &str = "makrl-mpe/env";
+const ENV_SCHEMA: u32 = 1;
+
+/// A pickled environment's header metadata.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct EnvMeta {
+    makrl_version: String,
+}
+
+/// A pickled environment: the Rust environment's state and the last step's outputs as the
+/// Python side reads them.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct PyEnvState {
+    env: makrl_mpe::EnvState,
+    rewards: Vec<f64>,
+    terminations: Vec<bool>,
+    truncations: Vec<bool>,
+}
+
+impl PyEnv {
+    /// The Python object around `env`, with its buffers sized.
+    fn of(env: Env) -> Self {
+        let n = env.num_agents();
+        Self {
+            env,
+            actions: vec![MpeAction::Discrete(0); n],
+            obs: Vec::new(),
+            rewards: vec![0.0; n],
+            terminations: vec![false; n],
+            truncations: vec![false; n],
+        }
+    }
 }
 
 #[pymethods]
@@ -85,16 +121,63 @@ impl PyEnv {
     fn from_config(config_json: &str) -> PyResult<Self> {
         let config: EnvConfig =
             serde_json::from_str(config_json).map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
-        let env = Env::new(config).map_err(value_error)?;
-        let n = env.num_agents();
-        Ok(Self {
-            env,
-            actions: vec![MpeAction::Discrete(0); n],
-            obs: Vec::new(),
-            rewards: vec![0.0; n],
-            terminations: vec![false; n],
-            truncations: vec![false; n],
-        })
+        Ok(Self::of(Env::new(config).map_err(value_error)?))
+    }
+
+    /// The environment's whole state as a makrl snapshot (kind `makrl-mpe/env`): the
+    /// configuration, bodies, positions, velocities, utterances, the scenario's draws, the
+    /// reset stream, the last step's outputs and the counters (`makrl_mpe::EnvState`).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let state = PyEnvState {
+            env: self.env.save_state(),
+            rewards: self.rewards.clone(),
+            terminations: self.terminations.clone(),
+            truncations: self.truncations.clone(),
+        };
+        let meta = EnvMeta { makrl_version: env!("CARGO_PKG_VERSION").to_string() };
+        let bytes = makrl_snapshot::write(ENV_KIND, ENV_SCHEMA, &meta, &state).map_err(value_error)?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// An environment from the bytes of `to_bytes`, continuing exactly where that one was; a
+    /// damaged snapshot, one of another kind or version, or a state that does not fit its
+    /// scenario raises `ValueError`.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        let (_, state): (EnvMeta, PyEnvState) =
+            makrl_snapshot::read(data, ENV_KIND, ENV_SCHEMA).map_err(value_error)?;
+        let mut out = Self::of(Env::from_state(state.env).map_err(value_error)?);
+        let n = out.env.num_agents();
+        for (field, len) in [
+            ("rewards", state.rewards.len()),
+            ("terminations", state.terminations.len()),
+            ("truncations", state.truncations.len()),
+        ] {
+            if len != n {
+                return Err(PyValueError::new_err(format!("environment state: {field}: length {len}, expected {n}")));
+            }
+        }
+        if !state.rewards.iter().all(|r| r.is_finite()) {
+            return Err(PyValueError::new_err("environment state: rewards: holds a value that is not finite"));
+        }
+        (out.rewards, out.terminations, out.truncations) = (state.rewards, state.terminations, state.truncations);
+        Ok(out)
+    }
+
+    /// `copy.copy`: an independent environment in the same state (the Rust `Env` is cloned).
+    fn __copy__(&self) -> Self {
+        self.clone()
+    }
+
+    /// `copy.deepcopy`: as `copy.copy` (the environment holds no Python objects).
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.clone()
+    }
+
+    /// Pickling: `Env.from_bytes(env.to_bytes())`.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let from_bytes = slf.get_type().getattr("from_bytes")?;
+        Ok((from_bytes, (slf.borrow().to_bytes(slf.py())?,)))
     }
 
     /// Agent names in world order.

@@ -80,6 +80,23 @@ class MpeParallelEnv(ParallelEnv):
         self._screen = None
         self._clock = None
 
+    def __getstate__(self) -> dict[str, Any]:
+        # pickle and deepcopy: the Rust environment goes as its whole state (``Env.to_bytes``);
+        # a display window is not state, so a copy opens its own at its first human render
+        state = self.__dict__.copy()
+        state["_screen"] = None
+        state["_clock"] = None
+        return state
+
+    def __copy__(self) -> MpeParallelEnv:
+        # an independent environment in the same state (mpe2's shallow copy would share its
+        # world with the original, so that stepping one steps both)
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__getstate__())
+        other._native = self._native.__copy__()
+        other.agents = list(self.agents)
+        return other
+
     def observation_space(self, agent: str) -> spaces.Space:
         return self.observation_spaces[agent]
 
