@@ -58,7 +58,7 @@ const PROTOCOL: &str = "[protocol]\ntrain_episodes = 1\ntest_episodes = 1\nrepea
 
 /// The keys the parser expects where `text` has the unknown key `zzz` (or variant `zzz`).
 fn expected(text: &str) -> BTreeSet<String> {
-    let err = Scenario::parse(Path::new("guide.toml"), text).err().expect("the parser refuses `zzz`").to_string();
+    let err = Scenario::parse(Path::new("guide.toml"), text).expect_err("the parser refuses `zzz`").to_string();
     assert!(err.contains("`zzz`"), "{err}");
     if err.contains("there are no fields") {
         return BTreeSet::new();
