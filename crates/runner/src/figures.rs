@@ -1121,6 +1121,7 @@ preset = "paper-lineage"
             "suite_performance_profiles",
             "suite_performance_profiles_all",
             "suite_interval_estimates",
+            "suite_interval_estimates_all",
             "suite_probability_of_improvement",
         ];
         assert_eq!(written.len(), 2 * stems.len(), "{written:?}");
@@ -1139,11 +1140,12 @@ preset = "paper-lineage"
             assert!(!has_text(&default, "mak-td-principled-epsilon"), "{stem}: the override row is not a default");
             assert!(has_text(&all, "mak-td-principled-epsilon"), "{stem}_all");
         }
-        // every row with scores on all strata in the interval estimates; the pairs left and right
-        let intervals = svg("suite_interval_estimates");
-        for text in ["random", "mak-td-principled-epsilon", "IQM", "median", "mean", "optimality gap"] {
-            assert!(has_text(&intervals, text), "{text}");
+        // the interval estimates: the default rows, and every row with scores on all strata in `_all`
+        let (intervals, all) = (svg("suite_interval_estimates"), svg("suite_interval_estimates_all"));
+        for text in ["random", "IQM", "median", "mean", "optimality gap"] {
+            assert!(has_text(&intervals, text) && has_text(&all, text), "{text}");
         }
+        assert!(!has_text(&intervals, "mak-td-principled-epsilon") && has_text(&all, "mak-td-principled-epsilon"));
         let poi = svg("suite_probability_of_improvement");
         assert!(has_text(&poi, "mak-td-principled") && has_text(&poi, "Y = dqn"));
         // a tuned row: the default charts show it and the reference policy only

@@ -1208,9 +1208,10 @@ pub fn write_suite_figures(
 ///   the share of the training budget, with its band (normalised by the self-play scores, as
 ///   the page's sample-efficiency table);
 /// * `suite_performance_profiles`: the fraction of runs with normalised score > τ, with its band;
-/// * `suite_interval_estimates`: rliable's interval estimates, the IQM, median, mean and
-///   optimality gap of each row's normalised scores across strata with their 95 % intervals,
-///   the numbers of the page's "Across tasks" table (same scores, same bootstrap seeds);
+/// * `suite_interval_estimates` (the default rows) and `suite_interval_estimates_all` (every
+///   row): rliable's interval estimates, the IQM, median, mean and optimality gap of each
+///   row's normalised scores across strata with their 95 % intervals, the numbers of the
+///   page's "Across tasks" table (same scores, same bootstrap seeds);
 /// * `suite_probability_of_improvement`: P(X > Y) with its interval for each pair of the
 ///   page's "Probability of improvement" table, same seeds, a reference line at 0.5.
 ///
@@ -1293,8 +1294,17 @@ pub fn write_suite_figures_with(
         boundary: None,
     };
     written.extend(write_selected(dir, "suite_performance_profiles", &spec, &profiles, &default, &key)?);
-    let rows = across_tasks_rows(&scores, &norm, &names, &key);
-    if !rows.is_empty() {
+    // the headline figure: the default rows (the tuned rows and the references), whose
+    // intervals a row far below random would squeeze to slivers; every row in `_all`
+    let chosen: Vec<String> = names.iter().filter(|n| default.contains(*n)).cloned().collect();
+    let chosen = if chosen.is_empty() { names.clone() } else { chosen };
+    for (stem, rows) in [
+        ("suite_interval_estimates", across_tasks_rows(&scores, &norm, &chosen, &key)),
+        ("suite_interval_estimates_all", across_tasks_rows(&scores, &norm, &names, &key)),
+    ] {
+        if rows.is_empty() {
+            continue;
+        }
         let panel = |title, x_desc| IntervalPanel { title, x_desc, range: None, reference: None };
         let panels = [
             panel("IQM", "normalised score"),
@@ -1306,7 +1316,7 @@ pub fn write_suite_figures_with(
             "suite: aggregates of the normalised scores across {} strata (95 % stratified-bootstrap CI)",
             norm.len()
         );
-        written.extend(write_interval_panels(dir, "suite_interval_estimates", &title, &panels, &rows, 290)?);
+        written.extend(write_interval_panels(dir, stem, &title, &panels, &rows, 290)?);
     }
     let (rivals, rows) = improvement_rows(&scores, &norm, &names, &kinds, &key);
     if !rows.is_empty() {
