@@ -115,6 +115,114 @@ CASES: list[tuple[str, str, dict[str, Any], tuple[bool, ...], str]] = [
     ("simple_world_comm_greedy", "simple_world_comm_v3", {}, (DISCRETE,), "greedy"),
 ]
 
+# mpe2 1.1.1's newer keywords. A sixth entry holds options: "seeds" replaces the default
+# selection, and "stages" lists curriculum calls as (episode, t, stage): before step t of
+# episode `episode` (t = 0: before its reset) call set_curriculum_stage(stage). The cases
+# with stages are recorded with mpe2's stage property repaired (see fixed_stage_property):
+# unrepaired, mpe2 1.1.1 never leaves stage 0.
+PO = "num_agent_neighbors", "num_landmark_neighbors"
+FEW = {"seeds": (0, 1)}
+ONE = {"seeds": (0,)}
+CASES += [
+    ("simple_spread_po", "simple_spread_v3", {"N": 4, PO[0]: 2, PO[1]: 3}, BOTH, "sticky", FEW),
+    ("simple_spread_po_excess", "simple_spread_v3", {"N": 3, PO[0]: 5, PO[1]: 1}, (DISCRETE,), "sticky", FEW),
+    (
+        "simple_tag_po",
+        "simple_tag_v3",
+        {"num_good": 2, "num_adversaries": 3, "num_obstacles": 2, PO[0]: 2, PO[1]: 1},
+        BOTH,
+        "sticky",
+        FEW,
+    ),
+    (
+        "simple_tag_po_excess",
+        "simple_tag_v3",
+        {"num_good": 1, "num_adversaries": 2, "num_obstacles": 1, PO[0]: 4, PO[1]: 3},
+        (DISCRETE,),
+        "sticky",
+        FEW,
+    ),
+    ("simple_tag_po_agents", "simple_tag_v3", {PO[0]: 1}, (DISCRETE,), "sticky", ONE),
+    ("simple_adversary_po", "simple_adversary_v3", {"N": 3, PO[0]: 1, PO[1]: 2}, BOTH, "sticky", FEW),
+    ("simple_adversary_po_excess", "simple_adversary_v3", {"N": 2, PO[0]: 3, PO[1]: 5}, (DISCRETE,), "sticky", FEW),
+    ("simple_adversary_po_landmarks", "simple_adversary_v3", {PO[1]: 1}, (DISCRETE,), "sticky", ONE),
+    # mpe2 as it is: the stage stays 0 (spread without the collision penalty, tag's prey at
+    # half speed)
+    ("simple_spread_curriculum", "simple_spread_v3", {"N": 4, "curriculum": True}, (DISCRETE,), "sticky", FEW),
+    ("simple_tag_curriculum", "simple_tag_v3", {"curriculum": True}, (DISCRETE,), "sticky", FEW),
+    # the stages as documented: spread's stage 1 restores the collision penalty at once; tag's
+    # stages act at the next reset
+    (
+        "simple_spread_curriculum_stages",
+        "simple_spread_v3",
+        {"N": 4, "curriculum": True},
+        (DISCRETE,),
+        "sticky",
+        {"seeds": (0, 1), "stages": [(0, 12, 1), (1, 0, 0), (1, 5, 7)]},
+    ),
+    (
+        "simple_tag_curriculum_stages",
+        "simple_tag_v3",
+        {"curriculum": True},
+        (DISCRETE,),
+        "sticky",
+        {"seeds": (0, 1), "stages": [(0, 10, 1), (1, 3, 2)]},
+    ),
+    (
+        "simple_tag_curriculum_last",
+        "simple_tag_v3",
+        {"num_good": 2, "curriculum": True, "terminate_on_success": True},
+        (DISCRETE,),
+        "sticky",
+        {"seeds": (0,), "stages": [(0, 0, 2), (1, 0, -3)]},
+    ),
+    (
+        "simple_tag_curriculum_off",
+        "simple_tag_v3",
+        {},
+        (DISCRETE,),
+        "sticky",
+        {"seeds": (0,), "stages": [(0, 0, 0), (1, 0, 1)]},
+    ),
+    (
+        "simple_spread_curriculum_off",
+        "simple_spread_v3",
+        {},
+        (DISCRETE,),
+        "sticky",
+        {"seeds": (0,), "stages": [(0, 0, 0)]},
+    ),
+]
+# benchmark_data for every scenario (in each file's infos)
+BENCHMARK_CASES = [
+    ("simple", "simple_v3", {}),
+    ("simple_spread", "simple_spread_v3", {"N": 3}),
+    ("simple_adversary", "simple_adversary_v3", {"N": 2}),
+    ("simple_push", "simple_push_v3", {}),
+    ("simple_tag", "simple_tag_v3", {}),
+    ("simple_reference", "simple_reference_v3", {}),
+    ("simple_speaker_listener", "simple_speaker_listener_v4", {}),
+    ("simple_crypto", "simple_crypto_v3", {}),
+    ("simple_world_comm", "simple_world_comm_v3", {}),
+    ("collect_treasure", "collect_treasure_v1", {"num_collectors": 3, "num_deposits": 2, "num_treasures": 3}),
+    ("simple_formation", "simple_formation_v1", {}),
+    ("simple_line", "simple_line_v1", {}),
+]
+for _name, _module, _kwargs in BENCHMARK_CASES:
+    _modes = BOTH if _module in ("simple_crypto_v3", "simple_spread_v3") else (DISCRETE,)
+    CASES.append((f"{_name}_benchmark", _module, dict(_kwargs, benchmark_data=True), _modes, "sticky", ONE))
+# the tag benchmark with contacts: predators steer to the prey
+CASES.append(
+    (
+        "simple_tag_benchmark_greedy",
+        "simple_tag_v3",
+        {"num_good": 1, "num_adversaries": 3, "num_obstacles": 0, "benchmark_data": True, "max_cycles": 40},
+        (DISCRETE,),
+        "greedy",
+        ONE,
+    )
+)
+
 
 # --------------------------------------------------------------------------
 # JSON helpers: every number is converted to a Python float (float64) so that
@@ -301,6 +409,21 @@ class Policy:
 # --------------------------------------------------------------------------
 
 
+def encode_benchmark(value: Any) -> Any:
+    """mpe2's benchmark data as JSON: tuples as lists, numpy arrays as lists of floats
+    (with their dtype), numpy scalars as Python numbers."""
+    if isinstance(value, dict):
+        assert not value, value
+        return {}
+    if isinstance(value, tuple):
+        return [encode_benchmark(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return {"array": vec(value), "dtype": str(value.dtype)}
+    if value is None or isinstance(value, (bool, int, np.integer)):
+        return value if value is None else int(value)
+    return {"float": fl(value), "type": type(value).__name__}
+
+
 def encode_action(a: Any) -> Any:
     if isinstance(a, np.ndarray):
         assert a.dtype == np.float32, a.dtype
@@ -308,7 +431,11 @@ def encode_action(a: Any) -> Any:
     return int(a)
 
 
-def run_episode(penv: Any, raw: Any, module: str, policy: Policy, seed: int | None) -> dict:
+def run_episode(
+    penv: Any, raw: Any, module: str, policy: Policy, seed: int | None, stages: dict[int, int]
+) -> dict:
+    if 0 in stages:
+        raw.set_curriculum_stage(stages[0])
     if seed is None:
         obs, _ = penv.reset()
     else:
@@ -320,28 +447,61 @@ def run_episode(penv: Any, raw: Any, module: str, policy: Policy, seed: int | No
         "initial_obs": {k: vec(v) for k, v in obs.items()},
         "steps": [],
     }
+    if stages:
+        episode["stages"] = [[t, s] for t, s in sorted(stages.items())]
     t = 0
     while penv.agents:
+        if t + 1 in stages:
+            raw.set_curriculum_stage(stages[t + 1])
         live = list(penv.agents)
         actions = policy.act(live)
-        obs, rew, term, trunc, _ = penv.step(actions)
+        obs, rew, term, trunc, infos = penv.step(actions)
         t += 1
-        episode["steps"].append(
-            {
-                "t": t,
-                "actions": {k: encode_action(actions[k]) for k in live},
-                "obs": {k: vec(v) for k, v in obs.items()},
-                "rewards": {k: fl(v) for k, v in rew.items()},
-                "terminations": {k: bool(v) for k, v in term.items()},
-                "truncations": {k: bool(v) for k, v in trunc.items()},
-                "state": world_state(module, raw),
-            }
-        )
+        step = {
+            "t": t,
+            "actions": {k: encode_action(actions[k]) for k in live},
+            "obs": {k: vec(v) for k, v in obs.items()},
+            "rewards": {k: fl(v) for k, v in rew.items()},
+            "terminations": {k: bool(v) for k, v in term.items()},
+            "truncations": {k: bool(v) for k, v in trunc.items()},
+            "state": world_state(module, raw),
+        }
+        if raw.benchmark_data:
+            step["infos"] = {k: encode_benchmark(v["benchmark_data"]) for k, v in infos.items()}
+        if hasattr(raw, "curriculum_stage"):
+            step["curriculum_stage"] = int(raw.curriculum_stage)
+        episode["steps"].append(step)
     return episode
 
 
+def fixed_stage_property(module: str):
+    """mpe2 1.1.1's ``BaseScenario.curriculum_stage`` is a property whose setter stores
+    nothing, so the scenarios' ``self.curriculum_stage = ...`` is lost and the stage reads 0
+    whatever ``set_curriculum_stage`` or ``advance_curriculum`` asked. This replaces the
+    property on the module's Scenario class with one that stores the stage, for the cases
+    that record the stages as documented; it returns a function that undoes it."""
+    scenario = importlib.import_module(f"mpe2.{module[:-3]}.{module[:-3]}").Scenario
+    saved = scenario.__dict__.get("curriculum_stage")
+    scenario.curriculum_stage = property(
+        lambda self: self.__dict__.get("_stage", 0), lambda self, v: self.__dict__.__setitem__("_stage", v)
+    )
+
+    def undo() -> None:
+        if saved is None:
+            del scenario.curriculum_stage
+        else:
+            scenario.curriculum_stage = saved
+
+    return undo
+
+
 def record(case_index: int, case: tuple, continuous: bool, seed: int) -> dict:
-    name, module, kwargs, _modes, policy_kind = case
+    name, module, kwargs, _modes, policy_kind = case[:5]
+    options = case[5] if len(case) > 5 else {}
+    stages: list[dict[int, int]] = [{}, {}]
+    for e, t, s in options.get("stages", ()):
+        stages[e][t] = s
+    undo = fixed_stage_property(module) if "stages" in options else None
     mod = importlib.import_module(f"mpe2.{module}")
     env_kwargs = dict(kwargs)
     env_kwargs["continuous_actions"] = continuous
@@ -361,10 +521,12 @@ def record(case_index: int, case: tuple, continuous: bool, seed: int) -> dict:
     obs_dims = {a: int(penv.observation_space(a).shape[0]) for a in agents}
 
     episodes = [
-        run_episode(penv, raw, module, policy, seed),
-        run_episode(penv, raw, module, policy, None),
+        run_episode(penv, raw, module, policy, seed, stages[0]),
+        run_episode(penv, raw, module, policy, None, stages[1]),
     ]
     penv.close()
+    if undo is not None:
+        undo()
 
     import mpe2
     import pettingzoo
@@ -389,6 +551,7 @@ def record(case_index: int, case: tuple, continuous: bool, seed: int) -> dict:
         "obs_dims": obs_dims,
         "dim_c": int(raw.world.dim_c),
         "episodes": episodes,
+        **({"mpe2_patch": "curriculum_stage stored (fixed_stage_property)"} if undo else {}),
         "generator": {
             "mpe2": mpe2_ver,
             "pettingzoo": pettingzoo.__version__,
@@ -451,6 +614,8 @@ def main(argv: list[str] | None = None) -> int:
         for continuous in case[3]:
             if args.full:
                 seeds = SEEDS
+            elif len(case) > 5 and "seeds" in case[5]:
+                seeds = case[5]["seeds"]
             elif name in HEAVY_CASES:
                 seeds = (0,)
             elif continuous:

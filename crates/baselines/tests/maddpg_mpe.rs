@@ -17,6 +17,9 @@ fn maddpg_improves_on_cooperative_spread() {
         local_ratio: 0.5,
         reward: RewardVariant::Modern,
         terminate_on_success: false,
+        curriculum: false,
+        num_agent_neighbors: None,
+        num_landmark_neighbors: None,
     });
     let params =
         MaddpgParams { batch_size: 256, learning_starts: 2560, update_every: 25, ..MaddpgParams::openai_maddpg() };

@@ -31,11 +31,27 @@ fn cases() -> Vec<(&'static str, Scenario)> {
     vec![
         (
             "simple_spread_N3",
-            Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false },
+            Scenario::SimpleSpread {
+                n: 3,
+                local_ratio: 0.5,
+                reward: Default::default(),
+                terminate_on_success: false,
+                curriculum: false,
+                num_agent_neighbors: None,
+                num_landmark_neighbors: None,
+            },
         ),
         (
             "simple_tag_1adv_2good",
-            Scenario::SimpleTag { num_good: 2, num_adversaries: 1, num_obstacles: 0, terminate_on_success: false },
+            Scenario::SimpleTag {
+                num_good: 2,
+                num_adversaries: 1,
+                num_obstacles: 0,
+                terminate_on_success: false,
+                curriculum: false,
+                num_agent_neighbors: None,
+                num_landmark_neighbors: None,
+            },
         ),
     ]
 }
@@ -78,8 +94,15 @@ fn batch_rayon(c: &mut Criterion) {
 /// random batches, so drawing them is not timed.
 fn vec_env(c: &mut Criterion) {
     let mut group = c.benchmark_group("vec_env_step");
-    let scenario =
-        Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false };
+    let scenario = Scenario::SimpleSpread {
+        n: 3,
+        local_ratio: 0.5,
+        reward: Default::default(),
+        terminate_on_success: false,
+        curriculum: false,
+        num_agent_neighbors: None,
+        num_landmark_neighbors: None,
+    };
     for num_envs in [64usize, 256, 1024, 4096] {
         group.throughput(Throughput::Elements(num_envs as u64));
         let mut vec = VecEnv::new(EnvConfig::mpe2(scenario.clone()), num_envs).expect("vec env");

@@ -11,7 +11,15 @@ use makrl_mpe::{Env, EnvConfig, MpeAction, PARALLEL_MIN_ENVS, RewardVariant, Sce
 use rand::{Rng, SeedableRng};
 
 fn scenario() -> Scenario {
-    Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: RewardVariant::Modern, terminate_on_success: false }
+    Scenario::SimpleSpread {
+        n: 3,
+        local_ratio: 0.5,
+        reward: RewardVariant::Modern,
+        terminate_on_success: false,
+        curriculum: false,
+        num_agent_neighbors: None,
+        num_landmark_neighbors: None,
+    }
 }
 
 /// An action in 0..5 from the top bits of a 64-bit draw.

@@ -4,7 +4,9 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::rng::{Mt19937, NumpyPcg64, ResetRng};
-use crate::scenario::{Built, EpisodeDraws, Kind, ObsSegment, Scenario, SortScratch, push_color_for_goal};
+use crate::scenario::{
+    BenchmarkData, Built, EpisodeDraws, Kind, ObsSegment, Scenario, SortScratch, push_color_for_goal,
+};
 use crate::world::{AgentBody, Integrator, LandmarkBody, Physics, World, WorldState};
 
 /// Which reference package the environment reproduces.
@@ -335,6 +337,7 @@ pub struct Env {
     scratch: SortScratch,
     /// The camera range at the episode's start (mpe2's `original_cam_range`).
     original_cam_range: f64,
+    curriculum_stage: usize,
     steps: usize,
     started: bool,
     over: bool,
@@ -377,6 +380,7 @@ impl Env {
             words: Vec::new(),
             scratch: SortScratch::new(),
             original_cam_range: 1.0,
+            curriculum_stage: 0,
             steps: 0,
             started: false,
             over: false,
@@ -433,6 +437,38 @@ impl Env {
         self.steps
     }
 
+    /// The curriculum stage (mpe2's `curriculum_stage`; 0 at first).
+    ///
+    /// With `curriculum = true`, simple_spread's stage 0 has no collision penalty and stage 1
+    /// restores it (from the next step on); simple_tag's stages 0, 1, 2 give the prey 50 %,
+    /// 75 % and 100 % of their speed limit and acceleration (from the next reset on). Without
+    /// it, and in the other scenarios, the stage is kept but changes nothing, as in mpe2.
+    pub fn curriculum_stage(&self) -> usize {
+        self.curriculum_stage
+    }
+
+    /// How many curriculum stages the scenario has ([`Scenario::curriculum_stages`]).
+    pub fn curriculum_stages(&self) -> usize {
+        self.config.scenario.curriculum_stages()
+    }
+
+    /// Go to the next curriculum stage; at the last one, stay (mpe2's `advance_curriculum`).
+    pub fn advance_curriculum(&mut self) {
+        self.set_curriculum_stage(self.curriculum_stage.saturating_add(1));
+    }
+
+    /// Go to curriculum stage `stage`, clamped to the last one (mpe2's
+    /// `set_curriculum_stage`, whose negative stages clamp to 0).
+    pub fn set_curriculum_stage(&mut self, stage: usize) {
+        self.curriculum_stage = stage.min(self.curriculum_stages() - 1);
+    }
+
+    /// Agent `i`'s benchmark data for the current state: after a step, what mpe2 with
+    /// `benchmark_data=True` puts in `infos[agent]["benchmark_data"]`.
+    pub fn benchmark_data(&self, i: usize) -> BenchmarkData {
+        self.built.benchmark(&self.world, &self.draws, &self.raw_rewards, i)
+    }
+
     /// Reset. With a seed the reset stream is re-created exactly as the reference package
     /// does (`reset(seed=s)` for mpe2; `np.random.seed(s)` then `reset()` for the legacy
     /// core); without one it continues the current stream.
@@ -444,7 +480,7 @@ impl Env {
                 Core::Legacy => ResetRng::Legacy(Mt19937::new(s as u32)),
             };
         }
-        self.draws = self.built.reset(&mut self.world, &mut self.rng);
+        self.draws = self.built.reset(&mut self.world, &mut self.rng, self.curriculum_stage);
         self.begin_episode();
         &self.obs
     }
@@ -727,7 +763,7 @@ impl Env {
         self.words = words;
         self.steps += 1;
         self.built.post_step(&mut self.world, &mut self.draws);
-        self.built.rewards(&self.world, &mut self.draws, &mut self.raw_rewards);
+        self.built.rewards(&self.world, &mut self.draws, self.curriculum_stage, &mut self.raw_rewards);
         self.refresh_observations();
         self.built.collisions(&self.world, &mut self.collisions);
         let truncated = self.config.max_cycles.is_some_and(|m| self.steps >= m);
@@ -782,6 +818,8 @@ pub struct EnvState {
     collisions: Vec<u32>,
     forces: Vec<[f64; 2]>,
     original_cam_range: f64,
+    #[serde(default)]
+    curriculum_stage: usize,
     steps: usize,
     started: bool,
     over: bool,
@@ -812,6 +850,7 @@ impl Env {
             collisions: self.collisions.clone(),
             forces: self.forces.clone(),
             original_cam_range: self.original_cam_range,
+            curriculum_stage: self.curriculum_stage,
             steps: self.steps,
             started: self.started,
             over: self.over,
@@ -930,6 +969,12 @@ impl Env {
         {
             return Err(bad("rng", "a stream of the other core".into()));
         }
+        if state.curriculum_stage >= env.curriculum_stages() {
+            return Err(bad(
+                "curriculum_stage",
+                format!("stage {} of a scenario with {} stages", state.curriculum_stage, env.curriculum_stages()),
+            ));
+        }
         if state.over && !state.started {
             return Err(bad("over", "an episode that is over but never started".into()));
         }
@@ -946,6 +991,7 @@ impl Env {
         env.collisions = state.collisions;
         env.forces = state.forces;
         env.original_cam_range = state.original_cam_range;
+        env.curriculum_stage = state.curriculum_stage;
         env.steps = state.steps;
         env.started = state.started;
         env.over = state.over;

@@ -14,7 +14,7 @@
 //!
 //! ```
 //! use makrl_mpe::{Env, EnvConfig, MpeAction, Scenario};
-//! let mut env = Env::new(EnvConfig::mpe2(Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false })).unwrap();
+//! let mut env = Env::new(EnvConfig::mpe2(Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false, curriculum: false, num_agent_neighbors: None, num_landmark_neighbors: None })).unwrap();
 //! env.reset(Some(0));
 //! let out = env.step(&[MpeAction::Discrete(1), MpeAction::Discrete(2), MpeAction::Discrete(0)]).unwrap();
 //! assert_eq!(out.observations[0].len(), 18);
@@ -31,6 +31,6 @@ mod world;
 pub use env::{
     ActionSpace, BoxAction, Core, DoneRule, Env, EnvConfig, EnvState, MAX_ACTION_DIM, MpeAction, MpeError, StepOutput,
 };
-pub use scenario::{GuidedVariant, MAX_ENTITIES, ObsPart, ObsSegment, RewardVariant, Scenario};
+pub use scenario::{BenchmarkData, GuidedVariant, MAX_ENTITIES, ObsPart, ObsSegment, RewardVariant, Scenario};
 pub use vec_env::{DEFAULT_KEEP_AWAKE, MAX_ENVS, MAX_THREADS, PARALLEL_MIN_ENVS, VecActions, VecEnv, VecEnvError};
 pub use world::{AgentBody, EntityState, Integrator, LandmarkBody, Physics, World, WorldState, dist};

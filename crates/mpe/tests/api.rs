@@ -9,6 +9,9 @@ fn spread() -> Env {
         local_ratio: 0.5,
         reward: Default::default(),
         terminate_on_success: false,
+        curriculum: false,
+        num_agent_neighbors: None,
+        num_landmark_neighbors: None,
     }))
     .unwrap()
 }
@@ -137,6 +140,9 @@ fn config_errors_name_the_field() {
         local_ratio: 0.5,
         reward: Default::default(),
         terminate_on_success: false,
+        curriculum: false,
+        num_agent_neighbors: None,
+        num_landmark_neighbors: None,
     }))
     .unwrap_err();
     assert!(err.to_string().contains("n must be at least 1"), "{err}");
@@ -157,6 +163,9 @@ fn renders_an_episode_to_svg() {
         num_adversaries: 3,
         num_obstacles: 2,
         terminate_on_success: false,
+        curriculum: false,
+        num_agent_neighbors: None,
+        num_landmark_neighbors: None,
     }))
     .unwrap();
     env.reset(Some(2));

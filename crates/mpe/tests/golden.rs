@@ -79,14 +79,25 @@ fn modern_scenario(g: &Value) -> Scenario {
             local_ratio: f(&kw["local_ratio"]),
             reward: RewardVariant::Modern,
             terminate_on_success: false,
+            curriculum: false,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
         },
-        "simple_adversary_v3" => Scenario::SimpleAdversary { n: usize_of(kw, "N"), reward: RewardVariant::Modern },
+        "simple_adversary_v3" => Scenario::SimpleAdversary {
+            n: usize_of(kw, "N"),
+            reward: RewardVariant::Modern,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
+        },
         "simple_push_v3" => Scenario::SimplePush {},
         "simple_tag_v3" => Scenario::SimpleTag {
             num_good: usize_of(kw, "num_good"),
             num_adversaries: usize_of(kw, "num_adversaries"),
             num_obstacles: usize_of(kw, "num_obstacles"),
             terminate_on_success: false,
+            curriculum: false,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
         },
         other => panic!("unknown env {other}"),
     }
@@ -97,16 +108,30 @@ fn legacy_scenario(g: &Value) -> Scenario {
         "simple_tag_guided" => Scenario::GuidedTag { variant: GuidedVariant::OneVsOne },
         "simple_tag_guided_1v2" => Scenario::GuidedTag { variant: GuidedVariant::OneVsTwo },
         "simple_tag_guided_2v1" => Scenario::GuidedTag { variant: GuidedVariant::TwoVsOne },
-        "simple_tag" => {
-            Scenario::SimpleTag { num_good: 1, num_adversaries: 3, num_obstacles: 2, terminate_on_success: false }
-        }
+        "simple_tag" => Scenario::SimpleTag {
+            num_good: 1,
+            num_adversaries: 3,
+            num_obstacles: 2,
+            terminate_on_success: false,
+            curriculum: false,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
+        },
         "simple_spread" => Scenario::SimpleSpread {
             n: 3,
             local_ratio: 0.5,
             reward: RewardVariant::Original,
             terminate_on_success: false,
+            curriculum: false,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
         },
-        "simple_adversary" => Scenario::SimpleAdversary { n: 2, reward: RewardVariant::Original },
+        "simple_adversary" => Scenario::SimpleAdversary {
+            n: 2,
+            reward: RewardVariant::Original,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
+        },
         "simple_push" => Scenario::SimplePush {},
         other => panic!("unknown env {other}"),
     }

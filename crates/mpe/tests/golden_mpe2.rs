@@ -5,14 +5,15 @@
 //! not from the file.
 //!
 //! What must hold: states (positions, velocities, utterances) and f32 observations equal to
-//! the bit; rewards within 1e-15 (measured: 8 of 8 000 rewards differ, by one ulp), because numpy evaluates `exp` and `arctan2` with its own
+//! the bit; rewards within 2 ulp of their magnitude, `2⁻⁵¹·max(1, |r|)` (measured: 54 of
+//! 21 000 rewards differ, by one or two ulp), because numpy evaluates `exp` and `arctan2` with its own
 //! SIMD kernels, which differ from the platform libm in the last bit on some inputs (the
 //! boundary penalties of tag-like scenarios and simple_formation's angles); termination and
 //! truncation flags equal.
 
 use std::path::Path;
 
-use makrl_mpe::{BoxAction, Env, EnvConfig, MpeAction, RewardVariant, Scenario, WorldState};
+use makrl_mpe::{BenchmarkData, BoxAction, Env, EnvConfig, MpeAction, RewardVariant, Scenario, WorldState};
 use serde_json::Value;
 
 mod common;
@@ -21,6 +22,10 @@ use common::{f, golden_files};
 
 fn kw_usize(kw: &Value, key: &str, default: usize) -> usize {
     kw.get(key).and_then(Value::as_u64).map_or(default, |x| x as usize)
+}
+
+fn kw_opt_usize(kw: &Value, key: &str) -> Option<usize> {
+    kw.get(key).and_then(Value::as_u64).map(|x| x as usize)
 }
 
 fn kw_bool(kw: &Value, key: &str) -> bool {
@@ -41,14 +46,25 @@ fn scenario_of(g: &Value) -> Scenario {
             local_ratio: kw_f64(kw, "local_ratio", 0.5),
             reward: RewardVariant::Modern,
             terminate_on_success: kw_bool(kw, "terminate_on_success"),
+            curriculum: kw_bool(kw, "curriculum"),
+            num_agent_neighbors: kw_opt_usize(kw, "num_agent_neighbors"),
+            num_landmark_neighbors: kw_opt_usize(kw, "num_landmark_neighbors"),
         },
-        "simple_adversary_v3" => Scenario::SimpleAdversary { n: kw_usize(kw, "N", 2), reward: RewardVariant::Modern },
+        "simple_adversary_v3" => Scenario::SimpleAdversary {
+            n: kw_usize(kw, "N", 2),
+            reward: RewardVariant::Modern,
+            num_agent_neighbors: kw_opt_usize(kw, "num_agent_neighbors"),
+            num_landmark_neighbors: kw_opt_usize(kw, "num_landmark_neighbors"),
+        },
         "simple_push_v3" => Scenario::SimplePush {},
         "simple_tag_v3" => Scenario::SimpleTag {
             num_good: kw_usize(kw, "num_good", 1),
             num_adversaries: kw_usize(kw, "num_adversaries", 3),
             num_obstacles: kw_usize(kw, "num_obstacles", 2),
             terminate_on_success: kw_bool(kw, "terminate_on_success"),
+            curriculum: kw_bool(kw, "curriculum"),
+            num_agent_neighbors: kw_opt_usize(kw, "num_agent_neighbors"),
+            num_landmark_neighbors: kw_opt_usize(kw, "num_landmark_neighbors"),
         },
         "simple_reference_v3" => Scenario::SimpleReference { local_ratio: kw_f64(kw, "local_ratio", 0.5) },
         "simple_speaker_listener_v4" => Scenario::SimpleSpeakerListener {},
@@ -81,10 +97,54 @@ fn scenario_of(g: &Value) -> Scenario {
 struct Tally {
     state_mismatches: usize,
     obs_mismatches: usize,
+    /// The largest reward difference relative to `max(1, |reward|)`.
     reward_max_diff: f64,
     rewards_not_bitwise: usize,
     steps: usize,
     terminated_episodes: usize,
+    benchmark_mismatches: usize,
+    benchmark_values: usize,
+    nonzero_contacts: usize,
+    stage_checks: usize,
+}
+
+/// A recorded benchmark value with the Python type tags dropped: `{"float": x, "type": t}` is
+/// `x`, `{"array": xs, "dtype": d}` is `xs`.
+fn plain(v: &Value) -> Value {
+    match v {
+        Value::Object(m) if m.contains_key("float") => m["float"].clone(),
+        Value::Object(m) if m.contains_key("array") => m["array"].clone(),
+        Value::Array(xs) => Value::Array(xs.iter().map(plain).collect()),
+        other => other.clone(),
+    }
+}
+
+/// makrl's benchmark data in the same plain JSON.
+fn benchmark_json(b: &BenchmarkData) -> Value {
+    use serde_json::json;
+    match b {
+        BenchmarkData::None => json!({}),
+        BenchmarkData::Spread { reward, collisions, min_dists, occupied_landmarks } => {
+            json!([reward, collisions, min_dists, occupied_landmarks])
+        }
+        BenchmarkData::Collisions(c) => json!(c),
+        BenchmarkData::SquaredDistance(d) | BenchmarkData::Reward(d) => json!(d),
+        BenchmarkData::SquaredDistances(ds) => json!(ds),
+        BenchmarkData::Crypto { comm, goal } => json!([comm, goal]),
+        BenchmarkData::TreasureCollector { holding, alive } => json!([holding, alive]),
+        BenchmarkData::TreasureDeposit { carrying, alive } => json!([carrying, alive]),
+        other => panic!("unexpected benchmark data {other:?}"),
+    }
+}
+
+/// Apply the recorded curriculum calls due before step `t` (0: before the reset); mpe2 clamps
+/// a negative stage to 0.
+fn apply_stages(env: &mut Env, ep: &Value, t: u64) {
+    for call in ep["stages"].as_array().into_iter().flatten() {
+        if call[0].as_u64() == Some(t) {
+            env.set_curriculum_stage(call[1].as_i64().expect("stage").max(0) as usize);
+        }
+    }
 }
 
 fn compare_state(t: &mut Tally, got: &WorldState, want: &Value, ctx: &str) {
@@ -156,19 +216,22 @@ fn replay(path: &Path, t: &mut Tally) {
     let seed = g["seed"].as_u64().expect("seed");
     for (e, ep) in g["episodes"].as_array().expect("episodes").iter().enumerate() {
         let ctx = format!("{file} episode {e}");
+        apply_stages(&mut env, ep, 0);
         env.reset(if ep["seeded"].as_bool().expect("seeded") { Some(seed) } else { None });
         compare_state(t, env.state(), &ep["initial_state"], &format!("{ctx} reset"));
         compare_obs(t, &env, &ep["initial_obs"], &names, &format!("{ctx} reset"));
         let steps = ep["steps"].as_array().expect("steps");
         for (s, st) in steps.iter().enumerate() {
             let ctx = format!("{ctx} t={}", s + 1);
+            apply_stages(&mut env, ep, s as u64 + 1);
             let actions: Vec<MpeAction> = names.iter().map(|n| action_of(&st["actions"][n])).collect();
             let out = env.step(&actions).unwrap_or_else(|err| panic!("{ctx}: {err}"));
             let over = out.episode_over;
             for (i, name) in names.iter().enumerate() {
                 let want = f(&st["rewards"][name]);
                 let got = out.rewards[i];
-                t.reward_max_diff = t.reward_max_diff.max((got - want).abs());
+                // in units of the reward's magnitude (at least 1)
+                t.reward_max_diff = t.reward_max_diff.max((got - want).abs() / want.abs().max(1.0));
                 if got.to_bits() != want.to_bits() {
                     t.rewards_not_bitwise += 1;
                 }
@@ -193,6 +256,24 @@ fn replay(path: &Path, t: &mut Tally) {
             }
             compare_state(t, env.state(), &st["state"], &ctx);
             compare_obs(t, &env, &st["obs"], &names, &ctx);
+            if let Some(infos) = st.get("infos") {
+                for (i, name) in names.iter().enumerate() {
+                    let want = plain(&infos[name]);
+                    let got = benchmark_json(&env.benchmark_data(i));
+                    t.benchmark_values += 1;
+                    if got != want {
+                        t.benchmark_mismatches += 1;
+                        eprintln!("{ctx}: benchmark data of {name}: got {got}, want {want}");
+                    }
+                    if matches!(env.benchmark_data(i), BenchmarkData::Collisions(c) if c > 0) {
+                        t.nonzero_contacts += 1;
+                    }
+                }
+            }
+            if let Some(stage) = st.get("curriculum_stage") {
+                assert_eq!(env.curriculum_stage() as u64, stage.as_u64().expect("stage"), "{ctx}: curriculum stage");
+                t.stage_checks += 1;
+            }
             t.steps += 1;
         }
     }
@@ -214,6 +295,10 @@ fn every_mpe2_scenario_replays_its_goldens() {
     assert_eq!(covered.len(), 24, "covered: {covered:?}");
     assert_eq!(tally.state_mismatches, 0, "states must equal mpe2's to the bit");
     assert_eq!(tally.obs_mismatches, 0, "f32 observations must equal mpe2's to the bit");
-    assert!(tally.reward_max_diff <= 1e-15, "rewards differ by {:e}", tally.reward_max_diff);
+    assert!(tally.reward_max_diff <= 2f64.powi(-51), "rewards differ by {:e} (relative)", tally.reward_max_diff);
     assert!(tally.terminated_episodes >= 6, "the terminate_on_success goldens end by termination");
+    assert_eq!(tally.benchmark_mismatches, 0, "benchmark data must equal mpe2's");
+    assert!(tally.benchmark_values >= 1000, "every scenario's benchmark data is recorded");
+    assert!(tally.nonzero_contacts > 0, "the greedy tag golden has contacts");
+    assert!(tally.stage_checks >= 300, "the curriculum goldens record their stages");
 }

@@ -1,7 +1,7 @@
 //! Helpers every scenario shares: agent naming, body and landmark constructors, the palette,
 //! the observation [`Writer`], relative positions and the uniform reset of positions.
 
-use super::{ObsPart, ObsSegment};
+use super::{ObsPart, ObsSegment, SortScratch};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World};
 
@@ -142,6 +142,81 @@ pub(super) fn put_self_and_landmarks(world: &World, i: usize, w: &mut Writer<'_>
     for l in &world.state.landmarks {
         w.put2_as(ObsPart::RelativePosition, rel(l.p_pos, me.p_pos));
     }
+}
+
+/// Agent `i`'s velocity and position (the opening of most observations).
+pub(super) fn put_self(world: &World, i: usize, w: &mut Writer<'_>) {
+    let me = world.state.agents[i];
+    w.put2_as(ObsPart::OwnVelocity, me.p_vel);
+    w.put2_as(ObsPart::OwnPosition, me.p_pos);
+}
+
+/// Leave in `scratch` the `limit` entities of `positions` (index, position) nearest to `me`,
+/// nearest first: mpe2's `nearest_entities`, which takes numpy's `argsort` of the distances
+/// `np.linalg.norm(e − me)` ([`blas_norm`]) and keeps its first `limit`. `positions` comes in
+/// the order of mpe2's list (world order, the agent itself left out), which decides ties.
+pub(super) fn nearest(
+    me: [f64; 2],
+    positions: impl Iterator<Item = (usize, [f64; 2])>,
+    limit: usize,
+    scratch: &mut SortScratch,
+) {
+    scratch.clear();
+    scratch.extend(positions.map(|(k, p)| (blas_norm(rel(p, me)), k)));
+    argsort_like_numpy(scratch);
+    scratch.truncate(limit);
+}
+
+/// Sort `(key, index)` pairs into numpy's `argsort` order of the keys.
+fn argsort_like_numpy(pairs: &mut SortScratch) {
+    pairs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+}
+
+/// The landmarks relative to agent `i`: all of them in world order, or with `limit` the
+/// nearest `limit`, nearest first, then zeros for the slots no landmark fills (mpe2's
+/// `padded_relative_positions`).
+pub(super) fn put_landmarks_seen(
+    world: &World,
+    i: usize,
+    limit: Option<usize>,
+    w: &mut Writer<'_>,
+    scratch: &mut SortScratch,
+) {
+    let me = world.state.agents[i].p_pos;
+    let Some(limit) = limit else {
+        for l in &world.state.landmarks {
+            w.put2_as(ObsPart::RelativePosition, rel(l.p_pos, me));
+        }
+        return;
+    };
+    nearest(me, world.state.landmarks.iter().map(|l| l.p_pos).enumerate(), limit, scratch);
+    for &(_, j) in scratch.iter() {
+        w.put2_as(ObsPart::RelativePosition, rel(world.state.landmarks[j].p_pos, me));
+    }
+    w.put_zeros(2 * (limit - scratch.len()));
+}
+
+/// The other agents relative to agent `i`: all of them in world order, or with `limit` the
+/// nearest `limit`, nearest first, then zeros for the slots no agent fills. With a limit, the
+/// agents seen are left in `scratch` (for the observations that add their velocities).
+pub(super) fn put_others_seen(
+    world: &World,
+    i: usize,
+    limit: Option<usize>,
+    w: &mut Writer<'_>,
+    scratch: &mut SortScratch,
+) {
+    let Some(limit) = limit else {
+        put_others(world, i, w);
+        return;
+    };
+    let me = world.state.agents[i].p_pos;
+    let others = world.state.agents.iter().enumerate().filter(|(k, _)| *k != i).map(|(k, a)| (k, a.p_pos));
+    nearest(me, others, limit, scratch);
+    for &(_, k) in scratch.iter() {
+        w.put2_as(ObsPart::RelativePosition, rel(world.state.agents[k].p_pos, me));
+    }
+    w.put_zeros(2 * (limit - scratch.len()));
 }
 
 /// Every other agent's position relative to agent `i`, in world order.

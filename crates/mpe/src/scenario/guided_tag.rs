@@ -20,5 +20,13 @@ pub(super) fn make(legacy_names: bool, variant: GuidedVariant) -> (Vec<AgentBody
         GuidedVariant::TwoVsOne => (1, 2, 100.0),
     };
     let (agents, landmarks) = simple_tag::bodies(legacy_names, adv, good, 0);
-    (agents, landmarks, Built { kind: Kind::Tag { catch, shaping: true, terminate: false }, num_adv: adv, dim_c: 2 })
+    (
+        agents,
+        landmarks,
+        Built {
+            kind: Kind::Tag { catch, shaping: true, terminate: false, curriculum: false, nb: Default::default() },
+            num_adv: adv,
+            dim_c: 2,
+        },
+    )
 }

@@ -108,6 +108,18 @@ pub enum Scenario {
         /// 0.1 (mpe2's `terminate_on_success`).
         #[serde(default, skip_serializing_if = "is_false")]
         terminate_on_success: bool,
+        /// mpe2's curriculum: the stages of [`crate::Env::set_curriculum_stage`] change the
+        /// rules (see the scenario's stages); off, the stage is kept but changes nothing.
+        #[serde(default, skip_serializing_if = "is_false")]
+        curriculum: bool,
+        /// Partial observability: each agent sees only its this many nearest other agents
+        /// (mpe2's `num_agent_neighbors`; `None`: all of them). Missing slots are zeros.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        num_agent_neighbors: Option<usize>,
+        /// Partial observability: each agent sees only its this many nearest landmarks
+        /// (mpe2's `num_landmark_neighbors`; `None`: all of them). Missing slots are zeros.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        num_landmark_neighbors: Option<usize>,
     },
     /// One adversary, N good agents, N landmarks, one secret goal (mpe.md §5.2).
     SimpleAdversary {
@@ -117,6 +129,14 @@ pub enum Scenario {
         /// Modern or original reward.
         #[serde(default)]
         reward: RewardVariant,
+        /// Partial observability: each agent sees only its this many nearest other agents
+        /// (mpe2's `num_agent_neighbors`; `None`: all of them). Missing slots are zeros.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        num_agent_neighbors: Option<usize>,
+        /// Partial observability: each agent sees only its this many nearest landmarks
+        /// (mpe2's `num_landmark_neighbors`; `None`: all of them). Missing slots are zeros.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        num_landmark_neighbors: Option<usize>,
     },
     /// One adversary keeps one good agent from its goal landmark (mpe.md §5.3).
     SimplePush {},
@@ -134,6 +154,18 @@ pub enum Scenario {
         /// End the episode once every prey touches a predator (mpe2's `terminate_on_success`).
         #[serde(default, skip_serializing_if = "is_false")]
         terminate_on_success: bool,
+        /// mpe2's curriculum: the stages of [`crate::Env::set_curriculum_stage`] change the
+        /// rules (see the scenario's stages); off, the stage is kept but changes nothing.
+        #[serde(default, skip_serializing_if = "is_false")]
+        curriculum: bool,
+        /// Partial observability: each agent sees only its this many nearest other agents
+        /// (mpe2's `num_agent_neighbors`; `None`: all of them). Missing slots are zeros.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        num_agent_neighbors: Option<usize>,
+        /// Partial observability: each agent sees only its this many nearest landmarks
+        /// (mpe2's `num_landmark_neighbors`; `None`: all of them). Missing slots are zeros.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        num_landmark_neighbors: Option<usize>,
     },
     /// The paper's guided tag scenarios (mpe-legacy.md §5).
     GuidedTag {
@@ -242,7 +274,59 @@ pub struct EpisodeDraws {
     pub assignment: assignment::Solver,
 }
 
-/// Scratch space of the observations that sort entities by distance (collect_treasure).
+/// mpe2's `benchmark_data` of one agent after a step: with `benchmark_data=True`, mpe2 puts it
+/// in `infos[agent]["benchmark_data"]` after every step ([`crate::Env::benchmark_data`]).
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum BenchmarkData {
+    /// The scenario has none (mpe2 gives `{}`): simple, simple_push, simple_reference,
+    /// simple_formation and simple_line.
+    None,
+    /// simple_spread: `(reward, collisions, min_dists, occupied_landmarks)`.
+    Spread {
+        /// −Σ over landmarks of the nearest agent's distance, −1 per collision.
+        reward: f64,
+        /// Other agents the agent overlaps.
+        collisions: usize,
+        /// Σ over landmarks of the nearest agent's distance.
+        min_dists: f64,
+        /// Landmarks with an agent closer than 0.1.
+        occupied_landmarks: usize,
+    },
+    /// simple_tag (and the guided tag scenarios) and simple_world_comm: a predator's contacts
+    /// with prey (0 for a prey).
+    Collisions(usize),
+    /// simple_adversary's adversary: its squared distance to the goal.
+    SquaredDistance(f64),
+    /// simple_adversary's good agents: squared distances to every landmark, then to the goal.
+    SquaredDistances(Vec<f64>),
+    /// simple_speaker_listener: the agent's reward.
+    Reward(f64),
+    /// simple_crypto: the agent's utterance and the goal's one-hot word (`dim_c` values each).
+    Crypto {
+        /// The agent's utterance after the step.
+        comm: Vec<f64>,
+        /// The goal landmark's word.
+        goal: Vec<f64>,
+    },
+    /// collect_treasure's collectors: `(holding, treasures alive)`.
+    TreasureCollector {
+        /// The type of the treasure it holds.
+        holding: Option<usize>,
+        /// Treasures in the world.
+        alive: usize,
+    },
+    /// collect_treasure's deposits: `(collectors holding its type, treasures alive)`.
+    TreasureDeposit {
+        /// Collectors holding a treasure of the deposit's type.
+        carrying: usize,
+        /// Treasures in the world.
+        alive: usize,
+    },
+}
+
+/// Scratch space of the observations that sort entities by distance (collect_treasure, the
+/// partial observability of simple_spread, simple_tag and simple_adversary).
 pub(crate) type SortScratch = Vec<(f64, usize)>;
 
 /// What a stretch of an agent's observation holds ([`crate::Env::observation_layout`]).
@@ -296,11 +380,17 @@ pub(crate) enum Kind {
         reward: RewardVariant,
         /// mpe2's `terminate_on_success`.
         terminate: bool,
+        /// mpe2's `curriculum` (stage 0: no collision penalty).
+        curriculum: bool,
+        /// Partial observability.
+        nb: Neighbours,
     },
     /// `simple_adversary`.
     Adversary {
         /// Modern or original reward.
         reward: RewardVariant,
+        /// Partial observability.
+        nb: Neighbours,
     },
     /// `simple_push`.
     Push,
@@ -312,6 +402,10 @@ pub(crate) enum Kind {
         shaping: bool,
         /// mpe2's `terminate_on_success`.
         terminate: bool,
+        /// mpe2's `curriculum` (the prey's speed and acceleration by stage).
+        curriculum: bool,
+        /// Partial observability.
+        nb: Neighbours,
     },
     /// `simple_reference`.
     Reference {
@@ -344,6 +438,16 @@ pub(crate) enum Kind {
     },
 }
 
+/// mpe2's partial observability: how many of the nearest other agents and landmarks each agent
+/// sees (`None`: all, in world order).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Neighbours {
+    /// `num_agent_neighbors`.
+    pub agents: Option<usize>,
+    /// `num_landmark_neighbors`.
+    pub landmarks: Option<usize>,
+}
+
 /// Most agents, and most landmarks, a scenario may have.
 pub const MAX_ENTITIES: usize = 256;
 
@@ -353,10 +457,20 @@ impl Scenario {
         let ratio = |name: &str, r: f64| {
             if (0.0..=1.0).contains(&r) { Ok(()) } else { Err(format!("{name}: local_ratio = {r} is outside [0, 1]")) }
         };
+        if let Some((agents, landmarks)) = self.neighbours() {
+            for (key, v) in [("num_agent_neighbors", agents), ("num_landmark_neighbors", landmarks)] {
+                if v == Some(0) {
+                    return Err(format!("{}: {key} must be a positive integer (or absent)", self.module_name()));
+                }
+            }
+        }
         match *self {
-            Scenario::SimpleSpread { n, local_ratio, .. } => {
+            Scenario::SimpleSpread { n, local_ratio, reward, curriculum, .. } => {
                 if n == 0 {
                     return Err("simple_spread: n must be at least 1".into());
+                }
+                if curriculum && reward == RewardVariant::Original {
+                    return Err("simple_spread: curriculum is mpe2's and takes the modern reward".into());
                 }
                 ratio("simple_spread", local_ratio)?;
             }
@@ -412,6 +526,28 @@ impl Scenario {
         Ok(())
     }
 
+    /// `(num_agent_neighbors, num_landmark_neighbors)` of the scenarios that take them.
+    fn neighbours(&self) -> Option<(Option<usize>, Option<usize>)> {
+        match *self {
+            Scenario::SimpleSpread { num_agent_neighbors, num_landmark_neighbors, .. }
+            | Scenario::SimpleAdversary { num_agent_neighbors, num_landmark_neighbors, .. }
+            | Scenario::SimpleTag { num_agent_neighbors, num_landmark_neighbors, .. } => {
+                Some((num_agent_neighbors, num_landmark_neighbors))
+            }
+            _ => None,
+        }
+    }
+
+    /// How many curriculum stages the scenario has (mpe2: 2 for simple_spread, 3 for
+    /// simple_tag; 1 for the others, whose only stage changes nothing).
+    pub fn curriculum_stages(&self) -> usize {
+        match self {
+            Scenario::SimpleSpread { .. } => 2,
+            Scenario::SimpleTag { .. } => 3,
+            _ => 1,
+        }
+    }
+
     /// Whether the scenario ends agents that leave the arena by default (the guided ones).
     pub fn default_arena_exit(&self) -> bool {
         matches!(self, Scenario::GuidedTag { .. })
@@ -423,10 +559,22 @@ impl Scenario {
         matches!(
             self,
             Scenario::Simple {}
-                | Scenario::SimpleSpread { terminate_on_success: false, .. }
-                | Scenario::SimpleAdversary { .. }
+                | Scenario::SimpleSpread {
+                    terminate_on_success: false,
+                    curriculum: false,
+                    num_agent_neighbors: None,
+                    num_landmark_neighbors: None,
+                    ..
+                }
+                | Scenario::SimpleAdversary { num_agent_neighbors: None, num_landmark_neighbors: None, .. }
                 | Scenario::SimplePush {}
-                | Scenario::SimpleTag { terminate_on_success: false, .. }
+                | Scenario::SimpleTag {
+                    terminate_on_success: false,
+                    curriculum: false,
+                    num_agent_neighbors: None,
+                    num_landmark_neighbors: None,
+                    ..
+                }
                 | Scenario::GuidedTag { .. }
         )
     }
@@ -457,13 +605,36 @@ impl Scenario {
     pub(crate) fn build(&self, legacy_names: bool) -> (Vec<AgentBody>, Vec<LandmarkBody>, Built) {
         match *self {
             Scenario::Simple {} => simple::make(legacy_names),
-            Scenario::SimpleSpread { n, local_ratio, reward, terminate_on_success } => {
-                simple_spread::make(legacy_names, n, local_ratio, reward, terminate_on_success)
+            Scenario::SimpleSpread {
+                n,
+                local_ratio,
+                reward,
+                terminate_on_success,
+                curriculum,
+                num_agent_neighbors,
+                num_landmark_neighbors,
+            } => {
+                let nb = Neighbours { agents: num_agent_neighbors, landmarks: num_landmark_neighbors };
+                let kind = Kind::Spread { local_ratio, reward, terminate: terminate_on_success, curriculum, nb };
+                simple_spread::make(legacy_names, n, kind)
             }
-            Scenario::SimpleAdversary { n, reward } => simple_adversary::make(legacy_names, n, reward),
+            Scenario::SimpleAdversary { n, reward, num_agent_neighbors, num_landmark_neighbors } => {
+                let nb = Neighbours { agents: num_agent_neighbors, landmarks: num_landmark_neighbors };
+                simple_adversary::make(legacy_names, n, Kind::Adversary { reward, nb })
+            }
             Scenario::SimplePush {} => simple_push::make(legacy_names),
-            Scenario::SimpleTag { num_good, num_adversaries, num_obstacles, terminate_on_success } => {
-                simple_tag::make(legacy_names, num_good, num_adversaries, num_obstacles, terminate_on_success)
+            Scenario::SimpleTag {
+                num_good,
+                num_adversaries,
+                num_obstacles,
+                terminate_on_success,
+                curriculum,
+                num_agent_neighbors,
+                num_landmark_neighbors,
+            } => {
+                let nb = Neighbours { agents: num_agent_neighbors, landmarks: num_landmark_neighbors };
+                let kind = Kind::Tag { catch: 10.0, shaping: false, terminate: terminate_on_success, curriculum, nb };
+                simple_tag::make(legacy_names, num_good, num_adversaries, num_obstacles, kind)
             }
             Scenario::GuidedTag { variant } => guided_tag::make(legacy_names, variant),
             Scenario::SimpleReference { local_ratio } => simple_reference::make(local_ratio),
@@ -482,14 +653,15 @@ impl Scenario {
 }
 
 impl Built {
-    /// Draw the initial state (mpe.md §5 reset orders; the mpe2 scenario files for the rest).
-    pub fn reset(&self, world: &mut World, rng: &mut ResetRng) -> EpisodeDraws {
+    /// Draw the initial state (mpe.md §5 reset orders; the mpe2 scenario files for the rest);
+    /// `stage` is the curriculum stage.
+    pub fn reset(&self, world: &mut World, rng: &mut ResetRng, stage: usize) -> EpisodeDraws {
         match self.kind {
             Kind::Simple => simple::reset(world, rng),
             Kind::Spread { .. } => simple_spread::reset(world, rng),
             Kind::Adversary { .. } => simple_adversary::reset(world, rng),
             Kind::Push => simple_push::reset(world, rng),
-            Kind::Tag { .. } => simple_tag::reset(world, rng),
+            Kind::Tag { curriculum, .. } => simple_tag::reset(world, self.num_adv, curriculum.then_some(stage), rng),
             Kind::Reference { .. } => simple_reference::reset(world, rng),
             Kind::SpeakerListener => simple_speaker_listener::reset(world, rng),
             Kind::Crypto => simple_crypto::reset(world, rng),
@@ -504,10 +676,10 @@ impl Built {
     pub fn obs_dim(&self, world: &World, i: usize) -> usize {
         match self.kind {
             Kind::Simple => simple::obs_dim(),
-            Kind::Spread { .. } => simple_spread::obs_dim(world, self.dim_c),
-            Kind::Adversary { .. } => simple_adversary::obs_dim(world, self.num_adv, i),
+            Kind::Spread { nb, .. } => simple_spread::obs_dim(world, self.dim_c, nb),
+            Kind::Adversary { nb, .. } => simple_adversary::obs_dim(world, self.num_adv, nb, i),
             Kind::Push => simple_push::obs_dim(world, self.num_adv, i),
-            Kind::Tag { .. } => simple_tag::obs_dim(world, self.num_adv, i),
+            Kind::Tag { nb, .. } => simple_tag::obs_dim(world, self.num_adv, nb, i),
             Kind::Reference { .. } => simple_reference::obs_dim(world),
             Kind::SpeakerListener => simple_speaker_listener::obs_dim(world, i),
             Kind::Crypto => simple_crypto::obs_dim(world, i),
@@ -546,10 +718,10 @@ impl Built {
     ) {
         match self.kind {
             Kind::Simple => simple::observation(world, i, w),
-            Kind::Spread { .. } => simple_spread::observation(world, self.dim_c, i, w),
-            Kind::Adversary { .. } => simple_adversary::observation(world, draws, self.num_adv, i, w),
+            Kind::Spread { nb, .. } => simple_spread::observation(world, self.dim_c, nb, i, w, scratch),
+            Kind::Adversary { nb, .. } => simple_adversary::observation(world, draws, self.num_adv, nb, i, w, scratch),
             Kind::Push => simple_push::observation(world, draws, self.num_adv, i, w),
-            Kind::Tag { .. } => simple_tag::observation(world, self.num_adv, i, w),
+            Kind::Tag { nb, .. } => simple_tag::observation(world, self.num_adv, nb, i, w, scratch),
             Kind::Reference { .. } => simple_reference::observation(world, draws, i, w),
             Kind::SpeakerListener => simple_speaker_listener::observation(world, draws, i, w),
             Kind::Crypto => simple_crypto::observation(world, draws, i, w),
@@ -569,12 +741,17 @@ impl Built {
         }
     }
 
-    /// Every agent's reward for the current (post-step) state.
-    pub fn rewards(&self, world: &World, draws: &mut EpisodeDraws, out: &mut [f64]) {
+    /// Every agent's reward for the current (post-step) state; `stage` is the curriculum
+    /// stage.
+    pub fn rewards(&self, world: &World, draws: &mut EpisodeDraws, stage: usize, out: &mut [f64]) {
         match self.kind {
             Kind::Simple => simple::rewards(world, out),
-            Kind::Spread { local_ratio, reward, .. } => simple_spread::rewards(world, local_ratio, reward, out),
-            Kind::Adversary { reward } => simple_adversary::rewards(world, draws, self.num_adv, reward, out),
+            Kind::Spread { local_ratio, reward, curriculum, .. } => {
+                // the collision penalty is off in the curriculum's first stage
+                let collisions = !curriculum || stage >= 1;
+                simple_spread::rewards(world, local_ratio, reward, collisions, out);
+            }
+            Kind::Adversary { reward, .. } => simple_adversary::rewards(world, draws, self.num_adv, reward, out),
             Kind::Push => simple_push::rewards(world, draws, self.num_adv, out),
             Kind::Tag { catch, shaping, .. } => simple_tag::rewards(world, self.num_adv, catch, shaping, out),
             Kind::Reference { local_ratio } => simple_reference::rewards(world, draws, local_ratio, out),
@@ -584,6 +761,42 @@ impl Built {
             Kind::Treasure { collectors } => collect_treasure::rewards(world, draws, collectors, out),
             Kind::Formation { .. } => simple_formation::rewards(world, draws, out),
             Kind::Line { .. } => simple_line::rewards(world, draws, out),
+        }
+    }
+
+    /// Agent `i`'s benchmark data for the current (post-step) state; `raw_rewards` are the
+    /// step's rewards before any done penalty.
+    pub fn benchmark(&self, world: &World, draws: &EpisodeDraws, raw_rewards: &[f64], i: usize) -> BenchmarkData {
+        let st = &world.state;
+        match self.kind {
+            Kind::Spread { .. } => simple_spread::benchmark(world, i),
+            Kind::Adversary { .. } => simple_adversary::benchmark(world, draws, self.num_adv, i),
+            Kind::Tag { .. } | Kind::WorldComm { .. } => {
+                let n = world.agents.len();
+                let contacts =
+                    if i < self.num_adv { (self.num_adv..n).filter(|&g| world.agents_touch(g, i)).count() } else { 0 };
+                BenchmarkData::Collisions(contacts)
+            }
+            Kind::SpeakerListener => BenchmarkData::Reward(raw_rewards[i]),
+            Kind::Crypto => {
+                let d = world.dim_c;
+                let goal = draws.goal.unwrap_or(0);
+                BenchmarkData::Crypto {
+                    comm: st.comm[i * d..(i + 1) * d].to_vec(),
+                    goal: (0..d).map(|j| if j == goal { 1.0 } else { 0.0 }).collect(),
+                }
+            }
+            Kind::Treasure { collectors } => {
+                let ts = &draws.treasure;
+                let alive = ts.alive.iter().filter(|a| **a).count();
+                if i < collectors {
+                    BenchmarkData::TreasureCollector { holding: ts.holding[i], alive }
+                } else {
+                    let carrying = ts.holding[..collectors].iter().filter(|h| **h == Some(i - collectors)).count();
+                    BenchmarkData::TreasureDeposit { carrying, alive }
+                }
+            }
+            _ => BenchmarkData::None,
         }
     }
 

@@ -7,23 +7,22 @@
 //! and rewards are the ones here, selected by `Kind::Tag { catch, shaping }`.
 
 use super::common::{
-    ADV_COLOR, GOOD_COLOR, LANDMARK_COLOR, Writer, agent_name, body, boundary_penalty, landmark, put_others,
-    put_self_and_landmarks, reset_positions,
+    ADV_COLOR, GOOD_COLOR, LANDMARK_COLOR, Writer, agent_name, body, boundary_penalty, landmark, put_landmarks_seen,
+    put_others_seen, put_self, reset_positions,
 };
-use super::{Built, EpisodeDraws, Kind, ObsPart};
+use super::{Built, EpisodeDraws, Kind, Neighbours, ObsPart, SortScratch};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World, dist};
 
-/// mpe2's simple_tag: catch reward 10, no shaping.
+/// mpe2's simple_tag (`kind` is a [`Kind::Tag`]: catch reward 10, no shaping).
 pub(super) fn make(
     legacy_names: bool,
     num_good: usize,
     num_adversaries: usize,
     num_obstacles: usize,
-    terminate: bool,
+    kind: Kind,
 ) -> (Vec<AgentBody>, Vec<LandmarkBody>, Built) {
     let (agents, landmarks) = bodies(legacy_names, num_adversaries, num_good, num_obstacles);
-    let kind = Kind::Tag { catch: 10.0, shaping: false, terminate };
     (agents, landmarks, Built { kind, num_adv: num_adversaries, dim_c: 2 })
 }
 
@@ -58,28 +57,66 @@ pub(super) fn bodies(
     (agents, landmarks)
 }
 
-/// Agents uniform in [−1, 1]², obstacles in [−0.9, 0.9]², at rest.
-pub(super) fn reset(world: &mut World, rng: &mut ResetRng) -> EpisodeDraws {
+/// The prey's speed factor of each curriculum stage (mpe2's `CURRICULUM_STAGES`).
+const PREY_SPEED_FACTOR: [f64; 3] = [0.5, 0.75, 1.0];
+
+/// Agents uniform in [−1, 1]², obstacles in [−0.9, 0.9]², at rest. In curriculum stage
+/// `stage`, the prey's acceleration and speed limit become the stage's factor times 4 and 1.3.
+pub(super) fn reset(world: &mut World, num_adv: usize, stage: Option<usize>, rng: &mut ResetRng) -> EpisodeDraws {
     reset_positions(world, rng, 0.9);
+    if let Some(stage) = stage {
+        let factor = PREY_SPEED_FACTOR[stage.min(PREY_SPEED_FACTOR.len() - 1)];
+        for prey in &mut world.agents[num_adv..] {
+            prey.max_speed = Some(1.3 * factor);
+            prey.accel = Some(4.0 * factor);
+        }
+    }
     EpisodeDraws::default()
 }
 
-/// Own velocity and position, obstacles, other agents, and the other prey's velocities.
-pub(super) fn obs_dim(world: &World, num_adv: usize, i: usize) -> usize {
+/// Own velocity and position, obstacles, other agents, and the other prey's velocities; under
+/// partial observability one velocity slot per agent seen.
+pub(super) fn obs_dim(world: &World, num_adv: usize, nb: Neighbours, i: usize) -> usize {
     let n = world.agents.len();
-    let nl = world.landmarks.len();
+    let landmarks = nb.landmarks.unwrap_or(world.landmarks.len());
     let good = n - num_adv;
     let other_good = if i < num_adv { good } else { good - 1 };
-    4 + 2 * nl + 2 * (n - 1) + 2 * other_good
+    let (others, velocities) = match nb.agents {
+        None => (n - 1, other_good),
+        Some(k) => (k, k),
+    };
+    4 + 2 * landmarks + 2 * others + 2 * velocities
 }
 
-/// `[vel, pos, obstacles − pos, other agents − pos, other prey's vel]` of agent `i`.
-pub(super) fn observation(world: &World, num_adv: usize, i: usize, w: &mut Writer<'_>) {
-    put_self_and_landmarks(world, i, w);
-    put_others(world, i, w);
-    for (k, a) in world.state.agents.iter().enumerate() {
-        if k != i && k >= num_adv {
-            w.put2_as(ObsPart::OtherVelocity, a.p_vel);
+/// `[vel, pos, obstacles − pos, other agents − pos, other prey's vel]` of agent `i`. Under
+/// partial observability: the nearest obstacles and agents, then the velocity of each agent
+/// seen (zeros for a predator), zero-padded (mpe2's `padded_velocities`).
+pub(super) fn observation(
+    world: &World,
+    num_adv: usize,
+    nb: Neighbours,
+    i: usize,
+    w: &mut Writer<'_>,
+    scratch: &mut SortScratch,
+) {
+    put_self(world, i, w);
+    put_landmarks_seen(world, i, nb.landmarks, w, scratch);
+    put_others_seen(world, i, nb.agents, w, scratch);
+    let st = &world.state;
+    match nb.agents {
+        None => {
+            for (k, a) in st.agents.iter().enumerate() {
+                if k != i && k >= num_adv {
+                    w.put2_as(ObsPart::OtherVelocity, a.p_vel);
+                }
+            }
+        }
+        Some(limit) => {
+            for &(_, k) in scratch.iter() {
+                let v = if k >= num_adv { st.agents[k].p_vel } else { [0.0, 0.0] };
+                w.put2_as(ObsPart::OtherVelocity, v);
+            }
+            w.put_zeros(2 * (limit - scratch.len()));
         }
     }
 }
