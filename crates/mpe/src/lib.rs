@@ -32,5 +32,7 @@ pub use env::{
     ActionSpace, BoxAction, Core, DoneRule, Env, EnvConfig, EnvState, MAX_ACTION_DIM, MpeAction, MpeError, StepOutput,
 };
 pub use scenario::{BenchmarkData, GuidedVariant, MAX_ENTITIES, ObsPart, ObsSegment, RewardVariant, Scenario};
-pub use vec_env::{DEFAULT_KEEP_AWAKE, MAX_ENVS, MAX_THREADS, PARALLEL_MIN_ENVS, VecActions, VecEnv, VecEnvError};
+pub use vec_env::{
+    DEFAULT_KEEP_AWAKE, MAX_ENVS, MAX_THREADS, PARALLEL_MIN_ENVS, VecActions, VecEnv, VecEnvError, VecEnvState,
+};
 pub use world::{AgentBody, EntityState, Integrator, LandmarkBody, Physics, World, WorldState, dist};

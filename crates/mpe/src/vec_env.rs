@@ -35,7 +35,7 @@ use std::time::{Duration, Instant};
 
 use thiserror::Error;
 
-use crate::env::{ActionSpace, BoxAction, Env, EnvConfig, MAX_ACTION_DIM, MpeAction, MpeError};
+use crate::env::{ActionSpace, BoxAction, Env, EnvConfig, EnvState, MAX_ACTION_DIM, MpeAction, MpeError};
 
 /// Shards of sub-environments are multiples of this many, so shard boundaries fall on whole
 /// 64-byte lines of every output buffer counted from its start (rows of f32 observations, f64
@@ -103,6 +103,30 @@ pub enum VecEnvError {
     /// The worker threads could not be started.
     #[error("could not start the worker threads: {0}")]
     Threads(String),
+    /// A saved state does not fit together ([`VecEnv::from_state`]); names the field.
+    #[error("invalid VecEnv state: {0}")]
+    InvalidState(String),
+}
+
+/// Everything a [`VecEnv`] is, for serde: every sub-environment's [`EnvState`], the last
+/// step's outputs and the thread settings. [`VecEnv::from_state`] gives a batch that continues
+/// bit-identically (on any number of threads: results do not depend on them).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct VecEnvState {
+    envs: Vec<EnvState>,
+    ended_lengths: Vec<usize>,
+    buffers: Buffers,
+    ended: Vec<bool>,
+    started: bool,
+    threads: usize,
+    keep_awake_ns: u64,
+}
+
+impl VecEnvState {
+    /// The number of threads the batch stepped on.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
 }
 
 /// One sub-environment and its action scratch.
@@ -115,7 +139,7 @@ struct Slot {
 }
 
 /// The per-agent buffers of a [`VecEnv`].
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 struct Buffers {
     obs: Vec<Vec<f32>>,
     final_obs: Vec<Vec<f32>>,
@@ -269,6 +293,71 @@ impl VecEnv {
         }
     }
 
+    /// The batch's whole state (see [`VecEnvState`]).
+    pub fn save_state(&self) -> VecEnvState {
+        VecEnvState {
+            envs: self.slots.iter().map(|s| s.env.save_state()).collect(),
+            ended_lengths: self.slots.iter().map(|s| s.ended_length).collect(),
+            buffers: self.buffers.clone(),
+            ended: self.ended.clone(),
+            started: self.started,
+            threads: self.threads(),
+            keep_awake_ns: self
+                .workers
+                .as_ref()
+                .map_or(DEFAULT_KEEP_AWAKE.as_nanos() as u64, |w| w.keep_awake_ns.load(Ordering::Relaxed)),
+        }
+    }
+
+    /// A batch in `state`, stepped on `threads` threads (`None`: the state's), which continues
+    /// exactly where the saved one was. Every sub-environment is checked by
+    /// [`Env::from_state`]; they must share one configuration, and the buffers must have
+    /// the shapes of that configuration and the batch size ([`VecEnvError::InvalidState`]).
+    pub fn from_state(state: VecEnvState, threads: Option<usize>) -> Result<Self, VecEnvError> {
+        let bad = |why: String| VecEnvError::InvalidState(why);
+        let num_envs = state.envs.len();
+        let first = state.envs.first().ok_or_else(|| bad("envs: empty".into()))?;
+        let config = first.config().clone();
+        let threads = threads.unwrap_or(state.threads).clamp(1, MAX_THREADS);
+        let mut vec = Self::with_threads(config.clone(), num_envs, threads)?;
+        if state.ended_lengths.len() != num_envs || state.ended.len() != num_envs {
+            return Err(bad(format!("ended, ended_lengths: expected {num_envs} entries")));
+        }
+        let n = vec.num_agents();
+        let b = &state.buffers;
+        let per_agent = [b.obs.len(), b.final_obs.len(), b.rewards.len(), b.terminations.len(), b.truncations.len()];
+        if per_agent.iter().any(|l| *l != n) {
+            return Err(bad(format!("buffers: expected {n} agents, got {per_agent:?}")));
+        }
+        for a in 0..n {
+            let d = vec.obs_dims[a];
+            let lens = [b.obs[a].len(), b.final_obs[a].len()];
+            if lens.iter().any(|l| *l != num_envs * d) {
+                return Err(bad(format!("buffers.obs[{a}]: expected {} values, got {lens:?}", num_envs * d)));
+            }
+            let lens = [b.rewards[a].len(), b.terminations[a].len(), b.truncations[a].len()];
+            if lens.iter().any(|l| *l != num_envs) {
+                return Err(bad(format!("buffers.rewards[{a}]: expected {num_envs} entries, got {lens:?}")));
+            }
+        }
+        if !b.rewards.iter().flatten().all(|r| r.is_finite()) {
+            return Err(bad("buffers.rewards: a value that is not finite".into()));
+        }
+        for (k, (env, ended_length)) in state.envs.into_iter().zip(state.ended_lengths).enumerate() {
+            if *env.config() != config {
+                return Err(bad(format!("envs[{k}]: another configuration than envs[0]")));
+            }
+            let env = Env::from_state(env).map_err(|e| bad(format!("envs[{k}]: {e}")))?;
+            vec.slots[k].env = env;
+            vec.slots[k].ended_length = ended_length;
+        }
+        vec.buffers = state.buffers;
+        vec.ended = state.ended;
+        vec.started = state.started;
+        vec.set_keep_awake(Duration::from_nanos(state.keep_awake_ns));
+        Ok(vec)
+    }
+
     /// Number of threads that step the sub-environments (the caller's included).
     pub fn threads(&self) -> usize {
         self.workers.as_ref().map_or(1, |w| w.pool.current_num_threads() + 1)
@@ -302,6 +391,18 @@ impl VecEnv {
     /// One sub-environment, read-only (its state, its world).
     pub fn env(&self, k: usize) -> &Env {
         &self.slots[k].env
+    }
+
+    /// Put every environment in curriculum stage `stage` ([`Env::set_curriculum_stage`]).
+    pub fn set_curriculum_stage(&mut self, stage: usize) {
+        for slot in &mut self.slots {
+            slot.env.set_curriculum_stage(stage);
+        }
+    }
+
+    /// The curriculum stage of the environments (they share one).
+    pub fn curriculum_stage(&self) -> usize {
+        self.slots.first().map_or(0, |s| s.env.curriculum_stage())
     }
 
     /// Agent `a`'s observations, `[num_envs, obs_dim(a)]` row-major.

@@ -3,7 +3,9 @@
 //! serde's JSON form, so the serialised state is the whole state); states that do not fit
 //! their scenario are refused, naming the field.
 
-use makrl_mpe::{Env, EnvConfig, EnvState, MpeAction, MpeError, Scenario};
+use makrl_mpe::{
+    Env, EnvConfig, EnvState, MpeAction, MpeError, Scenario, VecActions, VecEnv, VecEnvError, VecEnvState,
+};
 
 /// Every scenario by its TOML name (the defaults of mpe2's keyword arguments), and the paper's
 /// guided tag in its three variants.
@@ -24,6 +26,9 @@ fn scenarios() -> Vec<Scenario> {
         r#"{"name": "guided_tag", "variant": "1v1"}"#,
         r#"{"name": "guided_tag", "variant": "1v2"}"#,
         r#"{"name": "guided_tag", "variant": "2v1"}"#,
+        r#"{"name": "simple_spread", "n": 4, "num_agent_neighbors": 2, "num_landmark_neighbors": 5}"#,
+        r#"{"name": "simple_tag", "num_agent_neighbors": 2, "num_landmark_neighbors": 1, "curriculum": true}"#,
+        r#"{"name": "simple_adversary", "num_agent_neighbors": 1}"#,
     ];
     names.iter().map(|n| serde_json::from_str(n).unwrap()).collect()
 }
@@ -58,6 +63,7 @@ fn continues_identically(config: EnvConfig, label: &str) {
             env.reset(Some(8));
         }
     }
+    env.set_curriculum_stage(1);
     let json = serde_json::to_string(&env.save_state()).unwrap();
     let mut copy = Env::from_state(serde_json::from_str::<EnvState>(&json).unwrap()).unwrap();
     assert_eq!(snapshot(&copy), snapshot(&env), "{label}: restored state");
@@ -191,4 +197,64 @@ fn states_that_do_not_fit_their_scenario_are_refused_by_field() {
     value["rng"]["Legacy"]["mt"].as_array_mut().unwrap().truncate(100);
     let err = serde_json::from_value::<EnvState>(value).unwrap_err().to_string();
     assert!(err.contains("624"), "{err}");
+}
+
+/// A batch restored from its JSON state, on another number of threads, continues
+/// bit-identically (observations, final observations, rewards, flags, auto-resets); a state
+/// whose sub-environments disagree is refused.
+#[test]
+fn a_restored_vec_env_continues_bit_identically() {
+    let scenario: Scenario = serde_json::from_str(r#"{"name": "simple_tag", "curriculum": true}"#).unwrap();
+    let mut config = EnvConfig::mpe2(scenario);
+    config.max_cycles = Some(9);
+    let mut vec = VecEnv::with_threads(config, 37, 2).unwrap();
+    vec.reset(Some(3));
+    let n = vec.num_agents();
+    let mut x = 5u64;
+    let mut draw = |vec: &VecEnv| -> Vec<Vec<u32>> {
+        (0..n)
+            .map(|a| {
+                (0..vec.num_envs())
+                    .map(|_| {
+                        x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                        ((x >> 33) % vec.action_spaces()[a].discrete() as u64) as u32
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    for _ in 0..13 {
+        let a = draw(&vec);
+        let refs: Vec<&[u32]> = a.iter().map(Vec::as_slice).collect();
+        vec.step(VecActions::Discrete(&refs)).unwrap();
+    }
+    vec.set_curriculum_stage(2);
+    let json = serde_json::to_string(&vec.save_state()).unwrap();
+    let mut copy = VecEnv::from_state(serde_json::from_str::<VecEnvState>(&json).unwrap(), Some(1)).unwrap();
+    assert_eq!(copy.threads(), 1);
+    assert_eq!(copy.curriculum_stage(), 2);
+    let bits32 = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let bits64 = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for step in 0..20 {
+        let a = draw(&vec);
+        let refs: Vec<&[u32]> = a.iter().map(Vec::as_slice).collect();
+        vec.step(VecActions::Discrete(&refs)).unwrap();
+        copy.step(VecActions::Discrete(&refs)).unwrap();
+        assert_eq!(vec.ended(), copy.ended(), "ended at step {step}");
+        for ag in 0..n {
+            assert_eq!(bits32(vec.observations(ag)), bits32(copy.observations(ag)), "obs at step {step}");
+            assert_eq!(bits32(vec.final_observations(ag)), bits32(copy.final_observations(ag)));
+            assert_eq!(bits64(vec.rewards(ag)), bits64(copy.rewards(ag)), "rewards at step {step}");
+            assert_eq!(vec.terminations(ag), copy.terminations(ag));
+            assert_eq!(vec.truncations(ag), copy.truncations(ag));
+        }
+    }
+    // a sub-environment of another scenario (its JSON put in place of envs[3]'s)
+    let other = Env::new(EnvConfig::mpe2(serde_json::from_str(r#"{"name": "simple"}"#).unwrap())).unwrap();
+    let third = serde_json::to_string(&vec.save_state()).unwrap();
+    let env3 = serde_json::to_string(&vec.env(3).save_state()).unwrap();
+    assert!(third.contains(&env3));
+    let mixed = third.replacen(&env3, &serde_json::to_string(&other.save_state()).unwrap(), 1);
+    let err = VecEnv::from_state(serde_json::from_str(&mixed).unwrap(), None).unwrap_err();
+    assert!(matches!(&err, VecEnvError::InvalidState(m) if m.contains("envs[3]")), "{err}");
 }

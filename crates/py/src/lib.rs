@@ -72,6 +72,8 @@ struct PyEnv {
 
 /// The snapshot kind of a pickled environment, and its layout version.
 const ENV_KIND: &str = "makrl-mpe/env";
+/// The snapshot kind of a pickled batch of environments (same layout version).
+const VEC_ENV_KIND: &str = "makrl-mpe/vec-env";
 const ENV_SCHEMA: u32 = 1;
 
 /// A pickled environment's header metadata.
@@ -188,6 +190,44 @@ impl PyEnv {
     /// Observation length of every agent.
     fn obs_dims(&self) -> Vec<usize> {
         self.env.obs_dims()
+    }
+
+    /// The curriculum stage (`Env::curriculum_stage`).
+    fn curriculum_stage(&self) -> usize {
+        self.env.curriculum_stage()
+    }
+
+    /// Go to curriculum stage `stage`, clamped to the scenario's stages (a negative stage is 0).
+    fn set_curriculum_stage(&mut self, stage: i64) {
+        self.env.set_curriculum_stage(usize::try_from(stage.max(0)).unwrap_or(usize::MAX));
+    }
+
+    /// Go to the next curriculum stage (stay at the last).
+    fn advance_curriculum(&mut self) {
+        self.env.advance_curriculum();
+    }
+
+    /// Agent `i`'s benchmark data for the current state (`Env::benchmark_data`) in plain
+    /// Python values: `None` for a scenario without any, numbers, tuples of them, and lists
+    /// for simple_crypto's arrays (the Python side gives them mpe2's numpy types).
+    fn benchmark_data<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyAny>> {
+        use makrl_mpe::BenchmarkData as B;
+        use pyo3::IntoPyObjectExt;
+        if i >= self.env.num_agents() {
+            return Err(PyValueError::new_err(format!("agent {i} is not below {}", self.env.num_agents())));
+        }
+        match self.env.benchmark_data(i) {
+            B::Spread { reward, collisions, min_dists, occupied_landmarks } => {
+                (reward, collisions, min_dists, occupied_landmarks).into_bound_py_any(py)
+            }
+            B::Collisions(c) => c.into_bound_py_any(py),
+            B::SquaredDistance(d) | B::Reward(d) => d.into_bound_py_any(py),
+            B::SquaredDistances(ds) => pyo3::types::PyTuple::new(py, ds)?.into_bound_py_any(py),
+            B::Crypto { comm, goal } => (comm, goal).into_bound_py_any(py),
+            B::TreasureCollector { holding, alive } => (holding, alive).into_bound_py_any(py),
+            B::TreasureDeposit { carrying, alive } => (carrying, alive).into_bound_py_any(py),
+            _ => py.None().into_bound_py_any(py),
+        }
     }
 
     /// `(discrete size, continuous length)` of every agent's action space.
@@ -371,6 +411,52 @@ impl PyVecEnv {
         Ok(Self { vec, discrete: vec![Vec::new(); n], continuous: vec![Vec::new(); n] })
     }
 
+    /// The batch's whole state as a makrl snapshot (kind `makrl-mpe/vec-env`): every
+    /// sub-environment's state, the last step's outputs and the thread settings
+    /// (`makrl_mpe::VecEnvState`).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let meta = EnvMeta { makrl_version: env!("CARGO_PKG_VERSION").to_string() };
+        let state = self.vec.save_state();
+        let bytes =
+            py.detach(|| makrl_snapshot::write(VEC_ENV_KIND, ENV_SCHEMA, &meta, &state)).map_err(value_error)?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// A batch from the bytes of `to_bytes`, continuing exactly where that one was, on
+    /// `threads` threads (default: the saved batch's); a damaged or mismatched snapshot raises
+    /// `ValueError`.
+    #[staticmethod]
+    #[pyo3(signature = (data, threads=None))]
+    fn from_bytes(py: Python<'_>, data: &[u8], threads: Option<usize>) -> PyResult<Self> {
+        let vec = py
+            .detach(|| {
+                let (_, state): (EnvMeta, makrl_mpe::VecEnvState) =
+                    makrl_snapshot::read(data, VEC_ENV_KIND, ENV_SCHEMA).map_err(|e| e.to_string())?;
+                VecEnv::from_state(state, threads).map_err(|e| e.to_string())
+            })
+            .map_err(PyValueError::new_err)?;
+        let n = vec.num_agents();
+        Ok(Self { vec, discrete: vec![Vec::new(); n], continuous: vec![Vec::new(); n] })
+    }
+
+    /// `copy.copy` and `copy.deepcopy`: an independent batch in the same state, with its own
+    /// worker threads.
+    fn __copy__(&self, py: Python<'_>) -> PyResult<Self> {
+        let bytes = self.to_bytes(py)?;
+        Self::from_bytes(py, bytes.as_bytes(), None)
+    }
+
+    /// As `copy.copy`.
+    fn __deepcopy__(&self, py: Python<'_>, _memo: &Bound<'_, PyAny>) -> PyResult<Self> {
+        self.__copy__(py)
+    }
+
+    /// Pickling: `VecEnv.from_bytes(vec.to_bytes())`.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let from_bytes = slf.get_type().getattr("from_bytes")?;
+        Ok((from_bytes, (slf.borrow().to_bytes(slf.py())?,)))
+    }
+
     /// Agent names in world order.
     fn agent_names(&self) -> Vec<String> {
         self.vec.agent_names().map(str::to_string).collect()
@@ -384,6 +470,16 @@ impl PyVecEnv {
     /// `(discrete size, continuous length)` of every agent's action space.
     fn action_sizes(&self) -> Vec<(usize, usize)> {
         self.vec.action_spaces().iter().map(|s| (s.discrete(), s.continuous())).collect()
+    }
+
+    /// The environments' curriculum stage.
+    fn curriculum_stage(&self) -> usize {
+        self.vec.curriculum_stage()
+    }
+
+    /// Put every environment in curriculum stage `stage` (clamped; a negative stage is 0).
+    fn set_curriculum_stage(&mut self, stage: i64) {
+        self.vec.set_curriculum_stage(usize::try_from(stage.max(0)).unwrap_or(usize::MAX));
     }
 
     /// Reset every environment (`k` from `seed + k`).

@@ -43,6 +43,7 @@ class MpeParallelEnv(ParallelEnv):
         render_mode: str | None = None,
         dynamic_rescaling: bool = True,
         config: dict[str, Any] | None = None,
+        benchmark_data: bool = False,
     ) -> None:
         super().__init__()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -52,6 +53,9 @@ class MpeParallelEnv(ParallelEnv):
         self.max_cycles = max_cycles
         self.continuous_actions = continuous_actions
         self.dynamic_rescaling = dynamic_rescaling
+        self.benchmark_data = benchmark_data
+        # simple_crypto's utterances are float32 under continuous actions, as in mpe2
+        self._comm_dtype = np.float32 if continuous_actions else np.float64
         if config is None:
             self._native = _native.Env(json.dumps(scenario), max_cycles)
         else:
@@ -164,7 +168,10 @@ class MpeParallelEnv(ParallelEnv):
         rewards = dict(zip(agents, rew))
         terminations = dict(zip(agents, term))
         truncations = dict(zip(agents, trunc))
-        infos = {a: {} for a in agents}
+        if self.benchmark_data:
+            infos = {a: {"benchmark_data": self._benchmark(i)} for i, a in enumerate(agents)}
+        else:
+            infos = {a: {} for a in agents}
         if over:
             # the episode ends for everyone (guided tag ends it when one agent leaves the
             # arena): the agents that did not end it themselves are truncated
@@ -175,6 +182,21 @@ class MpeParallelEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
+
+    def _benchmark(self, i: int) -> Any:
+        """Agent ``i``'s ``benchmark_data`` in mpe2's types: numpy floats, Python ints, tuples,
+        numpy arrays for simple_crypto, ``{}`` for a scenario without any."""
+        value = self._native.benchmark_data(i)
+        if value is None:
+            return {}
+        if isinstance(value, float):
+            return np.float64(value)
+        if isinstance(value, tuple) and value and isinstance(value[0], list):
+            comm, goal = value
+            return np.array(comm, dtype=self._comm_dtype), np.array(goal, dtype=np.float64)
+        if isinstance(value, tuple):
+            return tuple(np.float64(v) if isinstance(v, float) else v for v in value)
+        return value
 
     def state(self) -> np.ndarray:
         return np.concatenate([self._observe(i) for i in range(len(self.possible_agents))])
@@ -206,6 +228,33 @@ class MpeParallelEnv(ParallelEnv):
 
             pygame.display.quit()
             self._screen = None
+
+
+class CurriculumParallelEnv(MpeParallelEnv):
+    """An mpe2 scenario with a curriculum (simple_spread, simple_tag): mpe2's stage API.
+
+    With ``curriculum=True``, simple_spread's stage 0 has no collision penalty and stage 1
+    restores it (from the next step); simple_tag's stages 0, 1, 2 give the prey 50 %, 75 % and
+    100 % of their speed and acceleration (from the next reset). mpe2 1.1.1 documents these
+    stages but never leaves stage 0 (its scenarios' stage property stores nothing), so
+    ``set_curriculum_stage`` and ``advance_curriculum`` do nothing there; here they do what
+    mpe2 documents (docs/ambiguities.md). Without calls, both stay in stage 0 and agree.
+    """
+
+    @property
+    def curriculum_stage(self) -> int:
+        """Current curriculum stage (0-indexed). Only meaningful when curriculum=True."""
+        return self._native.curriculum_stage()
+
+    def advance_curriculum(self) -> None:
+        """Advance to the next curriculum stage. No-op if already at the final stage."""
+        self._native.advance_curriculum()
+
+    def set_curriculum_stage(self, stage: int) -> None:
+        """Jump to a specific curriculum stage (0-indexed, clamped to valid range)."""
+        if not isinstance(stage, (int, np.integer)) or isinstance(stage, bool):
+            raise TypeError(f"stage must be an integer, got {stage!r}")
+        self._native.set_curriculum_stage(min(max(int(stage), 0), 1 << 30))
 
 
 def aec_functions(parallel_env):
@@ -242,15 +291,15 @@ def make_functions(name: str, scenario_of):
         benchmark_data: bool = False,
         **kwargs: Any,
     ) -> MpeParallelEnv:
-        if benchmark_data:
-            raise NotImplementedError("benchmark_data is not supported by makrl.mpe")
-        return MpeParallelEnv(
+        cls = CurriculumParallelEnv if name in ("simple_spread_v3", "simple_tag_v3") else MpeParallelEnv
+        return cls(
             name,
             scenario_of(**kwargs),
             max_cycles=max_cycles,
             continuous_actions=continuous_actions,
             render_mode=render_mode,
             dynamic_rescaling=dynamic_rescaling,
+            benchmark_data=bool(benchmark_data),
         )
 
     env, raw_env = aec_functions(parallel_env)

@@ -5,10 +5,20 @@ from __future__ import annotations
 from typing import Any
 
 
-def _unsupported(name: str, **options: Any) -> None:
-    for key, value in options.items():
-        if value not in (None, False):
-            raise NotImplementedError(f"{name}: `{key}` is not supported by makrl.mpe (yet)")
+def _neighbours(num_agent_neighbors: Any, num_landmark_neighbors: Any) -> dict:
+    """mpe2's partial-observability keywords (its own checks and messages)."""
+    assert num_agent_neighbors is None or (
+        isinstance(num_agent_neighbors, int) and num_agent_neighbors > 0
+    ), "num_agent_neighbors must be a positive integer or None."
+    assert num_landmark_neighbors is None or (
+        isinstance(num_landmark_neighbors, int) and num_landmark_neighbors > 0
+    ), "num_landmark_neighbors must be a positive integer or None."
+    out = {}
+    if num_agent_neighbors is not None:
+        out["num_agent_neighbors"] = int(num_agent_neighbors)
+    if num_landmark_neighbors is not None:
+        out["num_landmark_neighbors"] = int(num_landmark_neighbors)
+    return out
 
 
 def _ratio(name: str, local_ratio: float) -> float:
@@ -23,16 +33,13 @@ def simple() -> dict:
 
 def simple_spread(N=3, local_ratio=0.5, curriculum=False, terminate_on_success=False,
                   num_agent_neighbors=None, num_landmark_neighbors=None) -> dict:
-    _unsupported("simple_spread_v3", curriculum=curriculum, num_agent_neighbors=num_agent_neighbors,
-                 num_landmark_neighbors=num_landmark_neighbors)
     return {"name": "simple_spread", "n": int(N), "local_ratio": _ratio("simple_spread_v3", local_ratio),
-            "terminate_on_success": bool(terminate_on_success)}
+            "terminate_on_success": bool(terminate_on_success), "curriculum": bool(curriculum),
+            **_neighbours(num_agent_neighbors, num_landmark_neighbors)}
 
 
 def simple_adversary(N=2, num_agent_neighbors=None, num_landmark_neighbors=None) -> dict:
-    _unsupported("simple_adversary_v3", num_agent_neighbors=num_agent_neighbors,
-                 num_landmark_neighbors=num_landmark_neighbors)
-    return {"name": "simple_adversary", "n": int(N)}
+    return {"name": "simple_adversary", "n": int(N), **_neighbours(num_agent_neighbors, num_landmark_neighbors)}
 
 
 def simple_push() -> dict:
@@ -41,10 +48,9 @@ def simple_push() -> dict:
 
 def simple_tag(num_good=1, num_adversaries=3, num_obstacles=2, curriculum=False, terminate_on_success=False,
                num_agent_neighbors=None, num_landmark_neighbors=None) -> dict:
-    _unsupported("simple_tag_v3", curriculum=curriculum, num_agent_neighbors=num_agent_neighbors,
-                 num_landmark_neighbors=num_landmark_neighbors)
     return {"name": "simple_tag", "num_good": int(num_good), "num_adversaries": int(num_adversaries),
-            "num_obstacles": int(num_obstacles), "terminate_on_success": bool(terminate_on_success)}
+            "num_obstacles": int(num_obstacles), "terminate_on_success": bool(terminate_on_success),
+            "curriculum": bool(curriculum), **_neighbours(num_agent_neighbors, num_landmark_neighbors)}
 
 
 def simple_reference(local_ratio=0.5) -> dict:

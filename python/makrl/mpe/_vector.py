@@ -60,6 +60,21 @@ class VectorEnv:
         }
         self._seed = seed
 
+    @property
+    def curriculum_stage(self) -> int:
+        """The environments' curriculum stage (simple_spread and simple_tag with ``curriculum=True``)."""
+        return self._native.curriculum_stage()
+
+    def set_curriculum_stage(self, stage: int) -> None:
+        """Put every environment in curriculum stage ``stage`` (clamped to the scenario's stages)."""
+        if not isinstance(stage, (int, np.integer)) or isinstance(stage, bool):
+            raise TypeError(f"stage must be an integer, got {stage!r}")
+        self._native.set_curriculum_stage(min(max(int(stage), 0), 1 << 30))
+
+    def advance_curriculum(self) -> None:
+        """Every environment to the next curriculum stage (stay at the last)."""
+        self.set_curriculum_stage(self.curriculum_stage + 1)
+
     def _obs(self, final: bool = False) -> dict[str, np.ndarray]:
         get = self._native.final_observations if final else self._native.observations
         return {a: np.frombuffer(get(i), dtype=np.float32).reshape(self.num_envs, self._dims[a])
