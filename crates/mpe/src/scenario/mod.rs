@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World};
 
+mod argsort;
 mod assignment;
 mod collect_treasure;
 mod common;
