@@ -56,8 +56,6 @@ def test_bad_actions_and_options_are_refused():
     env.reset(seed=0)
     with pytest.raises(AssertionError):
         env.step({"speaker_0": 3, "listener_0": 0})  # the speaker has 3 words
-    with pytest.raises(NotImplementedError):
-        module("simple_spread_v3").parallel_env(num_agent_neighbors=2)
     with pytest.raises(AssertionError):
         module("simple_reference_v3").parallel_env(local_ratio=1.5)
 

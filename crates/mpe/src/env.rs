@@ -378,7 +378,7 @@ impl Env {
             forces: vec![[0.0; 2]; n],
             spaces,
             words: Vec::new(),
-            scratch: SortScratch::new(),
+            scratch: SortScratch::default(),
             original_cam_range: 1.0,
             curriculum_stage: 0,
             steps: 0,

@@ -2,7 +2,9 @@
 
 Every mpe2 module is here under its name: ``makrl.mpe.simple_spread_v3.parallel_env(N=3)``,
 ``.env()`` (AEC), ``.raw_env()``. ``vector_env(name, num_envs, seed, **kwargs)`` gives a
-batch of environments stepped together with numpy arrays in and out. ``guided_tag_v0`` is the
+batch of environments stepped together with numpy arrays in and out, and
+``agent_vector_env`` the same batch as one row per (environment, agent), the way SB3 /
+CleanRL-style trainers take a vectorised PettingZoo environment. ``guided_tag_v0`` is the
 MAK-TD / MAK-SR paper's predator-prey, on the original openai core by default.
 """
 
@@ -22,9 +24,10 @@ from makrl.mpe import (
     simple_world_comm_v3,
 )
 from makrl.mpe._env import MpeParallelEnv
-from makrl.mpe._vector import VectorEnv, vector_env
+from makrl.mpe._vector import AgentVectorEnv, VectorEnv, agent_vector_env, vector_env
 
 __all__ = [
+    "AgentVectorEnv",
     "MpeParallelEnv",
     "VectorEnv",
     "collect_treasure_v1",
@@ -40,5 +43,6 @@ __all__ = [
     "simple_tag_v3",
     "simple_v3",
     "simple_world_comm_v3",
+    "agent_vector_env",
     "vector_env",
 ]

@@ -6,6 +6,8 @@ import json
 import warnings
 from typing import Any
 
+import gymnasium
+import gymnasium.vector.utils
 import numpy as np
 from gymnasium import spaces
 
@@ -129,3 +131,104 @@ class VectorEnv:
 def vector_env(name: str, num_envs: int = 1024, seed: int | None = 0, **kwargs: Any) -> VectorEnv:
     """``num_envs`` environments of mpe2's scenario ``name`` (e.g. ``"simple_spread_v3"``)."""
     return VectorEnv(name, num_envs, seed=seed, **kwargs)
+
+
+class AgentVectorEnv(gymnasium.vector.VectorEnv):
+    """``vector_env`` as the vectorised-PettingZoo environment that SB3 / CleanRL-style
+    trainers consume: one row per (environment, agent), ``num_envs * num_agents`` rows in
+    environment-major order (row ``k * num_agents + i`` is agent ``i`` of environment ``k``),
+    the layout SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` give.
+
+    * Observations: float32 rows of the longest observation, shorter ones zero-padded at the
+      end (SuperSuit's ``pad_observations_v0``).
+    * Actions: ``Discrete(max n)`` (an index beyond an agent's own space is the no-op 0) or
+      ``Box(0, 1, (max k,))`` (an agent reads the first entries of its row), as SuperSuit's
+      ``pad_action_space_v0``.
+    * Rewards float64, terminations and truncations bool, one per row.
+    * Gymnasium's same-step autoreset (``metadata["autoreset_mode"]``): an environment whose
+      episode ends is reset at once; its rows' last observations are in ``infos["final_obs"]``
+      (an object array, ``None`` in the other rows) and ``infos["_final_obs"]`` marks them.
+      ``final_info`` is empty: the environments' infos are empty.
+
+    Environment ``k`` is seeded with ``seed + k``, as in ``vector_env``; the steps equal
+    SuperSuit's chain on mpe2 (python/tests/test_supersuit.py).
+    """
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP}
+
+    def __init__(self, name: str, num_envs: int, seed: int | None = 0, **kwargs: Any) -> None:
+        self.env = VectorEnv(name, num_envs, seed=seed, **kwargs)
+        agents = self.env.agents
+        self.agents = list(agents)
+        self.num_agents = len(agents)
+        self.num_envs = self.env.num_envs * self.num_agents
+        self._obs_dims = [self.env._dims[a] for a in agents]
+        width = max(self._obs_dims)
+        self.single_observation_space = spaces.Box(-np.float32(np.inf), np.float32(np.inf), (width,), np.float32)
+        self.continuous_actions = self.env.continuous_actions
+        own = [self.env.single_action_spaces[a] for a in agents]
+        if self.continuous_actions:
+            self._act_dims = [s.shape[0] for s in own]
+            self.single_action_space = spaces.Box(0.0, 1.0, (max(self._act_dims),), np.float32)
+        else:
+            self._act_n = np.array([s.n for s in own])
+            self.single_action_space = spaces.Discrete(int(self._act_n.max()))
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        self._rows = np.zeros((self.env.num_envs, self.num_agents, width), dtype=np.float32)
+
+    def _padded(self, per_agent: dict[str, np.ndarray]) -> np.ndarray:
+        for i, a in enumerate(self.agents):
+            self._rows[:, i, : self._obs_dims[i]] = per_agent[a]
+        return self._rows.reshape(self.num_envs, -1).copy()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Reset every environment (``k`` from ``seed + k``); returns ``(observations, {})``."""
+        obs, _ = self.env.reset(seed=seed)
+        return self._padded(obs), {}
+
+    def step(self, actions):
+        """Step with one action per row: ``(num_envs * num_agents,)`` indices or
+        ``(num_envs * num_agents, max k)`` reals."""
+        b, n = self.env.num_envs, self.num_agents
+        x = np.asarray(actions)
+        if self.continuous_actions:
+            if x.shape != (self.num_envs, self.single_action_space.shape[0]):
+                raise ValueError(f"expected actions of shape {(self.num_envs, self.single_action_space.shape[0])}, "
+                                 f"got {x.shape}")
+            x = x.reshape(b, n, -1)
+            per_agent = {a: x[:, i, : self._act_dims[i]] for i, a in enumerate(self.agents)}
+        else:
+            if x.shape != (self.num_envs,):
+                raise ValueError(f"expected actions of shape ({self.num_envs},), got {x.shape}")
+            if not np.issubdtype(x.dtype, np.integer):
+                raise ValueError(f"expected integer actions, got dtype {x.dtype}")
+            if x.min(initial=0) < 0 or x.max(initial=0) >= self.single_action_space.n:
+                raise ValueError(f"actions must be in 0..{self.single_action_space.n}")
+            x = x.reshape(b, n)
+            # an index beyond an agent's own space is the no-op, as SuperSuit pads it
+            x = np.where(x < self._act_n[None, :], x, 0)
+            per_agent = {a: x[:, i] for i, a in enumerate(self.agents)}
+        obs, rewards, terms, truncs, infos = self.env.step(per_agent)
+        stack = lambda d: np.stack([d[a] for a in self.agents], axis=1).reshape(-1)  # noqa: E731
+        out_infos: dict[str, Any] = {}
+        ended = np.repeat(infos["_final_observation"], n)
+        if ended.any():
+            final = self._padded(infos["final_observation"])
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for row in np.flatnonzero(ended):
+                final_obs[row] = final[row]
+            out_infos = {"final_obs": final_obs, "_final_obs": ended,
+                         "final_info": {}, "_final_info": ended}
+        return self._padded(obs), stack(rewards), stack(terms), stack(truncs), out_infos
+
+    def set_curriculum_stage(self, stage: int) -> None:
+        """Every environment's curriculum stage (``VectorEnv.set_curriculum_stage``)."""
+        self.env.set_curriculum_stage(stage)
+
+
+def agent_vector_env(name: str, num_envs: int = 256, seed: int | None = 0, **kwargs: Any) -> AgentVectorEnv:
+    """``num_envs`` environments of mpe2's scenario ``name`` as one batch of
+    ``num_envs * num_agents`` rows for single-agent-style trainers ([`AgentVectorEnv`])."""
+    return AgentVectorEnv(name, num_envs, seed=seed, **kwargs)

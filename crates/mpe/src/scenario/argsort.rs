@@ -72,7 +72,6 @@
 //!
 // Nothing outside the tests calls it yet: the scenarios' partial observability
 // is to use it for mpe2's `np.argsort(dists)[:n]`.
-#![cfg_attr(not(test), allow(dead_code))]
 
 /// Lanes of `f64` per simulated AVX-512 register.
 const LANES: usize = 8;

@@ -175,10 +175,12 @@ pub(super) fn observation(
     if i < collectors {
         put_one_hot(w, ts.holding[i], n_types);
     }
-    scratch.clear();
-    scratch.extend(st.agents.iter().enumerate().filter(|(k, _)| *k != i).map(|(k, a)| (dist(a.p_pos, me.p_pos), k)));
-    scratch.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    for &(_, k) in scratch.iter() {
+    scratch.pairs.clear();
+    scratch
+        .pairs
+        .extend(st.agents.iter().enumerate().filter(|(k, _)| *k != i).map(|(k, a)| (dist(a.p_pos, me.p_pos), k)));
+    scratch.pairs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    for &(_, k) in scratch.pairs.iter() {
         let a = st.agents[k];
         w.put2_as(ObsPart::RelativePosition, rel(a.p_pos, me.p_pos));
         w.put2_as(ObsPart::OtherVelocity, a.p_vel);
@@ -186,12 +188,12 @@ pub(super) fn observation(
         put_one_hot(w, deposit, n_types);
         put_one_hot(w, holding, n_types);
     }
-    scratch.clear();
-    scratch.extend(
+    scratch.pairs.clear();
+    scratch.pairs.extend(
         st.landmarks.iter().enumerate().map(|(j, l)| (if ts.alive[j] { dist(l.p_pos, me.p_pos) } else { 1e6 }, j)),
     );
-    scratch.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    for &(_, j) in scratch.iter() {
+    scratch.pairs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    for &(_, j) in scratch.pairs.iter() {
         if ts.alive[j] {
             w.put2_as(ObsPart::RelativePosition, rel(st.landmarks[j].p_pos, me.p_pos));
             put_one_hot(w, Some(ts.kind[j]), n_types);

@@ -1,6 +1,7 @@
 //! Helpers every scenario shares: agent naming, body and landmark constructors, the palette,
 //! the observation [`Writer`], relative positions and the uniform reset of positions.
 
+use super::argsort::numpy_argsort;
 use super::{ObsPart, ObsSegment, SortScratch};
 use crate::rng::ResetRng;
 use crate::world::{AgentBody, LandmarkBody, World};
@@ -151,25 +152,25 @@ pub(super) fn put_self(world: &World, i: usize, w: &mut Writer<'_>) {
     w.put2_as(ObsPart::OwnPosition, me.p_pos);
 }
 
-/// Leave in `scratch` the `limit` entities of `positions` (index, position) nearest to `me`,
-/// nearest first: mpe2's `nearest_entities`, which takes numpy's `argsort` of the distances
-/// `np.linalg.norm(e − me)` ([`blas_norm`]) and keeps its first `limit`. `positions` comes in
-/// the order of mpe2's list (world order, the agent itself left out), which decides ties.
+/// Leave in `scratch` ([`SortScratch::seen`]) the `limit` entities of `positions` (index,
+/// position) nearest to `me`, nearest first: mpe2's `nearest_entities`, which takes numpy's
+/// `argsort` of the distances `np.linalg.norm(e − me)` ([`blas_norm`]) and keeps its first
+/// `limit`. `positions` comes in the order of mpe2's list (world order, the agent itself left
+/// out): numpy's sort is not stable, and [`numpy_argsort`] breaks ties as it does.
 pub(super) fn nearest(
     me: [f64; 2],
     positions: impl Iterator<Item = (usize, [f64; 2])>,
     limit: usize,
     scratch: &mut SortScratch,
 ) {
-    scratch.clear();
-    scratch.extend(positions.map(|(k, p)| (blas_norm(rel(p, me)), k)));
-    argsort_like_numpy(scratch);
-    scratch.truncate(limit);
-}
-
-/// Sort `(key, index)` pairs into numpy's `argsort` order of the keys.
-fn argsort_like_numpy(pairs: &mut SortScratch) {
-    pairs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    scratch.keys.clear();
+    scratch.ids.clear();
+    for (k, p) in positions {
+        scratch.keys.push(blas_norm(rel(p, me)));
+        scratch.ids.push(k);
+    }
+    numpy_argsort(&scratch.keys, &mut scratch.order);
+    scratch.order.truncate(limit);
 }
 
 /// The landmarks relative to agent `i`: all of them in world order, or with `limit` the
@@ -190,10 +191,10 @@ pub(super) fn put_landmarks_seen(
         return;
     };
     nearest(me, world.state.landmarks.iter().map(|l| l.p_pos).enumerate(), limit, scratch);
-    for &(_, j) in scratch.iter() {
+    for j in scratch.seen() {
         w.put2_as(ObsPart::RelativePosition, rel(world.state.landmarks[j].p_pos, me));
     }
-    w.put_zeros(2 * (limit - scratch.len()));
+    w.put_zeros(2 * (limit - scratch.order.len()));
 }
 
 /// The other agents relative to agent `i`: all of them in world order, or with `limit` the
@@ -213,10 +214,10 @@ pub(super) fn put_others_seen(
     let me = world.state.agents[i].p_pos;
     let others = world.state.agents.iter().enumerate().filter(|(k, _)| *k != i).map(|(k, a)| (k, a.p_pos));
     nearest(me, others, limit, scratch);
-    for &(_, k) in scratch.iter() {
+    for k in scratch.seen() {
         w.put2_as(ObsPart::RelativePosition, rel(world.state.agents[k].p_pos, me));
     }
-    w.put_zeros(2 * (limit - scratch.len()));
+    w.put_zeros(2 * (limit - scratch.order.len()));
 }
 
 /// Every other agent's position relative to agent `i`, in world order.

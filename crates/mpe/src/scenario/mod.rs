@@ -328,7 +328,24 @@ pub enum BenchmarkData {
 
 /// Scratch space of the observations that sort entities by distance (collect_treasure, the
 /// partial observability of simple_spread, simple_tag and simple_adversary).
-pub(crate) type SortScratch = Vec<(f64, usize)>;
+#[derive(Clone, Debug, Default)]
+pub(crate) struct SortScratch {
+    /// `(distance, index)` pairs sorted in Python's stable order (collect_treasure).
+    pub pairs: Vec<(f64, usize)>,
+    /// The distances numpy's `argsort` orders (partial observability).
+    pub keys: Vec<f64>,
+    /// The entity index of each key.
+    pub ids: Vec<usize>,
+    /// numpy's `argsort` of `keys`, cut to the entities seen.
+    pub order: Vec<usize>,
+}
+
+impl SortScratch {
+    /// The entities [`common::nearest`] selected, nearest first.
+    pub fn seen(&self) -> impl Iterator<Item = usize> + '_ {
+        self.order.iter().map(|&o| self.ids[o])
+    }
+}
 
 /// What a stretch of an agent's observation holds ([`crate::Env::observation_layout`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

@@ -112,11 +112,11 @@ pub(super) fn observation(
             }
         }
         Some(limit) => {
-            for &(_, k) in scratch.iter() {
+            for k in scratch.seen() {
                 let v = if k >= num_adv { st.agents[k].p_vel } else { [0.0, 0.0] };
                 w.put2_as(ObsPart::OtherVelocity, v);
             }
-            w.put_zeros(2 * (limit - scratch.len()));
+            w.put_zeros(2 * (limit - scratch.order.len()));
         }
     }
 }
