@@ -188,18 +188,20 @@ def test_curriculum_api(name):
 def test_curriculum_stages_change_the_rules():
     """simple_spread's stage 0 drops the collision penalty; simple_tag's stage sets the prey's
     speed at the next reset (the goldens hold the exact values; here: that they differ)."""
-    spread = ours("simple_spread_v3").parallel_env(N=6, curriculum=True, local_ratio=1.0)
-    spread.reset(seed=3)
-    totals = []
-    for stage in (0, 1):
-        spread.unwrapped.set_curriculum_stage(stage)
-        spread.reset(seed=3)
+    def spread_total(seed, stage=None):
+        env = ours("simple_spread_v3").parallel_env(N=8, curriculum=stage is not None, local_ratio=1.0)
+        env.unwrapped.set_curriculum_stage(stage or 0)
+        env.reset(seed=seed)
         total = 0.0
         for _ in range(25):
-            _, rew, _, _, _ = spread.step({agent: 0 for agent in spread.agents})
+            _, rew, _, _, _ = env.step({agent: 2 for agent in env.agents})
             total += sum(rew.values())
-        totals.append(total)
-    assert totals[0] == 0.0 and totals[1] < 0.0  # six agents of radius 0.15 in [-1, 1]² touch
+        return total
+
+    # a seed whose agents touch (with local_ratio = 1 the reward is the collision penalty only)
+    seed = next(s for s in range(50) if spread_total(s) < 0.0)
+    assert spread_total(seed, stage=0) == 0.0
+    assert spread_total(seed, stage=1) == spread_total(seed)
     tag = ours("simple_tag_v3").parallel_env(curriculum=True, num_good=1, num_adversaries=1, num_obstacles=0)
     speeds = []
     for stage in (0, 2):
