@@ -122,7 +122,7 @@ impl ScenarioFile {
             {
                 return Err((
                     format!("algorithms.{name}.preset"),
-                    "greedy has scripts for simple, simple_tag, simple_push and simple_adversary only".into(),
+                    "greedy has scripts for simple, simple_tag, simple_push and simple_adversary only, fully observed (no num_agent_neighbors or num_landmark_neighbors)".into(),
                 ));
             }
             a.resolve().map_err(|(key, message)| (format!("algorithms.{name}.{key}"), message))?;

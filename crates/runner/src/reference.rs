@@ -28,15 +28,19 @@ pub enum ReferencePolicy {
     Greedy,
 }
 
-/// Whether [`ReferencePolicy::Greedy`] has a script for this scenario.
+/// Whether [`ReferencePolicy::Greedy`] has a script for this scenario. The scripts find the
+/// bodies they steer by in a fully observed layout (every other agent in world order), so a
+/// scenario under partial observability has none.
 pub(crate) fn has_script(scenario: &makrl_mpe::Scenario) -> bool {
-    matches!(
-        scenario,
-        makrl_mpe::Scenario::Simple {}
-            | makrl_mpe::Scenario::SimpleTag { .. }
-            | makrl_mpe::Scenario::SimplePush {}
-            | makrl_mpe::Scenario::SimpleAdversary { .. }
-    )
+    use makrl_mpe::Scenario as S;
+    match scenario {
+        S::Simple {} | S::SimplePush {} => true,
+        S::SimpleTag { num_agent_neighbors, num_landmark_neighbors, .. }
+        | S::SimpleAdversary { num_agent_neighbors, num_landmark_neighbors, .. } => {
+            num_agent_neighbors.is_none() && num_landmark_neighbors.is_none()
+        }
+        _ => false,
+    }
 }
 
 /// Coasting distance per unit of velocity in MPE's damped physics (docs/algorithms.md's

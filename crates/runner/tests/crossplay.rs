@@ -323,3 +323,33 @@ fn the_suite_page_gives_the_tuned_rows_verdict() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// mpe2's newer keywords in a scenario file: a partially observed simple_tag with a curriculum
+/// trains and tests MAK-TD and DQN (their inputs sized by the shorter observations), and the
+/// greedy scripts, which find bodies in the fully observed layout, are refused there, naming
+/// the key.
+#[test]
+fn a_partially_observed_scenario_file_runs_and_refuses_greedy() {
+    let dir = scratch("po-file");
+    std::fs::create_dir_all(&dir).unwrap();
+    let environment = "[environment]\nscenario = { name = \"simple_tag\", num_good = 1, num_adversaries = 2, \
+                       num_obstacles = 2, num_agent_neighbors = 1, num_landmark_neighbors = 1, curriculum = true }\n\
+                       core = \"modern\"\nmax_cycles = 10\n\n[protocol]\ntrain_episodes = 2\ntest_episodes = 1\nrepeats = 1\n\n";
+    let path = dir.join("po.toml");
+    std::fs::write(
+        &path,
+        format!("{environment}[algorithms.mak-td]\nlearner = \"mak-td\"\npreset = \"principled\"\n\n[algorithms.dqn]\nlearner = \"dqn\"\npreset = \"paper-lineage\"\n"),
+    )
+    .unwrap();
+    let s = Scenario::load(&path).unwrap();
+    for algorithm in ["mak-td", "dqn"] {
+        let result = makrl_runner::run_repeat(&s, algorithm, 0).unwrap();
+        assert_eq!(result.train.len(), 2, "{algorithm}");
+        assert!(result.test.iter().all(|e| e.steps == 10), "{algorithm}");
+    }
+    std::fs::write(&path, format!("{environment}[algorithms.greedy]\nlearner = \"reference\"\npreset = \"greedy\"\n"))
+        .unwrap();
+    let err = Scenario::load(&path).unwrap_err().to_string();
+    assert!(err.contains("algorithms.greedy.preset") && err.contains("num_agent_neighbors"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
