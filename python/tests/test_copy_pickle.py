@@ -118,3 +118,69 @@ def test_a_copy_is_independent_and_a_damaged_state_is_refused():
         type(env._native).from_bytes(data[:-3])
     with pytest.raises(ValueError):
         type(env._native).from_bytes(data.replace(b"makrl-mpe/env", b"makrl-mpe/xyz"))
+
+
+# mpe2 1.1.1's newer keywords travel with the copy: the partial observability, the curriculum
+# and its stage, benchmark data in the infos, render settings
+KEYWORDS = [
+    ("simple_spread_v3", {"N": 4, "num_agent_neighbors": 2, "curriculum": True, "benchmark_data": True}),
+    ("simple_tag_v3", {"num_landmark_neighbors": 1, "curriculum": True, "benchmark_data": True,
+                       "render_mode": "rgb_array", "dynamic_rescaling": False}),
+    ("simple_adversary_v3", {"num_agent_neighbors": 1, "benchmark_data": True}),
+]
+
+
+@pytest.mark.parametrize("how", list(COPIES))
+@pytest.mark.parametrize(("module", "kwargs"), KEYWORDS)
+def test_a_copy_keeps_the_keywords_and_the_curriculum_stage(module, kwargs, how):
+    env = make(module, **kwargs)
+    env.reset(seed=2)
+    rng = np.random.default_rng(4)
+    for _ in range(7):
+        env.step(joint_action(env, rng))
+    if kwargs.get("curriculum"):
+        env.unwrapped.set_curriculum_stage(1)
+    other = COPIES[how](env)
+    if kwargs.get("curriculum"):
+        assert other.curriculum_stage == 1
+    assert other.benchmark_data and other.render_mode == env.render_mode
+    for step in range(40):
+        if not env.agents:
+            same(env.reset()[0], other.reset()[0])
+            continue
+        actions = joint_action(env, rng)
+        out_a, out_b = env.step(actions), other.step(actions)
+        for x, y in zip(out_a[:4], out_b[:4]):
+            same(x, y)
+        assert repr(out_a[4]) == repr(out_b[4])
+    if env.render_mode == "rgb_array":
+        assert np.array_equal(env.render(), other.render())
+
+
+@pytest.mark.parametrize("how", list(COPIES))
+def test_a_vector_env_copy_continues_bit_identically(how):
+    vec = mpe.vector_env("simple_tag_v3", num_envs=9, seed=3, num_agent_neighbors=2, curriculum=True, threads=2)
+    vec.reset()
+    rng = np.random.default_rng(5)
+
+    def actions():
+        return {a: rng.integers(0, vec.single_action_spaces[a].n, vec.num_envs) for a in vec.agents}
+
+    for _ in range(30):  # past the end of the first episodes: auto-resets happened
+        vec.step(actions())
+    vec.set_curriculum_stage(2)
+    other = COPIES[how](vec)
+    assert other._native is not vec._native and other.curriculum_stage == 2
+    for _ in range(40):
+        acts = actions()
+        out_a, out_b = vec.step(acts), other.step(acts)
+        for x, y in zip(out_a[:4], out_b[:4]):
+            same(x, y)
+        assert np.array_equal(out_a[4]["_final_observation"], out_b[4]["_final_observation"])
+        if "final_observation" in out_a[4]:
+            same(out_a[4]["final_observation"], out_b[4]["final_observation"])
+    rows = mpe.agent_vector_env("simple_spread_v3", 4, seed=1)
+    rows.reset()
+    twin = COPIES[how](rows)
+    acts = np.arange(12) % 5
+    assert np.array_equal(rows.step(acts)[0], twin.step(acts)[0])

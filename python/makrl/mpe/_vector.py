@@ -62,6 +62,13 @@ class VectorEnv:
         }
         self._seed = seed
 
+    def __copy__(self) -> VectorEnv:
+        # an independent batch in the same state (a shallow copy would share the Rust batch)
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other._native = self._native.__copy__()
+        return other
+
     @property
     def curriculum_stage(self) -> int:
         """The environments' curriculum stage (simple_spread and simple_tag with ``curriculum=True``)."""
@@ -177,6 +184,14 @@ class AgentVectorEnv(gymnasium.vector.VectorEnv):
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None
         self._rows = np.zeros((self.env.num_envs, self.num_agents, width), dtype=np.float32)
+
+    def __copy__(self) -> AgentVectorEnv:
+        # an independent batch in the same state, with its own buffer
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other.env = self.env.__copy__()
+        other._rows = self._rows.copy()
+        return other
 
     def _padded(self, per_agent: dict[str, np.ndarray]) -> np.ndarray:
         for i, a in enumerate(self.agents):
