@@ -326,6 +326,32 @@ impl Explorer {
         }
     }
 
+    /// Check a decoded explorer, at `path`, for a learner of `n_actions` actions on
+    /// `obs_dim`-dimensional observations whose value model offers `model`: the rule's
+    /// parameters and needs ([`ActionRule::check`]), scratch sized for the learner and finite,
+    /// the counters in range with no more ties than decisions. The random stream is not
+    /// checked: every 128-bit PCG state and increment is a working generator.
+    pub fn validate_for(
+        &self,
+        path: &crate::FieldPath,
+        n_actions: usize,
+        obs_dim: usize,
+        model: Capabilities,
+    ) -> Result<(), crate::InvalidState> {
+        self.rule.check(model).map_err(|m| path.invalid("rule", m))?;
+        path.check_len("scores", self.scores.len(), n_actions)?;
+        path.check_len("variances", self.variances.len(), n_actions)?;
+        path.check_len("next_obs", self.next_obs.len(), obs_dim)?;
+        path.check_finite("scores", &self.scores)?;
+        path.check_finite("variances", &self.variances)?;
+        path.check_finite("next_obs", &self.next_obs)?;
+        path.check_counter("decisions", self.decisions)?;
+        if self.ties > self.decisions {
+            return Err(path.invalid("ties", format!("{} ties in {} decisions", self.ties, self.decisions)));
+        }
+        Ok(())
+    }
+
     /// Bytes of scratch held.
     pub fn memory_bytes(&self) -> usize {
         (self.scores.len() + self.variances.len() + self.next_obs.len()) * 8

@@ -17,7 +17,9 @@
 //! * [`ParamError`], [`builder_setters!`], [`Terminal`], [`Theta0`]: what learners'
 //!   hyper-parameters share;
 //! * [`SeedTree`]: independent, reproducible RNG streams derived from
-//!   (seed, repeat, agent, purpose) or any other path of labels.
+//!   (seed, repeat, agent, purpose) or any other path of labels;
+//! * [`Validate`]: the checks a loader runs on a decoded learner state, with their shared
+//!   helpers on [`FieldPath`] and the typed [`InvalidState`] naming the offending field.
 //!
 //! The crate has no numeric dependencies; it is meant to stay small.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
@@ -29,6 +31,7 @@ mod learner;
 mod seed;
 mod support;
 mod transition;
+mod validate;
 
 pub use action::{Action, ActionSpace, AgentSpec, ContinuousAction, MAX_CONTINUOUS_DIM};
 pub use error::{LearnerError, LookaheadError};
@@ -40,3 +43,6 @@ pub use learner::{
 pub use seed::{MakrlRng, Purpose, SeedTree, standard_normal, stream_rng};
 pub use support::{ParamCheck, ParamError, Terminal, Theta0, discrete_action};
 pub use transition::{AgentTransition, JointTransition};
+pub use validate::{
+    FieldPath, InvalidState, MAX_COUNTER, PSD_TOL, SYMMETRY_TOL, Validate, WEIGHT_SUM_TOL, validate as validate_state,
+};

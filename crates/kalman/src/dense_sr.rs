@@ -73,3 +73,14 @@ impl DenseSrReference {
         &self.state
     }
 }
+
+/// A decoded dense SR filter: its Gaussian valid and of dimension L².
+impl makrl_core::Validate for DenseSrReference {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        path.child("state", &self.state)?;
+        match self.l.checked_mul(self.l) {
+            Some(l2) if l2 == self.state.dim() => Ok(()),
+            _ => Err(path.invalid("l", format!("{}² is not the state's dimension {}", self.l, self.state.dim()))),
+        }
+    }
+}

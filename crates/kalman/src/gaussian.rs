@@ -529,3 +529,24 @@ pub(crate) fn check_noise(r: f64) -> Result<(), KalmanError> {
     }
     Ok(())
 }
+
+/// A decoded Gaussian: P is square of the mean's length, finite, symmetric positive
+/// semi-definite (makrl-core's tolerances); the scratch u, k (and a dense transition's, if
+/// any) is sized for it and finite.
+impl makrl_core::Validate for Gaussian {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let n = self.mean.len();
+        path.check_finite("mean", &self.mean)?;
+        path.check_shape("cov", (self.cov.nrows(), self.cov.ncols()), n, n)?;
+        path.check_psd("cov", n, |i, j| self.cov[(i, j)])?;
+        for (field, v) in [("u", &self.u), ("k", &self.k)] {
+            path.check_len(field, v.len(), n)?;
+            path.check_finite(field, v)?;
+        }
+        if let Some(tmp) = &self.tmp {
+            path.check_shape("tmp", (tmp.nrows(), tmp.ncols()), n, n)?;
+            crate::validation::check_mat_finite(path, "tmp", tmp)?;
+        }
+        Ok(())
+    }
+}

@@ -389,6 +389,50 @@ impl InstrumentalSr {
     }
 }
 
+/// A decoded gain: P square of the scratch's length and finite (P is not a covariance: no
+/// symmetry is asked), the scratch sized for it and finite, the index scratch no longer than
+/// P's side and inside it.
+impl makrl_core::Validate for IvGain {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let n = self.pz.len();
+        path.check_shape("p", (self.p.nrows(), self.p.ncols()), n, n)?;
+        crate::validation::check_mat_finite(path, "p", &self.p)?;
+        path.check_len("pth", self.pth.len(), n)?;
+        path.check_finite("pz", &self.pz)?;
+        path.check_finite("pth", &self.pth)?;
+        for (field, v) in [("nz_z", &self.nz_z), ("nz_h", &self.nz_h)] {
+            path.check_len_at_most(field, v.len(), n)?;
+            if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| **x >= n) {
+                return Err(path.invalid(&format!("{field}[{i}]"), format!("{x} is not below {n}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A decoded instrumental estimate: θ̂ finite, of the gain's dimension.
+impl makrl_core::Validate for InstrumentalRls {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        path.child("gain", &self.gain)?;
+        path.check_len("mean", self.mean.len(), self.gain.dim())?;
+        path.check_finite("mean", &self.mean)
+    }
+}
+
+/// A decoded instrumental SR estimate: M̂ L×L and finite, the gain and scratch of dimension L.
+impl makrl_core::Validate for InstrumentalSr {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let l = self.e.len();
+        path.child("gain", &self.gain)?;
+        path.check_eq("gain (dimension)", self.gain.dim(), l)?;
+        path.check_shape("m", (self.m.nrows(), self.m.ncols()), l, l)?;
+        crate::validation::check_mat_finite(path, "m", &self.m)?;
+        path.check_len("k", self.k.len(), l)?;
+        path.check_finite("e", &self.e)?;
+        path.check_finite("k", &self.k)
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

@@ -39,6 +39,7 @@ pub mod kernels;
 mod matrix_normal;
 mod packed;
 mod posterior;
+mod validation;
 
 pub use dense_sr::{DenseSrReference, kron_gt_identity};
 pub use error::KalmanError;

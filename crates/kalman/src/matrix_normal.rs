@@ -238,3 +238,20 @@ impl MatrixNormal {
         (l * l + 3 * l) * std::mem::size_of::<f64>() + self.s.memory_bytes()
     }
 }
+
+/// A decoded matrix-normal state: M square (L×L) and finite, S valid and L×L, the scratch of
+/// length L and finite.
+impl makrl_core::Validate for MatrixNormal {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let l = self.m.nrows();
+        path.check_shape("m", (self.m.nrows(), self.m.ncols()), l, l)?;
+        crate::validation::check_mat_finite(path, "m", &self.m)?;
+        path.child("s", &self.s)?;
+        path.check_eq("s.n", self.s.dim(), l)?;
+        for (field, v) in [("u", &self.u), ("e", &self.e), ("k", &self.k)] {
+            path.check_len(field, v.len(), l)?;
+            path.check_finite(field, v)?;
+        }
+        Ok(())
+    }
+}

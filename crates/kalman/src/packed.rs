@@ -151,6 +151,20 @@ impl PackedSym {
     }
 }
 
+/// A decoded packed matrix: n(n+1)/2 entries, finite, the matrix positive semi-definite (it
+/// is symmetric by construction; makrl-core's tolerance).
+impl makrl_core::Validate for PackedSym {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let want = if self.n <= makrl_snapshot::MAX_MATRIX_SIDE { Some(tri(self.n)) } else { None };
+        match want {
+            Some(len) => path.check_len("data", self.data.len(), len)?,
+            None => return Err(path.invalid("n", format!("{} is more than {}", self.n, makrl_snapshot::MAX_MATRIX_SIDE))),
+        }
+        path.check_finite("data", &self.data)?;
+        path.check_psd("data", self.n, |i, j| self.get(i, j))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -363,6 +363,40 @@ pub(crate) fn check_forgetting(beta: f64) -> Result<(), KalmanError> {
     }
 }
 
+/// A decoded meat: R square, a lower Cholesky factor (zero above the diagonal, a positive
+/// diagonal), the scale s in (0, 1] (it starts at 1 and forgetting only shrinks it until it is
+/// folded into R), the scratch sized for R and finite.
+impl makrl_core::Validate for SandwichMeat {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let n = self.work.len();
+        path.check_shape("factor", (self.factor.nrows(), self.factor.ncols()), n, n)?;
+        path.check_lower_cholesky("factor", n, |i, j| self.factor[(i, j)])?;
+        if !(self.scale > 0.0 && self.scale <= 1.0) {
+            return Err(path.invalid("scale", format!("{} is outside (0, 1]", self.scale)));
+        }
+        for (field, v) in [("work", &self.work), ("pt_x", &self.pt_x), ("r_xi", &self.r_xi)] {
+            path.check_len(field, v.len(), n)?;
+            path.check_finite(field, v)?;
+        }
+        Ok(())
+    }
+}
+
+/// A decoded LSTD posterior: the estimate and the meat valid and of one dimension, r > 0,
+/// 0 < β ≤ 1, the skip counter in range.
+impl makrl_core::Validate for LstdPosterior {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        path.child("estimate", &self.estimate)?;
+        path.child("meat", &self.meat)?;
+        path.check_eq("meat.factor (dimension)", self.meat.dim(), self.estimate.dim())?;
+        path.check_positive("r", self.r)?;
+        if !(self.forgetting > 0.0 && self.forgetting <= 1.0) {
+            return Err(path.invalid("forgetting", format!("{} is outside (0, 1]", self.forgetting)));
+        }
+        path.check_counter("skipped", self.skipped)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -37,6 +37,11 @@ impl NoiseBank {
         &self.candidates
     }
 
+    /// The weight rule.
+    pub fn rule(&self) -> WeightRule {
+        self.rule
+    }
+
     /// The current weights.
     pub fn weights(&self) -> &[f64] {
         self.weights.values()
@@ -115,6 +120,32 @@ impl NoiseEstimate {
         match self {
             NoiseEstimate::Robust => None,
             NoiseEstimate::Bank(bank) => Some(bank.weights()),
+        }
+    }
+}
+
+/// A decoded noise bank: candidates positive, the rule valid, one weight and one
+/// log-likelihood term per candidate (see [`Weights`]' validation for the non-finite values
+/// allowed).
+impl makrl_core::Validate for NoiseBank {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        use crate::weights::{check_candidates_state, check_log_likelihoods};
+        check_candidates_state(path, "candidates", &self.candidates)?;
+        path.child("rule", &self.rule)?;
+        path.child("weights", &self.weights)?;
+        let m = self.candidates.len();
+        path.check_len("weights.w", self.weights.values().len(), m)?;
+        check_log_likelihoods(path, "log_l", &self.log_l, m)?;
+        check_log_likelihoods(path, "paper_log_l", &self.paper_log_l, m)
+    }
+}
+
+/// A decoded noise estimate: its bank valid, if it has one.
+impl makrl_core::Validate for NoiseEstimate {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        match self {
+            NoiseEstimate::Robust => Ok(()),
+            NoiseEstimate::Bank(bank) => path.child("bank", bank),
         }
     }
 }

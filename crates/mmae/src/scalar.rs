@@ -62,6 +62,11 @@ impl ScalarBank {
         self.noise.candidates()
     }
 
+    /// The weight rule.
+    pub fn rule(&self) -> WeightRule {
+        self.noise.rule()
+    }
+
     /// The current weights.
     pub fn weights(&self) -> &[f64] {
         self.noise.weights()
@@ -127,5 +132,12 @@ impl ScalarBank {
                 Ok(MmaeUpdate { innovation: e, h_p_h: c, mean_inv_s, var_inv_s, log_likelihood })
             }
         }
+    }
+}
+
+/// A decoded bank: its noise bank valid (either implementation reads it the same way).
+impl makrl_core::Validate for ScalarBank {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        path.child("noise", &self.noise)
     }
 }

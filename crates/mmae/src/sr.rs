@@ -57,6 +57,16 @@ impl SrMergedBank {
         Ok(Self { candidates, rule, weights: Weights::uniform(m), log_l: vec![0.0; m], paper_log_l: vec![0.0; m] })
     }
 
+    /// The candidate variances r_M,j.
+    pub fn candidates(&self) -> &[f64] {
+        &self.candidates
+    }
+
+    /// The weight rule.
+    pub fn rule(&self) -> WeightRule {
+        self.rule
+    }
+
     /// The current weights.
     pub fn weights(&self) -> &[f64] {
         self.weights.values()
@@ -143,5 +153,39 @@ impl SrStaticBank {
             }
         }
         m
+    }
+}
+
+/// A decoded merged SR bank: candidates positive, the rule valid, one weight and one
+/// log-likelihood term per candidate (−∞ allowed in both logs, see [`Weights`]).
+impl makrl_core::Validate for SrMergedBank {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        use crate::weights::{check_candidates_state, check_log_likelihoods};
+        check_candidates_state(path, "candidates", &self.candidates)?;
+        path.child("rule", &self.rule)?;
+        path.child("weights", &self.weights)?;
+        let m = self.candidates.len();
+        path.check_len("weights.w", self.weights.values().len(), m)?;
+        check_log_likelihoods(path, "log_l", &self.log_l, m)?;
+        check_log_likelihoods(path, "paper_log_l", &self.paper_log_l, m)
+    }
+}
+
+/// A decoded static SR bank: one valid filter per candidate, all of one dimension, and one
+/// weight and log-likelihood term per candidate.
+impl makrl_core::Validate for SrStaticBank {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        use crate::weights::{check_candidates_state, check_log_likelihoods};
+        check_candidates_state(path, "candidates", &self.candidates)?;
+        let m = self.candidates.len();
+        path.check_len("filters", self.filters.len(), m)?;
+        path.children("filters", &self.filters)?;
+        if let Some(i) = self.filters.iter().position(|f| f.dim() != self.filters[0].dim()) {
+            return Err(path.invalid(&format!("filters[{i}]"), "a filter of another dimension than the first"));
+        }
+        path.child("weights", &self.weights)?;
+        path.check_len("weights.w", self.weights.values().len(), m)?;
+        check_log_likelihoods(path, "log_l", &self.log_l, m)?;
+        check_log_likelihoods(path, "paper_log_l", &self.paper_log_l, m)
     }
 }

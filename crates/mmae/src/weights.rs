@@ -117,3 +117,53 @@ impl Weights {
         }
     }
 }
+
+/// Validation of a decoded weight rule: [`WeightRule::Recursive`]'s stickiness in [0, 1] and
+/// floor in [0, 1).
+impl makrl_core::Validate for WeightRule {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        self.validate().map_err(|m| path.invalid("", m))
+    }
+}
+
+/// A decoded set of weights: at least one, a probability vector, and each log-weight the log
+/// of its weight (within 1e-9). A log-weight may be −∞: the weight of a model whose
+/// likelihood underflowed is exactly 0. It may not be NaN or positive.
+impl makrl_core::Validate for Weights {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        path.check_weights("w", &self.w)?;
+        path.check_len("log_w", self.log_w.len(), self.w.len())?;
+        path.check_all("log_w", self.log_w.iter().copied(), |v| v <= 1e-12, "not a log-probability (NaN or > 0)")?;
+        match self.log_w.iter().zip(&self.w).position(|(lw, w)| (lw.exp() - w).abs() > 1e-9) {
+            None => Ok(()),
+            Some(i) => Err(path.invalid(
+                &format!("log_w[{i}]"),
+                format!("{} is not the log of its weight {}", self.log_w[i], self.w[i]),
+            )),
+        }
+    }
+}
+
+/// Candidate noise variances: at least one, each finite and positive.
+pub(crate) fn check_candidates_state(
+    path: &makrl_core::FieldPath,
+    field: &str,
+    candidates: &[f64],
+) -> Result<(), makrl_core::InvalidState> {
+    if candidates.is_empty() {
+        return Err(path.invalid(field, "no candidate noise variances"));
+    }
+    path.check_all(field, candidates.iter().copied(), |r| r.is_finite() && r > 0.0, "not a positive number")
+}
+
+/// A bank's last log-likelihood terms (scratch): one per candidate, −∞ allowed (the
+/// likelihood of a huge innovation underflows), NaN and +∞ not.
+pub(crate) fn check_log_likelihoods(
+    path: &makrl_core::FieldPath,
+    field: &str,
+    values: &[f64],
+    m: usize,
+) -> Result<(), makrl_core::InvalidState> {
+    path.check_len(field, values.len(), m)?;
+    path.check_all(field, values.iter().copied(), |v| v < f64::INFINITY, "not a log-likelihood (NaN or +∞)")
+}
