@@ -229,6 +229,14 @@ impl<L: AgentLearner> Independent<L> {
     }
 }
 
+/// Decoded independent learners: at least one, each valid (at `agents[i]`).
+impl<L: crate::Validate> crate::Validate for Independent<L> {
+    fn validate_state(&self, path: &mut crate::FieldPath) -> Result<(), crate::InvalidState> {
+        path.check_at_least("agents (count)", self.agents.len(), 1)?;
+        path.children("agents", &self.agents)
+    }
+}
+
 impl<L: AgentLearner> MultiAgentLearner for Independent<L> {
     fn num_agents(&self) -> usize {
         self.agents.len()

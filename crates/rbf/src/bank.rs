@@ -874,6 +874,42 @@ fn standard_normal<R: Rng>(rng: &mut R) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+/// A decoded bank (its shapes were checked when it was decoded): centres finite; every
+/// Cholesky factor with a positive finite diagonal and finite entries, and its stored
+/// reciprocal diagonal the reciprocal of that diagonal; the scratch finite.
+impl makrl_core::Validate for RbfBank {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let d = self.d;
+        path.check_finite("mu", &self.mu)?;
+        path.check_finite("chol", &self.chol)?;
+        path.check_len("chol", self.chol.len(), self.len() * self.stored())?;
+        path.check_len("inv_diag", self.inv_diag.len(), self.len() * d)?;
+        for n in 0..self.len() {
+            for i in 0..d {
+                let diag = match self.kind {
+                    CovarianceKind::Full => self.chol[n * self.stored() + tri(i) + i],
+                    CovarianceKind::Diagonal => self.chol[n * d + i],
+                };
+                if !(diag.is_finite() && diag > 0.0) {
+                    return Err(path.invalid("chol", format!("RBF {n}: diagonal entry {i} = {diag} is not positive")));
+                }
+                let inv = self.inv_diag[n * d + i];
+                if !((inv - 1.0 / diag).abs() <= 1e-12 * (1.0 / diag)) {
+                    return Err(path.invalid(
+                        &format!("inv_diag[{}]", n * d + i),
+                        format!("{inv} is not the reciprocal of the factor's diagonal entry {diag}"),
+                    ));
+                }
+            }
+        }
+        path.check_all("scale", self.scale.iter().copied(), |v| v.is_finite() && v > 0.0, "not a positive number")?;
+        if let Some(c) = self.stopping_point {
+            path.check_finite_value("stopping_point", c)?;
+        }
+        path.check_finite("scratch", &self.scratch)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

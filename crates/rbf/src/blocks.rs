@@ -217,6 +217,43 @@ impl BlockCache {
     }
 }
 
+impl TdBlocks {
+    /// Check a decoded pair, at `path`, for `features`: both blocks of the feature map's block
+    /// length and finite, both actions among its actions.
+    pub fn validate_for(
+        &self,
+        path: &makrl_core::FieldPath,
+        features: &Features,
+    ) -> Result<(), makrl_core::InvalidState> {
+        let bl = features.block_len();
+        path.check_len("current", self.current.len(), bl)?;
+        path.check_len("next", self.next.len(), bl)?;
+        path.check_finite("current", &self.current)?;
+        path.check_finite("next", &self.next)?;
+        path.check_index("action", self.action, features.n_actions())?;
+        path.check_index("next_action", self.next_action, features.n_actions())
+    }
+}
+
+impl BlockCache {
+    /// Check a decoded cache, at `path`, for `features`: empty (never filled), or holding an
+    /// observation and every action's block of the feature map, all finite.
+    pub fn validate_for(
+        &self,
+        path: &makrl_core::FieldPath,
+        features: &Features,
+    ) -> Result<(), makrl_core::InvalidState> {
+        let empty = self.obs.is_empty() && self.blocks.is_empty() && self.block_len == 0 && !self.valid;
+        if !empty {
+            path.check_len("obs", self.obs.len(), features.obs_dim())?;
+            path.check_len("blocks", self.blocks.len(), features.len())?;
+            path.check_eq("block_len", self.block_len, features.block_len())?;
+        }
+        path.check_finite("obs", &self.obs)?;
+        path.check_finite("blocks", &self.blocks)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

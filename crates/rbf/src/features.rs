@@ -422,3 +422,32 @@ impl Features {
         self.banks.iter().map(RbfBank::memory_bytes).sum()
     }
 }
+
+/// A decoded feature map: at least one action, one bank per action or one shared, every
+/// bank valid and of one shape, at most [`crate::MAX_FEATURES`] features; the gradient
+/// scratch finite.
+impl makrl_core::Validate for Features {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        path.check_at_least("n_actions", self.n_actions, 1)?;
+        let want = match self.sharing {
+            Sharing::Shared => 1,
+            Sharing::PerAction => self.n_actions,
+        };
+        path.check_len("banks", self.banks.len(), want)?;
+        path.children("banks", &self.banks)?;
+        let first = &self.banks[0];
+        if let Some(i) =
+            self.banks.iter().position(|b| (b.len(), b.dim(), b.input_dim()) != (first.len(), first.dim(), first.input_dim()))
+        {
+            return Err(path.invalid(&format!("banks[{i}]"), "a bank of another shape than the first"));
+        }
+        if self.n_actions.checked_mul(first.len() + 1).is_none_or(|l| l > crate::MAX_FEATURES) {
+            return Err(path.invalid(
+                "n_actions",
+                format!("{} actions × ({} RBFs + 1) are more than {} features", self.n_actions, first.len(), crate::MAX_FEATURES),
+            ));
+        }
+        path.check_finite("scratch.vs", &self.scratch.vs)?;
+        path.check_finite("scratch.cs", &self.scratch.cs)
+    }
+}

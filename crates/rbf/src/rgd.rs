@@ -192,3 +192,20 @@ pub fn rgd_step(
     features.scratch = scratch;
     report
 }
+
+/// Decoded RGD parameters: rates finite and non-negative; the principled rule's variance
+/// floor finite and non-negative and at most 64 step halvings (each halving is a trial
+/// factorisation, so the bound keeps one step's work bounded).
+impl makrl_core::Validate for RgdParams {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        path.check_non_negative("lr_mu", self.lr_mu)?;
+        path.check_non_negative("lr_sigma", self.lr_sigma)?;
+        if let RgdMode::Principled { max_halvings, min_variance } = self.mode {
+            if max_halvings > 64 {
+                return Err(path.invalid("mode.max_halvings", format!("{max_halvings} is more than 64")));
+            }
+            path.check_non_negative("mode.min_variance", min_variance)?;
+        }
+        Ok(())
+    }
+}

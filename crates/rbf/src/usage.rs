@@ -97,6 +97,19 @@ fn mark(alive: &mut [bool], bank: usize, nb: usize, threshold: f64, block: &[f64
     }
 }
 
+impl AliveTracker {
+    /// Check a decoded tracker, at `path`, for `features`: one flag per RBF of every bank and
+    /// a threshold in [0, 1] (RBF values lie in (0, 1]).
+    pub fn validate_for(
+        &self,
+        path: &makrl_core::FieldPath,
+        features: &Features,
+    ) -> Result<(), makrl_core::InvalidState> {
+        path.check_len("alive", self.alive.len(), features.banks().len() * features.n_rbf())?;
+        path.check_in("threshold", self.threshold, 0.0, 1.0)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

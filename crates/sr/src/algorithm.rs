@@ -662,6 +662,163 @@ impl AgentLearner for MakSr {
     }
 }
 
+/// A decoded SR filter of dimension `l`, against the estimator and r_M bank of `p`: the
+/// variant the estimator names (the dense reference only without a bank), its noise r and
+/// forgetting β the parameters', every part valid and of dimension L.
+fn validate_sr_filter(
+    path: &mut makrl_core::FieldPath,
+    sr: &SrFilter,
+    p: &MakSrParams,
+    l: usize,
+) -> Result<(), makrl_core::InvalidState> {
+    use makrl_core::Validate;
+    let wrong = |path: &makrl_core::FieldPath| {
+        Err(path.invalid("sr", format!("not the SR filter of the estimator {:?}", p.estimator)))
+    };
+    match (sr, p.estimator) {
+        (SrFilter::Structured(f), SrEstimator::Kalman) => {
+            path.at("sr.structured", |path| f.validate_state(path))?;
+            path.check_eq("sr.structured (dimension)", f.dim(), l)
+        }
+        (SrFilter::Dense(f), SrEstimator::Kalman) if p.sr_bank.is_none() => {
+            path.at("sr.dense", |path| f.validate_state(path))?;
+            path.check_eq("sr.dense (dimension)", f.mean_matrix().nrows(), l)
+        }
+        (SrFilter::Instrumental(f, r), SrEstimator::Instrumental { r: want }) => {
+            path.at("sr.instrumental", |path| f.validate_state(path))?;
+            path.check_eq("sr.instrumental (dimension)", f.dim(), l)?;
+            if *r != want {
+                return Err(path.invalid("sr.instrumental.r", format!("{r}, the parameters say {want}")));
+            }
+            Ok(())
+        }
+        (SrFilter::Posterior(f, r, beta, meat), SrEstimator::Posterior { r: want_r, forgetting, .. }) => {
+            path.at("sr.posterior", |path| {
+                f.validate_state(path)?;
+                path.check_eq("(dimension)", f.dim(), l)?;
+                path.child("meat", meat)?;
+                path.check_eq("meat (dimension)", meat.dim(), l)?;
+                if *r != want_r || *beta != forgetting {
+                    return Err(path.invalid(
+                        "",
+                        format!("noise {r} and forgetting {beta}, the parameters say {want_r} and {forgetting}"),
+                    ));
+                }
+                Ok(())
+            })
+        }
+        _ => wrong(path),
+    }
+}
+
+/// A decoded learner, against its own parameters and its feature map:
+///
+/// * the parameters pass [`crate::MakSrBuilder::check`], RGD's too;
+/// * the feature map is valid and has `n_actions` actions; the L = D·(N_b + 1) it gives sizes
+///   θ's posterior N(θ̂, P_θ) (P_θ symmetric positive semi-definite), the SR filter (M̂ L×L,
+///   its row covariance S positive semi-definite or the instrumental gain and sandwich meat),
+///   w, the dense φ, g and scratch, the draw buffers (L with a drawing action rule, else
+///   empty), the TD pairs;
+/// * the SR filter is the one `estimator` names (see `validate_sr_filter`), the r_M bank is
+///   present exactly when `sr_bank` is, over its candidates, and the noise estimate exactly
+///   with the posterior estimator;
+/// * the reward bank runs on the parameters' candidates and weight rule;
+/// * a pending SARSA step holds an observation of the feature map's length and an action;
+/// * the explorer runs the parameters' action rule; the step counter is in range; the alive
+///   tracker is sized for the RBFs.
+///
+/// Every number is finite except the MMAE log-weights and log-likelihood terms, which may be
+/// −∞ (see makrl-mmae).
+impl makrl_core::Validate for MakSr {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let p = &self.params;
+        p.validate().map_err(|e| path.invalid("params", e))?;
+        path.child("params.rgd", &p.rgd)?;
+        path.child("params.weight_rule", &p.weight_rule)?;
+        let q = &self.q;
+        path.at("q", |path| {
+            path.child("features", &q.features)?;
+            path.check_eq("features.n_actions", q.features.n_actions(), self.n_actions)?;
+            let l = q.features.len();
+            path.child("theta", &q.theta)?;
+            path.check_eq("theta (dimension)", q.theta.dim(), l)?;
+            validate_sr_filter(path, &q.sr, p, l)?;
+            if q.gamma != p.gamma {
+                return Err(path.invalid("gamma", format!("{}, the parameters say {}", q.gamma, p.gamma)));
+            }
+            if q.terminal != p.terminal {
+                return Err(path.invalid("terminal", "not the parameters' terminal rule"));
+            }
+            path.at("decision", |d| q.decision.validate_for(d, &q.features))?;
+            path.at("pair", |d| q.pair.validate_for(d, &q.features))?;
+            path.at("previous", |d| q.previous.validate_for(d, &q.features))?;
+            let draws = matches!(
+                p.action_rule,
+                makrl_core::ActionRule::Thompson | makrl_core::ActionRule::PosteriorSampling { .. }
+            );
+            let drawn = if draws { l } else { 0 };
+            for (field, v, len) in [
+                ("w", &q.w, l),
+                ("phi", &q.phi, l),
+                ("g", &q.g, l),
+                ("scratch", &q.scratch, l),
+                ("draw", &q.draw, drawn),
+                ("draw_w", &q.draw_w, drawn),
+                ("normals", &q.normals, drawn),
+            ] {
+                path.check_len(field, v.len(), len)?;
+                path.check_finite(field, v)?;
+            }
+            Ok(())
+        })?;
+        path.child("reward_bank", &self.reward_bank)?;
+        if self.reward_bank.candidates() != p.r_candidates.as_slice() || self.reward_bank.rule() != p.weight_rule {
+            return Err(path.invalid("reward_bank", "not a bank over the parameters' r_candidates and weight_rule"));
+        }
+        match (&self.sr_bank, &p.sr_bank) {
+            (None, None) => {}
+            (Some(bank), Some(candidates)) => {
+                path.child("sr_bank", bank)?;
+                if bank.candidates() != candidates.as_slice() || bank.rule() != p.weight_rule {
+                    return Err(path.invalid("sr_bank", "not a bank over the parameters' sr_bank and weight_rule"));
+                }
+            }
+            _ => return Err(path.invalid("sr_bank", "present without `params.sr_bank`, or missing with it")),
+        }
+        match (&self.noise, p.estimator) {
+            (None, SrEstimator::Kalman | SrEstimator::Instrumental { .. }) => {}
+            (Some(noise), SrEstimator::Posterior { noise: model, .. }) => {
+                path.child("noise", noise)?;
+                let fits = match (noise, model) {
+                    (NoiseEstimate::Robust, makrl_mmae::PosteriorNoise::Robust) => true,
+                    (NoiseEstimate::Bank(b), makrl_mmae::PosteriorNoise::Bank) => {
+                        b.candidates() == p.r_candidates.as_slice() && b.rule() == p.weight_rule
+                    }
+                    _ => false,
+                };
+                if !fits {
+                    return Err(path.invalid("noise", "not the noise estimate the parameters' estimator names"));
+                }
+            }
+            _ => return Err(path.invalid("noise", "present without the posterior estimator, or missing with it")),
+        }
+        let obs_dim = q.features.obs_dim();
+        if let Some((s, a)) = &self.pending {
+            path.check_len("pending.0", s.len(), obs_dim)?;
+            path.check_finite("pending.0", s)?;
+            path.check_index("pending.1", *a, self.n_actions)?;
+        }
+        path.at("explorer", |e| {
+            if self.explorer.rule() != p.action_rule {
+                return Err(e.invalid("rule", "not the parameters' action_rule"));
+            }
+            self.explorer.validate_for(e, self.n_actions, obs_dim, p.capabilities())
+        })?;
+        path.check_counter("train_steps", self.train_steps)?;
+        path.at("alive", |a| self.alive.validate_for(a, &q.features))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -339,3 +339,10 @@ impl MakSrBuilder {
         Ok(p)
     }
 }
+
+impl MakSrParams {
+    /// [`MakSrBuilder::check`] of a copy of these parameters (e.g. decoded from a file).
+    pub fn validate(&self) -> Result<(), SrError> {
+        MakSrBuilder(self.clone()).check().map(|_| ())
+    }
+}

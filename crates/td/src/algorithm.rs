@@ -503,3 +503,118 @@ fn block_quadratic(p: &makrl_kalman::faer::Mat<f64>, off: usize, block: &[f64]) 
     }
     acc
 }
+
+/// A decoded θ estimate: the variant's own invariants (the posterior's P finite, its meat a
+/// Cholesky factor, the Kalman P symmetric positive semi-definite).
+impl makrl_core::Validate for ThetaEstimate {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        match self {
+            Self::Kalman(g) => path.child("kalman", g),
+            Self::Instrumental(iv) => path.child("instrumental", iv),
+            Self::Posterior(p) => path.child("posterior", p),
+        }
+    }
+}
+
+impl ThetaEstimate {
+    fn dim(&self) -> usize {
+        match self {
+            Self::Kalman(g) => g.dim(),
+            Self::Instrumental(iv) => iv.dim(),
+            Self::Posterior(p) => p.dim(),
+        }
+    }
+
+    fn matches(&self, estimator: Estimator) -> bool {
+        matches!(
+            (self, estimator),
+            (Self::Kalman(_), Estimator::Kalman)
+                | (Self::Instrumental(_), Estimator::Instrumental { .. })
+                | (Self::Posterior(_), Estimator::Posterior { .. })
+        )
+    }
+}
+
+/// A decoded learner, against its own parameters and its feature map:
+///
+/// * the parameters pass [`crate::MakTdBuilder::check`], RGD's too;
+/// * the feature map is valid and has `n_actions` actions; the L = D·(N_b + 1) it gives sizes
+///   θ̂ (and P_θ or the LSTD gain and meat), the dense rows h and φ, the draw buffers (L with
+///   a drawing action rule, else empty), the decision cache and the TD pair;
+/// * θ's estimate is the one `estimator` names, valid; γ and the terminal rule are the
+///   parameters';
+/// * the MMAE bank (and the posterior's noise bank) runs on the parameters' candidates and
+///   weight rule, with valid weights;
+/// * the explorer runs the parameters' action rule, sized for the actions and observation;
+/// * the step counter is in range, the alive tracker sized for the RBFs.
+///
+/// Every number is finite except the MMAE log-weights and log-likelihood terms, which may be
+/// −∞ (see makrl-mmae).
+impl makrl_core::Validate for MakTd {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let p = &self.params;
+        p.validate().map_err(|e| path.invalid("params", e))?;
+        path.child("params.rgd", &p.rgd)?;
+        path.child("params.weight_rule", &p.weight_rule)?;
+        let q = &self.q;
+        path.at("q", |path| {
+            path.child("features", &q.features)?;
+            path.check_eq("features.n_actions", q.features.n_actions(), self.n_actions)?;
+            let l = q.features.len();
+            path.child("theta", &q.theta)?;
+            if !q.theta.matches(p.estimator) {
+                return Err(path.invalid("theta", format!("not the estimate of the estimator {:?}", p.estimator)));
+            }
+            path.check_eq("theta (dimension)", q.theta.dim(), l)?;
+            if q.gamma != p.gamma {
+                return Err(path.invalid("gamma", format!("{}, the parameters say {}", q.gamma, p.gamma)));
+            }
+            if q.terminal != p.terminal {
+                return Err(path.invalid("terminal", "not the parameters' terminal rule"));
+            }
+            path.at("decision", |d| q.decision.validate_for(d, &q.features))?;
+            path.at("pair", |d| q.pair.validate_for(d, &q.features))?;
+            let draws = matches!(p.action_rule, makrl_core::ActionRule::Thompson | makrl_core::ActionRule::PosteriorSampling { .. });
+            let instrumental = !matches!(p.estimator, Estimator::Kalman);
+            for (field, v, len) in [
+                ("row", &q.row, l),
+                ("instrument", &q.instrument, if instrumental { l } else { 0 }),
+                ("draw", &q.draw, if draws { l } else { 0 }),
+                ("normals", &q.normals, if draws { l } else { 0 }),
+            ] {
+                path.check_len(field, v.len(), len)?;
+                path.check_finite(field, v)?;
+            }
+            Ok(())
+        })?;
+        path.child("bank", &self.bank)?;
+        if self.bank.candidates() != p.r_candidates.as_slice() || self.bank.rule() != p.weight_rule {
+            return Err(path.invalid("bank", "not a bank over the parameters' r_candidates and weight_rule"));
+        }
+        match (&self.noise, p.estimator) {
+            (None, Estimator::Kalman | Estimator::Instrumental { .. }) => {}
+            (Some(noise), Estimator::Posterior { noise: model, .. }) => {
+                path.child("noise", noise)?;
+                let fits = match (noise, model) {
+                    (makrl_mmae::NoiseEstimate::Robust, makrl_mmae::PosteriorNoise::Robust) => true,
+                    (makrl_mmae::NoiseEstimate::Bank(b), makrl_mmae::PosteriorNoise::Bank) => {
+                        b.candidates() == p.r_candidates.as_slice() && b.rule() == p.weight_rule
+                    }
+                    _ => false,
+                };
+                if !fits {
+                    return Err(path.invalid("noise", "not the noise estimate the parameters' estimator names"));
+                }
+            }
+            _ => return Err(path.invalid("noise", "present without the posterior estimator, or missing with it")),
+        }
+        path.at("explorer", |e| {
+            if self.explorer.rule() != p.action_rule {
+                return Err(e.invalid("rule", "not the parameters' action_rule"));
+            }
+            self.explorer.validate_for(e, self.n_actions, q.features.obs_dim(), p.capabilities())
+        })?;
+        path.check_counter("train_steps", self.train_steps)?;
+        path.at("alive", |a| self.alive.validate_for(a, &q.features))
+    }
+}

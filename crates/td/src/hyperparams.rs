@@ -228,3 +228,10 @@ impl MakTdBuilder {
         Ok(p)
     }
 }
+
+impl MakTdParams {
+    /// [`MakTdBuilder::check`] of a copy of these parameters (e.g. decoded from a file).
+    pub fn validate(&self) -> Result<(), TdError> {
+        MakTdBuilder(self.clone()).check().map(|_| ())
+    }
+}
