@@ -133,3 +133,35 @@ pub(crate) fn scale_in_place(m: &mut Mat<f32>, c: f32) {
         m.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= c);
     }
 }
+
+impl ActorCritic {
+    /// Check decoded networks at `path`: the actor of layer widths `actor_sizes`, the critic
+    /// of `critic_sizes`, the targets of their shapes, optimisers and gradients shaped like
+    /// their networks, everything finite.
+    pub fn validate_for(
+        &self,
+        path: &mut makrl_core::FieldPath,
+        actor_sizes: &[usize],
+        critic_sizes: &[usize],
+    ) -> Result<(), makrl_core::InvalidState> {
+        path.at("actor", |p| self.actor.validate_sizes(p, actor_sizes))?;
+        path.at("critic", |p| self.critic.validate_sizes(p, critic_sizes))?;
+        path.at("actor_target", |p| self.actor.validate_copy(p, &self.actor_target))?;
+        path.at("critic_target", |p| self.critic.validate_copy(p, &self.critic_target))?;
+        path.at("actor_opt", |p| self.actor_opt.validate_for(p, &self.actor))?;
+        path.at("critic_opt", |p| self.critic_opt.validate_for(p, &self.critic))?;
+        path.at("actor_grads", |p| self.actor_grads.validate_like(p, &self.actor, false))?;
+        path.at("critic_grads", |p| self.critic_grads.validate_like(p, &self.critic, false))
+    }
+}
+
+/// A gradient-norm clip, if any, finite and positive.
+pub(crate) fn check_grad_clip(
+    path: &makrl_core::FieldPath,
+    clip: Option<f64>,
+) -> Result<(), makrl_core::InvalidState> {
+    match clip {
+        Some(c) => path.check_positive("grad_clip", c),
+        None => Ok(()),
+    }
+}

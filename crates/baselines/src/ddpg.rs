@@ -282,3 +282,29 @@ impl AgentLearner for Ddpg {
         self.nets.memory_bytes() + self.replay.memory_bytes()
     }
 }
+
+/// A decoded DDPG: its parameters pass [`DdpgParams::check`] (their noise and gradient clip
+/// valid too); the actor of widths [obs_dim, actor_hidden…, act_dim] and the critic of
+/// [obs_dim + act_dim, critic_hidden…, 1], with obs_dim the replay memory's, and everything
+/// they carry valid ([`ActorCritic`]); the action bound finite and positive; the replay
+/// memory of the parameters' capacity and of these dimensions; the noise the parameters',
+/// act_dim-dimensional; the step counter in range. Every number is finite.
+impl makrl_core::Validate for Ddpg {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let p = &self.params;
+        p.clone().check().map_err(|e| path.invalid("params", e))?;
+        path.at("params", |c| crate::actor_critic::check_grad_clip(c, p.grad_clip))?;
+        path.at("params.noise", |n| p.noise.validate_at(n))?;
+        path.check_at_least("act_dim", self.act_dim, 1)?;
+        path.check_positive("bound", self.bound)?;
+        let obs_dim = self.replay.obs_dim();
+        path.at("replay", |r| self.replay.validate_for(r, obs_dim, self.act_dim, p.replay_capacity))?;
+        let actor = layer_sizes(obs_dim, &p.actor_hidden, self.act_dim);
+        let critic = layer_sizes(obs_dim + self.act_dim, &p.critic_hidden, 1);
+        path.at("nets", |n| self.nets.validate_for(n, &actor, &critic))?;
+        path.at("noise", |n| self.noise.validate_for(n, p.noise, self.act_dim))?;
+        path.child("cache", &self.cache)?;
+        path.child("cache2", &self.cache2)?;
+        path.check_counter("steps", self.steps as u64)
+    }
+}

@@ -290,3 +290,37 @@ impl AgentLearner for Dqn {
         self.q.memory_bytes() * 2 + self.adam.memory_bytes(&self.q) + self.replay.memory_bytes()
     }
 }
+
+/// A decoded DQN: its parameters pass [`DqnParams::check`]; the online network has the
+/// widths [obs_dim, hidden…, n_actions] with obs_dim the replay memory's, the target its
+/// shape; the optimiser, gradients and caches valid; the replay memory of the parameters'
+/// capacity, one action value per transition, each an action index; the greedy probability
+/// in [0, 1]; the step counter in range. Every number is finite.
+impl makrl_core::Validate for Dqn {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let p = &self.params;
+        p.clone().check().map_err(|e| path.invalid("params", e))?;
+        path.at("params", |c| crate::actor_critic::check_grad_clip(c, p.grad_clip))?;
+        path.check_non_negative("params.greedy_increment", p.greedy_increment)?;
+        path.check_at_least("n_actions", self.n_actions, 1)?;
+        let obs_dim = self.replay.obs_dim();
+        path.at("replay", |r| self.replay.validate_for(r, obs_dim, 1, p.replay_capacity))?;
+        for i in 0..self.replay.len() {
+            let a = f64::from(self.replay.action(i)[0]);
+            if !(a >= 0.0 && a.fract() == 0.0 && a < self.n_actions as f64) {
+                return Err(path.invalid("replay.actions", format!("transition {i}: {a} is not an action index")));
+            }
+        }
+        let mut sizes = vec![obs_dim];
+        sizes.extend(&p.hidden);
+        sizes.push(self.n_actions);
+        path.at("q", |n| self.q.validate_sizes(n, &sizes))?;
+        path.at("target", |n| self.q.validate_copy(n, &self.target))?;
+        path.at("adam", |n| self.adam.validate_for(n, &self.q))?;
+        path.at("grads", |n| self.grads.validate_like(n, &self.q, false))?;
+        path.child("cache", &self.cache)?;
+        path.child("target_cache", &self.target_cache)?;
+        path.check_in("greedy", self.greedy, 0.0, 1.0)?;
+        path.check_counter("steps", self.steps as u64)
+    }
+}

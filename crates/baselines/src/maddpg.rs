@@ -416,3 +416,59 @@ impl MultiAgentLearner for Maddpg {
             + self.replays.get(agent).map_or(0, Replay::memory_bytes)
     }
 }
+
+/// A decoded MADDPG: its parameters pass [`MaddpgParams::check`] (their output's noise and
+/// clip and the gradient clip valid too); one agent and one replay memory per observation
+/// length, at least one; agent i's actor of widths [obs_dims[i], actor_hidden…, act_dim] and
+/// its critic of [Σ obs_dims + n · act_dim, critic_hidden…, 1], with everything they carry
+/// valid ([`ActorCritic`]); each action bound finite and positive; each noise the output's,
+/// act_dim-dimensional; replay memory i of obs_dims[i] and act_dim, of the parameters'
+/// capacity, and all of one fill count and cursor (they are written together); the step
+/// counter in range. Every number is finite.
+impl makrl_core::Validate for Maddpg {
+    fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        let p = &self.params;
+        p.clone().check().map_err(|e| path.invalid("params", e))?;
+        path.at("params", |c| crate::actor_critic::check_grad_clip(c, p.grad_clip))?;
+        let noise_kind = match p.output {
+            ActorOutput::Tanh { noise, clip } => {
+                path.at("params.output.noise", |n| noise.validate_at(n))?;
+                path.check_positive("params.output.clip", clip)?;
+                noise
+            }
+            ActorOutput::GumbelSoftmax { .. } => NoiseKind::None,
+        };
+        let n = self.obs_dims.len();
+        path.check_at_least("obs_dims (count)", n, 1)?;
+        path.check_at_least("act_dim", self.act_dim, 1)?;
+        path.check_len("agents", self.agents.len(), n)?;
+        path.check_len("replays", self.replays.len(), n)?;
+        let joint = self
+            .obs_dims
+            .iter()
+            .try_fold(0usize, |acc, d| acc.checked_add(*d))
+            .and_then(|o| n.checked_mul(self.act_dim).and_then(|a| o.checked_add(a)))
+            .ok_or_else(|| path.invalid("obs_dims", "the joint critic input overflows"))?;
+        let critic = layer_sizes(joint, &p.critic_hidden, 1);
+        for (i, (agent, replay)) in self.agents.iter().zip(&self.replays).enumerate() {
+            path.at("agents", |path| {
+                path.index(i, |path| {
+                    let actor = layer_sizes(self.obs_dims[i], &p.actor_hidden, self.act_dim);
+                    path.at("nets", |n| agent.nets.validate_for(n, &actor, &critic))?;
+                    path.at("noise", |n| agent.noise.validate_for(n, noise_kind, self.act_dim))?;
+                    path.check_positive("bound", agent.bound)
+                })
+            })?;
+            path.at("replays", |path| {
+                path.index(i, |r| replay.validate_for(r, self.obs_dims[i], self.act_dim, p.replay_capacity))?;
+                if (replay.len(), replay.next_index()) != (self.replays[0].len(), self.replays[0].next_index()) {
+                    return Err(path.invalid(&format!("[{i}]"), "not filled as far as the first agent's memory"));
+                }
+                Ok(())
+            })?;
+        }
+        path.child("cache", &self.cache)?;
+        path.child("cache2", &self.cache2)?;
+        path.check_counter("steps", self.steps as u64)
+    }
+}

@@ -10,6 +10,7 @@
 //! dead ReLU unit shrink geometrically, and once subnormal every operation on them takes a
 //! microcode assist that made a long DQN run's step 1.8× slower.
 
+use makrl_core::{FieldPath, InvalidState, Validate};
 use faer::{Accum, Mat, MatRef, Par};
 use rand::{Rng, RngExt};
 
@@ -650,4 +651,116 @@ pub fn softmax_backward<T: Real>(y: &[T], dy: &[T], temperature: T) -> Vec<T> {
     let mut out = dy.to_vec();
     softmax_backward_in_place(y, &mut out, temperature);
     out
+}
+
+/// Every entry of the matrix `field` is finite.
+fn check_mat_finite<T: Real>(path: &FieldPath, field: &str, m: &Mat<T>) -> Result<(), InvalidState> {
+    for j in 0..m.ncols() {
+        path.check_all(field, m.col_as_slice(j).iter().map(|v| v.f64()), f64::is_finite, "not finite")?;
+    }
+    Ok(())
+}
+
+/// A decoded network: at least one layer, at most [`crate::replay::MAX_LAYERS`] + 1, each
+/// layer's input the previous one's output, each bias as long as its layer's output, every
+/// weight and bias finite.
+impl<T: Real> Validate for Mlp<T> {
+    fn validate_state(&self, path: &mut FieldPath) -> Result<(), InvalidState> {
+        path.check_at_least("layers (count)", self.layers.len(), 1)?;
+        path.check_len_at_most("layers", self.layers.len(), crate::replay::MAX_LAYERS + 1)?;
+        path.at("layers", |path| {
+            for (k, layer) in self.layers.iter().enumerate() {
+                path.index(k, |path| {
+                    if k > 0 {
+                        path.check_eq("w (columns)", layer.w.ncols(), self.layers[k - 1].w.nrows())?;
+                    }
+                    path.check_len("b", layer.b.len(), layer.w.nrows())?;
+                    check_mat_finite(path, "w", &layer.w)?;
+                    path.check_all("b", layer.b.iter().map(|v| v.f64()), f64::is_finite, "not finite")
+                })?;
+            }
+            Ok(())
+        })
+    }
+}
+
+impl<T: Real> Mlp<T> {
+    /// Check a decoded network at `path`: valid, with the layer widths `sizes` (input first).
+    pub fn validate_sizes(&self, path: &mut FieldPath, sizes: &[usize]) -> Result<(), InvalidState> {
+        self.validate_state(path)?;
+        let mut have = vec![self.in_dim()];
+        have.extend(self.layers.iter().map(|l| l.w.nrows()));
+        if have == sizes {
+            Ok(())
+        } else {
+            Err(path.invalid("layers", format!("layer widths {have:?}, expected {sizes:?}")))
+        }
+    }
+
+    /// Whether `other` has this network's layer shapes.
+    fn same_shape(&self, other: &Mlp<T>) -> bool {
+        self.layers.len() == other.layers.len()
+            && self.layers.iter().zip(&other.layers).all(|(a, b)| {
+                (a.w.nrows(), a.w.ncols(), a.b.len()) == (b.w.nrows(), b.w.ncols(), b.b.len())
+            })
+    }
+
+    /// Check a decoded copy of this network (a target) at `path`: valid and of this shape.
+    pub fn validate_copy(&self, path: &mut FieldPath, copy: &Mlp<T>) -> Result<(), InvalidState> {
+        copy.validate_state(path)?;
+        if self.same_shape(copy) { Ok(()) } else { Err(path.invalid("layers", "not the shape of its network")) }
+    }
+}
+
+impl<T: Real> Grads<T> {
+    /// Check decoded gradients (or moments) at `path`: one finite matrix and bias per layer of
+    /// `net`, of its shapes; with `non_negative`, every entry ≥ 0 too (Adam's second moments,
+    /// whose square roots the step takes).
+    pub fn validate_like(&self, path: &FieldPath, net: &Mlp<T>, non_negative: bool) -> Result<(), InvalidState> {
+        path.check_len("w", self.w.len(), net.layers.len())?;
+        path.check_len("b", self.b.len(), net.layers.len())?;
+        let ok = |v: f64| v.is_finite() && (!non_negative || v >= 0.0);
+        let want = if non_negative { "not a finite non-negative number" } else { "not finite" };
+        for (k, (layer, (w, b))) in net.layers.iter().zip(self.w.iter().zip(&self.b)).enumerate() {
+            path.check_shape(&format!("w[{k}]"), (w.nrows(), w.ncols()), layer.w.nrows(), layer.w.ncols())?;
+            path.check_len(&format!("b[{k}]"), b.len(), layer.b.len())?;
+            for j in 0..w.ncols() {
+                path.check_all(&format!("w[{k}]"), w.col_as_slice(j).iter().map(|v| v.f64()), ok, want)?;
+            }
+            path.check_all(&format!("b[{k}]"), b.iter().map(|v| v.f64()), ok, want)?;
+        }
+        Ok(())
+    }
+}
+
+impl<T: Real> Adam<T> {
+    /// Check a decoded optimiser of `net` at `path`: step size and ε positive, β₁, β₂ in
+    /// [0, 1), the step counter in range, both moments shaped like `net` and finite, the second
+    /// non-negative.
+    pub fn validate_for(&self, path: &mut FieldPath, net: &Mlp<T>) -> Result<(), InvalidState> {
+        path.check_positive("lr", self.lr.f64())?;
+        path.check_positive("eps", self.eps.f64())?;
+        for (field, b) in [("beta1", self.beta1.f64()), ("beta2", self.beta2.f64())] {
+            if !(0.0..1.0).contains(&b) {
+                return Err(path.invalid(field, format!("{b} is outside [0, 1)")));
+            }
+        }
+        path.check_counter("t", self.t)?;
+        path.at("m", |p| self.m.validate_like(p, net, false))?;
+        path.at("v", |p| self.v.validate_like(p, net, true))
+    }
+}
+
+/// A decoded forward-pass cache (scratch every pass resizes): as many pre-activations as
+/// outputs, every entry finite.
+impl<T: Real> Validate for Cache<T> {
+    fn validate_state(&self, path: &mut FieldPath) -> Result<(), InvalidState> {
+        path.check_len("pre", self.pre.len(), self.out.len())?;
+        check_mat_finite(path, "input", &self.input)?;
+        for (k, (pre, out)) in self.pre.iter().zip(&self.out).enumerate() {
+            check_mat_finite(path, &format!("pre[{k}]"), pre)?;
+            check_mat_finite(path, &format!("out[{k}]"), out)?;
+        }
+        Ok(())
+    }
 }

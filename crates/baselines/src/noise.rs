@@ -60,3 +60,36 @@ impl Noise {
         &self.state
     }
 }
+
+impl NoiseKind {
+    /// Check decoded noise parameters at `path`: every parameter finite and non-negative.
+    pub fn validate_at(&self, path: &makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
+        match *self {
+            NoiseKind::OrnsteinUhlenbeck { theta, sigma, dt } => {
+                path.check_non_negative("theta", theta)?;
+                path.check_non_negative("sigma", sigma)?;
+                path.check_non_negative("dt", dt)
+            }
+            NoiseKind::Gaussian { sigma } => path.check_non_negative("sigma", sigma),
+            NoiseKind::None => Ok(()),
+        }
+    }
+}
+
+impl Noise {
+    /// Check a decoded noise process at `path`: its kind `kind` (valid), its state
+    /// `dim`-dimensional and finite.
+    pub fn validate_for(
+        &self,
+        path: &mut makrl_core::FieldPath,
+        kind: NoiseKind,
+        dim: usize,
+    ) -> Result<(), makrl_core::InvalidState> {
+        path.at("kind", |p| self.kind.validate_at(p))?;
+        if self.kind != kind {
+            return Err(path.invalid("kind", "not the parameters' noise"));
+        }
+        path.check_len("state", self.state.len(), dim)?;
+        path.check_finite("state", &self.state)
+    }
+}

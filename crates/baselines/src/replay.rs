@@ -264,6 +264,11 @@ impl Replay {
         self.obs_dim
     }
 
+    /// The ring's cursor: where the next transition is written.
+    pub fn next_index(&self) -> usize {
+        self.next
+    }
+
     /// Add a transition, overwriting the oldest when full. The values are kept rounded to f32.
     pub fn push(&mut self, obs: &[f64], action: &[f64], reward: f64, next_obs: &[f64], terminal: bool) {
         assert!(
@@ -418,5 +423,32 @@ mod snapshot_tests {
         ] {
             assert!(matches!(load(&bad), Err(makrl_snapshot::SnapshotError::Body(_))), "{what}");
         }
+    }
+}
+
+impl Replay {
+    /// Check a decoded memory at `path` (its ring was checked when it was decoded: the fill
+    /// count within the capacity, the cursor at the fill count or inside a full ring): of
+    /// `obs_dim`-dimensional observations and `act_dim`-dimensional actions, of `capacity`
+    /// transitions, every stored value finite.
+    pub fn validate_for(
+        &self,
+        path: &makrl_core::FieldPath,
+        obs_dim: usize,
+        act_dim: usize,
+        capacity: usize,
+    ) -> Result<(), makrl_core::InvalidState> {
+        path.check_eq("obs_dim", self.obs_dim, obs_dim)?;
+        path.check_eq("act_dim", self.act_dim, act_dim)?;
+        path.check_eq("capacity", self.capacity, capacity)?;
+        path.check_len_at_most("rewards", self.len, self.capacity)?;
+        path.check_index("next", self.next, self.capacity)?;
+        for i in 0..self.len {
+            let row = self.row(i);
+            if let Some(k) = row.iter().position(|v| !v.is_finite()) {
+                return Err(path.invalid("", format!("transition {i}: value {k} of its row, {}, is not finite", row[k])));
+            }
+        }
+        Ok(())
     }
 }
