@@ -163,6 +163,11 @@ impl Ddpg {
         })
     }
 
+    /// (observation length, action dimension) the agent was built for.
+    pub fn shape(&self) -> (usize, usize) {
+        (self.nets.actor.in_dim(), self.act_dim)
+    }
+
     /// The deterministic action μ(s) (scaled by the bound).
     pub fn policy(&mut self, s: &[f64]) -> Vec<f64> {
         copy_rounded(self.act_cache.input_mut(s.len(), 1).col_as_slice_mut(0), s);

@@ -161,6 +161,11 @@ impl Dqn {
         })
     }
 
+    /// (observation length, action count) the agent was built for.
+    pub fn shape(&self) -> (usize, usize) {
+        (self.q.in_dim(), self.n_actions)
+    }
+
     /// Q(s, ·) of the online network.
     pub fn q_values(&mut self, s: &[f64]) -> Vec<f64> {
         self.forward_one(s).iter().map(|&q| f64::from(q)).collect()

@@ -181,6 +181,11 @@ fn gumbel(rng: &mut MakrlRng) -> f64 {
 }
 
 impl Maddpg {
+    /// Every agent's observation length, and the action dimension they share.
+    pub fn shape(&self) -> (&[usize], usize) {
+        (&self.obs_dims, self.act_dim)
+    }
+
     /// MADDPG for agents with observation sizes `obs_dims`, `act_dim`-vector actions and
     /// per-agent action bounds `bounds` (used by [`ActorOutput::Tanh`]; the lineage: 0.8 for
     /// adversaries, 1 for good agents).

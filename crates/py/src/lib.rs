@@ -478,6 +478,41 @@ impl Learner {
         }
     }
 
+    /// Check a decoded learner against every invariant its code relies on
+    /// ([`makrl_core::Validate`]) and against the header's `obs_dim` and `n_actions`; the
+    /// error names the field's path, e.g. `state.q.theta.kalman.cov: …`.
+    fn validate_for(&self, obs_dim: usize, n_actions: usize) -> Result<(), makrl_core::InvalidState> {
+        use makrl_core::Validate;
+        let mut path = makrl_core::FieldPath::default();
+        path.at("state", |path| {
+            let shape = match self {
+                Learner::MakTd(l) => {
+                    l.validate_state(path)?;
+                    (l.features().obs_dim(), l.features().n_actions())
+                }
+                Learner::MakSr(l) => {
+                    l.validate_state(path)?;
+                    (l.features().obs_dim(), l.features().n_actions())
+                }
+                Learner::Dqn(l) => {
+                    l.validate_state(path)?;
+                    l.shape()
+                }
+            };
+            if shape == (obs_dim, n_actions) {
+                Ok(())
+            } else {
+                Err(path.invalid(
+                    "",
+                    format!(
+                        "built for observations of length {} and {} actions, the header says {obs_dim} and {n_actions}",
+                        shape.0, shape.1
+                    ),
+                ))
+            }
+        })
+    }
+
     fn family(&self) -> &'static str {
         match self {
             Learner::MakTd(_) => "mak-td",
@@ -677,6 +712,7 @@ impl PyAgent {
                 learner.family()
             )));
         }
+        learner.validate_for(meta.obs_dim, meta.n_actions).map_err(|e| PyValueError::new_err(format!("invalid agent state: {e}")))?;
         Ok(Self {
             learner: std::sync::Mutex::new(learner),
             preset: meta.preset,

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use makrl_baselines::{Ddpg, Dqn, Maddpg};
 use makrl_core::{
-    Action, FeatureUsage, Independent, JointTransition, LearnerError, Lookahead, Mode, MultiAgentLearner, SeedTree,
+    Action, FeatureUsage, FieldPath, InvalidState, Validate, Independent, JointTransition, LearnerError, Lookahead, Mode, MultiAgentLearner, SeedTree,
     StepDiagnostics,
 };
 use makrl_mpe::{Core, Env, ObsPart};
@@ -68,6 +68,61 @@ impl Learners {
             Family::Maddpg(_) => "maddpg",
             Family::Reference(_) => "reference",
         }
+    }
+}
+
+impl Learners {
+    /// Check decoded learners against every invariant their code relies on
+    /// ([`makrl_core::Validate`] of each family) and against `env`: one learner per agent, each
+    /// built for its agent's observation length and action count (DDPG and MADDPG: the
+    /// 5-dimensional movement action [`build_learner`] gives them), a reference's scripts
+    /// those of `env`. The error names the field's path in the file's state, e.g.
+    /// `state.agents[1].q.theta.posterior.gain.pth: length 12, expected 24`.
+    pub fn validate_for(&self, env: &Env) -> Result<(), InvalidState> {
+        let dims = env.obs_dims();
+        let counts: Vec<usize> = (0..env.num_agents()).map(|i| env.action_count(i)).collect();
+        let mut path = FieldPath::default();
+        path.at("state", |path| {
+            let shapes: Vec<(usize, usize)> = match &self.0 {
+                Family::MakTd(l) => {
+                    l.validate_state(path)?;
+                    l.agents().iter().map(|a| (a.features().obs_dim(), a.features().n_actions())).collect()
+                }
+                Family::MakSr(l) => {
+                    l.validate_state(path)?;
+                    l.agents().iter().map(|a| (a.features().obs_dim(), a.features().n_actions())).collect()
+                }
+                Family::Dqn(l) => {
+                    l.validate_state(path)?;
+                    l.agents().iter().map(Dqn::shape).collect()
+                }
+                Family::Ddpg(l) => {
+                    l.validate_state(path)?;
+                    l.agents().iter().map(|a| (a.shape().0, a.shape().1)).zip(&counts).map(|(s, c)| (s.0, if s.1 == 5 { *c } else { s.1 })).collect()
+                }
+                Family::Maddpg(l) => {
+                    l.validate_state(path)?;
+                    let (obs, act) = l.shape();
+                    obs.iter().zip(&counts).map(|(o, c)| (*o, if act == 5 { *c } else { act })).collect()
+                }
+                Family::Reference(r) => {
+                    r.validate_for(path, env)?;
+                    dims.iter().copied().zip(counts.iter().copied()).collect()
+                }
+            };
+            path.check_len("agents", shapes.len(), dims.len())?;
+            for (i, ((obs, actions), (want_obs, want_actions))) in shapes.iter().zip(dims.iter().zip(&counts)).enumerate() {
+                if (obs, actions) != (want_obs, want_actions) {
+                    return Err(path.invalid(
+                        &format!("agents[{i}]"),
+                        format!(
+                            "built for observations of length {obs} and {actions} actions, agent {i} of this environment has {want_obs} and {want_actions}"
+                        ),
+                    ));
+                }
+            }
+            Ok(())
+        })
     }
 }
 
@@ -220,6 +275,7 @@ impl AgentsFile {
         if meta.family != learners.family() {
             return Err(err(format!("its header says {:?}, its state holds {:?}", meta.family, learners.family())));
         }
+        learners.validate_for(env).map_err(|e| err(format!("invalid agent state: {e}")))?;
         Ok((meta, learners))
     }
 }

@@ -4,7 +4,8 @@
 //! leaving the arena at once returns against standing still).
 
 use makrl_core::{
-    Action, LearnerError, Lookahead, MakrlRng, Mode, MultiAgentLearner, Purpose, SeedTree, StepDiagnostics,
+    Action, FieldPath, InvalidState, LearnerError, Lookahead, MakrlRng, Mode, MultiAgentLearner, Purpose, SeedTree,
+    StepDiagnostics,
 };
 use makrl_mpe::{Core, Env};
 use rand::RngExt;
@@ -284,6 +285,26 @@ impl Reference {
         } else {
             ny
         }
+    }
+}
+
+impl Reference {
+    /// Check a decoded reference at `path` against `env`: every agent count, action count,
+    /// push direction and script is what `env` gives (only the policy and the random stream
+    /// come from the file), so that every action index and observation offset it uses exists.
+    pub(crate) fn validate_for(&self, path: &FieldPath, env: &Env) -> Result<(), InvalidState> {
+        let fresh = Reference::new(self.policy, env, SeedTree::new(0));
+        path.check_eq("n_agents", self.n_agents, fresh.n_agents)?;
+        if self.n_actions != fresh.n_actions {
+            return Err(path.invalid("n_actions", format!("{:?}, the environment has {:?}", self.n_actions, fresh.n_actions)));
+        }
+        if self.push != fresh.push {
+            return Err(path.invalid("push", format!("{:?}, the environment's core pushes with {:?}", self.push, fresh.push)));
+        }
+        if self.scripts != fresh.scripts {
+            return Err(path.invalid("scripts", "not the scripts of this environment's observations"));
+        }
+        Ok(())
     }
 }
 
