@@ -15,7 +15,9 @@
 //!   τ = [`PSD_TOL`] · maxᵢ aᵢᵢ (so an eigenvalue may be below zero by that much, the size of
 //!   the rounding a long run of rank-one updates leaves);
 //! * probability vectors: entries in [0, 1], their sum within [`WEIGHT_SUM_TOL`] of 1;
-//! * counters: at most [`MAX_COUNTER`].
+//! * counters: at most [`MAX_COUNTER`];
+//! * magnitudes: a stored `f64` that must be finite must also be at most [`MAX_MAGNITUDE`] in
+//!   magnitude ([`FieldPath::check_finite`], [`FieldPath::check_psd`]).
 
 use std::fmt;
 
@@ -32,6 +34,12 @@ pub const WEIGHT_SUM_TOL: f64 = 1e-9;
 /// exactly (counters enter formulas such as ε-decay as `f64`), far beyond any run, and far
 /// enough from `u64::MAX` that counting on never overflows.
 pub const MAX_COUNTER: u64 = 1 << 53;
+
+/// The largest magnitude of a stored `f64` that must be finite: 10¹⁰⁰. Training never comes
+/// near it (a learner whose weights or covariances grew so large would already be failing
+/// with overflow), and below it the products of the few factors a step multiplies stay
+/// finite, so that a file cannot hold a finite number that turns into ±∞ at the next step.
+pub const MAX_MAGNITUDE: f64 = 1e100;
 
 /// Why a decoded state was refused: the field's path in the state and what is wrong with it.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -96,7 +104,7 @@ pub fn validate<T: Validate + ?Sized>(state: &T) -> Result<(), InvalidState> {
 }
 
 fn finite_f64(v: f64) -> bool {
-    v.is_finite()
+    v.is_finite() && v.abs() <= MAX_MAGNITUDE
 }
 
 impl FieldPath {
@@ -184,9 +192,9 @@ impl FieldPath {
         if got == expected { Ok(()) } else { Err(self.invalid(field, format!("{got}, expected {expected}"))) }
     }
 
-    /// Every entry of `field` is finite.
+    /// Every entry of `field` is finite, and at most [`MAX_MAGNITUDE`] in magnitude.
     pub fn check_finite(&self, field: &str, values: &[f64]) -> Result<(), InvalidState> {
-        self.check_all(field, values.iter().copied(), finite_f64, "not finite")
+        self.check_all(field, values.iter().copied(), finite_f64, "not finite (or beyond ±1e100)")
     }
 
     /// Every entry of `field` (single precision) is finite.
@@ -209,9 +217,9 @@ impl FieldPath {
         }
     }
 
-    /// The scalar `field` is finite.
+    /// The scalar `field` is finite, and at most [`MAX_MAGNITUDE`] in magnitude.
     pub fn check_finite_value(&self, field: &str, v: f64) -> Result<(), InvalidState> {
-        if v.is_finite() { Ok(()) } else { Err(self.invalid(field, format!("{v} is not finite"))) }
+        if finite_f64(v) { Ok(()) } else { Err(self.invalid(field, format!("{v} is not finite (or beyond ±1e100)"))) }
     }
 
     /// The scalar `field` is finite and positive.
@@ -263,16 +271,17 @@ impl FieldPath {
         }
     }
 
-    /// `field`, the `n` × `n` matrix with entries `a(i, j)`, is finite, symmetric and positive
-    /// semi-definite within the module's tolerances. O(n³).
+    /// `field`, the `n` × `n` matrix with entries `a(i, j)`, is finite (at most
+    /// [`MAX_MAGNITUDE`] in magnitude), symmetric and positive semi-definite within the
+    /// module's tolerances. O(n³).
     pub fn check_psd(&self, field: &str, n: usize, a: impl Fn(usize, usize) -> f64) -> Result<(), InvalidState> {
         let mut scale: f64 = 0.0;
         let mut max_diag: f64 = 0.0;
         for j in 0..n {
             for i in 0..n {
                 let v = a(i, j);
-                if !v.is_finite() {
-                    return Err(self.invalid(field, format!("entry ({i}, {j}) = {v} is not finite")));
+                if !finite_f64(v) {
+                    return Err(self.invalid(field, format!("entry ({i}, {j}) = {v} is not finite (or beyond ±1e100)")));
                 }
                 scale = scale.max(v.abs());
             }
@@ -335,14 +344,14 @@ impl FieldPath {
                 let v = a(i, j);
                 let ok = match i.cmp(&j) {
                     std::cmp::Ordering::Less => v == 0.0,
-                    std::cmp::Ordering::Equal => v.is_finite() && v > 0.0,
-                    std::cmp::Ordering::Greater => v.is_finite(),
+                    std::cmp::Ordering::Equal => finite_f64(v) && v > 0.0,
+                    std::cmp::Ordering::Greater => finite_f64(v),
                 };
                 if !ok {
                     let want = match i.cmp(&j) {
                         std::cmp::Ordering::Less => "zero (above the diagonal)",
-                        std::cmp::Ordering::Equal => "a positive diagonal entry",
-                        std::cmp::Ordering::Greater => "finite",
+                        std::cmp::Ordering::Equal => "a positive diagonal entry (at most 1e100)",
+                        std::cmp::Ordering::Greater => "finite (at most ±1e100)",
                     };
                     return Err(self.invalid(field, format!("entry ({i}, {j}) = {v} is not {want}")));
                 }
@@ -384,7 +393,8 @@ mod tests {
         let short = Outer { items: vec![Inner { v: vec![1.0, 2.0] }, Inner { v: vec![1.0] }] };
         assert_eq!(validate(&short).unwrap_err().to_string(), "items[1].v: length 1, expected 2");
         let nan = Outer { items: vec![Inner { v: vec![1.0, f64::NAN] }] };
-        assert_eq!(validate(&nan).unwrap_err().to_string(), "items[0].v[1]: NaN is not finite");
+        assert_eq!(validate(&nan).unwrap_err().to_string(), "items[0].v[1]: NaN is not finite (or beyond ±1e100)");
+        assert!(validate(&Outer { items: vec![Inner { v: vec![1.0, 1e300] }] }).is_err());
         assert_eq!(validate(&nan).unwrap_err().within("agents").path, "agents.items[0].v[1]");
     }
 

@@ -424,8 +424,9 @@ impl Features {
 }
 
 /// A decoded feature map: at least one action, one bank per action or one shared, every
-/// bank valid and of one shape, at most [`crate::MAX_FEATURES`] features; the gradient
-/// scratch finite.
+/// bank valid and of one shape, at most [`crate::MAX_FEATURES`] features. The gradient
+/// scratch is not checked: RGD clears it before every use, and it may keep the non-finite
+/// coefficients of a step that RGD refused (a huge TD error), which no computation reads.
 impl makrl_core::Validate for Features {
     fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
         path.check_at_least("n_actions", self.n_actions, 1)?;
@@ -447,7 +448,6 @@ impl makrl_core::Validate for Features {
                 format!("{} actions × ({} RBFs + 1) are more than {} features", self.n_actions, first.len(), crate::MAX_FEATURES),
             ));
         }
-        path.check_finite("scratch.vs", &self.scratch.vs)?;
-        path.check_finite("scratch.cs", &self.scratch.cs)
+        Ok(())
     }
 }

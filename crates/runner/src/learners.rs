@@ -248,10 +248,17 @@ impl AgentsFile {
     /// environment configured otherwise (e.g. another episode length) is allowed, and
     /// [`AgentsFile::environment_hash`] tells it apart.
     pub fn load(path: &Path, env: &Env) -> Result<(Self, Learners), RunnerError> {
-        let err = |message: String| RunnerError::Agents { path: path.to_path_buf(), message };
         let bytes = std::fs::read(path).map_err(|source| RunnerError::Io { path: path.to_path_buf(), source })?;
+        Self::decode(&bytes, path, env)
+    }
+
+    /// [`AgentsFile::load`] of the bytes of an agents file; `path` names it in errors. Any
+    /// bytes give agents that pass every check of [`Learners::validate_for`], or a
+    /// [`RunnerError::Agents`], never a panic.
+    pub fn decode(bytes: &[u8], path: &Path, env: &Env) -> Result<(Self, Learners), RunnerError> {
+        let err = |message: String| RunnerError::Agents { path: path.to_path_buf(), message };
         let (meta, learners): (Self, Learners) =
-            makrl_snapshot::read(&bytes, AGENTS_KIND, AGENTS_SCHEMA).map_err(|e| err(e.to_string()))?;
+            makrl_snapshot::read(bytes, AGENTS_KIND, AGENTS_SCHEMA).map_err(|e| err(e.to_string()))?;
         let n = env.num_agents();
         let action_counts: Vec<usize> = (0..n).map(|i| env.action_count(i)).collect();
         if meta.obs_dims != env.obs_dims() || meta.action_counts != action_counts || learners.num_agents() != n {

@@ -189,6 +189,18 @@ pub fn read<M: DeserializeOwned, B: DeserializeOwned>(
     Ok((header.meta, state))
 }
 
+/// The CBOR data model (ciborium's), in which a body can be read and edited without its
+/// Rust type: e.g. by a tool that converts old layouts, or a test that damages fields.
+pub use ciborium::Value;
+
+/// The header of a snapshot (its metadata as JSON) and its verified body as a generic CBOR
+/// [`Value`]. [`write`] takes the value back, with a fresh checksum.
+pub fn read_value(bytes: &[u8]) -> Result<(Header<serde_json::Value>, Value), SnapshotError> {
+    let (header, body) = read_header::<serde_json::Value>(bytes)?;
+    let value = ciborium::from_reader(body).map_err(|e| SnapshotError::Body(e.to_string()))?;
+    Ok((header, value))
+}
+
 /// The most rows or columns a stored matrix may have.
 pub const MAX_MATRIX_SIDE: usize = 1 << 20;
 
