@@ -156,10 +156,7 @@ impl ActorCritic {
 }
 
 /// A gradient-norm clip, if any, finite and positive.
-pub(crate) fn check_grad_clip(
-    path: &makrl_core::FieldPath,
-    clip: Option<f64>,
-) -> Result<(), makrl_core::InvalidState> {
+pub(crate) fn check_grad_clip(path: &makrl_core::FieldPath, clip: Option<f64>) -> Result<(), makrl_core::InvalidState> {
     match clip {
         Some(c) => path.check_positive("grad_clip", c),
         None => Ok(()),

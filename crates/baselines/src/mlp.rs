@@ -10,8 +10,8 @@
 //! dead ReLU unit shrink geometrically, and once subnormal every operation on them takes a
 //! microcode assist that made a long DQN run's step 1.8× slower.
 
-use makrl_core::{FieldPath, InvalidState, Validate};
 use faer::{Accum, Mat, MatRef, Par};
+use makrl_core::{FieldPath, InvalidState, Validate};
 use rand::{Rng, RngExt};
 
 /// The scalar of a network: `f32` (the learners) or `f64` (the reference in the tests).
@@ -700,9 +700,11 @@ impl<T: Real> Mlp<T> {
     /// Whether `other` has this network's layer shapes.
     fn same_shape(&self, other: &Mlp<T>) -> bool {
         self.layers.len() == other.layers.len()
-            && self.layers.iter().zip(&other.layers).all(|(a, b)| {
-                (a.w.nrows(), a.w.ncols(), a.b.len()) == (b.w.nrows(), b.w.ncols(), b.b.len())
-            })
+            && self
+                .layers
+                .iter()
+                .zip(&other.layers)
+                .all(|(a, b)| (a.w.nrows(), a.w.ncols(), a.b.len()) == (b.w.nrows(), b.w.ncols(), b.b.len()))
     }
 
     /// Check a decoded copy of this network (a target) at `path`: valid and of this shape.

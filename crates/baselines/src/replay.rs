@@ -446,7 +446,9 @@ impl Replay {
         for i in 0..self.len {
             let row = self.row(i);
             if let Some(k) = row.iter().position(|v| !v.is_finite()) {
-                return Err(path.invalid("", format!("transition {i}: value {k} of its row, {}, is not finite", row[k])));
+                return Err(
+                    path.invalid("", format!("transition {i}: value {k} of its row, {}, is not finite", row[k]))
+                );
             }
         }
         Ok(())

@@ -44,5 +44,6 @@ pub use seed::{MakrlRng, Purpose, SeedTree, standard_normal, stream_rng};
 pub use support::{ParamCheck, ParamError, Terminal, Theta0, discrete_action};
 pub use transition::{AgentTransition, JointTransition};
 pub use validate::{
-    FieldPath, InvalidState, MAX_COUNTER, MAX_MAGNITUDE, PSD_TOL, SYMMETRY_TOL, Validate, WEIGHT_SUM_TOL, validate as validate_state,
+    FieldPath, InvalidState, MAX_COUNTER, MAX_MAGNITUDE, PSD_TOL, SYMMETRY_TOL, Validate, WEIGHT_SUM_TOL,
+    validate as validate_state,
 };

@@ -173,13 +173,7 @@ impl FieldPath {
     }
 
     /// `field` (a matrix) is `rows` × `cols`.
-    pub fn check_shape(
-        &self,
-        field: &str,
-        got: (usize, usize),
-        rows: usize,
-        cols: usize,
-    ) -> Result<(), InvalidState> {
+    pub fn check_shape(&self, field: &str, got: (usize, usize), rows: usize, cols: usize) -> Result<(), InvalidState> {
         if got == (rows, cols) {
             Ok(())
         } else {
@@ -224,7 +218,11 @@ impl FieldPath {
 
     /// The scalar `field` is finite and positive.
     pub fn check_positive(&self, field: &str, v: f64) -> Result<(), InvalidState> {
-        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(self.invalid(field, format!("{v} is not a positive number"))) }
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.invalid(field, format!("{v} is not a positive number")))
+        }
     }
 
     /// The scalar `field` is finite and not negative.
@@ -332,7 +330,8 @@ impl FieldPath {
     }
 
     /// `field`, the `n` × `n` matrix with entries `a(i, j)`, is a lower-triangular Cholesky
-    /// factor: zero above the diagonal, a positive finite diagonal, finite below it.
+    /// factor: zero above the diagonal, its diagonal in [1/[`MAX_MAGNITUDE`], [`MAX_MAGNITUDE`]]
+    /// (updates divide by it), finite below it (at most [`MAX_MAGNITUDE`] in magnitude).
     pub fn check_lower_cholesky(
         &self,
         field: &str,
@@ -344,13 +343,14 @@ impl FieldPath {
                 let v = a(i, j);
                 let ok = match i.cmp(&j) {
                     std::cmp::Ordering::Less => v == 0.0,
-                    std::cmp::Ordering::Equal => finite_f64(v) && v > 0.0,
+                    // the rotations of a rank-one update divide by the diagonal
+                    std::cmp::Ordering::Equal => finite_f64(v) && v >= 1.0 / MAX_MAGNITUDE,
                     std::cmp::Ordering::Greater => finite_f64(v),
                 };
                 if !ok {
                     let want = match i.cmp(&j) {
                         std::cmp::Ordering::Less => "zero (above the diagonal)",
-                        std::cmp::Ordering::Equal => "a positive diagonal entry (at most 1e100)",
+                        std::cmp::Ordering::Equal => "a diagonal entry in [1e-100, 1e100]",
                         std::cmp::Ordering::Greater => "finite (at most ±1e100)",
                     };
                     return Err(self.invalid(field, format!("entry ({i}, {j}) = {v} is not {want}")));

@@ -158,7 +158,9 @@ impl makrl_core::Validate for PackedSym {
         let want = if self.n <= makrl_snapshot::MAX_MATRIX_SIDE { Some(tri(self.n)) } else { None };
         match want {
             Some(len) => path.check_len("data", self.data.len(), len)?,
-            None => return Err(path.invalid("n", format!("{} is more than {}", self.n, makrl_snapshot::MAX_MATRIX_SIDE))),
+            None => {
+                return Err(path.invalid("n", format!("{} is more than {}", self.n, makrl_snapshot::MAX_MATRIX_SIDE)));
+            }
         }
         path.check_finite("data", &self.data)?;
         path.check_psd("data", self.n, |i, j| self.get(i, j))

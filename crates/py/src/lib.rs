@@ -712,7 +712,9 @@ impl PyAgent {
                 learner.family()
             )));
         }
-        learner.validate_for(meta.obs_dim, meta.n_actions).map_err(|e| PyValueError::new_err(format!("invalid agent state: {e}")))?;
+        learner
+            .validate_for(meta.obs_dim, meta.n_actions)
+            .map_err(|e| PyValueError::new_err(format!("invalid agent state: {e}")))?;
         Ok(Self {
             learner: std::sync::Mutex::new(learner),
             preset: meta.preset,

@@ -437,15 +437,22 @@ impl makrl_core::Validate for Features {
         path.check_len("banks", self.banks.len(), want)?;
         path.children("banks", &self.banks)?;
         let first = &self.banks[0];
-        if let Some(i) =
-            self.banks.iter().position(|b| (b.len(), b.dim(), b.input_dim()) != (first.len(), first.dim(), first.input_dim()))
+        if let Some(i) = self
+            .banks
+            .iter()
+            .position(|b| (b.len(), b.dim(), b.input_dim()) != (first.len(), first.dim(), first.input_dim()))
         {
             return Err(path.invalid(&format!("banks[{i}]"), "a bank of another shape than the first"));
         }
         if self.n_actions.checked_mul(first.len() + 1).is_none_or(|l| l > crate::MAX_FEATURES) {
             return Err(path.invalid(
                 "n_actions",
-                format!("{} actions × ({} RBFs + 1) are more than {} features", self.n_actions, first.len(), crate::MAX_FEATURES),
+                format!(
+                    "{} actions × ({} RBFs + 1) are more than {} features",
+                    self.n_actions,
+                    first.len(),
+                    crate::MAX_FEATURES
+                ),
             ));
         }
         Ok(())

@@ -33,5 +33,5 @@ pub use bank::{CovarianceKind, MAX_DIM, RbfBank, RbfError, cholesky};
 pub use blocks::{BlockCache, TdBlocks};
 pub use config::{FLAT_VARIANCE_FACTOR, Layout, MAX_FEATURES, MAX_GRID_RBFS, OffsetSet, RbfConfig, WidthInit};
 pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature, td_feature_sq_norm};
-pub use rgd::{PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};
+pub use rgd::{MAX_RGD_RATE, PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};
 pub use usage::AliveTracker;

@@ -193,13 +193,18 @@ pub fn rgd_step(
     report
 }
 
-/// Decoded RGD parameters: rates finite and non-negative; the principled rule's variance
+/// The largest RGD step size a loaded learner may have: 10⁶ (the paper's are 100 and 200).
+/// Larger steps carry centres beyond any observation in one step, and beyond makrl-core's
+/// bound on stored magnitudes in a few.
+pub const MAX_RGD_RATE: f64 = 1e6;
+
+/// Decoded RGD parameters: rates in [0, [`MAX_RGD_RATE`]]; the principled rule's variance
 /// floor finite and non-negative and at most 64 step halvings (each halving is a trial
 /// factorisation, so the bound keeps one step's work bounded).
 impl makrl_core::Validate for RgdParams {
     fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
-        path.check_non_negative("lr_mu", self.lr_mu)?;
-        path.check_non_negative("lr_sigma", self.lr_sigma)?;
+        path.check_in("lr_mu", self.lr_mu, 0.0, MAX_RGD_RATE)?;
+        path.check_in("lr_sigma", self.lr_sigma, 0.0, MAX_RGD_RATE)?;
         if let RgdMode::Principled { max_halvings, min_variance } = self.mode {
             if max_halvings > 64 {
                 return Err(path.invalid("mode.max_halvings", format!("{max_halvings} is more than 64")));

@@ -4,8 +4,8 @@ use std::path::Path;
 
 use makrl_baselines::{Ddpg, Dqn, Maddpg};
 use makrl_core::{
-    Action, FeatureUsage, FieldPath, InvalidState, Validate, Independent, JointTransition, LearnerError, Lookahead, Mode, MultiAgentLearner, SeedTree,
-    StepDiagnostics,
+    Action, FeatureUsage, FieldPath, Independent, InvalidState, JointTransition, LearnerError, Lookahead, Mode,
+    MultiAgentLearner, SeedTree, StepDiagnostics, Validate,
 };
 use makrl_mpe::{Core, Env, ObsPart};
 use makrl_sr::{MakSr, MakSrParams};

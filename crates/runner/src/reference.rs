@@ -296,10 +296,14 @@ impl Reference {
         let fresh = Reference::new(self.policy, env, SeedTree::new(0));
         path.check_eq("n_agents", self.n_agents, fresh.n_agents)?;
         if self.n_actions != fresh.n_actions {
-            return Err(path.invalid("n_actions", format!("{:?}, the environment has {:?}", self.n_actions, fresh.n_actions)));
+            return Err(
+                path.invalid("n_actions", format!("{:?}, the environment has {:?}", self.n_actions, fresh.n_actions))
+            );
         }
         if self.push != fresh.push {
-            return Err(path.invalid("push", format!("{:?}, the environment's core pushes with {:?}", self.push, fresh.push)));
+            return Err(
+                path.invalid("push", format!("{:?}, the environment's core pushes with {:?}", self.push, fresh.push))
+            );
         }
         if self.scripts != fresh.scripts {
             return Err(path.invalid("scripts", "not the scripts of this environment's observations"));

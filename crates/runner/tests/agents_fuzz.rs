@@ -348,7 +348,8 @@ fn fuzz_family(algorithms: &[&str], environment: Option<&str>, trials: usize, se
             *node_mut(&mut tree, site) = original;
             let before = caught.lock().map(|v| v.len()).unwrap_or(0);
             let (outcome, why) = std::panic::catch_unwind(|| exercise(&file, &env)).unwrap_or_else(|_| {
-                let message = caught.lock().ok().and_then(|v| v.get(before..).map(|m| m.join(" | "))).unwrap_or_default();
+                let message =
+                    caught.lock().ok().and_then(|v| v.get(before..).map(|m| m.join(" | "))).unwrap_or_default();
                 (Outcome::Panicked, message)
             });
             *counts.entry(outcome).or_default() += 1;
@@ -362,7 +363,8 @@ fn fuzz_family(algorithms: &[&str], environment: Option<&str>, trials: usize, se
     for p in &problems {
         println!("  {p}");
     }
-    let bad: usize = counts.iter().filter(|(o, _)| matches!(o, Outcome::Panicked | Outcome::Degraded)).map(|c| c.1).sum();
+    let bad: usize =
+        counts.iter().filter(|(o, _)| matches!(o, Outcome::Panicked | Outcome::Degraded)).map(|c| c.1).sum();
     assert_eq!(bad, 0, "{algorithms:?}: {counts:?}\n{}", problems.join("\n"));
     assert_eq!(counts.iter().map(|c| c.1).sum::<usize>(), trials);
     counts

@@ -711,9 +711,16 @@ fn validate_sr_filter(
     }
 }
 
+/// The largest process noise (q_θ, q_M) and SR transition scale a loaded learner may have:
+/// 10⁶ (the paper's are 10⁻⁷, 10⁻² and 1); the covariances grow by them every step, and beyond
+/// this they would pass makrl-core's bound on stored magnitudes within a run.
+pub const MAX_PROCESS_NOISE: f64 = 1e6;
+
 /// A decoded learner, against its own parameters and its feature map:
 ///
-/// * the parameters pass [`crate::MakSrBuilder::check`], RGD's too;
+/// * the parameters pass [`crate::MakSrBuilder::check`], RGD's too (rates at most
+///   [`makrl_rbf::MAX_RGD_RATE`]), q_θ, q_M and |sr_transition| at most
+///   [`MAX_PROCESS_NOISE`];
 /// * the feature map is valid and has `n_actions` actions; the L = D·(N_b + 1) it gives sizes
 ///   θ's posterior N(θ̂, P_θ) (P_θ symmetric positive semi-definite), the SR filter (M̂ L×L,
 ///   its row covariance S positive semi-definite or the instrumental gain and sandwich meat),
@@ -735,6 +742,9 @@ impl makrl_core::Validate for MakSr {
         p.validate().map_err(|e| path.invalid("params", e))?;
         path.child("params.rgd", &p.rgd)?;
         path.child("params.weight_rule", &p.weight_rule)?;
+        path.check_in("params.q_theta", p.q_theta, 0.0, MAX_PROCESS_NOISE)?;
+        path.check_in("params.q_m", p.q_m, 0.0, MAX_PROCESS_NOISE)?;
+        path.check_in("params.sr_transition", p.sr_transition, -MAX_PROCESS_NOISE, MAX_PROCESS_NOISE)?;
         let q = &self.q;
         path.at("q", |path| {
             path.child("features", &q.features)?;

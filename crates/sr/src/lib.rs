@@ -26,7 +26,7 @@ mod hyperparams;
 /// The name of the SR feature-prediction error ‖φ − M⁻g‖² / L in a step's named diagnostics.
 pub const SR_FEATURE_SQ_ERROR: &str = "sr_feature_sq_error";
 
-pub use algorithm::{MakSr, SrBackend, SuccessorQ};
+pub use algorithm::{MAX_PROCESS_NOISE, MakSr, SrBackend, SuccessorQ};
 pub use errors::SrError;
 pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrEstimator, SrTarget};
 pub use makrl_core::{Terminal, Theta0};

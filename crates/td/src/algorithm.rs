@@ -535,9 +535,15 @@ impl ThetaEstimate {
     }
 }
 
+/// The largest process noise q_θ a loaded learner may add per step: 10⁶ (the paper's is
+/// 10⁻⁷); P_θ grows by q_θ every step, and beyond this it would pass makrl-core's bound on
+/// stored magnitudes within a run.
+pub const MAX_PROCESS_NOISE: f64 = 1e6;
+
 /// A decoded learner, against its own parameters and its feature map:
 ///
-/// * the parameters pass [`crate::MakTdBuilder::check`], RGD's too;
+/// * the parameters pass [`crate::MakTdBuilder::check`], RGD's too (rates at most
+///   [`makrl_rbf::MAX_RGD_RATE`]), q_θ at most [`MAX_PROCESS_NOISE`];
 /// * the feature map is valid and has `n_actions` actions; the L = D·(N_b + 1) it gives sizes
 ///   θ̂ (and P_θ or the LSTD gain and meat), the dense rows h and φ, the draw buffers (L with
 ///   a drawing action rule, else empty), the decision cache and the TD pair;
@@ -556,6 +562,7 @@ impl makrl_core::Validate for MakTd {
         p.validate().map_err(|e| path.invalid("params", e))?;
         path.child("params.rgd", &p.rgd)?;
         path.child("params.weight_rule", &p.weight_rule)?;
+        path.check_in("params.q_theta", p.q_theta, 0.0, MAX_PROCESS_NOISE)?;
         let q = &self.q;
         path.at("q", |path| {
             path.child("features", &q.features)?;
@@ -574,7 +581,10 @@ impl makrl_core::Validate for MakTd {
             }
             path.at("decision", |d| q.decision.validate_for(d, &q.features))?;
             path.at("pair", |d| q.pair.validate_for(d, &q.features))?;
-            let draws = matches!(p.action_rule, makrl_core::ActionRule::Thompson | makrl_core::ActionRule::PosteriorSampling { .. });
+            let draws = matches!(
+                p.action_rule,
+                makrl_core::ActionRule::Thompson | makrl_core::ActionRule::PosteriorSampling { .. }
+            );
             let instrumental = !matches!(p.estimator, Estimator::Kalman);
             for (field, v, len) in [
                 ("row", &q.row, l),

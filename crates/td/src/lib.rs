@@ -23,7 +23,7 @@ mod algorithm;
 mod errors;
 mod hyperparams;
 
-pub use algorithm::{MakTd, QFunction, ThetaEstimate};
+pub use algorithm::{MAX_PROCESS_NOISE, MakTd, QFunction, ThetaEstimate};
 pub use errors::TdError;
 pub use hyperparams::{Estimator, MakTdBuilder, MakTdParams, TdLoss};
 pub use makrl_core::{Terminal, Theta0};
