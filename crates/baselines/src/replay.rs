@@ -332,6 +332,35 @@ pub(crate) fn copy_rounded(dst: &mut [f32], src: &[f64]) {
     }
 }
 
+impl Replay {
+    /// Check a decoded memory at `path` (its ring was checked when it was decoded: the fill
+    /// count within the capacity, the cursor at the fill count or inside a full ring): of
+    /// `obs_dim`-dimensional observations and `act_dim`-dimensional actions, of `capacity`
+    /// transitions, every stored value finite.
+    pub fn validate_for(
+        &self,
+        path: &makrl_core::FieldPath,
+        obs_dim: usize,
+        act_dim: usize,
+        capacity: usize,
+    ) -> Result<(), makrl_core::InvalidState> {
+        path.check_eq("obs_dim", self.obs_dim, obs_dim)?;
+        path.check_eq("act_dim", self.act_dim, act_dim)?;
+        path.check_eq("capacity", self.capacity, capacity)?;
+        path.check_len_at_most("rewards", self.len, self.capacity)?;
+        path.check_index("next", self.next, self.capacity)?;
+        for i in 0..self.len {
+            let row = self.row(i);
+            if let Some(k) = row.iter().position(|v| !v.is_finite()) {
+                return Err(
+                    path.invalid("", format!("transition {i}: value {k} of its row, {}, is not finite", row[k]))
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod snapshot_tests {
     use super::*;
@@ -423,34 +452,5 @@ mod snapshot_tests {
         ] {
             assert!(matches!(load(&bad), Err(makrl_snapshot::SnapshotError::Body(_))), "{what}");
         }
-    }
-}
-
-impl Replay {
-    /// Check a decoded memory at `path` (its ring was checked when it was decoded: the fill
-    /// count within the capacity, the cursor at the fill count or inside a full ring): of
-    /// `obs_dim`-dimensional observations and `act_dim`-dimensional actions, of `capacity`
-    /// transitions, every stored value finite.
-    pub fn validate_for(
-        &self,
-        path: &makrl_core::FieldPath,
-        obs_dim: usize,
-        act_dim: usize,
-        capacity: usize,
-    ) -> Result<(), makrl_core::InvalidState> {
-        path.check_eq("obs_dim", self.obs_dim, obs_dim)?;
-        path.check_eq("act_dim", self.act_dim, act_dim)?;
-        path.check_eq("capacity", self.capacity, capacity)?;
-        path.check_len_at_most("rewards", self.len, self.capacity)?;
-        path.check_index("next", self.next, self.capacity)?;
-        for i in 0..self.len {
-            let row = self.row(i);
-            if let Some(k) = row.iter().position(|v| !v.is_finite()) {
-                return Err(
-                    path.invalid("", format!("transition {i}: value {k} of its row, {}, is not finite", row[k]))
-                );
-            }
-        }
-        Ok(())
     }
 }

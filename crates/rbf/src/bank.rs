@@ -894,7 +894,7 @@ impl makrl_core::Validate for RbfBank {
                     return Err(path.invalid("chol", format!("RBF {n}: diagonal entry {i} = {diag} is not positive")));
                 }
                 let inv = self.inv_diag[n * d + i];
-                if !((inv - 1.0 / diag).abs() <= 1e-12 * (1.0 / diag)) {
+                if (inv - 1.0 / diag).abs() > 1e-12 * (1.0 / diag) || inv.is_nan() {
                     return Err(path.invalid(
                         &format!("inv_diag[{}]", n * d + i),
                         format!("{inv} is not the reciprocal of the factor's diagonal entry {diag}"),
