@@ -4,8 +4,8 @@ use std::path::Path;
 
 use makrl_baselines::{Ddpg, Dqn, Maddpg};
 use makrl_core::{
-    Action, FeatureUsage, Independent, JointTransition, LearnerError, Lookahead, Mode, MultiAgentLearner, SeedTree,
-    StepDiagnostics,
+    Action, FeatureUsage, FieldPath, Independent, InvalidState, JointTransition, LearnerError, Lookahead, Mode,
+    MultiAgentLearner, SeedTree, StepDiagnostics, Validate,
 };
 use makrl_mpe::{Core, Env, ObsPart};
 use makrl_sr::{MakSr, MakSrParams};
@@ -68,6 +68,61 @@ impl Learners {
             Family::Maddpg(_) => "maddpg",
             Family::Reference(_) => "reference",
         }
+    }
+}
+
+impl Learners {
+    /// Check decoded learners against every invariant their code relies on
+    /// ([`makrl_core::Validate`] of each family) and against `env`: one learner per agent, each
+    /// built for its agent's observation length and action count (DDPG and MADDPG: the
+    /// 5-dimensional movement action [`build_learner`] gives them), a reference's scripts
+    /// those of `env`. The error names the field's path in the file's state, e.g.
+    /// `state.agents[1].q.theta.posterior.gain.pth: length 12, expected 24`.
+    pub fn validate_for(&self, env: &Env) -> Result<(), InvalidState> {
+        let dims = env.obs_dims();
+        let counts: Vec<usize> = (0..env.num_agents()).map(|i| env.action_count(i)).collect();
+        let mut path = FieldPath::default();
+        path.at("state", |path| {
+            let shapes: Vec<(usize, usize)> = match &self.0 {
+                Family::MakTd(l) => {
+                    l.validate_state(path)?;
+                    l.agents().iter().map(|a| (a.features().obs_dim(), a.features().n_actions())).collect()
+                }
+                Family::MakSr(l) => {
+                    l.validate_state(path)?;
+                    l.agents().iter().map(|a| (a.features().obs_dim(), a.features().n_actions())).collect()
+                }
+                Family::Dqn(l) => {
+                    l.validate_state(path)?;
+                    l.agents().iter().map(Dqn::shape).collect()
+                }
+                Family::Ddpg(l) => {
+                    l.validate_state(path)?;
+                    l.agents().iter().map(|a| (a.shape().0, a.shape().1)).zip(&counts).map(|(s, c)| (s.0, if s.1 == 5 { *c } else { s.1 })).collect()
+                }
+                Family::Maddpg(l) => {
+                    l.validate_state(path)?;
+                    let (obs, act) = l.shape();
+                    obs.iter().zip(&counts).map(|(o, c)| (*o, if act == 5 { *c } else { act })).collect()
+                }
+                Family::Reference(r) => {
+                    r.validate_for(path, env)?;
+                    dims.iter().copied().zip(counts.iter().copied()).collect()
+                }
+            };
+            path.check_len("agents", shapes.len(), dims.len())?;
+            for (i, ((obs, actions), (want_obs, want_actions))) in shapes.iter().zip(dims.iter().zip(&counts)).enumerate() {
+                if (obs, actions) != (want_obs, want_actions) {
+                    return Err(path.invalid(
+                        &format!("agents[{i}]"),
+                        format!(
+                            "built for observations of length {obs} and {actions} actions, agent {i} of this environment has {want_obs} and {want_actions}"
+                        ),
+                    ));
+                }
+            }
+            Ok(())
+        })
     }
 }
 
@@ -193,10 +248,17 @@ impl AgentsFile {
     /// environment configured otherwise (e.g. another episode length) is allowed, and
     /// [`AgentsFile::environment_hash`] tells it apart.
     pub fn load(path: &Path, env: &Env) -> Result<(Self, Learners), RunnerError> {
-        let err = |message: String| RunnerError::Agents { path: path.to_path_buf(), message };
         let bytes = std::fs::read(path).map_err(|source| RunnerError::Io { path: path.to_path_buf(), source })?;
+        Self::decode(&bytes, path, env)
+    }
+
+    /// [`AgentsFile::load`] of the bytes of an agents file; `path` names it in errors. Any
+    /// bytes give agents that pass every check of [`Learners::validate_for`], or a
+    /// [`RunnerError::Agents`], never a panic.
+    pub fn decode(bytes: &[u8], path: &Path, env: &Env) -> Result<(Self, Learners), RunnerError> {
+        let err = |message: String| RunnerError::Agents { path: path.to_path_buf(), message };
         let (meta, learners): (Self, Learners) =
-            makrl_snapshot::read(&bytes, AGENTS_KIND, AGENTS_SCHEMA).map_err(|e| err(e.to_string()))?;
+            makrl_snapshot::read(bytes, AGENTS_KIND, AGENTS_SCHEMA).map_err(|e| err(e.to_string()))?;
         let n = env.num_agents();
         let action_counts: Vec<usize> = (0..n).map(|i| env.action_count(i)).collect();
         if meta.obs_dims != env.obs_dims() || meta.action_counts != action_counts || learners.num_agents() != n {
@@ -220,6 +282,7 @@ impl AgentsFile {
         if meta.family != learners.family() {
             return Err(err(format!("its header says {:?}, its state holds {:?}", meta.family, learners.family())));
         }
+        learners.validate_for(env).map_err(|e| err(format!("invalid agent state: {e}")))?;
         Ok((meta, learners))
     }
 }
