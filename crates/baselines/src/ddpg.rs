@@ -291,7 +291,7 @@ impl AgentLearner for Ddpg {
 /// A decoded DDPG: its parameters pass [`DdpgParams::check`] (their noise and gradient clip
 /// valid too); the actor of widths [obs_dim, actor_hidden…, act_dim] and the critic of
 /// [obs_dim + act_dim, critic_hidden…, 1], with obs_dim the replay memory's, and everything
-/// they carry valid ([`ActorCritic`]); the action bound finite and positive; the replay
+/// they carry valid (the actor-critic checks); the action bound finite and positive; the replay
 /// memory of the parameters' capacity and of these dimensions; the noise the parameters',
 /// act_dim-dimensional; the step counter in range. Every number is finite.
 impl makrl_core::Validate for Ddpg {

@@ -424,10 +424,10 @@ impl MultiAgentLearner for Maddpg {
 
 /// A decoded MADDPG: its parameters pass [`MaddpgParams::check`] (their output's noise and
 /// clip and the gradient clip valid too); one agent and one replay memory per observation
-/// length, at least one; agent i's actor of widths [obs_dims[i], actor_hidden…, act_dim] and
-/// its critic of [Σ obs_dims + n · act_dim, critic_hidden…, 1], with everything they carry
-/// valid ([`ActorCritic`]); each action bound finite and positive; each noise the output's,
-/// act_dim-dimensional; replay memory i of obs_dims[i] and act_dim, of the parameters'
+/// length, at least one; agent i's actor of widths `[obs_dims[i], actor_hidden…, act_dim]` and
+/// its critic of `[Σ obs_dims + n · act_dim, critic_hidden…, 1]`, with everything they carry
+/// valid (the actor-critic checks); each action bound finite and positive; each noise the output's,
+/// act_dim-dimensional; replay memory i of `obs_dims[i]` and act_dim, of the parameters'
 /// capacity, and all of one fill count and cursor (they are written together); the step
 /// counter in range. Every number is finite.
 impl makrl_core::Validate for Maddpg {
