@@ -194,7 +194,7 @@ pub fn read<M: DeserializeOwned, B: DeserializeOwned>(
 pub use ciborium::Value;
 
 /// The header of a snapshot (its metadata as JSON) and its verified body as a generic CBOR
-/// [`Value`]. [`write`] takes the value back, with a fresh checksum.
+/// [`Value`]. [`write()`] takes the value back, with a fresh checksum.
 pub fn read_value(bytes: &[u8]) -> Result<(Header<serde_json::Value>, Value), SnapshotError> {
     let (header, body) = read_header::<serde_json::Value>(bytes)?;
     let value = ciborium::from_reader(body).map_err(|e| SnapshotError::Body(e.to_string()))?;
