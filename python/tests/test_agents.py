@@ -143,3 +143,47 @@ def test_subclasses_save_load_and_pickle_with_their_own_fields(tmp_path):
     assert type(loaded) is Tagged and loaded.to_bytes() == agent.to_bytes()
     clone = pickle.loads(pickle.dumps(agent))
     assert type(clone) is Tagged and clone.note == "kept" and clone.to_bytes() == agent.to_bytes()
+
+
+def _resealed(data: bytes, body: bytes) -> bytes:
+    """A snapshot with another body and a valid checksum (what a crafted file looks like)."""
+    magic, header, _, _ = data.split(b"\n", 3)
+    h = 0xCBF29CE484222325
+    for byte in header + b"\n" + body:
+        h = ((h ^ byte) * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    return b"\n".join([magic, header, b"fnv1a64 %016x" % h]) + b"\n" + body
+
+
+@pytest.mark.parametrize("cls", [MakTd, MakSr, Dqn])
+def test_crafted_snapshots_with_a_valid_checksum_are_validated(cls):
+    """A NaN written over each of the body's first 40 float64 values, or a float list cut short,
+    with the checksum recomputed: the agent is refused with a ValueError naming the field, or
+    (for the few scratch values the format leaves unchecked) it loads and acts, learns and
+    reloads without a NaN in its outputs. Never a panic."""
+    agent = cls(obs_dim=4, n_actions=2, seed=3)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=4)
+    for _ in range(30):
+        a = agent.act(obs)
+        nxt = rng.normal(size=4)
+        agent.learn(obs, a, float(rng.normal()), nxt, False, False)
+        obs = nxt
+    data = agent.to_bytes()
+    body = data.split(b"\n", 3)[3]
+    floats = [i for i in range(len(body) - 9) if body[i] == 0xFB][:40]
+    assert len(floats) >= 20
+    refused = 0
+    for i in floats:
+        bad = body[:i + 1] + np.float64(np.nan).tobytes()[::-1] + body[i + 9:]
+        try:
+            loaded = cls.from_bytes(_resealed(data, bad))
+        except ValueError as e:
+            assert ": " in str(e) and "panicked" not in str(e)
+            refused += 1
+            continue
+        a = loaded.act(obs)
+        assert 0 <= a < 2
+        err = loaded.learn(obs, a, 0.5, obs, False, False)
+        assert err is None or np.isfinite(err)
+        cls.from_bytes(loaded.to_bytes())
+    assert refused >= len(floats) - 4, f"{refused} of {len(floats)} NaN edits refused"
