@@ -466,14 +466,32 @@ pub fn crossplay_path(results: &Path, task: &str) -> PathBuf {
     results.join(task).join("crossplay.json")
 }
 
-/// The stored cross-play of `scenario` under `results`, if there is one that matches the
-/// scenario (the same rows, config hashes and seed indices); `None` otherwise.
-pub fn stored_crossplay(scenario: &Scenario, results: &Path) -> Option<CrossPlay> {
-    let text = std::fs::read_to_string(crossplay_path(results, &scenario.name)).ok()?;
-    let c: CrossPlay = serde_json::from_str(&text).ok()?;
+/// The stored cross-play of `scenario` under `results`: `None` when there is none or it is
+/// stale (other rows, config hashes or seed count: the suite page then goes without it until
+/// `makrl crossplay` runs again). A file that cannot be decoded, or whose pairings, episode
+/// count or returns do not fit the scenario, is refused with an error naming the file and the
+/// field, so that no page is written from it.
+pub fn stored_crossplay(scenario: &Scenario, results: &Path) -> Result<Option<CrossPlay>, RunnerError> {
+    let path = crossplay_path(results, &scenario.name);
+    let bytes = match std::fs::read(&path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => return Err(RunnerError::Io { path, source }),
+    };
+    let refuse = |why: String| RunnerError::Incomplete {
+        message: format!(
+            "{}: {why}; the cross-play file is damaged or edited (remove it and run `makrl crossplay` again)",
+            path.display()
+        ),
+    };
+    let c: CrossPlay = serde_json::from_slice(&bytes).map_err(|e| refuse(format!("not a cross-play file: {e}")))?;
     let rows: Vec<String> = scenario.file.algorithms.keys().cloned().collect();
     let hashes: BTreeMap<String, String> = rows.iter().map(|r| (r.clone(), scenario.config_hash(r))).collect();
-    (c.rows == rows && c.config_hashes == hashes && c.repeats == scenario.file.protocol.repeats).then_some(c)
+    if c.rows != rows || c.config_hashes != hashes || c.repeats != scenario.file.protocol.repeats {
+        return Ok(None);
+    }
+    crate::stored::check_crossplay(&c, scenario).map_err(refuse)?;
+    Ok(Some(c))
 }
 
 #[cfg(test)]

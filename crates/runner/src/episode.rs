@@ -322,7 +322,7 @@ pub enum MetricsLine {
 }
 
 /// The entropy −Σ w ln w (in nats) of each agent's MMAE weights in `record`.
-fn mmae_entropy(record: &EpisodeRecord) -> Vec<Option<f64>> {
+pub(crate) fn mmae_entropy(record: &EpisodeRecord) -> Vec<Option<f64>> {
     record
         .mmae_weights
         .iter()

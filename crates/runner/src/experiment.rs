@@ -256,8 +256,12 @@ enum Stored {
     Foreign(String),
 }
 
-/// Read and verify the result file `path` of (scenario, algorithm, repeat).
-fn load_stored(path: &Path, scenario: &str, algorithm: &str, repeat: usize, hash: &str) -> Stored {
+/// Read and verify the result file `path` of (`scenario`, `algorithm`, `repeat`): decoded, its
+/// checksum, its place and, when its config hash is the scenario's, everything the scenario
+/// implies ([`crate::stored::check_result`]). A file that fails any check is `Foreign`, with
+/// the field's path in the reason: a run refuses it (it is neither used nor overwritten) and
+/// so does a merge, so that no page is written from it. Never panics, whatever the bytes.
+fn load_stored(path: &Path, scenario: &Scenario, algorithm: &str, repeat: usize) -> Stored {
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Stored::Missing,
@@ -267,10 +271,16 @@ fn load_stored(path: &Path, scenario: &str, algorithm: &str, repeat: usize, hash
         Ok(r) => r,
         Err(e) => return Stored::Foreign(format!("is not a result file (truncated or damaged?): {e}")),
     };
-    if let Some(why) = r.mismatch(scenario, algorithm, repeat, &r.config_hash) {
+    if let Some(why) = r.mismatch(&scenario.name, algorithm, repeat, &r.config_hash) {
         return Stored::Foreign(why);
     }
-    if r.config_hash != hash { Stored::OtherConfig } else { Stored::Finished(Box::new(r)) }
+    if r.config_hash != scenario.config_hash(algorithm) {
+        return Stored::OtherConfig;
+    }
+    match crate::stored::check_result(&r, scenario, algorithm, repeat) {
+        Ok(()) => Stored::Finished(Box::new(r)),
+        Err(why) => Stored::Foreign(format!("does not fit its scenario: {why}")),
+    }
 }
 
 /// The error for result files that are not what their place says, listed.
@@ -391,7 +401,7 @@ pub fn run_experiments(
     for (si, _, algorithm, repeat) in &work {
         let s = &scenarios[*si];
         let path = result_path(&opts.out, &s.name, algorithm, *repeat);
-        if let Stored::Foreign(why) = load_stored(&path, &s.name, algorithm, *repeat, &s.config_hash(algorithm)) {
+        if let Stored::Foreign(why) = load_stored(&path, s, algorithm, *repeat) {
             foreign.push((path, why));
         }
     }
@@ -424,8 +434,8 @@ pub fn run_experiments(
         let episodes = p.train_episodes + p.test_episodes;
         let name = scenario.name.as_str();
         let path = result_path(&opts.out, name, algorithm, *repeat);
-        let hash = scenario.config_hash(algorithm);
-        if let Stored::Finished(done) = load_stored(&path, name, algorithm, *repeat, &hash) {
+        // verified again when its turn comes: what is used is what was checked
+        if let Stored::Finished(done) = load_stored(&path, scenario, algorithm, *repeat) {
             if let Some(pr) = opts.progress {
                 pr.repeat_started(name, algorithm, *repeat, episodes, true);
             }
@@ -610,10 +620,9 @@ fn gather_results(scenario: &Scenario, dirs: &[PathBuf]) -> Result<Vec<(RepeatRe
     let mut missing = Vec::new();
     let mut foreign = Vec::new();
     for (algorithm, repeat) in work_list(scenario) {
-        let hash = scenario.config_hash(&algorithm);
         let found = dirs.iter().find_map(|d| {
             let path = result_path(d, &scenario.name, &algorithm, repeat);
-            match load_stored(&path, &scenario.name, &algorithm, repeat, &hash) {
+            match load_stored(&path, scenario, &algorithm, repeat) {
                 Stored::Finished(r) => Some((*r, std::fs::read(&path).ok()?, path)),
                 Stored::Foreign(why) => {
                     foreign.push((path, why));
@@ -623,7 +632,14 @@ fn gather_results(scenario: &Scenario, dirs: &[PathBuf]) -> Result<Vec<(RepeatRe
             }
         });
         match found {
-            Some(found) => results.push(found),
+            Some(found) => {
+                // the metrics lines go with the result when merged: they must say what it says
+                let metrics = found.2.with_file_name(format!("repeat_{repeat:03}.metrics.jsonl"));
+                if metrics.exists() {
+                    crate::stored::check_metrics(&metrics, &found.0)?;
+                }
+                results.push(found)
+            }
             None => missing.push(format!("{algorithm} repeat {repeat}")),
         }
     }

@@ -17,6 +17,7 @@ mod figures;
 mod learners;
 mod pages;
 pub(crate) mod reference;
+mod stored;
 pub mod tensorboard;
 mod tuning;
 
@@ -82,10 +83,13 @@ pub enum RunnerError {
         /// What is wrong, with a hint.
         message: String,
     },
-    /// Results to aggregate are missing or belong to another config.
+    /// Results to aggregate or resume from are missing, belong to another config, or are
+    /// refused: a result, metrics or cross-play file that is damaged, edited or does not fit
+    /// its scenario (docs/agents.md, "Result, metrics and resume files").
     #[error("{message}")]
     Incomplete {
-        /// Which repeats are missing, and where they were looked for.
+        /// Which repeats are missing, and where they were looked for; or each refused file
+        /// with the field's path in it and what is wrong.
         message: String,
     },
     /// Reading or writing a file failed.

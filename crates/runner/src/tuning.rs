@@ -273,7 +273,8 @@ impl Tuning {
             .map_err(|e| config_error(path, "tuning", format!("cannot read the tuning file: {e}")))?;
         let file: TuningFile = toml::from_str(&text).map_err(|e| RunnerError::Config {
             path: path.to_path_buf(),
-            line: e.span().map(|s| text[..s.start.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1),
+            // counted on the bytes: a span that is not on a character boundary never panics
+            line: e.span().map(|s| text.as_bytes()[..s.start.min(text.len())].iter().filter(|b| **b == b'\n').count() + 1),
             key: None,
             message: e.message().to_string(),
         })?;

@@ -465,7 +465,10 @@ fn write_outputs(
     let dir = tables_dir(args.tables.as_ref(), quick);
     let mark = |text: String| if quick { format!("{QUICK_MARK}\n{text}") } else { text };
     let crossplay: Vec<makrl_runner::CrossPlay> = match pages {
-        Pages::Suite => scenarios.iter().filter_map(|s| makrl_runner::stored_crossplay(s, results)).collect(),
+        Pages::Suite => scenarios
+            .iter()
+            .filter_map(|s| makrl_runner::stored_crossplay(s, results).transpose())
+            .collect::<Result<Vec<_>, _>>()?,
         Pages::Paper => Vec::new(),
     };
     let files: Vec<(PathBuf, String)> = match pages {
