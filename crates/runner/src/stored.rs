@@ -209,25 +209,24 @@ pub(crate) fn check_result(r: &RepeatResult, scenario: &Scenario, algorithm: &st
 
 /// The metrics lines a finished, verified result implies, in the order the run writes them:
 /// the learning curve's first point, each training episode followed by its point (if due),
-/// then the test episodes; each as the run serialises it.
-fn expected_metrics(r: &RepeatResult) -> Vec<String> {
+/// then the test episodes.
+fn expected_metrics(r: &RepeatResult) -> Vec<MetricsLine> {
     let mut lines = Vec::new();
     let mut points = r.evaluations.iter().peekable();
-    let mut push = |line: MetricsLine| lines.push(serde_json::to_string(&line).unwrap_or_default());
     let mut env_steps = 0u64;
     if let Some(p) = points.next_if(|p| p.train_episodes == 0) {
-        push(MetricsLine::Evaluation(p.clone()));
+        lines.push(MetricsLine::Evaluation(p.clone()));
     }
     for (k, rec) in r.train.iter().enumerate() {
         env_steps = env_steps.saturating_add(rec.steps as u64);
         let mmae_entropy = crate::episode::mmae_entropy(rec);
-        push(MetricsLine::Train { episode: k, env_steps, mmae_entropy, record: rec.clone() });
+        lines.push(MetricsLine::Train { episode: k, env_steps, mmae_entropy, record: rec.clone() });
         if let Some(p) = points.next_if(|p| p.train_episodes == k + 1) {
-            push(MetricsLine::Evaluation(p.clone()));
+            lines.push(MetricsLine::Evaluation(p.clone()));
         }
     }
     for (k, rec) in r.test.iter().enumerate() {
-        push(MetricsLine::Test { episode: k, record: rec.clone() });
+        lines.push(MetricsLine::Test { episode: k, record: rec.clone() });
     }
     lines
 }
@@ -265,7 +264,8 @@ fn first_difference(found: &serde_json::Value, expected: &serde_json::Value, at:
 
 /// Check the metrics file `path` beside the verified result `r`: every line must decode and
 /// say exactly what the result says, in the run's order (the file is the run's log of the
-/// same records). An error names the file, the line and the field.
+/// same records; a line written differently, keys reordered or unknown keys added, that
+/// decodes to the same record is accepted). An error names the file, the line and the field.
 pub(crate) fn check_metrics(path: &Path, r: &RepeatResult) -> Result<(), RunnerError> {
     let bytes = std::fs::read(path).map_err(|source| RunnerError::Io { path: path.to_path_buf(), source })?;
     let refuse = |line: usize, why: String| RunnerError::Incomplete {
@@ -274,25 +274,27 @@ pub(crate) fn check_metrics(path: &Path, r: &RepeatResult) -> Result<(), RunnerE
             path.display()
         ),
     };
-    let text = std::str::from_utf8(&bytes).map_err(|e| refuse(1 + count_lines(&bytes[..e.valid_up_to()]), format!("not UTF-8: {e}")))?;
+    let text = std::str::from_utf8(&bytes)
+        .map_err(|e| refuse(1 + count_lines(&bytes[..e.valid_up_to()]), format!("not UTF-8: {e}")))?;
     let expected = expected_metrics(r);
     let found: Vec<&str> = text.lines().collect();
     for (i, want) in expected.iter().enumerate() {
         let Some(line) = found.get(i) else {
-            return Err(refuse(i + 1, format!("missing: the file ends after {} lines, the result implies {}", found.len(), expected.len())));
+            let why = format!("missing: the file ends after {} lines, the result implies {}", found.len(), expected.len());
+            return Err(refuse(i + 1, why));
         };
-        if line == want {
-            continue;
-        }
         let decoded: MetricsLine =
             serde_json::from_str(line).map_err(|e| refuse(i + 1, format!("not a metrics line: {e}")))?;
+        if decoded == *want {
+            continue;
+        }
         let found_value = serde_json::to_value(&decoded).unwrap_or_default();
-        let wanted_value = serde_json::from_str::<serde_json::Value>(want).unwrap_or_default();
+        let wanted_value = serde_json::to_value(want).unwrap_or_default();
         let why = first_difference(&found_value, &wanted_value, "")
-            .unwrap_or_else(|| "written differently from the run's own line".into());
+            .unwrap_or_else(|| "does not say what the result says".into());
         return Err(refuse(i + 1, why));
     }
-    if found.len() > expected.len() || !text.is_empty() && !text.ends_with('\n') {
+    if found.len() > expected.len() || (!text.is_empty() && !text.ends_with('\n')) {
         return Err(refuse(expected.len() + 1, "more than the result implies (or an unfinished last line)".into()));
     }
     Ok(())

@@ -484,6 +484,8 @@ fn fuzz(
         .map(|(p, b)| (m.results().join(p), b))
         .chain(targets.iter().filter(|t| !t.starts_with(m.results())).map(|t| (t.clone(), std::fs::read(t).unwrap())))
         .collect();
+    // the files as made pass every reader
+    assert_eq!(read(m, true).unwrap(), Outcome::Accepted, "{kind}: the files as made");
     let mut rng = Rng(seed);
     let mut counts: BTreeMap<Outcome, usize> = BTreeMap::new();
     let mut problems = Vec::new();
@@ -634,14 +636,17 @@ fn the_cli_refuses_damaged_files_with_exit_code_2() {
     put_back(&metrics, &good_metrics);
     // a cross-play file with a pairing at a seed it does not have: refused when the suite page
     // is written
-    let cp = makrl_runner::crossplay_path(&results, "fz");
-    let good_cp = std::fs::read(&cp).unwrap();
+    // (a merge writes the page from the merged folder: the cross-play is read there)
+    let good_cp = std::fs::read(makrl_runner::crossplay_path(&results, "fz")).unwrap();
+    let cp = makrl_runner::crossplay_path(&merged, "fz");
+    std::fs::create_dir_all(cp.parent().unwrap()).unwrap();
     let mut v: Value = serde_json::from_slice(&good_cp).unwrap();
     v["cells"][0]["agents_return"] = Value::from(1e308);
     v["cells"][1]["repeat"] = Value::from(7);
     std::fs::write(&cp, serde_json::to_vec(&v).unwrap()).unwrap();
     let stderr = common::makrl_refuses(&args);
     assert!(stderr.contains("crossplay.json") && stderr.contains("cells[1].repeat"), "{stderr}");
+    assert!(!tables.join("suite.md").exists(), "a page was written from a damaged cross-play");
     put_back(&cp, &good_cp);
     // and the files as made merge and make the page
     common::makrl_ok(&args);
