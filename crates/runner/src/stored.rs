@@ -50,9 +50,7 @@ fn length<T>(xs: &[T], field: &str, expected: usize) -> Result<(), String> {
 
 /// A per-agent list that older files may leave out: empty or one entry per agent.
 fn length_or_empty<T>(xs: &[T], field: &str, expected: usize) -> Result<(), String> {
-    need(xs.is_empty() || xs.len() == expected, field, || {
-        format!("length {}, expected {expected} (or none)", xs.len())
-    })
+    need(xs.is_empty() || xs.len() == expected, field, || format!("length {}, expected {expected} (or none)", xs.len()))
 }
 
 fn finite(xs: &[f64], field: &str) -> Result<(), String> {
@@ -68,7 +66,9 @@ fn finite_options(xs: &[Option<f64>], field: &str, non_negative: bool) -> Result
     for (i, x) in xs.iter().enumerate() {
         if let Some(x) = x {
             need(x.is_finite(), &format!("{field}[{i}]"), || format!("{x} is not a finite number"))?;
-            need(!non_negative || *x >= 0.0, &format!("{field}[{i}]"), || format!("{x} is negative (a mean of squares)"))?;
+            need(!non_negative || *x >= 0.0, &format!("{field}[{i}]"), || {
+                format!("{x} is negative (a mean of squares)")
+            })?;
         }
     }
     Ok(())
@@ -162,7 +162,12 @@ fn evaluation_schedule(scenario: &Scenario) -> Vec<usize> {
 /// checksum already match ([`RepeatResult::mismatch`]): its seed and smoke-run flag, the
 /// protocol's episode counts, the environment's agents, every record and the learning curve.
 /// The error names the field: `test[0].returns: length 1, expected 3`.
-pub(crate) fn check_result(r: &RepeatResult, scenario: &Scenario, algorithm: &str, repeat: usize) -> Result<(), String> {
+pub(crate) fn check_result(
+    r: &RepeatResult,
+    scenario: &Scenario,
+    algorithm: &str,
+    repeat: usize,
+) -> Result<(), String> {
     let p = &scenario.file.protocol;
     let seed = SeedTree::new(p.base_seed).child(&scenario.name).child(algorithm).index(repeat as u64).seed_u64();
     need(r.seed == seed, "seed", || format!("{}, but this repeat's seed is {seed}", r.seed))?;
@@ -175,9 +180,11 @@ pub(crate) fn check_result(r: &RepeatResult, scenario: &Scenario, algorithm: &st
     length(&r.memory_bytes, "memory_bytes", x.agents)?;
     length_or_empty(&r.adversary, "adversary", x.agents)?;
     if let Some(i) = (0..r.adversary.len()).find(|i| r.adversary[*i] != x.adversary[*i]) {
-        return Err(format!("adversary[{i}]: {}, but the environment's agent {i} is {}an adversary", r.adversary[i], {
-            if x.adversary[i] { "" } else { "not " }
-        }));
+        return Err(format!(
+            "adversary[{i}]: {}, but the environment's agent {i} is {}an adversary",
+            r.adversary[i],
+            { if x.adversary[i] { "" } else { "not " } }
+        ));
     }
     for (k, rec) in r.train.iter().enumerate() {
         check_record(rec, &format!("train[{k}]"), &x, true)?;
@@ -280,7 +287,8 @@ pub(crate) fn check_metrics(path: &Path, r: &RepeatResult) -> Result<(), RunnerE
     let found: Vec<&str> = text.lines().collect();
     for (i, want) in expected.iter().enumerate() {
         let Some(line) = found.get(i) else {
-            let why = format!("missing: the file ends after {} lines, the result implies {}", found.len(), expected.len());
+            let why =
+                format!("missing: the file ends after {} lines, the result implies {}", found.len(), expected.len());
             return Err(refuse(i + 1, why));
         };
         let decoded: MetricsLine =

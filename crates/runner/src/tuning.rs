@@ -274,7 +274,9 @@ impl Tuning {
         let file: TuningFile = toml::from_str(&text).map_err(|e| RunnerError::Config {
             path: path.to_path_buf(),
             // counted on the bytes: a span that is not on a character boundary never panics
-            line: e.span().map(|s| text.as_bytes()[..s.start.min(text.len())].iter().filter(|b| **b == b'\n').count() + 1),
+            line: e
+                .span()
+                .map(|s| text.as_bytes()[..s.start.min(text.len())].iter().filter(|b| **b == b'\n').count() + 1),
             key: None,
             message: e.message().to_string(),
         })?;

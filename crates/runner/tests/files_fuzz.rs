@@ -632,7 +632,10 @@ fn the_cli_refuses_damaged_files_with_exit_code_2() {
     let edited: String = lines.iter().map(|l| format!("{l}\n")).collect();
     std::fs::write(&metrics, edited).unwrap();
     let stderr = common::makrl_refuses(&args);
-    assert!(stderr.contains("repeat_000.metrics.jsonl") && stderr.contains("line 2") && stderr.contains("returns[0]"), "{stderr}");
+    assert!(
+        stderr.contains("repeat_000.metrics.jsonl") && stderr.contains("line 2") && stderr.contains("returns[0]"),
+        "{stderr}"
+    );
     put_back(&metrics, &good_metrics);
     // a cross-play file with a pairing at a seed it does not have: refused when the suite page
     // is written
