@@ -534,6 +534,32 @@ impl PyVecEnv {
         f32_bytes(py, self.vec.final_observations(self.agent(a)?))
     }
 
+    /// Every agent's observations as rows `[num_envs, num_agents, width]` of f32 (environment
+    /// major), each zero-padded to `width` (at least the longest observation): one pass that
+    /// writes the new buffer straight from the batch's (`final_obs`: the final observations of
+    /// the episodes that ended in the last step).
+    #[pyo3(signature = (width, final_obs=false))]
+    fn agent_rows<'py>(&self, py: Python<'py>, width: usize, final_obs: bool) -> PyResult<Bound<'py, PyByteArray>> {
+        let dims = self.vec.obs_dims();
+        if dims.iter().any(|d| *d > width) {
+            return Err(PyValueError::new_err(format!("width {width} is below an observation length ({dims:?})")));
+        }
+        let (m, n) = (self.vec.num_envs(), self.vec.num_agents());
+        let sources: Vec<&[f32]> =
+            (0..n).map(|a| if final_obs { self.vec.final_observations(a) } else { self.vec.observations(a) }).collect();
+        // the new bytearray starts zeroed, so only the observations are written
+        PyByteArray::new_with(py, m * n * width * 4, |buf| {
+            for (k, env_rows) in buf.chunks_exact_mut(n * width * 4).enumerate() {
+                for ((out, src), &d) in env_rows.chunks_exact_mut(width * 4).zip(&sources).zip(dims) {
+                    for (o, x) in out[..d * 4].chunks_exact_mut(4).zip(&src[k * d..(k + 1) * d]) {
+                        o.copy_from_slice(&x.to_le_bytes());
+                    }
+                }
+            }
+            Ok(())
+        })
+    }
+
     /// Agent `a`'s rewards, f64 bytes `[num_envs]`.
     fn rewards<'py>(&self, py: Python<'py>, a: usize) -> PyResult<Bound<'py, PyBytes>> {
         f64_bytes(py, self.vec.rewards(self.agent(a)?))

@@ -96,6 +96,19 @@ class VectorEnv:
 
     def step(self, actions: dict[str, np.ndarray]):
         """Step all environments; ``actions[agent]`` is ``(num_envs,)`` ints or ``(num_envs, k)`` floats."""
+        self._send(actions)
+        rewards = {a: np.frombuffer(self._native.rewards(i), dtype=np.float64) for i, a in enumerate(self.agents)}
+        terms = {a: np.frombuffer(self._native.terminations(i), dtype=np.bool_) for i, a in enumerate(self.agents)}
+        truncs = {a: np.frombuffer(self._native.truncations(i), dtype=np.bool_) for i, a in enumerate(self.agents)}
+        ended = np.frombuffer(self._native.ended(), dtype=np.bool_)
+        infos: dict[str, Any] = {"_final_observation": ended}
+        if ended.any():
+            # only when an episode ended: copying the final rows costs as much as the observations
+            infos["final_observation"] = self._obs(final=True)
+        return self._obs(), rewards, terms, truncs, infos
+
+    def _send(self, actions: dict[str, Any]) -> None:
+        """Check ``actions`` (per agent) and step the batch with them."""
         buffers = []
         for a in self.agents:
             x = np.asarray(actions[a])
@@ -124,15 +137,6 @@ class VectorEnv:
                     raise ValueError(f"{a}: actions must be in 0..{n}")
                 buffers.append(np.ascontiguousarray(x, dtype="<u4").tobytes())
         self._native.step(buffers, self.continuous_actions)
-        rewards = {a: np.frombuffer(self._native.rewards(i), dtype=np.float64) for i, a in enumerate(self.agents)}
-        terms = {a: np.frombuffer(self._native.terminations(i), dtype=np.bool_) for i, a in enumerate(self.agents)}
-        truncs = {a: np.frombuffer(self._native.truncations(i), dtype=np.bool_) for i, a in enumerate(self.agents)}
-        ended = np.frombuffer(self._native.ended(), dtype=np.bool_)
-        infos: dict[str, Any] = {"_final_observation": ended}
-        if ended.any():
-            # only when an episode ended: copying the final rows costs as much as the observations
-            infos["final_observation"] = self._obs(final=True)
-        return self._obs(), rewards, terms, truncs, infos
 
 
 def vector_env(name: str, num_envs: int = 1024, seed: int | None = 0, **kwargs: Any) -> VectorEnv:
@@ -183,25 +187,22 @@ class AgentVectorEnv(gymnasium.vector.VectorEnv):
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None
-        self._rows = np.zeros((self.env.num_envs, self.num_agents, width), dtype=np.float32)
 
     def __copy__(self) -> AgentVectorEnv:
-        # an independent batch in the same state, with its own buffer
+        # an independent batch in the same state
         other = object.__new__(type(self))
         other.__dict__.update(self.__dict__)
         other.env = self.env.__copy__()
-        other._rows = self._rows.copy()
         return other
 
-    def _padded(self, per_agent: dict[str, np.ndarray]) -> np.ndarray:
-        for i, a in enumerate(self.agents):
-            self._rows[:, i, : self._obs_dims[i]] = per_agent[a]
-        return self._rows.reshape(self.num_envs, -1).copy()
+    def _rows_now(self, final: bool = False) -> np.ndarray:
+        native = self.env._native.agent_rows(self.single_observation_space.shape[0], final)
+        return np.frombuffer(native, dtype=np.float32).reshape(self.num_envs, -1)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset every environment (``k`` from ``seed + k``); returns ``(observations, {})``."""
-        obs, _ = self.env.reset(seed=seed)
-        return self._padded(obs), {}
+        self.env.reset(seed=seed)
+        return self._rows_now(), {}
 
     def step(self, actions):
         """Step with one action per row: ``(num_envs * num_agents,)`` indices or
@@ -225,18 +226,25 @@ class AgentVectorEnv(gymnasium.vector.VectorEnv):
             # an index beyond an agent's own space is the no-op, as SuperSuit pads it
             x = np.where(x < self._act_n[None, :], x, 0)
             per_agent = {a: x[:, i] for i, a in enumerate(self.agents)}
-        obs, rewards, terms, truncs, infos = self.env.step(per_agent)
-        stack = lambda d: np.stack([d[a] for a in self.agents], axis=1).reshape(-1)  # noqa: E731
+        self.env._send(per_agent)
+        native = self.env._native
+
+        def rows(get, dtype) -> np.ndarray:
+            # per-agent vectors interleaved into environment-major rows
+            return np.stack([np.frombuffer(get(i), dtype=dtype) for i in range(n)], axis=1).reshape(-1)
+
+        rewards = rows(native.rewards, np.float64)
+        terms, truncs = rows(native.terminations, np.bool_), rows(native.truncations, np.bool_)
         out_infos: dict[str, Any] = {}
-        ended = np.repeat(infos["_final_observation"], n)
+        ended = np.repeat(np.frombuffer(native.ended(), dtype=np.bool_), n)
         if ended.any():
-            final = self._padded(infos["final_observation"])
+            final = self._rows_now(final=True)
             final_obs = np.full(self.num_envs, None, dtype=object)
-            for row in np.flatnonzero(ended):
-                final_obs[row] = final[row]
-            out_infos = {"final_obs": final_obs, "_final_obs": ended,
-                         "final_info": {}, "_final_info": ended}
-        return self._padded(obs), stack(rewards), stack(terms), stack(truncs), out_infos
+            rows_ended = np.flatnonzero(ended)
+            # one view per ended row, built in C (a Python loop costs ~0.3 µs a row)
+            final_obs[rows_ended] = np.fromiter(final[rows_ended], dtype=object, count=len(rows_ended))
+            out_infos = {"final_obs": final_obs, "_final_obs": ended, "final_info": {}, "_final_info": ended}
+        return self._rows_now(), rewards, terms, truncs, out_infos
 
     def set_curriculum_stage(self, stage: int) -> None:
         """Every environment's curriculum stage (``VectorEnv.set_curriculum_stage``)."""
