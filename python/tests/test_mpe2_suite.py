@@ -104,6 +104,9 @@ def test_module(name, kwargs):
     seed_test(lambda: m.env(**kwargs), 500)
     render_test(lambda render_mode: m.env(render_mode=render_mode, **kwargs))
     state_test(m.env(), m.parallel_env())
+    # mpe2's matrix runs these two on the defaults only; here on the combination too
+    parallel_api_test(m.parallel_env(**kwargs))
+    state_test(m.env(**kwargs), m.parallel_env(**kwargs))
 
 
 @pytest.mark.parametrize(("name", "kwargs"), PO, ids=ids(PO))
@@ -170,6 +173,12 @@ def test_curriculum_api(name):
     m = ours(name)
     last = {"simple_spread_v3": 1, "simple_tag_v3": 2}[name]
     for env in (m.parallel_env(curriculum=True), m.env(curriculum=True), m.raw_env(curriculum=True)):
+        # as on mpe2's raw_env and through env()'s wrappers, the API is on the environment
+        # itself, not only on its .unwrapped
+        env.set_curriculum_stage(1)
+        assert env.curriculum_stage == 1 == env.unwrapped.curriculum_stage
+        env.set_curriculum_stage(0)
+        assert env.benchmark_data is False and env.dynamic_rescaling is True
         u = env.unwrapped
         assert u.curriculum_stage == 0
         for k in range(1, last + 3):
@@ -215,6 +224,12 @@ def test_curriculum_stages_change_the_rules():
 
 def test_bad_keywords_are_refused_as_mpe2_does():
     m = ours("simple_spread_v3")
+    # beyond any scenario's entity count (mpe2 would only pad with zeros): a clear error, not an
+    # allocation failure
+    for huge in (257, 2**40, 2**64):
+        with pytest.raises(ValueError, match="at most 256"):
+            m.parallel_env(num_agent_neighbors=huge)
+    assert m.parallel_env(N=3, num_agent_neighbors=256).observation_space("agent_0").shape == (4 + 6 + 4 * 256,)
     for bad in (0, -1, 1.5, np.int64(2)):
         with pytest.raises(AssertionError, match="num_agent_neighbors must be a positive integer or None"):
             m.parallel_env(num_agent_neighbors=bad)

@@ -69,7 +69,7 @@ def test_agent_vector_env_steps_as_the_supersuit_chain_on_mpe2(name, kwargs):
     ours, ref = agent_vector_env(name, ENVS, seed=11, **kwargs), chain("mpe2", name, kwargs)
     assert ours.num_envs == ref.num_envs
     assert ours.single_observation_space == ref.observation_space
-    assert ours.single_action_space.shape == ref.action_space.shape
+    assert ours.single_action_space == ref.action_space
     oa, _ = ours.reset(seed=11)
     ob, _ = ref.reset(seed=11)
     assert oa.shape == ob.shape and np.array_equal(oa, ob)
@@ -99,17 +99,32 @@ def test_agent_vector_env_is_a_gymnasium_vector_env():
     env = agent_vector_env("simple_speaker_listener_v4", 4, seed=0)
     assert isinstance(env, gymnasium.vector.VectorEnv)
     assert env.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
-    obs, _ = env.reset()
+    obs, _ = env.reset(seed=0)
     assert obs.shape == (8, 11) and obs.dtype == np.float32
     assert env.action_space.shape == (8,)
     # the speaker has 3 actions: 3 and 4 are the no-op, as under SuperSuit's padding
     a = np.array([4, 1] * 4)
     b = np.array([0, 1] * 4)
     first = env.step(a)
-    env.reset()
+    env.reset(seed=0)
     second = env.step(b)
     assert np.array_equal(first[0], second[0])
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(7, dtype=np.int64))
     with pytest.raises(ValueError, match="in 0..5"):
         env.step(np.full(8, 5))
+
+
+def test_an_unseeded_reset_continues_the_streams_as_supersuit_does():
+    from makrl.mpe import agent_vector_env
+
+    ours, ref = agent_vector_env("simple_spread_v3", ENVS, seed=5), chain("mpe2", "simple_spread_v3", {})
+    ours.reset(seed=5)
+    ref.reset(seed=5)
+    second_a, _ = ours.reset()
+    second_b, _ = ref.reset()
+    assert np.array_equal(second_a, second_b)
+    first_again, _ = ours.reset(seed=5)
+    assert not np.array_equal(first_again, second_a)
+    with pytest.raises(TypeError, match="benchmark_data"):
+        agent_vector_env("simple_spread_v3", 2, benchmark_data=True)

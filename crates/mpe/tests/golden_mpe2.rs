@@ -213,6 +213,10 @@ fn replay(path: &Path, t: &mut Tally) {
         assert_eq!(got, expected, "{file}: action space of {name}");
         assert_eq!(env.obs_dims()[i], g["obs_dims"][name].as_u64().expect("dim") as usize, "{file}: obs dim of {name}");
     }
+    // the files with curriculum calls are exactly those recorded with mpe2's stage property
+    // repaired (unrepaired, mpe2 ignores the calls)
+    let calls = g["episodes"].as_array().expect("episodes").iter().any(|ep| ep.get("stages").is_some());
+    assert_eq!(calls, g.get("mpe2_patch").is_some(), "{file}: stage calls and mpe2_patch go together");
     let seed = g["seed"].as_u64().expect("seed");
     for (e, ep) in g["episodes"].as_array().expect("episodes").iter().enumerate() {
         let ctx = format!("{file} episode {e}");
@@ -282,7 +286,9 @@ fn replay(path: &Path, t: &mut Tally) {
 #[test]
 fn every_mpe2_scenario_replays_its_goldens() {
     let files = golden_files("mpe2");
-    assert!(files.len() >= 60, "expected the recorded goldens, found {}", files.len());
+    assert!(files.len() >= 108, "expected the recorded goldens, found {}", files.len());
+    let po = files.iter().filter(|p| p.to_string_lossy().contains("_po")).count();
+    assert_eq!(po, 20, "the partial-observability goldens");
     let mut covered = std::collections::BTreeSet::new();
     let mut tally = Tally::default();
     for path in &files {

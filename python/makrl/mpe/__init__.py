@@ -3,8 +3,8 @@
 Every mpe2 module is here under its name: ``makrl.mpe.simple_spread_v3.parallel_env(N=3)``,
 ``.env()`` (AEC), ``.raw_env()``. ``vector_env(name, num_envs, seed, **kwargs)`` gives a
 batch of environments stepped together with numpy arrays in and out, and
-``agent_vector_env`` the same batch as one row per (environment, agent), the way SB3 /
-CleanRL-style trainers take a vectorised PettingZoo environment. ``guided_tag_v0`` is the
+``agent_vector_env`` the same batch as one row per (environment, agent), a Gymnasium vector
+environment of agents for CleanRL-style trainers. ``guided_tag_v0`` is the
 MAK-TD / MAK-SR paper's predator-prey, on the original openai core by default.
 """
 

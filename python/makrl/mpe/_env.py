@@ -257,12 +257,25 @@ class CurriculumParallelEnv(MpeParallelEnv):
         self._native.set_curriculum_stage(min(max(int(stage), 0), 1 << 30))
 
 
+class RawEnv(parallel_to_aec_wrapper):
+    """mpe2's ``raw_env``: the AEC form of a parallel environment, whose public attributes
+    (the curriculum API, ``benchmark_data``, ``dynamic_rescaling``, …) are reachable on it, as
+    they are on mpe2's ``raw_env`` (and through the wrappers of ``env()``, which forward to it)."""
+
+    def __getattr__(self, name: str) -> Any:
+        # only called for names the wrapper lacks; private names and ``env`` itself (absent
+        # while unpickling) are not forwarded
+        if name.startswith("_") or name == "env":
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+
 def aec_functions(parallel_env):
     """The AEC forms of a ``parallel_env`` function: ``env`` (with mpe2's wrappers: clip or
     assert the action bounds, enforce the call order) and ``raw_env`` (no wrappers)."""
 
     def raw_env(**kwargs: Any):
-        return parallel_to_aec_wrapper(parallel_env(**kwargs))
+        return RawEnv(parallel_env(**kwargs))
 
     def env(**kwargs: Any):
         aec = raw_env(**kwargs)

@@ -5,6 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 
+#: makrl-mpe's most agents or landmarks of a scenario (``MAX_ENTITIES``): a larger neighbour count
+#: could only add zero padding, and is refused.
+MAX_NEIGHBOURS = 256
+
+
 def _neighbours(num_agent_neighbors: Any, num_landmark_neighbors: Any) -> dict:
     """mpe2's partial-observability keywords (its own checks and messages)."""
     assert num_agent_neighbors is None or (
@@ -13,6 +18,10 @@ def _neighbours(num_agent_neighbors: Any, num_landmark_neighbors: Any) -> dict:
     assert num_landmark_neighbors is None or (
         isinstance(num_landmark_neighbors, int) and num_landmark_neighbors > 0
     ), "num_landmark_neighbors must be a positive integer or None."
+    for key, value in (("num_agent_neighbors", num_agent_neighbors), ("num_landmark_neighbors", num_landmark_neighbors)):
+        if value is not None and value > MAX_NEIGHBOURS:
+            raise ValueError(f"{key} = {value}: at most {MAX_NEIGHBOURS} (no scenario has more entities; "
+                             "the rest would only be zero padding)")
     out = {}
     if num_agent_neighbors is not None:
         out["num_agent_neighbors"] = int(num_agent_neighbors)

@@ -20,7 +20,9 @@ class VectorEnv:
 
     Per agent: observations ``(num_envs, obs_dim)`` float32, rewards ``(num_envs,)`` float64,
     terminations / truncations ``(num_envs,)`` bool. Environment ``k`` is seeded with
-    ``seed + k``; an environment whose episode ends is reset at once (same-step auto-reset),
+    ``seed + k`` at the first ``reset()`` (the constructor's ``seed``) and at every
+    ``reset(seed=...)``; a later ``reset()`` without a seed continues each environment's own
+    random stream, as Gymnasium's and PettingZoo's resets do. An environment whose episode ends is reset at once (same-step auto-reset),
     its last observations reported in ``infos["final_observation"]`` (present in the steps where
     some episode ended) and the rows in ``infos["_final_observation"]``.
 
@@ -41,6 +43,10 @@ class VectorEnv:
                  **kwargs: Any) -> None:
         if name not in MODULES:
             raise ValueError(f"unknown scenario {name!r}; one of {sorted(MODULES)}")
+        for key in ("benchmark_data", "render_mode", "dynamic_rescaling"):
+            if key in kwargs:
+                raise TypeError(f"vector_env does not take {key!r}: benchmark data and rendering are the "
+                                "Parallel / AEC environments' (makrl.mpe.<scenario>.parallel_env)")
         self.name = name
         self.num_envs = int(num_envs)
         self.continuous_actions = continuous_actions
@@ -61,6 +67,7 @@ class VectorEnv:
             for a, (n, k) in zip(self.agents, sizes)
         }
         self._seed = seed
+        self._seeded = False
 
     def __copy__(self) -> VectorEnv:
         # an independent batch in the same state (a shallow copy would share the Rust batch)
@@ -90,8 +97,12 @@ class VectorEnv:
                 for i, a in enumerate(self.agents)}
 
     def reset(self, seed: int | None = None):
-        """Reset every environment (``k`` from ``seed + k``); returns ``(observations, infos)``."""
-        self._native.reset(self._seed if seed is None else seed)
+        """Reset every environment: ``k`` from ``seed + k`` (the constructor's seed at the first
+        reset), else each continuing its own stream; returns ``(observations, infos)``."""
+        if seed is None and not self._seeded:
+            seed = self._seed
+        self._native.reset(seed)
+        self._seeded = True
         return self._obs(), {}
 
     def step(self, actions: dict[str, np.ndarray]):
@@ -145,8 +156,9 @@ def vector_env(name: str, num_envs: int = 1024, seed: int | None = 0, **kwargs: 
 
 
 class AgentVectorEnv(gymnasium.vector.VectorEnv):
-    """``vector_env`` as the vectorised-PettingZoo environment that SB3 / CleanRL-style
-    trainers consume: one row per (environment, agent), ``num_envs * num_agents`` rows in
+    """``vector_env`` as a Gymnasium 1.x vector environment of agents, the form CleanRL-style
+    trainers consume (SB3's own ``VecEnv`` API is SuperSuit's ``base_class="stable_baselines3"``
+    chain on ``parallel_env``): one row per (environment, agent), ``num_envs * num_agents`` rows in
     environment-major order (row ``k * num_agents + i`` is agent ``i`` of environment ``k``),
     the layout SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` give.
 
@@ -161,8 +173,12 @@ class AgentVectorEnv(gymnasium.vector.VectorEnv):
       (an object array, ``None`` in the other rows) and ``infos["_final_obs"]`` marks them.
       ``final_info`` is empty: the environments' infos are empty.
 
-    Environment ``k`` is seeded with ``seed + k``, as in ``vector_env``; the steps equal
-    SuperSuit's chain on mpe2 (python/tests/test_supersuit.py).
+    Environment ``k`` is seeded with ``seed + k``, as in ``vector_env`` (an unseeded reset
+    after the first continues the streams); the steps equal SuperSuit's chain on mpe2
+    (python/tests/test_supersuit.py). Where it is stricter than that chain: NaN continuous
+    actions and discrete actions beyond the padded ``Discrete(max n)`` raise ``ValueError``
+    (SuperSuit passes NaN on and maps any index beyond an agent's space to 0), and ``seed`` is
+    one integer (not Gymnasium's list of seeds).
     """
 
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP}
@@ -246,9 +262,18 @@ class AgentVectorEnv(gymnasium.vector.VectorEnv):
             out_infos = {"final_obs": final_obs, "_final_obs": ended, "final_info": {}, "_final_info": ended}
         return self._rows_now(), rewards, terms, truncs, out_infos
 
+    @property
+    def curriculum_stage(self) -> int:
+        """The environments' curriculum stage (``VectorEnv.curriculum_stage``)."""
+        return self.env.curriculum_stage
+
     def set_curriculum_stage(self, stage: int) -> None:
         """Every environment's curriculum stage (``VectorEnv.set_curriculum_stage``)."""
         self.env.set_curriculum_stage(stage)
+
+    def advance_curriculum(self) -> None:
+        """Every environment to the next curriculum stage (``VectorEnv.advance_curriculum``)."""
+        self.env.advance_curriculum()
 
 
 def agent_vector_env(name: str, num_envs: int = 256, seed: int | None = 0, **kwargs: Any) -> AgentVectorEnv:

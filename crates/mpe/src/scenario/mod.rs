@@ -480,6 +480,12 @@ impl Scenario {
                 if v == Some(0) {
                     return Err(format!("{}: {key} must be a positive integer (or absent)", self.module_name()));
                 }
+                if let Some(k) = v.filter(|k| *k > MAX_ENTITIES) {
+                    return Err(format!(
+                        "{}: {key} = {k}: at most {MAX_ENTITIES} (no scenario has more entities; the rest would only be zero padding)",
+                        self.module_name()
+                    ));
+                }
             }
         }
         match *self {
