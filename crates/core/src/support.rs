@@ -62,6 +62,12 @@ impl ParamCheck {
         if v.is_finite() && v > 0.0 { Ok(()) } else { self.fail(field, format!("{v} must be positive")) }
     }
 
+    /// A finite value ≤ `max` (a bound a learner needs to stay finite over a run; loading a
+    /// saved learner checks the same bound, so that every learner a run saves loads again).
+    pub fn at_most(&self, field: &'static str, v: f64, max: f64) -> Result<(), ParamError> {
+        if v.is_finite() && v <= max { Ok(()) } else { self.fail(field, format!("{v} is above the limit of {max:e}")) }
+    }
+
     /// A value in [0, 1].
     pub fn unit_interval(&self, field: &'static str, v: f64) -> Result<(), ParamError> {
         if (0.0..=1.0).contains(&v) { Ok(()) } else { self.fail(field, format!("{v} is outside [0, 1]")) }

@@ -321,6 +321,12 @@ impl MakSrBuilder {
         }
         c.non_negative("rgd.lr_mu", p.rgd.lr_mu)?;
         c.non_negative("rgd.lr_sigma", p.rgd.lr_sigma)?;
+        // the bounds a saved learner is loaded with (`Validate for MakSr`)
+        c.at_most("q_theta", p.q_theta, crate::MAX_PROCESS_NOISE)?;
+        c.at_most("q_m", p.q_m, crate::MAX_PROCESS_NOISE)?;
+        c.at_most("sr_transition", p.sr_transition.abs(), crate::MAX_PROCESS_NOISE)?;
+        c.at_most("rgd.lr_mu", p.rgd.lr_mu, makrl_rbf::MAX_RGD_RATE)?;
+        c.at_most("rgd.lr_sigma", p.rgd.lr_sigma, makrl_rbf::MAX_RGD_RATE)?;
         if let SrEstimator::Posterior { forgetting, .. } = p.estimator {
             c.forgetting("estimator.forgetting", forgetting)?;
         }

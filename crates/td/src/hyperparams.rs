@@ -216,6 +216,10 @@ impl MakTdBuilder {
         c.noise_set("r_candidates", &p.r_candidates)?;
         c.non_negative("rgd.lr_mu", p.rgd.lr_mu)?;
         c.non_negative("rgd.lr_sigma", p.rgd.lr_sigma)?;
+        // the bounds a saved learner is loaded with (`Validate for MakTd`)
+        c.at_most("q_theta", p.q_theta, crate::MAX_PROCESS_NOISE)?;
+        c.at_most("rgd.lr_mu", p.rgd.lr_mu, makrl_rbf::MAX_RGD_RATE)?;
+        c.at_most("rgd.lr_sigma", p.rgd.lr_sigma, makrl_rbf::MAX_RGD_RATE)?;
         if let Estimator::Instrumental { r } | Estimator::Posterior { r, .. } = p.estimator {
             c.positive("estimator", r)
                 .map_err(|e| ParamError { message: format!("instrumental noise r = {}", e.message), ..e })?;

@@ -96,4 +96,12 @@ fn presets_validate_and_bad_parameters_are_named() {
     assert!(err.to_string().contains("empty"), "{err}");
     let err = MakTdParams::principled().rbf(RbfConfig { n_rbf: 0, ..RbfConfig::default() }).check().unwrap_err();
     assert!(err.to_string().contains("n_rbf"), "{err}");
+    // the bounds a saved learner is loaded with hold when it is built, so every learner a run
+    // saves loads again
+    let err = MakTdParams::principled().q_theta(2.0 * makrl_td::MAX_PROCESS_NOISE).check().unwrap_err();
+    assert!(err.to_string().contains("`q_theta`") && err.to_string().contains("limit"), "{err}");
+    assert!(MakTdParams::principled().q_theta(makrl_td::MAX_PROCESS_NOISE).check().is_ok());
+    let fast = makrl_rbf::RgdParams { lr_mu: 2.0 * makrl_rbf::MAX_RGD_RATE, ..makrl_rbf::RgdParams::principled(0.1) };
+    let err = MakTdParams::principled().rgd(fast).check().unwrap_err();
+    assert!(err.to_string().contains("rgd.lr_mu"), "{err}");
 }
