@@ -855,12 +855,15 @@ impl PyAgent {
     }
 }
 
-/// A runner error as the Python exception that fits it: `ValueError` for a bad scenario file or
-/// argument, `OSError` for a file that cannot be read or written, `RuntimeError` otherwise.
+/// A runner error as the Python exception that fits it: `ValueError` for a bad scenario file,
+/// argument, agents file or results folder (damaged or missing results), `OSError` for a file
+/// that cannot be read or written, `RuntimeError` otherwise.
 fn runner_error(e: makrl_runner::RunnerError) -> PyErr {
     use makrl_runner::RunnerError as E;
     match e {
-        E::Config { .. } | E::Argument { .. } | E::Agents { .. } => PyValueError::new_err(e.to_string()),
+        E::Config { .. } | E::Argument { .. } | E::Agents { .. } | E::Incomplete { .. } => {
+            PyValueError::new_err(e.to_string())
+        }
         E::Io { .. } => pyo3::exceptions::PyOSError::new_err(e.to_string()),
         _ => PyRuntimeError::new_err(e.to_string()),
     }
