@@ -68,3 +68,13 @@ def test_bad_input_raises_typed_errors(tmp_path):
     assert not (tmp_path / "out").exists(), "refused before any work"
     with pytest.raises(OSError):
         makrl.evaluate(SIMPLE, tmp_path / "missing.agents")
+
+
+def test_a_damaged_result_is_refused_not_resumed(tmp_path):
+    makrl.run(SIMPLE, out=tmp_path, jobs=1, quick=True)
+    path = next((tmp_path / "mpe2_simple").glob("*/repeat_000.json"))
+    result = json.loads(path.read_text())
+    result["test"] = result["test"][:1]  # episodes cut short: the protocol says otherwise
+    path.write_text(json.dumps(result))
+    with pytest.raises(ValueError, match=r"repeat_000\.json"):
+        makrl.run(SIMPLE, out=tmp_path, jobs=1, quick=True)
