@@ -7,20 +7,12 @@ mod mpe_loop;
 
 use makrl_baselines::{Maddpg, MaddpgParams};
 use makrl_core::{Mode, SeedTree};
-use makrl_mpe::{Env, EnvConfig, RewardVariant, Scenario};
+use makrl_mpe::{Env, EnvConfig, Scenario};
 use mpe_loop::*;
 
 #[test]
 fn maddpg_improves_on_cooperative_spread() {
-    let config = EnvConfig::mpe2(Scenario::SimpleSpread {
-        n: 2,
-        local_ratio: 0.5,
-        reward: RewardVariant::Modern,
-        terminate_on_success: false,
-        curriculum: false,
-        num_agent_neighbors: None,
-        num_landmark_neighbors: None,
-    });
+    let config = EnvConfig::mpe2(Scenario::simple_spread(2));
     let params =
         MaddpgParams { batch_size: 256, learning_starts: 2560, update_every: 25, ..MaddpgParams::openai_maddpg() };
     for seed in [1u64, 2] {

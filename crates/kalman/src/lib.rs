@@ -52,6 +52,12 @@ pub use matrix_normal::{MatrixNormal, SrProjection, SrUpdate};
 pub use packed::PackedSym;
 pub use posterior::{LstdPosterior, PosteriorStep, SandwichMeat, robust};
 
+/// The largest process noise (q_θ, q_M) and SR transition scale a learner may have: 10⁶ (the
+/// paper's are 10⁻⁷, 10⁻² and 1). A covariance grows by its process noise every step, and beyond
+/// this it would pass makrl-core's bound on stored magnitudes within a run. The learners' checks
+/// apply it when they are built and when they are loaded.
+pub const MAX_PROCESS_NOISE: f64 = 1e6;
+
 /// The per-step diagnostic a learner sets to 1 when its posterior skipped a step for a
 /// non-positive denominator ([`PosteriorStep::Skipped`]).
 pub const SKIPPED_STEP_DIAGNOSTIC: &str = "posterior_skipped_step";

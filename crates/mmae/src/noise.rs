@@ -129,14 +129,14 @@ impl NoiseEstimate {
 /// allowed).
 impl makrl_core::Validate for NoiseBank {
     fn validate_state(&self, path: &mut makrl_core::FieldPath) -> Result<(), makrl_core::InvalidState> {
-        use crate::weights::{check_candidates_state, check_log_likelihoods};
-        check_candidates_state(path, "candidates", &self.candidates)?;
-        path.child("rule", &self.rule)?;
-        path.child("weights", &self.weights)?;
-        let m = self.candidates.len();
-        path.check_len("weights.w", self.weights.values().len(), m)?;
-        check_log_likelihoods(path, "log_l", &self.log_l, m)?;
-        check_log_likelihoods(path, "paper_log_l", &self.paper_log_l, m)
+        crate::weights::check_bank_state(
+            path,
+            &self.candidates,
+            &self.rule,
+            &self.weights,
+            &self.log_l,
+            &self.paper_log_l,
+        )
     }
 }
 

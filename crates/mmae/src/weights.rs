@@ -158,6 +158,26 @@ pub(crate) fn check_candidates_state(
 
 /// A bank's last log-likelihood terms (scratch): one per candidate, −∞ allowed (the
 /// likelihood of a huge innovation underflows), NaN and +∞ not.
+/// The checks a decoded bank of noise candidates shares (the noise bank and the merged SR
+/// bank): candidates positive, the rule valid, one weight and one log-likelihood term of each
+/// kind per candidate.
+pub(crate) fn check_bank_state(
+    path: &mut makrl_core::FieldPath,
+    candidates: &[f64],
+    rule: &crate::WeightRule,
+    weights: &Weights,
+    log_l: &[f64],
+    paper_log_l: &[f64],
+) -> Result<(), makrl_core::InvalidState> {
+    check_candidates_state(path, "candidates", candidates)?;
+    path.child("rule", rule)?;
+    path.child("weights", weights)?;
+    let m = candidates.len();
+    path.check_len("weights.w", weights.values().len(), m)?;
+    check_log_likelihoods(path, "log_l", log_l, m)?;
+    check_log_likelihoods(path, "paper_log_l", paper_log_l, m)
+}
+
 pub(crate) fn check_log_likelihoods(
     path: &makrl_core::FieldPath,
     field: &str,

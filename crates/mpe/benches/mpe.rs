@@ -28,32 +28,7 @@ fn run(env: &mut Env, rng: &mut rand_pcg::Pcg64Mcg, actions: &mut [MpeAction], s
 }
 
 fn cases() -> Vec<(&'static str, Scenario)> {
-    vec![
-        (
-            "simple_spread_N3",
-            Scenario::SimpleSpread {
-                n: 3,
-                local_ratio: 0.5,
-                reward: Default::default(),
-                terminate_on_success: false,
-                curriculum: false,
-                num_agent_neighbors: None,
-                num_landmark_neighbors: None,
-            },
-        ),
-        (
-            "simple_tag_1adv_2good",
-            Scenario::SimpleTag {
-                num_good: 2,
-                num_adversaries: 1,
-                num_obstacles: 0,
-                terminate_on_success: false,
-                curriculum: false,
-                num_agent_neighbors: None,
-                num_landmark_neighbors: None,
-            },
-        ),
-    ]
+    vec![("simple_spread_N3", Scenario::simple_spread(3)), ("simple_tag_1adv_2good", Scenario::simple_tag(2, 1, 0))]
 }
 
 fn single_thread(c: &mut Criterion) {
@@ -94,15 +69,7 @@ fn batch_rayon(c: &mut Criterion) {
 /// random batches, so drawing them is not timed.
 fn vec_env(c: &mut Criterion) {
     let mut group = c.benchmark_group("vec_env_step");
-    let scenario = Scenario::SimpleSpread {
-        n: 3,
-        local_ratio: 0.5,
-        reward: Default::default(),
-        terminate_on_success: false,
-        curriculum: false,
-        num_agent_neighbors: None,
-        num_landmark_neighbors: None,
-    };
+    let scenario = Scenario::simple_spread(3);
     for num_envs in [64usize, 256, 1024, 4096] {
         group.throughput(Throughput::Elements(num_envs as u64));
         let mut vec = VecEnv::new(EnvConfig::mpe2(scenario.clone()), num_envs).expect("vec env");

@@ -7,19 +7,11 @@
 
 use std::time::{Duration, Instant};
 
-use makrl_mpe::{Env, EnvConfig, MpeAction, PARALLEL_MIN_ENVS, RewardVariant, Scenario, VecActions, VecEnv};
+use makrl_mpe::{Env, EnvConfig, MpeAction, PARALLEL_MIN_ENVS, Scenario, VecActions, VecEnv};
 use rand::{Rng, SeedableRng};
 
 fn scenario() -> Scenario {
-    Scenario::SimpleSpread {
-        n: 3,
-        local_ratio: 0.5,
-        reward: RewardVariant::Modern,
-        terminate_on_success: false,
-        curriculum: false,
-        num_agent_neighbors: None,
-        num_landmark_neighbors: None,
-    }
+    Scenario::simple_spread(3)
 }
 
 /// An action in 0..5 from the top bits of a 64-bit draw.

@@ -14,7 +14,7 @@
 //!
 //! ```
 //! use makrl_mpe::{Env, EnvConfig, MpeAction, Scenario};
-//! let mut env = Env::new(EnvConfig::mpe2(Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false, curriculum: false, num_agent_neighbors: None, num_landmark_neighbors: None })).unwrap();
+//! let mut env = Env::new(EnvConfig::mpe2(Scenario::simple_spread(3))).unwrap();
 //! env.reset(Some(0));
 //! let out = env.step(&[MpeAction::Discrete(1), MpeAction::Discrete(2), MpeAction::Discrete(0)]).unwrap();
 //! assert_eq!(out.observations[0].len(), 18);

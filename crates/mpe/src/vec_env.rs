@@ -17,7 +17,7 @@
 //!
 //! ```
 //! use makrl_mpe::{EnvConfig, Scenario, VecActions, VecEnv};
-//! let spread = Scenario::SimpleSpread { n: 3, local_ratio: 0.5, reward: Default::default(), terminate_on_success: false, curriculum: false, num_agent_neighbors: None, num_landmark_neighbors: None };
+//! let spread = Scenario::simple_spread(3);
 //! let mut vec = VecEnv::new(EnvConfig::mpe2(spread), 64).unwrap();
 //! vec.reset(Some(0));
 //! let actions = vec![vec![1u32; 64]; 3]; // per agent, one index per environment

@@ -4,16 +4,7 @@ use makrl_mpe::render::{RenderOptions, render_episode};
 use makrl_mpe::{Core, DoneRule, Env, EnvConfig, GuidedVariant, MpeAction, MpeError, Scenario};
 
 fn spread() -> Env {
-    Env::new(EnvConfig::mpe2(Scenario::SimpleSpread {
-        n: 3,
-        local_ratio: 0.5,
-        reward: Default::default(),
-        terminate_on_success: false,
-        curriculum: false,
-        num_agent_neighbors: None,
-        num_landmark_neighbors: None,
-    }))
-    .unwrap()
+    Env::new(EnvConfig::mpe2(Scenario::simple_spread(3))).unwrap()
 }
 
 #[test]
@@ -135,16 +126,7 @@ fn config_errors_name_the_field() {
     c.dt = -0.1;
     let err = Env::new(c).unwrap_err();
     assert!(err.to_string().contains("`dt`"), "{err}");
-    let err = Env::new(EnvConfig::mpe2(Scenario::SimpleSpread {
-        n: 0,
-        local_ratio: 0.5,
-        reward: Default::default(),
-        terminate_on_success: false,
-        curriculum: false,
-        num_agent_neighbors: None,
-        num_landmark_neighbors: None,
-    }))
-    .unwrap_err();
+    let err = Env::new(EnvConfig::mpe2(Scenario::simple_spread(0))).unwrap_err();
     assert!(err.to_string().contains("n must be at least 1"), "{err}");
     let toml_err =
         toml::from_str::<EnvConfig>("scenario = { name = \"simple_tag\", num_good = 2, bogus = 1 }").unwrap_err();
@@ -158,16 +140,7 @@ fn config_errors_name_the_field() {
 
 #[test]
 fn renders_an_episode_to_svg() {
-    let mut env = Env::new(EnvConfig::mpe2(Scenario::SimpleTag {
-        num_good: 1,
-        num_adversaries: 3,
-        num_obstacles: 2,
-        terminate_on_success: false,
-        curriculum: false,
-        num_agent_neighbors: None,
-        num_landmark_neighbors: None,
-    }))
-    .unwrap();
+    let mut env = Env::new(EnvConfig::mpe2(Scenario::simple_tag(1, 3, 2))).unwrap();
     env.reset(Some(2));
     let mut states = vec![env.state().clone()];
     for _ in 0..5 {

@@ -108,15 +108,7 @@ fn legacy_scenario(g: &Value) -> Scenario {
         "simple_tag_guided" => Scenario::GuidedTag { variant: GuidedVariant::OneVsOne },
         "simple_tag_guided_1v2" => Scenario::GuidedTag { variant: GuidedVariant::OneVsTwo },
         "simple_tag_guided_2v1" => Scenario::GuidedTag { variant: GuidedVariant::TwoVsOne },
-        "simple_tag" => Scenario::SimpleTag {
-            num_good: 1,
-            num_adversaries: 3,
-            num_obstacles: 2,
-            terminate_on_success: false,
-            curriculum: false,
-            num_agent_neighbors: None,
-            num_landmark_neighbors: None,
-        },
+        "simple_tag" => Scenario::simple_tag(1, 3, 2),
         "simple_spread" => Scenario::SimpleSpread {
             n: 3,
             local_ratio: 0.5,

@@ -3,25 +3,12 @@
 
 use std::time::Duration;
 
-use makrl_mpe::{
-    BoxAction, DEFAULT_KEEP_AWAKE, Env, EnvConfig, MpeAction, RewardVariant, Scenario, VecActions, VecEnv, VecEnvError,
-};
+use makrl_mpe::{BoxAction, DEFAULT_KEEP_AWAKE, Env, EnvConfig, MpeAction, Scenario, VecActions, VecEnv, VecEnvError};
 use rand::{RngExt, SeedableRng};
 
 fn scenarios() -> Vec<(Scenario, bool)> {
     vec![
-        (
-            Scenario::SimpleSpread {
-                n: 3,
-                local_ratio: 0.5,
-                reward: RewardVariant::Modern,
-                terminate_on_success: false,
-                curriculum: false,
-                num_agent_neighbors: None,
-                num_landmark_neighbors: None,
-            },
-            false,
-        ),
+        (Scenario::simple_spread(3), false),
         (
             Scenario::SimpleWorldComm {
                 num_good: 2,

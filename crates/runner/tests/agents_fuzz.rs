@@ -11,8 +11,11 @@
 //! `cargo test -p makrl-runner --test agents_fuzz` runs 10⁴ mutations per family;
 //! `MAKRL_FUZZ_TRIALS=<n>` sets another count, and the ignored `longer_run` test runs 10⁵.
 
+mod common;
+
 use std::path::Path;
-use std::sync::{Mutex, OnceLock};
+
+use common::{fuzz_trials, panics};
 
 use makrl_core::{Mode, SeedTree};
 use makrl_mpe::Env;
@@ -104,19 +107,6 @@ preset = "greedy"
 
 /// The default number of mutations per family.
 const TRIALS_PER_FAMILY: usize = 10_000;
-
-/// Panic messages caught by the silent hook (trials catch the unwinding themselves).
-fn panics() -> &'static Mutex<Vec<String>> {
-    static PANICS: OnceLock<Mutex<Vec<String>>> = OnceLock::new();
-    PANICS.get_or_init(|| {
-        std::panic::set_hook(Box::new(|info| {
-            if let Ok(mut v) = panics().lock() {
-                v.push(info.to_string());
-            }
-        }));
-        Mutex::new(Vec::new())
-    })
-}
 
 /// How one trial ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -371,7 +361,7 @@ fn fuzz_family(algorithms: &[&str], environment: Option<&str>, trials: usize, se
 }
 
 fn trials() -> usize {
-    std::env::var("MAKRL_FUZZ_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(TRIALS_PER_FAMILY)
+    fuzz_trials(TRIALS_PER_FAMILY)
 }
 
 const TWO_AGENTS: &str = "scenario = { name = \"simple_push\" }";

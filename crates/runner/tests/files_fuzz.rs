@@ -23,8 +23,8 @@ mod common;
 use std::collections::BTreeMap;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, OnceLock};
 
+use common::panics;
 use makrl_runner::{RunOptions, RunnerError, Scenario, Tuning};
 use serde_json::Value;
 
@@ -95,20 +95,7 @@ const TRIALS_PER_KIND: usize = 10_000;
 const FULL_PAGES: usize = 40;
 
 fn trials() -> usize {
-    std::env::var("MAKRL_FUZZ_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(TRIALS_PER_KIND)
-}
-
-/// Panic messages caught by the silent hook (trials catch the unwinding themselves).
-fn panics() -> &'static Mutex<Vec<String>> {
-    static PANICS: OnceLock<Mutex<Vec<String>>> = OnceLock::new();
-    PANICS.get_or_init(|| {
-        std::panic::set_hook(Box::new(|info| {
-            if let Ok(mut v) = panics().lock() {
-                v.push(info.to_string());
-            }
-        }));
-        Mutex::new(Vec::new())
-    })
+    common::fuzz_trials(TRIALS_PER_KIND)
 }
 
 /// splitmix64: a seeded stream, no dependency.

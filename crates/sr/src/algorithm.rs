@@ -711,10 +711,7 @@ fn validate_sr_filter(
     }
 }
 
-/// The largest process noise (q_θ, q_M) and SR transition scale a loaded learner may have:
-/// 10⁶ (the paper's are 10⁻⁷, 10⁻² and 1); the covariances grow by them every step, and beyond
-/// this they would pass makrl-core's bound on stored magnitudes within a run.
-pub const MAX_PROCESS_NOISE: f64 = 1e6;
+pub use makrl_kalman::MAX_PROCESS_NOISE;
 
 /// A decoded learner, against its own parameters and its feature map:
 ///

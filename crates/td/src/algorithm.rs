@@ -535,10 +535,7 @@ impl ThetaEstimate {
     }
 }
 
-/// The largest process noise q_θ a loaded learner may add per step: 10⁶ (the paper's is
-/// 10⁻⁷); P_θ grows by q_θ every step, and beyond this it would pass makrl-core's bound on
-/// stored magnitudes within a run.
-pub const MAX_PROCESS_NOISE: f64 = 1e6;
+pub use makrl_kalman::MAX_PROCESS_NOISE;
 
 /// A decoded learner, against its own parameters and its feature map:
 ///

@@ -470,6 +470,34 @@ pub(crate) struct Neighbours {
 pub const MAX_ENTITIES: usize = 256;
 
 impl Scenario {
+    /// `simple_spread` with `n` agents and mpe2's defaults for the rest (local ratio 0.5, the
+    /// modern reward, full observability, no curriculum, no early end).
+    pub fn simple_spread(n: usize) -> Self {
+        Scenario::SimpleSpread {
+            n,
+            local_ratio: 0.5,
+            reward: RewardVariant::Modern,
+            terminate_on_success: false,
+            curriculum: false,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
+        }
+    }
+
+    /// `simple_tag` with these counts and mpe2's defaults for the rest (full observability, no
+    /// curriculum, no early end).
+    pub fn simple_tag(num_good: usize, num_adversaries: usize, num_obstacles: usize) -> Self {
+        Scenario::SimpleTag {
+            num_good,
+            num_adversaries,
+            num_obstacles,
+            terminate_on_success: false,
+            curriculum: false,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
+        }
+    }
+
     /// Check the parameters (counts ≥ 1 where needed, finite ratios).
     pub fn validate(&self) -> Result<(), String> {
         let ratio = |name: &str, r: f64| {

@@ -5,6 +5,7 @@
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::sync::{Mutex, OnceLock};
 
 /// The workspace root.
 pub fn workspace() -> PathBuf {
@@ -58,4 +59,23 @@ pub fn makrl_refuses(args: &[&OsStr]) -> String {
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
     stderr
+}
+
+/// The fuzz tests' panic messages, caught by a silent panic hook that the first call installs
+/// (the trials catch the unwinding themselves and count these).
+pub fn panics() -> &'static Mutex<Vec<String>> {
+    static PANICS: OnceLock<Mutex<Vec<String>>> = OnceLock::new();
+    PANICS.get_or_init(|| {
+        std::panic::set_hook(Box::new(|info| {
+            if let Ok(mut v) = panics().lock() {
+                v.push(info.to_string());
+            }
+        }));
+        Mutex::new(Vec::new())
+    })
+}
+
+/// A fuzz test's number of trials: `MAKRL_FUZZ_TRIALS` if set, else `default`.
+pub fn fuzz_trials(default: usize) -> usize {
+    std::env::var("MAKRL_FUZZ_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
