@@ -7,8 +7,10 @@ preset="paper-lineage")`` share one interface::
     a = agent.act(obs)                       # exploration on; act(obs, explore=False) is greedy
     agent.learn(obs, a, reward, next_obs, terminated, truncated)
 
-Presets are the Rust crates' (``principled``, ``principled-lstd``, ``principled-kalman`` for
-MAK-TD and MAK-SR; ``paper-lineage`` and ``openai-maddpg`` for DQN). ``faithful`` is refused
+Presets are the Rust crates' (``principled``, ``principled-lstd``, ``principled-kalman``,
+``principled-fourier`` for MAK-TD and MAK-SR; ``paper-lineage`` and ``openai-maddpg`` for DQN).
+``principled-fourier`` reads the observation as consecutive 2-D vectors, the first the agent's
+own velocity (bounds ±2), the others positions relative to it (±2.5). ``faithful`` is refused
 here: the paper's action rule simulates every action in the environment, a lookahead your own
 loop does not offer (``makrl.run`` runs it on a scenario file). A learner
 starts a new episode at the first ``act`` after a ``learn`` with ``terminated or truncated``.

@@ -14,7 +14,7 @@ use makrl_baselines::{Dqn, DqnParams};
 use makrl_core::{ActContext, Action, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
 use makrl_mpe::{BoxAction, Env, EnvConfig, MpeAction, ObsPart, Scenario, VecActions, VecEnv};
 use makrl_sr::{MakSr, MakSrParams};
-use makrl_td::{MakTd, MakTdParams};
+use makrl_td::{BlockFeatures, MakTd, MakTdParams};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyBytes};
@@ -681,7 +681,13 @@ fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u
                 "principled" => MakTdParams::principled(),
                 "principled-lstd" => MakTdParams::principled_lstd(),
                 "principled-kalman" => MakTdParams::principled_kalman(),
-                _ => return Err(unknown("MAK-TD preset", "principled, principled-lstd, principled-kalman")),
+                "principled-fourier" => MakTdParams::principled_fourier(),
+                _ => {
+                    return Err(unknown(
+                        "MAK-TD preset",
+                        "principled, principled-lstd, principled-kalman, principled-fourier",
+                    ));
+                }
             };
             let params = builder.check().map_err(value_error)?;
             Learner::MakTd(Box::new(MakTd::new(params, n_actions, obs_dim, seed).map_err(value_error)?))
@@ -691,7 +697,13 @@ fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u
                 "principled" => MakSrParams::principled(),
                 "principled-lstd" => MakSrParams::principled_lstd(),
                 "principled-kalman" => MakSrParams::principled_kalman(),
-                _ => return Err(unknown("MAK-SR preset", "principled, principled-lstd, principled-kalman")),
+                "principled-fourier" => MakSrParams::principled_fourier(),
+                _ => {
+                    return Err(unknown(
+                        "MAK-SR preset",
+                        "principled, principled-lstd, principled-kalman, principled-fourier",
+                    ));
+                }
             };
             let params = builder.check().map_err(value_error)?;
             Learner::MakSr(Box::new(MakSr::new(params, n_actions, obs_dim, seed).map_err(value_error)?))

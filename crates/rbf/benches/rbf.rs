@@ -3,7 +3,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use makrl_rbf::{CovarianceKind, Features, RbfBank, RgdMode, RgdParams, Sharing, rgd_step};
+use makrl_rbf::{BlockFeatures, CovarianceKind, Features, RbfBank, RgdMode, RgdParams, Sharing, rgd_step};
 use rand::{RngExt, SeedableRng};
 
 fn setup(kind: CovarianceKind) -> (Features, Vec<Vec<f64>>, Vec<f64>) {

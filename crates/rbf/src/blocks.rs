@@ -7,13 +7,8 @@
 //! the two values φ(s, a)ᵀθ and φ(s', a')ᵀθ. [`BlockCache`] keeps every action's block at one
 //! observation, so that a decision which evaluated them at s hands them to the update at s.
 
-use crate::{Features, RbfError, td_feature_sq_norm};
-
-/// φ(x, a)ᵀθ from a's block.
-fn block_dot(block: &[f64], action: usize, theta: &[f64]) -> f64 {
-    let off = action * block.len();
-    block.iter().zip(&theta[off..off + block.len()]).map(|(x, t)| x * t).sum()
-}
+use crate::map::block_dot;
+use crate::{BlockFeatures, RbfError, td_feature_sq_norm};
 
 /// The two non-zero blocks of h = φ(s, a) − γ φ(s', a'): φ(s, a)'s block (the *current* one)
 /// and φ(s', a')'s (the *next* one).
@@ -27,7 +22,7 @@ pub struct TdBlocks {
 
 impl TdBlocks {
     /// Zero blocks sized for `features`.
-    pub fn new(features: &Features) -> Self {
+    pub fn new(features: &impl BlockFeatures) -> Self {
         let bl = features.block_len();
         Self { current: vec![0.0; bl], action: 0, next: vec![0.0; bl], next_action: 0 }
     }
@@ -35,7 +30,7 @@ impl TdBlocks {
     /// Evaluate φ(s, a)'s block, or take it from `cache` when the cache holds observation `s`.
     pub fn set_current(
         &mut self,
-        features: &Features,
+        features: &impl BlockFeatures,
         cache: Option<&BlockCache>,
         s: &[f64],
         a: usize,
@@ -52,7 +47,7 @@ impl TdBlocks {
     /// decision that scores every action at s evaluates the features there once.
     pub fn set_current_held(
         &mut self,
-        features: &Features,
+        features: &impl BlockFeatures,
         cache: &mut BlockCache,
         s: &[f64],
         a: usize,
@@ -62,7 +57,7 @@ impl TdBlocks {
     }
 
     /// Evaluate φ(s', a')'s block for a given a'.
-    pub fn set_next(&mut self, features: &Features, s_next: &[f64], a_next: usize) -> Result<(), RbfError> {
+    pub fn set_next(&mut self, features: &impl BlockFeatures, s_next: &[f64], a_next: usize) -> Result<(), RbfError> {
         features.block_into(s_next, a_next, &mut self.next)?;
         self.next_action = a_next;
         Ok(())
@@ -72,7 +67,7 @@ impl TdBlocks {
     /// returns (a*, φ(s', a*)ᵀθ).
     pub fn set_greedy_next(
         &mut self,
-        features: &Features,
+        features: &impl BlockFeatures,
         s_next: &[f64],
         theta: &[f64],
     ) -> Result<(usize, f64), RbfError> {
@@ -148,7 +143,7 @@ pub struct BlockCache {
 
 impl BlockCache {
     /// An empty cache sized for `features`.
-    pub fn new(features: &Features) -> Self {
+    pub fn new(features: &impl BlockFeatures) -> Self {
         Self {
             obs: vec![0.0; features.obs_dim()],
             blocks: vec![0.0; features.len()],
@@ -158,7 +153,7 @@ impl BlockCache {
     }
 
     /// Evaluate every action's block at `s` (a shared bank once).
-    pub fn fill(&mut self, features: &Features, s: &[f64]) -> Result<(), RbfError> {
+    pub fn fill(&mut self, features: &impl BlockFeatures, s: &[f64]) -> Result<(), RbfError> {
         self.valid = false;
         // no-ops once sized: a cache made by `new` or filled before never reallocates
         self.block_len = features.block_len();
@@ -173,7 +168,7 @@ impl BlockCache {
 
     /// Make the cache hold `s`: [`fill`](Self::fill) unless it already does. A decision that
     /// scores every action at one observation evaluates the features there once this way.
-    pub fn hold(&mut self, features: &Features, s: &[f64]) -> Result<(), RbfError> {
+    pub fn hold(&mut self, features: &impl BlockFeatures, s: &[f64]) -> Result<(), RbfError> {
         if self.holds(s) { Ok(()) } else { self.fill(features, s) }
     }
 
@@ -223,7 +218,7 @@ impl TdBlocks {
     pub fn validate_for(
         &self,
         path: &makrl_core::FieldPath,
-        features: &Features,
+        features: &impl BlockFeatures,
     ) -> Result<(), makrl_core::InvalidState> {
         let bl = features.block_len();
         path.check_len("current", self.current.len(), bl)?;
@@ -241,7 +236,7 @@ impl BlockCache {
     pub fn validate_for(
         &self,
         path: &makrl_core::FieldPath,
-        features: &Features,
+        features: &impl BlockFeatures,
     ) -> Result<(), makrl_core::InvalidState> {
         let empty = self.obs.is_empty() && self.blocks.is_empty() && self.block_len == 0 && !self.valid;
         if !empty {
@@ -257,7 +252,7 @@ impl BlockCache {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::RbfConfig;
+    use crate::{Features, RbfConfig};
     use rand::SeedableRng;
 
     fn features() -> Features {

@@ -1,6 +1,7 @@
 //! State-action features with one bias per action block (paper Eq. 30n) and their gradients.
 
 use crate::bank::{MAX_DIM, RbfBank, RbfError};
+use crate::map::{BlockFeatures, check_action, check_obs, with_block};
 
 /// Whether all actions share one RBF bank (default) or each has its own (ambiguities.md
 /// item 14).
@@ -127,34 +128,14 @@ impl Features {
         Ok(Self { n_actions, sharing, banks, scratch: RgdScratch::default() })
     }
 
-    /// Number of actions D.
-    pub fn n_actions(&self) -> usize {
-        self.n_actions
+    /// Rebuild a map from its saved parts (decoding; [`makrl_core::Validate`] checks them).
+    pub(crate) fn from_parts(n_actions: usize, sharing: Sharing, banks: Vec<RbfBank>, scratch: RgdScratch) -> Self {
+        Self { n_actions, sharing, banks, scratch }
     }
 
     /// RBFs per bank N_b.
     pub fn n_rbf(&self) -> usize {
         self.banks[0].len()
-    }
-
-    /// Block length N_b + 1.
-    pub fn block_len(&self) -> usize {
-        self.n_rbf() + 1
-    }
-
-    /// Feature length L = D·(N_b + 1).
-    pub fn len(&self) -> usize {
-        self.n_actions * self.block_len()
-    }
-
-    /// Always false.
-    pub fn is_empty(&self) -> bool {
-        false
-    }
-
-    /// Observation dimension (what [`Features::block_into`] and the others take).
-    pub fn obs_dim(&self) -> usize {
-        self.banks[0].input_dim()
     }
 
     /// Dimension of the RBFs' input space, that of their centres and gradients: the
@@ -176,106 +157,6 @@ impl Features {
     /// The banks, mutably.
     pub fn banks_mut(&mut self) -> &mut [RbfBank] {
         &mut self.banks
-    }
-
-    /// Index of the bank that serves `action`.
-    pub fn bank_of(&self, action: usize) -> usize {
-        match self.sharing {
-            Sharing::Shared => 0,
-            Sharing::PerAction => action,
-        }
-    }
-
-    fn check_obs(&self, s: &[f64]) -> Result<(), RbfError> {
-        if s.len() != self.obs_dim() {
-            return Err(RbfError::Shape {
-                what: "observation",
-                message: format!("expected length {}, got {}", self.obs_dim(), s.len()),
-            });
-        }
-        if !s.iter().all(|v| v.is_finite()) {
-            return Err(RbfError::NonFinite { what: "observation" });
-        }
-        Ok(())
-    }
-
-    /// Write the block `[1, φ_1(s), …]` of action `a` into `block` (length N_b + 1).
-    pub fn block_into(&self, s: &[f64], a: usize, block: &mut [f64]) -> Result<(), RbfError> {
-        self.check_obs(s)?;
-        if a >= self.n_actions {
-            return Err(RbfError::Shape { what: "action", message: format!("{a} is not below {}", self.n_actions) });
-        }
-        block[0] = 1.0;
-        self.banks[self.bank_of(a)].eval(s, &mut block[1..]);
-        Ok(())
-    }
-
-    /// The sparse φ(s, a).
-    pub fn sparse(&self, s: &[f64], a: usize) -> Result<SparseFeature, RbfError> {
-        let mut block = vec![0.0; self.block_len()];
-        self.block_into(s, a, &mut block)?;
-        Ok(SparseFeature { action: a, block })
-    }
-
-    /// The dense φ(s, a) written into `out` (length L).
-    pub fn dense_into(&self, s: &[f64], a: usize, out: &mut [f64]) -> Result<(), RbfError> {
-        out.fill(0.0);
-        let bl = self.block_len();
-        self.block_into(s, a, &mut out[a * bl..(a + 1) * bl])
-    }
-
-    /// φ(s,a)ᵀθ for every action, written into `q` (length D); shared banks are evaluated once.
-    pub fn all_q(&self, s: &[f64], theta: &[f64], q: &mut [f64]) -> Result<(), RbfError> {
-        self.for_each_block(s, |a, block| {
-            q[a] = block.iter().zip(&theta[a * block.len()..(a + 1) * block.len()]).map(|(x, t)| x * t).sum();
-        })
-    }
-
-    /// Call `f(a, block)` with the block `[1, φ(s)…]` of every action in order; a shared bank
-    /// is evaluated once. Allocation-free for N_b < 256.
-    pub fn for_each_block(&self, s: &[f64], mut f: impl FnMut(usize, &[f64])) -> Result<(), RbfError> {
-        let bl = self.block_len();
-        let mut stack = [0.0; 256];
-        let mut heap = Vec::new();
-        let block: &mut [f64] = if bl <= stack.len() {
-            &mut stack[..bl]
-        } else {
-            heap.resize(bl, 0.0);
-            &mut heap
-        };
-        for a in 0..self.n_actions {
-            if a == 0 || self.sharing == Sharing::PerAction {
-                self.block_into(s, a, block)?;
-            }
-            f(a, block);
-        }
-        Ok(())
-    }
-
-    /// The greedy action argmax_a φ(s,a)ᵀθ (lowest index on ties), its value, and its block
-    /// written into `block_out` (length N_b + 1).
-    pub fn greedy_into(&self, s: &[f64], theta: &[f64], block_out: &mut [f64]) -> Result<(usize, f64), RbfError> {
-        let mut best = (0, f64::NEG_INFINITY);
-        self.for_each_block(s, |a, block| {
-            let q: f64 = block.iter().zip(&theta[a * block.len()..(a + 1) * block.len()]).map(|(x, t)| x * t).sum();
-            if a == 0 || q > best.1 {
-                best = (a, q);
-                block_out.copy_from_slice(block);
-            }
-        })?;
-        Ok(best)
-    }
-
-    /// The greedy action argmax_a φ(s,a)ᵀθ (lowest index on ties) and its value.
-    pub fn greedy(&self, s: &[f64], theta: &[f64]) -> Result<(usize, f64), RbfError> {
-        let mut best = (0, f64::NEG_INFINITY);
-        self.for_each_block(s, |a, block| {
-            let q: f64 = block.iter().zip(&theta[a * block.len()..(a + 1) * block.len()]).map(|(x, t)| x * t).sum();
-            if a == 0 || q > best.1 {
-                best = (a, q);
-            }
-        })?;
-        Ok(best)
     }
 
     /// The terms of ∂/∂(μ,Σ) of the reward loss ℒ = (φ(s,a)ᵀθ − r)² (paper Eq. 30): one term
@@ -416,9 +297,54 @@ impl Features {
         let (_, terms) = self.td_loss_terms(s, a, s_next, a_next, gamma, theta, r, full)?;
         Ok(self.gradient(&terms, theta))
     }
+}
 
-    /// Bytes held by the banks.
-    pub fn memory_bytes(&self) -> usize {
+impl BlockFeatures for Features {
+    fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+
+    fn block_len(&self) -> usize {
+        self.n_rbf() + 1
+    }
+
+    fn obs_dim(&self) -> usize {
+        self.banks[0].input_dim()
+    }
+
+    fn n_banks(&self) -> usize {
+        self.banks.len()
+    }
+
+    fn bank_of(&self, action: usize) -> usize {
+        match self.sharing {
+            Sharing::Shared => 0,
+            Sharing::PerAction => action,
+        }
+    }
+
+    fn block_into(&self, s: &[f64], a: usize, block: &mut [f64]) -> Result<(), RbfError> {
+        check_obs(s, self.obs_dim())?;
+        check_action(a, self.n_actions)?;
+        block[0] = 1.0;
+        self.banks[self.bank_of(a)].eval(s, &mut block[1..]);
+        Ok(())
+    }
+
+    /// A shared bank is evaluated once; allocation-free for N_b < 256.
+    fn for_each_block(&self, s: &[f64], mut f: impl FnMut(usize, &[f64])) -> Result<(), RbfError> {
+        with_block(self.block_len(), |block| {
+            for a in 0..self.n_actions {
+                if a == 0 || self.sharing == Sharing::PerAction {
+                    self.block_into(s, a, block)?;
+                }
+                f(a, block);
+            }
+            Ok(())
+        })
+    }
+
+    fn memory_bytes(&self) -> usize {
         self.banks.iter().map(RbfBank::memory_bytes).sum()
     }
 }

@@ -19,13 +19,19 @@
 //!   ([`RgdMode::Principled`], items 11 P, 12 P, 13 P);
 //! * [`TdBlocks`], [`BlockCache`]: the two non-zero blocks of a TD feature difference and every
 //!   action's block at one observation, so learners never index blocks themselves;
-//! * [`AliveTracker`]: which RBFs were non-negligible at the states an episode visited.
+//! * [`AliveTracker`]: which RBFs were non-negligible at the states an episode visited;
+//! * [`FourierBasis`]: a fixed Fourier cosine basis over the observation's 2-D slices with
+//!   order-1 couplings between slices (Konidaris et al. 2011), an alternative to the RBFs;
+//! * [`BlockFeatures`], [`FeatureMap`]: the block layout every map shares, and the enum of the
+//!   maps a learner can hold.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 mod bank;
 mod blocks;
 mod config;
 mod features;
+mod fourier;
+mod map;
 mod rgd;
 mod usage;
 
@@ -33,5 +39,9 @@ pub use bank::{CovarianceKind, MAX_DIM, RbfBank, RbfError, cholesky};
 pub use blocks::{BlockCache, TdBlocks};
 pub use config::{FLAT_VARIANCE_FACTOR, Layout, MAX_FEATURES, MAX_GRID_RBFS, OffsetSet, RbfConfig, WidthInit};
 pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature, td_feature_sq_norm};
+pub use fourier::{
+    FourierBasis, FourierConfig, FourierPairs, MAX_FOURIER_ORDER, MAX_TERM_DIMS, Slice, SliceKind, Term,
+};
+pub use map::{BlockFeatures, FeatureKind, FeatureMap};
 pub use rgd::{MAX_RGD_RATE, PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};
 pub use usage::AliveTracker;

@@ -3,6 +3,7 @@
 
 use crate::bank::MAX_DIM;
 use crate::features::{Features, GradTerm};
+use crate::map::BlockFeatures;
 
 /// The scalar in the paper-mode step (item 11 F).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]

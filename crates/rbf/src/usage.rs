@@ -3,7 +3,7 @@
 //! counting the living ones tells whether a feature map has degenerated to its bias terms
 //! (e.g. centres carried far outside the observed range by large gradient steps).
 
-use crate::{BlockCache, Features, RbfError};
+use crate::{BlockCache, BlockFeatures, RbfError};
 
 /// The alive flags of every RBF of a feature map (bank-major: bank b's unit n is at
 /// `b · N_b + n`), accumulated over the states passed to [`AliveTracker::visit`] since the last
@@ -16,8 +16,8 @@ pub struct AliveTracker {
 
 impl AliveTracker {
     /// A tracker for `features`: a unit counts as alive when φ_n(s) > `threshold` at a visited s.
-    pub fn new(features: &Features, threshold: f64) -> Self {
-        Self { threshold, alive: vec![false; features.banks().len() * features.n_rbf()] }
+    pub fn new(features: &impl BlockFeatures, threshold: f64) -> Self {
+        Self { threshold, alive: vec![false; features.units()] }
     }
 
     /// Forget every visit.
@@ -30,7 +30,7 @@ impl AliveTracker {
     /// them (the decision at `s` evaluated them with the same features).
     pub fn visit_step(
         &mut self,
-        features: &Features,
+        features: &impl BlockFeatures,
         cache: Option<&BlockCache>,
         s: &[f64],
         s_next: &[f64],
@@ -46,39 +46,39 @@ impl AliveTracker {
     /// Record the visited state `s`: its blocks from `cache` when it holds them (evaluated
     /// with these features), else every bank is evaluated there (a shared bank once).
     /// Allocation-free for N_b < 256.
-    pub fn visit(&mut self, features: &Features, cache: Option<&BlockCache>, s: &[f64]) -> Result<(), RbfError> {
+    pub fn visit(
+        &mut self,
+        features: &impl BlockFeatures,
+        cache: Option<&BlockCache>,
+        s: &[f64],
+    ) -> Result<(), RbfError> {
         if let Some(held) = cache.filter(|c| c.holds(s)) {
             return self.visit_blocks(features, held.blocks());
         }
         self.check(features)?;
-        let (threshold, nb, alive) = (self.threshold, features.n_rbf(), &mut self.alive);
+        let (threshold, nb, alive) = (self.threshold, features.block_len() - 1, &mut self.alive);
         features.for_each_block(s, |a, block| mark(alive, features.bank_of(a), nb, threshold, block))
     }
 
     /// Record a visited state from its blocks `[1, φ(s)…]`, one per action.
     fn visit_blocks<'a>(
         &mut self,
-        features: &Features,
+        features: &impl BlockFeatures,
         blocks: impl Iterator<Item = (usize, &'a [f64])>,
     ) -> Result<(), RbfError> {
         self.check(features)?;
-        let (threshold, nb) = (self.threshold, features.n_rbf());
+        let (threshold, nb) = (self.threshold, features.block_len() - 1);
         for (a, block) in blocks {
             mark(&mut self.alive, features.bank_of(a), nb, threshold, block);
         }
         Ok(())
     }
 
-    fn check(&self, features: &Features) -> Result<(), RbfError> {
-        let nb = features.n_rbf();
-        if self.alive.len() != features.banks().len() * nb {
+    fn check(&self, features: &impl BlockFeatures) -> Result<(), RbfError> {
+        if self.alive.len() != features.units() {
             return Err(RbfError::Shape {
                 what: "alive tracker",
-                message: format!(
-                    "built for {} units, the features have {}",
-                    self.alive.len(),
-                    features.banks().len() * nb
-                ),
+                message: format!("built for {} units, the features have {}", self.alive.len(), features.units()),
             });
         }
         Ok(())
@@ -98,14 +98,14 @@ fn mark(alive: &mut [bool], bank: usize, nb: usize, threshold: f64, block: &[f64
 }
 
 impl AliveTracker {
-    /// Check a decoded tracker, at `path`, for `features`: one flag per RBF of every bank and
-    /// a threshold in [0, 1] (RBF values lie in (0, 1]).
+    /// Check a decoded tracker, at `path`, for `features`: one flag per unit of every bank and
+    /// a threshold in [0, 1].
     pub fn validate_for(
         &self,
         path: &makrl_core::FieldPath,
-        features: &Features,
+        features: &impl BlockFeatures,
     ) -> Result<(), makrl_core::InvalidState> {
-        path.check_len("alive", self.alive.len(), features.banks().len() * features.n_rbf())?;
+        path.check_len("alive", self.alive.len(), features.units())?;
         path.check_in("threshold", self.threshold, 0.0, 1.0)
     }
 }
@@ -113,7 +113,7 @@ impl AliveTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{CovarianceKind, RbfBank, Sharing};
+    use crate::{CovarianceKind, Features, RbfBank, Sharing};
 
     fn features(sharing: Sharing, banks: usize) -> Features {
         let bank =

@@ -1,7 +1,7 @@
 //! The additive-grid layout: its size, its centres, that each RBF depends on its group only
 //! (to the stated tolerance), against a closed-form 2-D Gaussian, and its typed errors.
 
-use makrl_rbf::{CovarianceKind, Layout, RbfConfig, RbfError};
+use makrl_rbf::{BlockFeatures, CovarianceKind, Layout, RbfConfig, RbfError};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 

@@ -1,6 +1,8 @@
 //! RBF features, gradients (against central finite differences) and restricted gradient descent.
 
-use makrl_rbf::{CovarianceKind, Features, GradTerm, PaperCoefficient, RbfBank, RgdMode, RgdParams, Sharing, rgd_step};
+use makrl_rbf::{
+    BlockFeatures, CovarianceKind, Features, GradTerm, PaperCoefficient, RbfBank, RgdMode, RgdParams, Sharing, rgd_step,
+};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 

@@ -3,7 +3,9 @@
 //! scale, with a stop on every vector, on chosen vectors, and with the own position's stop
 //! ahead of it), its input dimension is the observation's, and bad settings are typed errors.
 
-use makrl_rbf::{CovarianceKind, Features, GradTerm, Layout, RbfConfig, RbfError, RgdParams, Sharing, rgd_step};
+use makrl_rbf::{
+    BlockFeatures, CovarianceKind, Features, GradTerm, Layout, RbfConfig, RbfError, RgdParams, Sharing, rgd_step,
+};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 

@@ -33,6 +33,9 @@ pub enum KalmanPreset {
     /// The principled choices with the paper's Kalman filters and UCB on their posterior
     /// (`principled_kalman()`).
     PrincipledKalman,
+    /// The principled choices on a fixed Fourier basis in place of the RBF grid
+    /// (`principled_fourier()`); the `fourier` override sets it.
+    PrincipledFourier,
 }
 
 /// The presets of DQN, DDPG and MADDPG.
@@ -100,6 +103,23 @@ fn one() -> f64 {
 
 fn two() -> usize {
     2
+}
+
+/// The `fourier` override of a Fourier preset: `{ order = 2, pairs = "anchor", range_scale = 1.0 }`,
+/// every key optional (see `makrl_rbf::FourierConfig`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FourierOverride {
+    /// The per-slice order n.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub order: Option<usize>,
+    /// Which slice pairs are coupled: `"none"`, `"anchor"` (the own velocity with every other
+    /// slice) or `"all"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pairs: Option<makrl_rbf::FourierPairs>,
+    /// A factor on every slice's bounds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub range_scale: Option<f64>,
 }
 
 /// Which 2-D vectors of an observation get a stopping point (`overrides.stopping_points_on`).
@@ -182,6 +202,10 @@ macro_rules! kalman_overrides {
             /// How θ (MAK-TD) or the successor matrix M (MAK-SR) is estimated.
             #[serde(skip_serializing_if = "Option::is_none")]
             pub estimator: Option<EstimatorOverride>,
+            /// The Fourier basis of a `principled-fourier` preset:
+            /// `{ order = 2, pairs = "anchor", range_scale = 1.0 }`.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub fourier: Option<FourierOverride>,
             $($(#[$fdoc])* #[serde(skip_serializing_if = "Option::is_none")] pub $field: Option<$ty>,)*
         }
 
@@ -191,12 +215,45 @@ macro_rules! kalman_overrides {
                 self == &Self::default()
             }
 
-            /// The RBF and RGD settings of `rbf`, `rgd` with the feature overrides applied.
+            /// The RBF and RGD settings of `rbf`, `rgd` and the feature kind `kind` with the
+            /// feature overrides applied. RBF keys are refused on a Fourier preset, `fourier`
+            /// on an RBF one.
             fn features(
                 &self,
                 mut rbf: makrl_rbf::RbfConfig,
                 mut rgd: makrl_rbf::RgdParams,
-            ) -> Result<(makrl_rbf::RbfConfig, makrl_rbf::RgdParams), KeyError> {
+                kind: makrl_rbf::FeatureKind,
+            ) -> Result<(makrl_rbf::RbfConfig, makrl_rbf::RgdParams, makrl_rbf::FeatureKind), KeyError> {
+                if let makrl_rbf::FeatureKind::Fourier(mut c) = kind {
+                    let rbf_keys = [
+                        ("n_rbf", self.n_rbf.is_some()),
+                        ("input_scale", self.input_scale.is_some()),
+                        ("rbf_width", self.rbf_width.is_some()),
+                        ("rbf_grid", self.rbf_grid.is_some()),
+                        ("stopping_points", self.stopping_points.is_some()),
+                        ("stopping_points_on", self.stopping_points_on.is_some()),
+                        ("rgd_lr_mu", self.rgd_lr_mu.is_some()),
+                        ("rgd_lr_sigma", self.rgd_lr_sigma.is_some()),
+                    ];
+                    if let Some((key, _)) = rbf_keys.iter().find(|(_, set)| *set) {
+                        return Err((
+                            format!("overrides.{key}"),
+                            format!("the preset's features are a Fourier basis; `{key}` applies to RBF features"),
+                        ));
+                    }
+                    if let Some(f) = self.fourier {
+                        c.order = f.order.unwrap_or(c.order);
+                        c.pairs = f.pairs.unwrap_or(c.pairs);
+                        c.range_scale = f.range_scale.unwrap_or(c.range_scale);
+                    }
+                    return Ok((rbf, rgd, makrl_rbf::FeatureKind::Fourier(c)));
+                }
+                if self.fourier.is_some() {
+                    return Err((
+                        "overrides.fourier".into(),
+                        "the preset's features are RBFs; use preset \"principled-fourier\"".into(),
+                    ));
+                }
                 if self.rbf_grid.is_some() {
                     for (key, set) in [("n_rbf", self.n_rbf.is_some()), ("rbf_width", self.rbf_width.is_some())] {
                         if set {
@@ -236,7 +293,7 @@ macro_rules! kalman_overrides {
                 }
                 rgd.lr_mu = self.rgd_lr_mu.unwrap_or(rgd.lr_mu);
                 rgd.lr_sigma = self.rgd_lr_sigma.unwrap_or(rgd.lr_sigma);
-                Ok((rbf, rgd))
+                Ok((rbf, rgd, kind))
             }
         }
     };
@@ -247,7 +304,7 @@ macro_rules! kalman_overrides {
 macro_rules! apply_shared_kalman {
     ($o:expr, $b:expr) => {{
         let cur = $b.current().clone();
-        let (rbf, rgd) = $o.features(cur.rbf, cur.rgd)?;
+        let (rbf, rgd, features) = $o.features(cur.rbf, cur.rgd, cur.features)?;
         $b.gamma($o.gamma.unwrap_or(cur.gamma))
             .q_theta($o.q_theta.unwrap_or(cur.q_theta))
             .p0($o.p0.unwrap_or(cur.p0))
@@ -255,6 +312,7 @@ macro_rules! apply_shared_kalman {
             .action_rule($o.action_rule.unwrap_or(cur.action_rule))
             .rbf(rbf)
             .rgd(rgd)
+            .features(features)
     }};
 }
 
@@ -687,6 +745,7 @@ impl AlgorithmConfig {
                     KalmanPreset::Principled => MakTdParams::principled(),
                     KalmanPreset::PrincipledLstd => MakTdParams::principled_lstd(),
                     KalmanPreset::PrincipledKalman => MakTdParams::principled_kalman(),
+                    KalmanPreset::PrincipledFourier => MakTdParams::principled_fourier(),
                 };
                 LearnerParams::Td(overrides.apply(b)?.check().map_err(td_error)?)
             }
@@ -696,6 +755,7 @@ impl AlgorithmConfig {
                     KalmanPreset::Principled => MakSrParams::principled(),
                     KalmanPreset::PrincipledLstd => MakSrParams::principled_lstd(),
                     KalmanPreset::PrincipledKalman => MakSrParams::principled_kalman(),
+                    KalmanPreset::PrincipledFourier => MakSrParams::principled_fourier(),
                 };
                 LearnerParams::Sr(overrides.apply(b)?.check().map_err(sr_error)?)
             }
@@ -821,6 +881,48 @@ mod tests {
         ] {
             let e = resolved(text).unwrap_err();
             assert!(e.0 == "overrides.noise_sigma" || e.0 == "overrides.epsilon_end", "{text}: {e:?}");
+        }
+    }
+
+    #[test]
+    fn the_fourier_preset_takes_its_keys_and_refuses_the_rbf_ones() {
+        for learner in ["mak-td", "mak-sr"] {
+            let kind = |text: &str| match resolved(text) {
+                Ok(LearnerParams::Td(p)) => Ok((p.features, p.rgd.lr_mu)),
+                Ok(LearnerParams::Sr(p)) => Ok((p.features, p.rgd.lr_mu)),
+                Ok(_) => unreachable!(),
+                Err(e) => Err(e),
+            };
+            let base = format!("learner = '{learner}'\npreset = 'principled-fourier'");
+            assert_eq!(
+                kind(&base).unwrap(),
+                (makrl_rbf::FeatureKind::Fourier(makrl_rbf::FourierConfig::default()), 0.0)
+            );
+            let set = kind(&format!("{base}\noverrides = {{ fourier = {{ order = 3, pairs = 'none' }} }}")).unwrap();
+            let want = makrl_rbf::FourierConfig { order: 3, pairs: makrl_rbf::FourierPairs::None, range_scale: 1.0 };
+            assert_eq!(set.0, makrl_rbf::FeatureKind::Fourier(want));
+            for key in
+                ["n_rbf = 4", "rbf_grid = { per_axis = 3, range = 1.0 }", "stopping_points = 0.4", "rgd_lr_mu = 1e-5"]
+            {
+                let (field, message) = kind(&format!("{base}\noverrides = {{ {key} }}")).unwrap_err();
+                let name = key.split(' ').next().unwrap();
+                assert_eq!(field, format!("overrides.{name}"));
+                assert!(message.contains("Fourier basis"), "{message}");
+            }
+            let (field, message) = kind(&format!(
+                "learner = '{learner}'\npreset = 'principled'\noverrides = {{ fourier = {{ order = 2 }} }}"
+            ))
+            .unwrap_err();
+            assert_eq!(field, "overrides.fourier");
+            assert!(message.contains("principled-fourier"), "{message}");
+            // the basis's own bounds are the learners' check()
+            let (field, message) = kind(&format!("{base}\noverrides = {{ fourier = {{ order = 9 }} }}")).unwrap_err();
+            assert_eq!((field.as_str(), message.as_str()), ("overrides.fourier.order", "9 is not in 1..=8"));
+            // a key the override does not have is a parse error
+            assert!(
+                toml::from_str::<AlgorithmConfig>(&format!("{base}\noverrides = {{ fourier = {{ degree = 2 }} }}"))
+                    .is_err()
+            );
         }
     }
 }

@@ -8,6 +8,7 @@ use makrl_core::{
     MultiAgentLearner, SeedTree, StepDiagnostics, Validate,
 };
 use makrl_mpe::{Core, Env, ObsPart};
+use makrl_rbf::BlockFeatures;
 use makrl_sr::{MakSr, MakSrParams};
 use makrl_td::{MakTd, MakTdParams};
 
@@ -326,6 +327,32 @@ pub(crate) fn layout_stops(
     Ok((set, own))
 }
 
+/// The 2-D slices a Fourier basis reads from agent `i`'s observation: every kinematic segment
+/// of `Env::observation_layout`, in pairs of components, each with the bounds of its kind.
+/// `Other` segments (communication, colours, codes) are left out unless the observation has
+/// nothing else (simple_speaker_listener's speaker sees only a colour). RBF features ignore
+/// the slices.
+pub(crate) fn fourier_slices(env: &Env, i: usize) -> Vec<makrl_rbf::Slice> {
+    use makrl_rbf::SliceKind;
+    let layout = env.observation_layout(i);
+    let kinematic = layout.iter().any(|seg| seg.part != ObsPart::Other);
+    let mut slices = Vec::new();
+    for seg in layout {
+        let kind = match seg.part {
+            ObsPart::OwnVelocity => SliceKind::OwnVelocity,
+            ObsPart::OtherVelocity => SliceKind::OtherVelocity,
+            ObsPart::OwnPosition => SliceKind::OwnPosition,
+            ObsPart::RelativePosition => SliceKind::RelativePosition,
+            ObsPart::Other if kinematic => continue,
+            ObsPart::Other => SliceKind::Other,
+        };
+        for start in (seg.start..seg.start + seg.len).step_by(2) {
+            slices.push(makrl_rbf::Slice { start, len: (seg.start + seg.len - start).min(2), kind });
+        }
+    }
+    slices
+}
+
 /// One learner for every agent of `env`, with random streams under `seed`, from an algorithm
 /// entry (its preset with the overrides applied).
 ///
@@ -351,7 +378,8 @@ pub fn build_learner(cfg: &AlgorithmConfig, env: &Env, seed: SeedTree) -> Result
             let agents = (0..dims.len())
                 .map(|i| {
                     let p = MakTdParams { rbf: rbf_for(&p.rbf, i)?, ..p.clone() };
-                    MakTd::new(p, n_actions[i], dims[i], agent_seed(i)).map_err(param_error)
+                    MakTd::with_layout(p, n_actions[i], dims[i], &fourier_slices(env, i), agent_seed(i))
+                        .map_err(param_error)
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             Family::MakTd(Independent::new(agents))
@@ -360,7 +388,8 @@ pub fn build_learner(cfg: &AlgorithmConfig, env: &Env, seed: SeedTree) -> Result
             let agents = (0..dims.len())
                 .map(|i| {
                     let p = MakSrParams { rbf: rbf_for(&p.rbf, i)?, ..p.clone() };
-                    MakSr::new(p, n_actions[i], dims[i], agent_seed(i)).map_err(param_error)
+                    MakSr::with_layout(p, n_actions[i], dims[i], &fourier_slices(env, i), agent_seed(i))
+                        .map_err(param_error)
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             Family::MakSr(Independent::new(agents))
@@ -397,8 +426,8 @@ mod tests {
     /// Each agent's first feature bank.
     fn banks(learners: &Learners) -> Vec<&makrl_rbf::RbfBank> {
         match &learners.0 {
-            Family::MakTd(l) => l.agents().iter().map(|a| &a.features().banks()[0]).collect(),
-            Family::MakSr(l) => l.agents().iter().map(|a| &a.features().banks()[0]).collect(),
+            Family::MakTd(l) => l.agents().iter().map(|a| &a.features().rbf().unwrap().banks()[0]).collect(),
+            Family::MakSr(l) => l.agents().iter().map(|a| &a.features().rbf().unwrap().banks()[0]).collect(),
             _ => unreachable!(),
         }
     }
@@ -447,5 +476,37 @@ mod tests {
                 .map(Vec::len),
             Some(8)
         );
+    }
+
+    #[test]
+    fn a_fourier_basis_reads_each_agents_kinematic_slices() {
+        use makrl_rbf::BlockFeatures;
+        // F = m((n+1)² − 1) + 9(m − 1) at order 2 with anchor pairs, m the 2-D slices
+        // (docs/design/learned-features.md §3); comm, colours and codes are left out
+        let f = |m: usize| m * 8 + 9 * (m - 1);
+        for (scenario, want) in [
+            ("simple", vec![f(2)]),
+            ("simple_spread", vec![f(7); 3]),
+            ("simple_adversary", vec![f(4), f(5), f(5)]),
+            ("simple_push", vec![f(4), f(5)]),
+            ("simple_tag", vec![f(8), f(8), f(8), f(7)]),
+        ] {
+            for learner in ["mak-td", "mak-sr"] {
+                let cfg: AlgorithmConfig =
+                    toml::from_str(&format!("learner = '{learner}'\npreset = 'principled-fourier'")).unwrap();
+                let env = Env::new(toml::from_str(&format!("scenario = {{ name = '{scenario}' }}")).unwrap()).unwrap();
+                let learners = build_learner(&cfg, &env, makrl_core::SeedTree::new(1)).unwrap();
+                let terms: Vec<usize> = match &learners.0 {
+                    Family::MakTd(l) => l.agents().iter().map(|a| a.features().block_len() - 1).collect(),
+                    Family::MakSr(l) => l.agents().iter().map(|a| a.features().block_len() - 1).collect(),
+                    _ => unreachable!(),
+                };
+                assert_eq!(terms, want, "{scenario}, {learner}");
+            }
+        }
+        // an observation of colours only keeps them (the speaker)
+        let env = Env::new(toml::from_str("scenario = { name = 'simple_speaker_listener' }").unwrap()).unwrap();
+        let speaker = fourier_slices(&env, 0);
+        assert!(!speaker.is_empty() && speaker.iter().all(|s| s.kind == makrl_rbf::SliceKind::Other));
     }
 }

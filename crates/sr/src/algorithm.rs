@@ -12,7 +12,7 @@ use makrl_core::{
 use makrl_kalman::faer::Mat;
 use makrl_kalman::{DenseSrReference, Gaussian, InstrumentalSr, KalmanError, MatrixNormal, ProcessNoise, SandwichMeat};
 use makrl_mmae::{Implementation, NoiseEstimate, ScalarBank, SrMergedBank};
-use makrl_rbf::{AliveTracker, BlockCache, Features, GradTerm, TdBlocks, rgd_step};
+use makrl_rbf::{AliveTracker, BlockCache, BlockFeatures, FeatureMap, GradTerm, Slice, TdBlocks, rgd_step};
 
 use crate::{M0, MakSrParams, SrError, SrEstimator, SrTarget};
 
@@ -94,7 +94,7 @@ fn transpose_times(m: &Mat<f64>, theta: &[f64], out: &mut [f64]) {
 /// update needs.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SuccessorQ {
-    features: Features,
+    features: FeatureMap,
     /// reward weights θ, P_θ (Alg. 2 l.2)
     theta: Gaussian,
     /// the successor matrix M (Alg. 2 l.2, l.8)
@@ -125,7 +125,7 @@ pub struct SuccessorQ {
 
 impl SuccessorQ {
     /// The feature map.
-    pub fn features(&self) -> &Features {
+    pub fn features(&self) -> &FeatureMap {
         &self.features
     }
 
@@ -288,9 +288,31 @@ pub struct MakSr {
 }
 
 impl MakSr {
-    /// A learner for `n_actions` discrete actions on `obs_dim`-dimensional observations.
+    /// A learner for `n_actions` discrete actions on `obs_dim`-dimensional observations. A
+    /// Fourier basis reads the observation as consecutive 2-D vectors, the first the own
+    /// velocity ([`makrl_rbf::FourierConfig::consecutive_slices`]); [`MakSr::with_layout`]
+    /// says otherwise.
     pub fn new(params: MakSrParams, n_actions: usize, obs_dim: usize, seed: SeedTree) -> Result<Self, SrError> {
         Self::with_backend(params, n_actions, obs_dim, seed, SrBackend::Structured)
+    }
+
+    /// As [`MakSr::new`], with the observation's slices for a Fourier basis (RBF features do
+    /// not read them).
+    pub fn with_layout(
+        params: MakSrParams,
+        n_actions: usize,
+        obs_dim: usize,
+        slices: &[Slice],
+        seed: SeedTree,
+    ) -> Result<Self, SrError> {
+        let features = params.features.build(
+            &params.rbf,
+            n_actions,
+            obs_dim,
+            Some(slices),
+            &mut seed.purpose(Purpose::Init).rng(),
+        )?;
+        Self::with_features_and_backend(params, features, seed, SrBackend::Structured)
     }
 
     /// As [`MakSr::new`] with the choice of SR filter.
@@ -301,23 +323,30 @@ impl MakSr {
         seed: SeedTree,
         backend: SrBackend,
     ) -> Result<Self, SrError> {
-        let features = params.rbf.build(n_actions, obs_dim, &mut seed.purpose(Purpose::Init).rng())?;
+        let features =
+            params.features.build(&params.rbf, n_actions, obs_dim, None, &mut seed.purpose(Purpose::Init).rng())?;
         Self::with_features_and_backend(params, features, seed, backend)
     }
 
-    /// A learner on a feature map built elsewhere (e.g. centres from data, item 16 P);
-    /// `params.rbf` is then ignored.
-    pub fn with_features(params: MakSrParams, features: Features, seed: SeedTree) -> Result<Self, SrError> {
+    /// A learner on a feature map built elsewhere (e.g. centres from data, item 16 P), of the
+    /// kind `params.features` names; `params.rbf` is then ignored.
+    pub fn with_features(
+        params: MakSrParams,
+        features: impl Into<FeatureMap>,
+        seed: SeedTree,
+    ) -> Result<Self, SrError> {
         Self::with_features_and_backend(params, features, seed, SrBackend::Structured)
     }
 
     /// As [`MakSr::with_features`] with the choice of SR filter.
     pub fn with_features_and_backend(
         params: MakSrParams,
-        features: Features,
+        features: impl Into<FeatureMap>,
         seed: SeedTree,
         backend: SrBackend,
     ) -> Result<Self, SrError> {
+        let features = features.into();
+        params.features.check_map(&features)?;
         let (n_actions, obs_dim, l) = (features.n_actions(), features.obs_dim(), features.len());
         // Alg. 2 l.2: θ₀, P_θ,0, m₀, P_M,0
         let mut theta = Gaussian::isotropic(l, params.p0);
@@ -420,7 +449,7 @@ impl MakSr {
     }
 
     /// The feature map.
-    pub fn features(&self) -> &Features {
+    pub fn features(&self) -> &FeatureMap {
         &self.q.features
     }
 
@@ -576,10 +605,12 @@ impl MakSr {
     /// decision cache is stale afterwards.
     fn rgd_step(&mut self, s: &[f64], a: usize, r: f64) {
         let q = &mut self.q;
+        // a fixed basis has nothing to adapt
+        let Some(features) = q.features.rbf_mut() else { return };
         let theta = q.theta.mean();
         let e = q.pair.current_value(theta) - r;
         let terms = [GradTerm { x: s, action: a, coef: e }];
-        rgd_step(&mut q.features, &terms, theta, e + r, e, &self.params.rgd);
+        rgd_step(features, &terms, theta, e + r, e, &self.params.rgd);
         q.decision.invalidate();
     }
 }
@@ -718,8 +749,8 @@ pub use makrl_kalman::MAX_PROCESS_NOISE;
 /// * the parameters pass [`crate::MakSrBuilder::check`], RGD's too (rates at most
 ///   [`makrl_rbf::MAX_RGD_RATE`]), q_θ, q_M and |sr_transition| at most
 ///   [`MAX_PROCESS_NOISE`];
-/// * the feature map is valid and has `n_actions` actions; the L = D·(N_b + 1) it gives sizes
-///   θ's posterior N(θ̂, P_θ) (P_θ symmetric positive semi-definite), the SR filter (M̂ L×L,
+/// * the feature map is valid, of the kind the parameters name, and has `n_actions` actions;
+///   the L = D·(N_b + 1) it gives sizes θ's posterior N(θ̂, P_θ) (P_θ symmetric positive semi-definite), the SR filter (M̂ L×L,
 ///   its row covariance S positive semi-definite or the instrumental gain and sandwich meat),
 ///   w, the dense φ, g and scratch, the draw buffers (L with a drawing action rule, else
 ///   empty), the TD pairs;
@@ -729,7 +760,7 @@ pub use makrl_kalman::MAX_PROCESS_NOISE;
 /// * the reward bank runs on the parameters' candidates and weight rule;
 /// * a pending SARSA step holds an observation of the feature map's length and an action;
 /// * the explorer runs the parameters' action rule; the step counter is in range; the alive
-///   tracker is sized for the RBFs.
+///   tracker is sized for the map's units.
 ///
 /// Every number is finite except the MMAE log-weights and log-likelihood terms, which may be
 /// −∞ (see makrl-mmae).
@@ -745,6 +776,12 @@ impl makrl_core::Validate for MakSr {
         let q = &self.q;
         path.at("q", |path| {
             path.child("features", &q.features)?;
+            if !p.features.describes(&q.features) {
+                return Err(path.invalid(
+                    "features",
+                    format!("{} features, the parameters say {}", q.features.kind(), p.features.name()),
+                ));
+            }
             path.check_eq("features.n_actions", q.features.n_actions(), self.n_actions)?;
             let l = q.features.len();
             path.child("theta", &q.theta)?;

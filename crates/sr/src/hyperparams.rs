@@ -3,7 +3,7 @@
 use makrl_core::{ActionRule, Capabilities, ParamCheck, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, PosteriorNoise, WeightRule};
-use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
+use makrl_rbf::{FeatureKind, FourierConfig, PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 
 use crate::SrError;
 
@@ -101,8 +101,12 @@ pub struct MakSrParams {
     pub action_rule: ActionRule,
     /// θ̂₀ (item 27).
     pub theta0: Theta0,
-    /// RBF features (items 14, 16–19).
+    /// RBF features (items 14, 16–19), used when `features` is [`FeatureKind::Rbf`].
     pub rbf: RbfConfig,
+    /// Which feature map φ is: the RBFs of `rbf` (the paper, and the default, left out of
+    /// saved parameters) or a fixed Fourier basis, an extension (docs/algorithms.md).
+    #[serde(default, skip_serializing_if = "FeatureKind::is_rbf")]
+    pub features: FeatureKind,
 }
 
 /// Builder over [`MakSrParams`]; every field can be overridden.
@@ -136,6 +140,7 @@ impl MakSrParams {
             action_rule: ActionRule::Paper,
             theta0: Theta0::SampleFromPrior,
             rbf: RbfConfig::default(),
+            features: FeatureKind::Rbf,
         })
     }
 
@@ -151,6 +156,13 @@ impl MakSrParams {
         Self::principled_lstd()
             .estimator(SrEstimator::Posterior { r: 100.0, forgetting: 1.0, noise: PosteriorNoise::Bank })
             .action_rule(ActionRule::PosteriorSampling { scale: 1.0 })
+    }
+
+    /// [`MakSrParams::principled`] on a fixed Fourier basis (order 2 per 2-D slice of the
+    /// observation, the own velocity coupled with every other slice; [`FourierConfig`]'s
+    /// defaults) in place of the adapted RBF grid, so RGD is off.
+    pub fn principled_fourier() -> MakSrBuilder {
+        Self::principled().features(FeatureKind::Fourier(FourierConfig::default())).rgd(RgdParams::principled(0.0))
     }
 
     /// The previous principled preset: the SR's TD fixed point as a point estimate
@@ -188,6 +200,7 @@ impl MakSrParams {
             // covariances: the grid is axis-aligned, and RGD on full covariances cost the
             // 2v1 predator (+14.0 against +53.3 over 16 seeds; docs/algorithms.md)
             rbf: RbfConfig::additive_grid(4, 1.5),
+            features: FeatureKind::Rbf,
         })
     }
 
@@ -220,6 +233,7 @@ impl MakSrParams {
             // go-to-landmark task every one of 16 seeds beats a random policy with these (mean
             // −16.2 vs −41.6), against −39.7 with 9 RBFs on halved inputs (docs/algorithms.md)
             rbf: RbfConfig { n_rbf: 25, width: WidthInit::PerDimension(0.5), input_scale: 1.0, ..RbfConfig::default() },
+            features: FeatureKind::Rbf,
         })
     }
 }
@@ -299,6 +313,8 @@ impl MakSrBuilder {
         theta0: Theta0,
         /// Override the RBFs.
         rbf: RbfConfig,
+        /// Override the feature map's kind.
+        features: FeatureKind,
     }
 
     /// Validate and return the parameters.
@@ -342,6 +358,7 @@ impl MakSrBuilder {
         }
         p.action_rule.check(p.capabilities()).map_err(|m| ParamError::new("MAK-SR", "action_rule", m))?;
         p.rbf.validate()?;
+        p.features.validate(&p.rgd)?;
         Ok(p)
     }
 }

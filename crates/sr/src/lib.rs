@@ -31,3 +31,4 @@ pub use errors::SrError;
 pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrEstimator, SrTarget};
 pub use makrl_core::{Terminal, Theta0};
 pub use makrl_mmae::PosteriorNoise;
+pub use makrl_rbf::{BlockFeatures, FeatureKind, FeatureMap, FourierConfig, Slice, SliceKind};

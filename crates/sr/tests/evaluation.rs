@@ -3,7 +3,7 @@
 
 use makrl_core::{ActContext, Action, ActionRule, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
 use makrl_kalman::InstrumentalRls;
-use makrl_rbf::{RbfConfig, RgdMode, RgdParams, WidthInit};
+use makrl_rbf::{BlockFeatures, RbfConfig, RgdMode, RgdParams, WidthInit};
 use makrl_sr::{MakSr, MakSrParams, SrBackend, SrEstimator, SrTarget};
 use rand::{RngExt, SeedableRng};
 

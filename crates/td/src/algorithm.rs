@@ -10,7 +10,7 @@ use makrl_core::{
 };
 use makrl_kalman::{Gaussian, InstrumentalRls, KalmanError, LstdPosterior, PosteriorStep, ProcessNoise};
 use makrl_mmae::{Implementation, NoiseEstimate, ScalarBank};
-use makrl_rbf::{AliveTracker, BlockCache, Features, GradTerm, TdBlocks, rgd_step};
+use makrl_rbf::{AliveTracker, BlockCache, BlockFeatures, FeatureMap, GradTerm, Slice, TdBlocks, rgd_step};
 
 use crate::{Estimator, MakTdParams, TdError, TdLoss};
 
@@ -120,11 +120,11 @@ fn num(e: impl std::error::Error + Send + Sync + 'static) -> LearnerError {
     LearnerError::numerical(None, e)
 }
 
-/// Q(s, a) = φ(s, a)ᵀθ̂ (Eq. 7) on the adaptive RBF features, with θ's estimate, and the
-/// feature views an update needs.
+/// Q(s, a) = φ(s, a)ᵀθ̂ (Eq. 7) on the adaptive RBF features (or another map of the same
+/// block layout), with θ's estimate, and the feature views an update needs.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct QFunction {
-    features: Features,
+    features: FeatureMap,
     /// θ and P_θ (Alg. 1 l.2).
     theta: ThetaEstimate,
     gamma: f64,
@@ -145,7 +145,7 @@ pub struct QFunction {
 
 impl QFunction {
     /// The feature map.
-    pub fn features(&self) -> &Features {
+    pub fn features(&self) -> &FeatureMap {
         &self.features
     }
 
@@ -266,15 +266,46 @@ pub struct MakTd {
 
 impl MakTd {
     /// A learner for `n_actions` discrete actions on `obs_dim`-dimensional observations.
-    /// Its random streams (RBF centres, θ̂₀, exploration) derive from `seed`.
+    /// Its random streams (RBF centres, θ̂₀, exploration) derive from `seed`. A Fourier basis
+    /// reads the observation as consecutive 2-D vectors, the first the own velocity
+    /// ([`makrl_rbf::FourierConfig::consecutive_slices`]); [`MakTd::with_layout`] says otherwise.
     pub fn new(params: MakTdParams, n_actions: usize, obs_dim: usize, seed: SeedTree) -> Result<Self, TdError> {
-        let features = params.rbf.build(n_actions, obs_dim, &mut seed.purpose(Purpose::Init).rng())?;
+        Self::build(params, n_actions, obs_dim, None, seed)
+    }
+
+    /// As [`MakTd::new`], with the observation's slices for a Fourier basis (RBF features do
+    /// not read them).
+    pub fn with_layout(
+        params: MakTdParams,
+        n_actions: usize,
+        obs_dim: usize,
+        slices: &[Slice],
+        seed: SeedTree,
+    ) -> Result<Self, TdError> {
+        Self::build(params, n_actions, obs_dim, Some(slices), seed)
+    }
+
+    fn build(
+        params: MakTdParams,
+        n_actions: usize,
+        obs_dim: usize,
+        slices: Option<&[Slice]>,
+        seed: SeedTree,
+    ) -> Result<Self, TdError> {
+        let mut rng = seed.purpose(Purpose::Init).rng();
+        let features = params.features.build(&params.rbf, n_actions, obs_dim, slices, &mut rng)?;
         Self::with_features(params, features, seed)
     }
 
-    /// A learner on a feature map built elsewhere (e.g. centres from data, item 16 P);
-    /// `params.rbf` is then ignored.
-    pub fn with_features(params: MakTdParams, features: Features, seed: SeedTree) -> Result<Self, TdError> {
+    /// A learner on a feature map built elsewhere (e.g. centres from data, item 16 P), of the
+    /// kind `params.features` names; `params.rbf` is then ignored.
+    pub fn with_features(
+        params: MakTdParams,
+        features: impl Into<FeatureMap>,
+        seed: SeedTree,
+    ) -> Result<Self, TdError> {
+        let features = features.into();
+        params.features.check_map(&features)?;
         let (n_actions, obs_dim, l) = (features.n_actions(), features.obs_dim(), features.len());
         // Alg. 1 l.2: θ₀, P_θ,0 = p₀ I
         let mut theta = match params.estimator {
@@ -332,7 +363,7 @@ impl MakTd {
     }
 
     /// The feature map.
-    pub fn features(&self) -> &Features {
+    pub fn features(&self) -> &FeatureMap {
         &self.q.features
     }
 
@@ -396,8 +427,10 @@ impl MakTd {
 
     /// Alg. 1 l.21–27 (Eq. 30–38): one restricted gradient step on the RBF centres and widths,
     /// on the loss of [`TdLoss`] at the updated θ̂; the decision cache is stale afterwards.
+    /// A fixed basis has nothing to adapt.
     fn rgd_step(&mut self, s: &[f64], s_next: &[f64], r: f64, gamma: f64) {
         let q = &mut self.q;
+        let Some(features) = q.features.rbf_mut() else { return };
         let theta = q.theta.mean();
         let (a, a_star) = (q.pair.action(), q.pair.next_action());
         let q_sa = q.pair.current_value(theta);
@@ -411,7 +444,7 @@ impl MakTd {
         };
         let terms = [GradTerm { x: s, action: a, coef: e }, GradTerm { x: s_next, action: a_star, coef: next_coef }];
         let used = if next_coef == 0.0 { 1 } else { 2 };
-        rgd_step(&mut q.features, &terms[..used], theta, q_sa, e, &self.params.rgd);
+        rgd_step(features, &terms[..used], theta, q_sa, e, &self.params.rgd);
         q.decision.invalidate();
     }
 }
@@ -549,7 +582,8 @@ pub use makrl_kalman::MAX_PROCESS_NOISE;
 /// * the MMAE bank (and the posterior's noise bank) runs on the parameters' candidates and
 ///   weight rule, with valid weights;
 /// * the explorer runs the parameters' action rule, sized for the actions and observation;
-/// * the step counter is in range, the alive tracker sized for the RBFs.
+/// * the feature map is of the kind the parameters name;
+/// * the step counter is in range, the alive tracker sized for the map's units.
 ///
 /// Every number is finite except the MMAE log-weights and log-likelihood terms, which may be
 /// −∞ (see makrl-mmae).
@@ -563,6 +597,12 @@ impl makrl_core::Validate for MakTd {
         let q = &self.q;
         path.at("q", |path| {
             path.child("features", &q.features)?;
+            if !p.features.describes(&q.features) {
+                return Err(path.invalid(
+                    "features",
+                    format!("{} features, the parameters say {}", q.features.kind(), p.features.name()),
+                ));
+            }
             path.check_eq("features.n_actions", q.features.n_actions(), self.n_actions)?;
             let l = q.features.len();
             path.child("theta", &q.theta)?;

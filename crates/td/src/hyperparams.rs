@@ -3,7 +3,7 @@
 use makrl_core::{ActionRule, Capabilities, ParamCheck, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, PosteriorNoise, WeightRule};
-use makrl_rbf::{PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
+use makrl_rbf::{FeatureKind, FourierConfig, PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
 
 use crate::TdError;
 
@@ -75,8 +75,12 @@ pub struct MakTdParams {
     pub action_rule: ActionRule,
     /// θ̂₀ (item 27).
     pub theta0: Theta0,
-    /// RBF feature settings (items 14, 16–19).
+    /// RBF feature settings (items 14, 16–19), used when `features` is [`FeatureKind::Rbf`].
     pub rbf: RbfConfig,
+    /// Which feature map φ is: the RBFs of `rbf` (the paper, and the default, left out of
+    /// saved parameters) or a fixed Fourier basis, an extension (docs/algorithms.md).
+    #[serde(default, skip_serializing_if = "FeatureKind::is_rbf")]
+    pub features: FeatureKind,
 }
 
 /// Builder over [`MakTdParams`]; every field can be overridden.
@@ -104,6 +108,7 @@ impl MakTdParams {
             action_rule: ActionRule::Paper,
             theta0: Theta0::SampleFromPrior,
             rbf: RbfConfig::default(),
+            features: FeatureKind::Rbf,
         })
     }
 
@@ -143,7 +148,15 @@ impl MakTdParams {
             // observation over [−1.5, 1.5]² (items 16, 19): 96 RBFs on 12 components, with
             // diagonal covariances (full ones: 2v1 predator +37.5 against +49.4, 16 seeds)
             rbf: RbfConfig::additive_grid(4, 1.5),
+            features: FeatureKind::Rbf,
         })
+    }
+
+    /// [`MakTdParams::principled`] on a fixed Fourier basis (order 2 per 2-D slice of the
+    /// observation, the own velocity coupled with every other slice; [`FourierConfig`]'s
+    /// defaults) in place of the adapted RBF grid, so RGD is off.
+    pub fn principled_fourier() -> MakTdBuilder {
+        Self::principled().features(FeatureKind::Fourier(FourierConfig::default())).rgd(RgdParams::principled(0.0))
     }
 }
 
@@ -204,6 +217,8 @@ impl MakTdBuilder {
         theta0: Theta0,
         /// Override the RBF settings.
         rbf: RbfConfig,
+        /// Override the feature map's kind.
+        features: FeatureKind,
     }
 
     /// Validate and return the parameters.
@@ -229,6 +244,7 @@ impl MakTdBuilder {
         }
         p.action_rule.check(p.capabilities()).map_err(|m| ParamError::new("MAK-TD", "action_rule", m))?;
         p.rbf.validate()?;
+        p.features.validate(&p.rgd)?;
         Ok(p)
     }
 }

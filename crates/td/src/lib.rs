@@ -28,3 +28,4 @@ pub use errors::TdError;
 pub use hyperparams::{Estimator, MakTdBuilder, MakTdParams, TdLoss};
 pub use makrl_core::{Terminal, Theta0};
 pub use makrl_mmae::PosteriorNoise;
+pub use makrl_rbf::{BlockFeatures, FeatureKind, FeatureMap, FourierConfig, Slice, SliceKind};

@@ -5,7 +5,7 @@
 mod paper_rule;
 
 use makrl_core::SeedTree;
-use makrl_td::{MakTd, MakTdParams};
+use makrl_td::{BlockFeatures, MakTd, MakTdParams};
 
 #[test]
 fn paper_rule_ties_every_non_greedy_action_and_picks_the_lowest() {
