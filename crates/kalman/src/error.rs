@@ -54,4 +54,17 @@ pub enum KalmanError {
         /// Which matrix.
         what: &'static str,
     },
+    /// A linear system could not be solved: its matrix is singular to working precision (an LU
+    /// pivot no larger than 2n·ε once each row is scaled to a largest entry in [1, 2)), or its
+    /// inverse has an entry that is not finite or beyond ±[`makrl_core::MAX_MAGNITUDE`], the
+    /// bound on stored magnitudes.
+    #[error("{what} is singular to working precision")]
+    Singular {
+        /// Which matrix.
+        what: &'static str,
+    },
+    /// A state assembled from parts breaks an invariant that a decoded state must meet
+    /// ([`makrl_core::Validate`]); the inner error names the field.
+    #[error("invalid state: {0}")]
+    InvalidState(#[from] makrl_core::InvalidState),
 }

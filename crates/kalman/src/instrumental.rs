@@ -3,7 +3,8 @@
 use faer::Mat;
 
 use crate::KalmanError;
-use crate::gaussian::check_noise;
+use crate::gaussian::{check_noise, check_square};
+use crate::kernels::{all_finite, matvec};
 
 /// The gain recursion both instrumental estimators share: P, and the scratch one step needs.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -23,6 +24,17 @@ impl IvGain {
         for i in 0..n {
             p[(i, i)] = p0;
         }
+        Self::with_gain(p)
+    }
+
+    /// P = A⁻¹ of a system matrix A ([`invert_system`]).
+    fn from_system(a: &Mat<f64>) -> Result<Self, KalmanError> {
+        invert_system(a).map(Self::with_gain)
+    }
+
+    /// A given square P, with the scratch sized for it.
+    fn with_gain(p: Mat<f64>) -> Self {
+        let n = p.nrows();
         Self { p, pz: vec![0.0; n], pth: vec![0.0; n], nz_z: Vec::with_capacity(n), nz_h: Vec::with_capacity(n) }
     }
 
@@ -126,6 +138,62 @@ impl IvGain {
     }
 }
 
+/// The name the errors of [`invert_system`] give A.
+const SYSTEM_MATRIX: &str = "system matrix A";
+
+/// A value a stored state may hold: finite and at most [`makrl_core::MAX_MAGNITUDE`] in
+/// magnitude (the bound of the crate's `Validate` impls).
+fn storable(x: f64) -> bool {
+    x.is_finite() && x.abs() <= makrl_core::MAX_MAGNITUDE
+}
+
+/// P = A⁻¹ for a square A with finite entries, by LU with partial pivoting (faer), O(n³).
+///
+/// The rows of A are first scaled by powers of two so that each row's largest entry lies in
+/// [1, 2) (exact in floating point: P is A⁻¹ with its columns scaled back). A is then refused
+/// as [`KalmanError::Singular`] when a pivot |u_kk| of the scaled matrix is at most 2n·ε: a
+/// zero pivot, or one of the size rounding alone leaves in a singular matrix, whose P would be
+/// rounding noise. Measured against each row's own scale, a direction that only a small term
+/// holds (the prior β^N A₀ of a block the data never reached) is not mistaken for a singular
+/// one. A P with an entry that is not finite or beyond ±[`makrl_core::MAX_MAGNITUDE`], which no
+/// stored state may hold, is [`KalmanError::Singular`] too.
+pub(crate) fn invert_system(a: &Mat<f64>) -> Result<Mat<f64>, KalmanError> {
+    use faer::linalg::solvers::DenseSolveCore;
+    let singular = Err(KalmanError::Singular { what: SYSTEM_MATRIX });
+    let n = a.nrows();
+    check_square(a, n, SYSTEM_MATRIX)?;
+    let mut row_scale = vec![0.0_f64; n];
+    for j in 0..n {
+        for (s, x) in row_scale.iter_mut().zip(a.col_as_slice(j)) {
+            *s = s.max(x.abs());
+        }
+    }
+    for s in &mut row_scale {
+        if *s == 0.0 {
+            return singular;
+        }
+        // 2^−e for the binary exponent e (in [−1074, 1023]) of the row's largest entry; a row
+        // so small that 2^−e overflows leaves a non-finite scale
+        *s = 2.0_f64.powi(-(s.log2().floor() as i32));
+        if !s.is_finite() {
+            return singular;
+        }
+    }
+    let scaled = Mat::from_fn(n, n, |i, j| row_scale[i] * a[(i, j)]);
+    let tiny = 2.0 * n as f64 * f64::EPSILON;
+    let lu = scaled.partial_piv_lu();
+    let u = lu.U();
+    if (0..n).any(|k| !(u[(k, k)].is_finite() && u[(k, k)].abs() > tiny)) {
+        return singular;
+    }
+    // (D A)⁻¹ = A⁻¹ D⁻¹, so A⁻¹ = (D A)⁻¹ D: column j times D_jj
+    let mut p = lu.inverse();
+    for (j, s) in row_scale.iter().enumerate() {
+        p.col_as_slice_mut(j).iter_mut().for_each(|x| *x *= s);
+    }
+    if (0..n).all(|j| p.col_as_slice(j).iter().all(|&x| storable(x))) { Ok(p) } else { singular }
+}
+
 /// z and h of length `n` with finite entries.
 pub(crate) fn check_pair(n: usize, z: &[f64], h: &[f64]) -> Result<(), KalmanError> {
     for (what, v) in [("instrument z", z), ("regressor h", h)] {
@@ -168,6 +236,43 @@ impl InstrumentalRls {
     /// θ = 0, P = p₀ I of dimension `n`.
     pub fn isotropic(n: usize, p0: f64) -> Self {
         Self { mean: vec![0.0; n], gain: IvGain::isotropic(n, p0) }
+    }
+
+    /// The estimate of the batch system A θ = b: P = A⁻¹ and θ̂ = P b.
+    ///
+    /// This is the state the recursion holds after steps t = 1…N from θ₀ and P₀ = p₀I, with
+    /// q = 0 and `forget(β)` before each step (the order of [`crate::LstdPosterior::update`]),
+    /// when A and b are its batch sums:
+    ///
+    /// A = β^N A₀ + Σₜ ωₜ zₜhₜᵀ / rₜ,   b = β^N A₀θ₀ + Σₜ ωₜ zₜyₜ / rₜ,   A₀ = I / p₀,   ωₜ = β^{N−t}.
+    ///
+    /// Each datum is divided by its noise rₜ, the prior is not; forgetting divides P by β
+    /// (A ← βA, b ← βb with θ̂ unchanged), so the prior has been forgotten N times, datum t
+    /// N − t times and the last datum not at all. Without forgetting (β = 1) A and b are the
+    /// plain sums. A step's q > 0 ([`InstrumentalRls::predict_identity`]) adds to P, not to A,
+    /// and has no such batch form.
+    ///
+    /// A is inverted by LU with partial pivoting, O(n³), its rows scaled to a largest entry in
+    /// [1, 2) first. A singular A (a pivot of the scaled A at most 2n·ε, or an entry of P not
+    /// finite or beyond ±1e100) is
+    /// [`KalmanError::Singular`]; a non-square A, a b of another length or a non-finite entry
+    /// is a [`KalmanError::Dimension`] or [`KalmanError::NonFinite`], as is a θ̂ beyond ±1e100.
+    pub fn from_system(a: &Mat<f64>, b: &[f64]) -> Result<Self, KalmanError> {
+        let n = a.nrows();
+        check_square(a, n, SYSTEM_MATRIX)?;
+        if b.len() != n {
+            return Err(KalmanError::Dimension { what: "right-hand side b", expected: n, got: b.len() });
+        }
+        if !all_finite(b) {
+            return Err(KalmanError::NonFinite { what: "right-hand side b" });
+        }
+        let gain = IvGain::from_system(a)?;
+        let mut mean = vec![0.0; n];
+        matvec(&gain.p, b, &mut mean);
+        if !mean.iter().all(|&x| storable(x)) {
+            return Err(KalmanError::NonFinite { what: "solution θ̂ = P b" });
+        }
+        Ok(Self { mean, gain })
     }
 
     /// Dimension.
@@ -269,6 +374,46 @@ impl InstrumentalSr {
             m[(i, i)] = m_diag;
         }
         Self { m, gain: IvGain::isotropic(l, p0), e: vec![0.0; l], k: vec![0.0; l] }
+    }
+
+    /// The estimate of the batch system A M̂ᵀ = Bᵀ: P = A⁻¹ and M̂ᵀ = P Bᵀ (stored, like the
+    /// recursion's, as M̂: row i of M̂ is column i of P Bᵀ).
+    ///
+    /// Each row of M is an instrumental estimate with the common regressor g, so M̂ Aᵀ = B,
+    /// i.e. A M̂ᵀ = Bᵀ with `bt` = Bᵀ. This is the state the recursion holds after steps
+    /// t = 1…N from M₀ and P₀ = p₀I, with `predict(a, 0)` then `forget(β)` before each step
+    /// (MAK-SR's order), when A and Bᵀ are its batch sums:
+    ///
+    /// A = κ^N A₀ + Σₜ κ^{N−t} zₜgₜᵀ / rₜ,   Bᵀ = λ^N A₀M₀ᵀ + Σₜ λ^{N−t} zₜφₜᵀ / rₜ,   A₀ = I / p₀,
+    ///
+    /// κ = β/a², λ = β/a: `predict(a, 0)` scales P by a² and M by a, `forget(β)` divides P by
+    /// β. With a = 1 (which the posterior estimator requires) both are β: datum t weighs
+    /// β^{N−t}, the prior β^N, as in [`InstrumentalRls::from_system`]. With M₀ = 0 and the SR
+    /// case φ = z, Bᵀ = Σ ω z zᵀ / r is symmetric. A step's q > 0 has no batch form.
+    ///
+    /// Cost: O(L³) for the LU and the inverse, O(L · nnz(Bᵀ)) for P Bᵀ (its zero entries are
+    /// skipped: O(L²m) for a block-diagonal Bᵀ of m × m blocks). Errors as in
+    /// [`InstrumentalRls::from_system`]: a singular A is [`KalmanError::Singular`]; a Bᵀ of
+    /// another shape, a non-finite entry or an M̂ beyond ±1e100 is a [`KalmanError::Dimension`]
+    /// or [`KalmanError::NonFinite`].
+    pub fn from_system(a: &Mat<f64>, bt: &Mat<f64>) -> Result<Self, KalmanError> {
+        let l = a.nrows();
+        check_square(a, l, SYSTEM_MATRIX)?;
+        check_square(bt, l, "right-hand side Bᵀ")?;
+        let gain = IvGain::from_system(a)?;
+        let mut m = Mat::<f64>::zeros(l, l);
+        let mut column = vec![0.0; l];
+        for c in 0..l {
+            // column c of M̂ᵀ = P Bᵀ is row c of M̂
+            matvec(&gain.p, bt.col_as_slice(c), &mut column);
+            if !column.iter().all(|&x| storable(x)) {
+                return Err(KalmanError::NonFinite { what: "successor matrix M = B Pᵀ" });
+            }
+            for (i, &x) in column.iter().enumerate() {
+                m[(c, i)] = x;
+            }
+        }
+        Ok(Self { m, gain, e: vec![0.0; l], k: vec![0.0; l] })
     }
 
     /// L.
@@ -614,6 +759,166 @@ pub(crate) mod tests {
             }
             assert!(m_gap > 1e-2, "a = {a_sr}: M̂ is within {m_gap:e} of the undiscounted solution");
             assert!(p_gap > 1e-2, "a = {a_sr}: P is within {p_gap:e} of the undiscounted inverse");
+        }
+    }
+
+    /// R1 for M (docs/design/learned-features.md §2.3): on a block-sparse SR stream
+    /// (φ = z) in MAK-SR's order (`predict(a, 0)`, `forget(β)`, `update`), A and Bᵀ summed
+    /// densely with each weight written out (datum t of N: κ^{N−t} in A and λ^{N−t} in Bᵀ,
+    /// the prior κ^N A₀ and λ^N A₀M₀ᵀ; κ = β/a², λ = β/a) give, through `from_system`, the P
+    /// and M̂ the recursion holds to 1e-9 of their largest entry, for M₀ = 0 and M₀ = I, with
+    /// and without forgetting, and with a ≠ 1. A meat C_w kept beside it with a constant weight
+    /// (w's posterior in MAK-SR) rebuilt by `from_meat` gives the recursion's Σ_w = P C_w Pᵀ.
+    /// A step refused for r + gᵀPz ≤ 0 is in none of the sums (MAK-SR adds it to neither A
+    /// nor C_w) but counts in N, as its transition and forgetting do.
+    #[test]
+    fn the_sr_batch_form_equals_the_recursion() {
+        use crate::SandwichMeat;
+        use crate::posterior::tests::relative_gap;
+        let (n, block, p0, r, gamma, steps, meat_weight) = (12, 4, 10.0, 2.0, 0.9, 150, 0.3);
+        for (a_sr, beta, m_diag) in [(1.0, 1.0, 0.0), (1.0, 0.97, 0.0), (1.0, 0.97, 1.0), (0.98, 0.97, 1.0)] {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(29);
+            let mut iv = InstrumentalSr::isotropic(n, m_diag, p0);
+            let mut meat = SandwichMeat::prior(n, p0);
+            let mut stream = Vec::with_capacity(steps);
+            for _ in 0..steps {
+                let (z, g) = lstd_pair(&mut rng, n, block, gamma);
+                iv.predict(a_sr, 0.0).unwrap();
+                iv.forget(beta).unwrap();
+                meat.forget(beta);
+                let applied = match iv.update(&z, &g, &z, r) {
+                    Ok(_) => true,
+                    Err(KalmanError::NonPositiveInnovationVariance { .. }) => false,
+                    Err(e) => panic!("{e:?}"),
+                };
+                if applied {
+                    meat.add(&z, meat_weight).unwrap();
+                }
+                stream.push((z, g, applied));
+            }
+            let skipped = stream.iter().filter(|s| !s.2).count();
+            let (kappa, lambda, horizon) = (beta / (a_sr * a_sr), beta / a_sr, steps as i32);
+            let mut a = Mat::from_fn(n, n, |i, j| if i == j { kappa.powi(horizon) / p0 } else { 0.0 });
+            let mut bt = Mat::from_fn(n, n, |i, j| if i == j { lambda.powi(horizon) * m_diag / p0 } else { 0.0 });
+            let mut c = Mat::from_fn(n, n, |i, j| if i == j { beta.powi(horizon) / p0 } else { 0.0 });
+            for (t, (z, g, _)) in stream.iter().enumerate().filter(|(_, s)| s.2) {
+                let age = horizon - 1 - t as i32;
+                let (in_a, in_bt, in_c) = (kappa.powi(age) / r, lambda.powi(age) / r, beta.powi(age) * meat_weight);
+                for j in 0..n {
+                    for i in 0..n {
+                        a[(i, j)] += in_a * z[i] * g[j];
+                        bt[(i, j)] += in_bt * z[i] * z[j];
+                        c[(i, j)] += in_c * z[i] * z[j];
+                    }
+                }
+            }
+            let rebuilt = InstrumentalSr::from_system(&a, &bt).unwrap();
+            makrl_core::validate_state(&rebuilt).unwrap();
+            let rebuilt_meat = SandwichMeat::from_meat(&c).unwrap();
+            let gaps = [
+                ("P", relative_gap(rebuilt.gain_matrix(), iv.gain_matrix())),
+                ("M̂", relative_gap(rebuilt.mean(), iv.mean())),
+                ("C_w", relative_gap(&rebuilt_meat.meat(), &meat.meat())),
+                (
+                    "Σ_w",
+                    relative_gap(&rebuilt_meat.covariance(rebuilt.gain_matrix()), &meat.covariance(iv.gain_matrix())),
+                ),
+            ];
+            eprintln!("a = {a_sr}, β = {beta}, M₀ = {m_diag}·I, {skipped} of {steps} steps skipped: {gaps:?}");
+            for (what, gap) in gaps {
+                assert!(gap < 1e-9, "a = {a_sr}, β = {beta}, M₀ = {m_diag}·I: {what} is {gap:e} off the recursion");
+            }
+        }
+    }
+
+    /// A singular A is `KalmanError::Singular`, for both estimators: a zero row, an exactly
+    /// rank-one 2 × 2, a random rank-2 6 × 6 (whose pivots rounding leaves near 1e-16, not 0),
+    /// and an A whose inverse would exceed the bound on stored magnitudes. A regular A with a
+    /// block held by a tiny diagonal alone is not refused, and its P is exact. Bad shapes and
+    /// non-finite entries are the usual typed errors; a regular A gives P with A P = I.
+    #[test]
+    fn a_singular_system_is_a_typed_error() {
+        let singular = |a: &Mat<f64>| {
+            let n = a.nrows();
+            let rls = InstrumentalRls::from_system(a, &vec![1.0; n]);
+            assert!(matches!(rls, Err(KalmanError::Singular { what: "system matrix A" })), "{rls:?}");
+            let sr = InstrumentalSr::from_system(a, &Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 }));
+            assert!(matches!(sr, Err(KalmanError::Singular { .. })), "{sr:?}");
+        };
+        let mut zero_row = Mat::from_fn(4, 4, |i, j| if i == j { 1.0 } else { 0.0 });
+        for j in 0..4 {
+            zero_row[(2, j)] = 0.0;
+        }
+        singular(&zero_row);
+        singular(&Mat::from_fn(2, 2, |i, j| [[1.0, 2.0], [2.0, 4.0]][i][j]));
+        singular(&Mat::zeros(3, 3));
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(31);
+        let mut vector = |_| -> Vec<f64> { (0..6).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        let (u1, v1, u2, v2) = (vector(0), vector(1), vector(2), vector(3));
+        singular(&Mat::from_fn(6, 6, |i, j| u1[i] * v1[j] + u2[i] * v2[j]));
+        singular(&Mat::from_fn(2, 2, |i, j| if i == j { 1e-120 } else { 0.0 }));
+
+        // not singular: A = [[B, K], [0, εI]], a block held only by a tiny ε (as the prior
+        // β^N A₀ holds a block the data never reached), with A⁻¹ = [[B⁻¹, −B⁻¹K/ε], [0, I/ε]]
+        let eps = 1e-20;
+        let (b, k) = (
+            Mat::from_fn(2, 2, |i, j| [[2.0, 0.5], [-1.0, 3.0]][i][j]),
+            Mat::from_fn(2, 2, |i, j| [[0.3, -0.7], [1.1, 0.2]][i][j]),
+        );
+        let a = Mat::from_fn(4, 4, |i, j| match (i < 2, j < 2) {
+            (true, true) => b[(i, j)],
+            (true, false) => k[(i, j - 2)],
+            (false, true) => 0.0,
+            (false, false) => {
+                if i == j {
+                    eps
+                } else {
+                    0.0
+                }
+            }
+        });
+        let b_inv = Mat::from_fn(2, 2, |i, j| [[3.0, -0.5], [1.0, 2.0]][i][j] * (1.0 / 6.5));
+        let corner = &b_inv * &k * faer::Scale(-1.0 / eps);
+        let want = Mat::from_fn(4, 4, |i, j| match (i < 2, j < 2) {
+            (true, true) => b_inv[(i, j)],
+            (true, false) => corner[(i, j - 2)],
+            (false, true) => 0.0,
+            (false, false) => {
+                if i == j {
+                    1.0 / eps
+                } else {
+                    0.0
+                }
+            }
+        });
+        let iv = InstrumentalRls::from_system(&a, &[0.0; 4]).unwrap();
+        let gap = crate::posterior::tests::relative_gap(iv.gain_matrix(), &want);
+        assert!(gap < 1e-15, "P is {gap:e} off A⁻¹");
+        let gap = crate::posterior::tests::relative_gap(&Mat::from_fn(2, 2, |i, j| iv.gain_matrix()[(i, j)]), &b_inv);
+        assert!(gap < 1e-15, "P's regular block is {gap:e} off B⁻¹");
+
+        let e = InstrumentalRls::from_system(&Mat::zeros(3, 2), &[0.0; 3]);
+        assert!(matches!(e, Err(KalmanError::Dimension { .. })), "{e:?}");
+        let regular = Mat::from_fn(3, 3, |i, j| if i == j { 2.0 } else { 0.5 });
+        let e = InstrumentalRls::from_system(&regular, &[0.0; 2]);
+        assert!(matches!(e, Err(KalmanError::Dimension { what: "right-hand side b", .. })), "{e:?}");
+        let e = InstrumentalRls::from_system(&regular, &[0.0, f64::NAN, 0.0]);
+        assert!(matches!(e, Err(KalmanError::NonFinite { .. })), "{e:?}");
+        let mut bad = regular.clone();
+        bad[(0, 1)] = f64::INFINITY;
+        assert!(matches!(InstrumentalRls::from_system(&bad, &[0.0; 3]), Err(KalmanError::NonFinite { .. })));
+        let e = InstrumentalSr::from_system(&regular, &Mat::zeros(3, 2));
+        assert!(matches!(e, Err(KalmanError::Dimension { .. })), "{e:?}");
+
+        let iv = InstrumentalRls::from_system(&regular, &[1.0, 2.0, 3.0]).unwrap();
+        makrl_core::validate_state(&iv).unwrap();
+        let identity = &regular * iv.gain_matrix();
+        for j in 0..3 {
+            for i in 0..3 {
+                assert!((identity[(i, j)] - if i == j { 1.0 } else { 0.0 }).abs() < 1e-14, "(A P)[{i},{j}]");
+            }
+            let row: f64 = (0..3).map(|k| regular[(j, k)] * iv.mean()[k]).sum();
+            assert!((row - [1.0, 2.0, 3.0][j]).abs() < 1e-14, "(A θ̂)[{j}] = {row}");
         }
     }
 

@@ -13,7 +13,8 @@
 //! * [`InstrumentalRls`]: recursive instrumental-variable least squares, the TD fixed point
 //!   (recursive LSTD) as an alternative to the Kalman update's Bellman-residual solution;
 //! * [`LstdPosterior`] and [`SandwichMeat`]: a posterior at the TD fixed point, the
-//!   instrumental estimate with its sandwich covariance Σ = P C Pᵀ kept by rank-one updates;
+//!   instrumental estimate with its sandwich covariance Σ = P C Pᵀ kept by rank-one updates,
+//!   or built at once from the batch sums (`from_system`, `from_meat`, `from_parts`);
 //! * [`DenseSrReference`]: that dense filter, H = gᵀ ⊗ I, for tests and benchmarks only.
 //!
 //! Hot paths write into buffers sized when the filter is built, so a step never allocates.

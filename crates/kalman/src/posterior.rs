@@ -32,10 +32,21 @@
 //! [`LstdPosterior`] joins the pieces for a weight vector (MAK-TD's θ): the recursive LSTD mean
 //! of [`InstrumentalRls`] with this covariance. A step whose denominator r + hᵀPz is not
 //! positive is skipped and counted ([`PosteriorStep::Skipped`]), never an error.
+//!
+//! The same state can be built from the batch sums instead (e.g. to refit the posterior on
+//! data whose features have changed): with forgetting β before each of the steps t = 1…N,
+//! datum t weighs ωₜ = β^{N−t} and the prior β^N,
+//!
+//! A = β^N A₀ + Σₜ ωₜ zₜhₜᵀ/r,   b = β^N A₀θ₀ + Σₜ ωₜ zₜyₜ/r,   C = β^N A₀ + Σₜ ωₜ (v̂ₜ²/r²) zₜzₜᵀ,
+//!
+//! and [`InstrumentalRls::from_system`] (P = A⁻¹, θ̂ = P b), [`SandwichMeat::from_meat`]
+//! (R = chol(C), s = 1) and [`LstdPosterior::from_parts`] give the θ̂, P, C and Σ = P C Pᵀ the
+//! recursion holds, to rounding. O(L³) instead of the recursion's O(N L²).
 
-use faer::Mat;
+use faer::{Mat, Side};
 
 use crate::KalmanError;
+use crate::gaussian::{check_square, check_symmetric};
 use crate::instrumental::{InstrumentalRls, IvUpdate, check_pair};
 use crate::kernels::{all_finite, mat_all_finite, matvec};
 
@@ -61,6 +72,29 @@ impl SandwichMeat {
             factor[(i, i)] = d;
         }
         Self { factor, scale: 1.0, work: vec![0.0; n], pt_x: vec![0.0; n], r_xi: vec![0.0; n] }
+    }
+
+    /// The meat of a given C: C = R Rᵀ with R = chol(C) (lower, positive diagonal) and s = 1,
+    /// O(n³). This is the state [`SandwichMeat::prior`] reaches by `forget(β)` and
+    /// `add(zₜ, wₜ)` at steps t = 1…N when C = β^N A₀ + Σₜ β^{N−t} wₜ zₜzₜᵀ (the meat's scale s
+    /// and the split of C between s and R differ, C does not).
+    ///
+    /// C must be square, finite, symmetric to a relative 1e-10 ([`KalmanError::Dimension`],
+    /// [`KalmanError::NonFinite`], [`KalmanError::Asymmetric`]) and positive definite with a
+    /// factor whose diagonal is at least 1e-100 (the rank-one updates divide by it), else
+    /// [`KalmanError::NotPositiveDefinite`]. Only C's lower triangle is factorised.
+    pub fn from_meat(c: &Mat<f64>) -> Result<Self, KalmanError> {
+        const WHAT: &str = "sandwich meat C";
+        let n = c.nrows();
+        check_square(c, n, WHAT)?;
+        check_symmetric(c, WHAT)?;
+        let llt = c.llt(Side::Lower).map_err(|_| KalmanError::NotPositiveDefinite { what: WHAT })?;
+        // faer's L is zero above the diagonal, as a stored factor must be
+        let factor = llt.L().to_owned();
+        if (0..n).any(|k| !(factor[(k, k)].is_finite() && factor[(k, k)] >= 1.0 / makrl_core::MAX_MAGNITUDE)) {
+            return Err(KalmanError::NotPositiveDefinite { what: WHAT });
+        }
+        Ok(Self { factor, scale: 1.0, work: vec![0.0; n], pt_x: vec![0.0; n], r_xi: vec![0.0; n] })
     }
 
     /// Dimension.
@@ -252,6 +286,31 @@ impl LstdPosterior {
         })
     }
 
+    /// The posterior of its parts: the estimate (θ̂, P), the meat C, the noise r and forgetting
+    /// β its later steps use, and the count of steps skipped so far.
+    ///
+    /// With the batch forms of the module docs, `estimate` = [`InstrumentalRls::from_system`]
+    /// of A = β^N A₀ + Σ ωₜ zₜhₜᵀ/r and b = β^N A₀θ₀ + Σ ωₜ zₜyₜ/r, and `meat` =
+    /// [`SandwichMeat::from_meat`] of C = β^N A₀ + Σ ωₜ (v̂ₜ²/r²) zₜzₜᵀ (ωₜ = β^{N−t}), this is
+    /// the posterior that [`LstdPosterior::isotropic`]`(n, p₀, r, β)` holds after
+    /// [`LstdPosterior::update`] on those N steps (a skipped step is in none of the sums), so
+    /// Σ = P C Pᵀ is the batch sandwich A⁻¹ C A⁻ᵀ.
+    ///
+    /// The parts are checked as a decoded state is ([`makrl_core::validate_state`]): one
+    /// dimension, r > 0, 0 < β ≤ 1, the counter at most [`makrl_core::MAX_COUNTER`], the
+    /// estimate and meat valid; a failure is [`KalmanError::InvalidState`] naming the field.
+    pub fn from_parts(
+        estimate: InstrumentalRls,
+        meat: SandwichMeat,
+        r: f64,
+        forgetting: f64,
+        skipped: u64,
+    ) -> Result<Self, KalmanError> {
+        let posterior = Self { estimate, meat, r, forgetting, skipped };
+        makrl_core::validate_state(&posterior)?;
+        Ok(posterior)
+    }
+
     /// Dimension.
     pub fn dim(&self) -> usize {
         self.estimate.dim()
@@ -398,7 +457,7 @@ impl makrl_core::Validate for LstdPosterior {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::instrumental::tests::{lstd_pair, solve};
     use rand::{RngExt, SeedableRng};
@@ -459,6 +518,128 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The largest |got − want| over the largest |want|: the error relative to the largest entry.
+    pub(crate) fn relative_gap(got: &Mat<f64>, want: &Mat<f64>) -> f64 {
+        assert_eq!((got.nrows(), got.ncols()), (want.nrows(), want.ncols()));
+        let (mut gap, mut largest) = (0.0_f64, 0.0_f64);
+        for j in 0..want.ncols() {
+            for i in 0..want.nrows() {
+                gap = gap.max((got[(i, j)] - want[(i, j)]).abs());
+                largest = largest.max(want[(i, j)].abs());
+            }
+        }
+        gap / largest
+    }
+
+    /// [`relative_gap`] of two vectors.
+    pub(crate) fn relative_gap_vec(got: &[f64], want: &[f64]) -> f64 {
+        let column = |v: &[f64]| Mat::from_fn(v.len(), 1, |i, _| v[i]);
+        relative_gap(&column(got), &column(want))
+    }
+
+    /// R1 (docs/design/learned-features.md §2.3): the batch forms rebuild the recursion's
+    /// state. On a block-sparse stream with a constant meat weight (a pooled v̂²), for β = 1 and
+    /// β = 0.97, A, b and C are summed densely with each datum's weight written out (datum t of
+    /// N: β^{N−t}; the prior A₀ = I/p₀: β^N), and `from_system`, `from_meat` and `from_parts`
+    /// give θ̂, P, C and Σ = P C Pᵀ equal to the recursion's to 1e-9 of each one's largest
+    /// entry. A step the recursion skipped (r + hᵀPz ≤ 0) is in none of the sums but still
+    /// counts in N, as its forgetting does. The rebuilt posterior is a valid state and its next
+    /// steps are the recursion's.
+    #[test]
+    fn the_batch_forms_equal_the_recursion() {
+        let (n, block, p0, r, gamma, steps, pooled) = (12, 4, 10.0, 2.0, 0.9, 150, 1.7);
+        for beta in [1.0, 0.97] {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(23);
+            let mut post = LstdPosterior::isotropic(n, p0, r, beta).unwrap();
+            let mut stream = Vec::with_capacity(steps);
+            for _ in 0..steps {
+                let (z, h) = lstd_pair(&mut rng, n, block, gamma);
+                let y = rng.random_range(-3.0..3.0);
+                let applied = matches!(post.update(&z, &h, y, |_| pooled).unwrap(), PosteriorStep::Applied(_));
+                stream.push((z, h, y, applied));
+            }
+            let skipped = stream.iter().filter(|s| !s.3).count();
+            assert_eq!(post.skipped(), skipped as u64);
+            let horizon = steps as i32;
+            let prior = beta.powi(horizon) / p0;
+            let mut a = Mat::from_fn(n, n, |i, j| if i == j { prior } else { 0.0 });
+            let mut c = a.clone();
+            let mut b = vec![0.0; n];
+            let meat_weight = pooled / (r * r);
+            for (t, (z, h, y, _)) in stream.iter().enumerate().filter(|(_, s)| s.3) {
+                let omega = beta.powi(horizon - 1 - t as i32);
+                for j in 0..n {
+                    for i in 0..n {
+                        a[(i, j)] += omega * z[i] * h[j] / r;
+                        c[(i, j)] += omega * meat_weight * z[i] * z[j];
+                    }
+                    b[j] += omega * z[j] * y / r;
+                }
+            }
+            let estimate = InstrumentalRls::from_system(&a, &b).unwrap();
+            let meat = SandwichMeat::from_meat(&c).unwrap();
+            let mut rebuilt = LstdPosterior::from_parts(estimate, meat, r, beta, post.skipped()).unwrap();
+            makrl_core::validate_state(&rebuilt).unwrap();
+            let gaps = [
+                ("θ̂", relative_gap_vec(rebuilt.mean(), post.mean())),
+                ("P", relative_gap(rebuilt.gain_matrix(), post.gain_matrix())),
+                ("C", relative_gap(&rebuilt.meat().meat(), &post.meat().meat())),
+                ("Σ", relative_gap(&rebuilt.covariance(), &post.covariance())),
+            ];
+            eprintln!("β = {beta}, {skipped} of {steps} steps skipped: {gaps:?}");
+            for (what, gap) in gaps {
+                assert!(gap < 1e-9, "β = {beta}: {what} is {gap:e} (of its largest entry) off the recursion");
+            }
+            // both continue alike: the rebuilt state is a working posterior, not a snapshot
+            for _ in 0..20 {
+                let (z, h) = lstd_pair(&mut rng, n, block, gamma);
+                let y = rng.random_range(-3.0..3.0);
+                post.update(&z, &h, y, |_| pooled).unwrap();
+                rebuilt.update(&z, &h, y, |_| pooled).unwrap();
+            }
+            let gap = relative_gap_vec(rebuilt.mean(), post.mean());
+            assert!(gap < 1e-9, "β = {beta}: θ̂ {gap:e} apart 20 steps on");
+            let gap = relative_gap(&rebuilt.covariance(), &post.covariance());
+            assert!(gap < 1e-9, "β = {beta}: Σ {gap:e} apart 20 steps on");
+        }
+    }
+
+    /// `from_meat` refuses a meat that is not square, finite, symmetric or positive definite,
+    /// and factorises one that is (R lower with a positive diagonal, R Rᵀ = C); `from_parts`
+    /// refuses parts a decoded state could not hold, naming the field.
+    #[test]
+    fn bad_parts_are_typed_errors() {
+        let c = Mat::from_fn(3, 3, |i, j| if i == j { 2.0 } else { 0.5 });
+        let meat = SandwichMeat::from_meat(&c).unwrap();
+        assert!(relative_gap(&meat.meat(), &c) < 1e-15);
+        makrl_core::validate_state(&meat).unwrap();
+        let e = SandwichMeat::from_meat(&Mat::zeros(3, 2));
+        assert!(matches!(e, Err(KalmanError::Dimension { .. })), "{e:?}");
+        let mut bad = c.clone();
+        bad[(2, 1)] = f64::NAN;
+        assert!(matches!(SandwichMeat::from_meat(&bad), Err(KalmanError::NonFinite { .. })));
+        bad[(2, 1)] = 0.7;
+        assert!(matches!(SandwichMeat::from_meat(&bad), Err(KalmanError::Asymmetric { .. })));
+        // eigenvalues 1 ± 2: indefinite
+        let indefinite = Mat::from_fn(2, 2, |i, j| if i == j { 1.0 } else { 2.0 });
+        assert!(matches!(SandwichMeat::from_meat(&indefinite), Err(KalmanError::NotPositiveDefinite { .. })));
+        assert!(matches!(SandwichMeat::from_meat(&Mat::zeros(2, 2)), Err(KalmanError::NotPositiveDefinite { .. })));
+
+        let estimate = InstrumentalRls::isotropic(3, 1.0);
+        let ok = LstdPosterior::from_parts(estimate.clone(), meat.clone(), 2.0, 0.9, 4).unwrap();
+        assert_eq!((ok.skipped(), ok.mean()), (4, &[0.0; 3][..]));
+        let field = |e: Result<LstdPosterior, KalmanError>| match e {
+            Err(KalmanError::InvalidState(invalid)) => invalid.path,
+            other => panic!("{other:?}"),
+        };
+        let short = SandwichMeat::prior(2, 1.0);
+        assert_eq!(field(LstdPosterior::from_parts(estimate.clone(), short, 2.0, 0.9, 0)), "meat.factor (dimension)");
+        assert_eq!(field(LstdPosterior::from_parts(estimate.clone(), meat.clone(), 0.0, 0.9, 0)), "r");
+        assert_eq!(field(LstdPosterior::from_parts(estimate.clone(), meat.clone(), 2.0, 1.5, 0)), "forgetting");
+        let e = LstdPosterior::from_parts(estimate, meat, 2.0, 1.0, makrl_core::MAX_COUNTER + 1);
+        assert_eq!(field(e), "skipped");
     }
 
     /// Regression (z = h) with weights 1/r in place of (e/r)²: the sandwich collapses to the

@@ -115,6 +115,17 @@ impl NoiseEstimate {
         }
     }
 
+    /// The pooled noise level now: the bank's E_w(R) = Σ_j w_j R_j under its current weights
+    /// (what the last [`NoiseEstimate::variance`] returned; the prior weights' before the
+    /// first), or `None` for [`NoiseEstimate::Robust`], which has no level of its own (its v̂²
+    /// is each step's e²). Reading it changes nothing.
+    pub fn current(&self) -> Option<f64> {
+        match self {
+            NoiseEstimate::Robust => None,
+            NoiseEstimate::Bank(bank) => Some(bank.mean_noise()),
+        }
+    }
+
     /// The bank's weights, if there is one.
     pub fn weights(&self) -> Option<&[f64]> {
         match self {
@@ -168,5 +179,23 @@ mod tests {
         assert!((bank.mean_noise() - 4.0).abs() < 0.5, "{}", bank.mean_noise());
         assert!(NoiseBank::new(vec![], WeightRule::principled()).is_err());
         assert!(NoiseBank::new(vec![-1.0], WeightRule::principled()).is_err());
+    }
+
+    /// `current` is the bank's E_w(R): the uniform prior's before any step, then what the last
+    /// `variance` returned, and it reads without weighing; the robust estimate has none.
+    #[test]
+    fn current_is_the_level_the_last_step_returned() {
+        let candidates = [0.25, 1.0, 4.0, 16.0];
+        let robust = NoiseEstimate::new(PosteriorNoise::Robust, &candidates, WeightRule::principled()).unwrap();
+        assert_eq!(robust.current(), None);
+        let mut bank = NoiseEstimate::new(PosteriorNoise::Bank, &candidates, WeightRule::principled()).unwrap();
+        assert_eq!(bank.current(), Some(5.3125), "uniform prior");
+        let mut last = 0.0;
+        for t in 0..50 {
+            last = bank.variance(if t % 2 == 0 { 0.5 } else { -0.5 });
+        }
+        assert_eq!(bank.current(), Some(last));
+        assert_eq!(bank.current(), Some(last), "reading does not weigh");
+        assert!(last < 1.0, "innovations of variance 0.25 pull the level down: {last}");
     }
 }
