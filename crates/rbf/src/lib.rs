@@ -23,7 +23,9 @@
 //! * [`FourierBasis`]: a fixed Fourier cosine basis over the observation's 2-D slices with
 //!   order-1 couplings between slices (Konidaris et al. 2011), an alternative to the RBFs;
 //! * [`BlockFeatures`], [`FeatureMap`]: the block layout every map shares, and the enum of the
-//!   maps a learner can hold.
+//!   maps a learner can hold;
+//! * [`BlockGrams`]: the sums a batch refit of the LSTD head reads from stored transitions,
+//!   accumulated block by block.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
 mod bank;
@@ -31,6 +33,7 @@ mod blocks;
 mod config;
 mod features;
 mod fourier;
+mod grams;
 mod map;
 mod rgd;
 mod usage;
@@ -42,6 +45,7 @@ pub use features::{Features, GradTerm, RbfGradient, Sharing, SparseFeature, td_f
 pub use fourier::{
     FourierBasis, FourierConfig, FourierPairs, MAX_FOURIER_ORDER, MAX_TERM_DIMS, Slice, SliceKind, Term,
 };
+pub use grams::{BlockGrams, GramTransition, weighted_gram};
 pub use map::{BlockFeatures, FeatureKind, FeatureMap};
 pub use rgd::{MAX_RGD_RATE, PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};
 pub use usage::AliveTracker;

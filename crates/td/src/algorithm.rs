@@ -14,6 +14,8 @@ use makrl_rbf::{AliveTracker, BlockCache, BlockFeatures, FeatureMap, GradTerm, S
 
 use crate::{Estimator, MakTdParams, TdError, TdLoss};
 
+mod refit;
+
 /// θ̂ and how it is estimated (see [`Estimator`]).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub enum ThetaEstimate {

@@ -1,0 +1,81 @@
+//! θ's posterior refitted exactly, in batch, from stored transitions on the current features.
+//!
+//! For transitions j = 1..N (chronological, newest last) with φ_j = φ(x_j, a_j), h_j = φ_j −
+//! γ_j φ(x'_j, a*_j) and ω_j = β^{N−j}, the posterior estimator's recursion from θ̂₀ = 0,
+//! P₀ = p₀ I holds (makrl-kalman's batch forms, docs/algorithms.md):
+//!
+//! ```text
+//!     A = β^N I/p₀ + Σ ω_j φ_j h_jᵀ / r,   P = A⁻¹,   θ̂ = P Σ ω_j φ_j r_j / r
+//!     C = β^N I/p₀ + Σ ω_j (v̂_j² / r²) φ_j φ_jᵀ,      Σ = P C Pᵀ
+//! ```
+//!
+//! [`MakTd::refit_head`] builds these from the transitions, so a learner whose features change
+//! (a torso, later) gets the posterior its current features would have given on the stored
+//! data. With a fixed map and the stream the recursion saw, the refit reproduces the recursion
+//! when v̂² is constant: the bank's level is taken for every step (a single candidate keeps it
+//! constant; otherwise the recursion's per-step levels differ from the refit's one). With the
+//! robust noise, v̂_j² = robust(e_j) of the refitted residuals e_j = r_j − h_jᵀθ̂, which are
+//! in-sample residuals, smaller than the recursion's innovations.
+
+use makrl_core::{LearnerError, Theta0};
+use makrl_kalman::faer::Mat;
+use makrl_kalman::{InstrumentalRls, LstdPosterior, SandwichMeat};
+use makrl_rbf::{BlockGrams, GramTransition, weighted_gram};
+
+use super::{MakTd, ThetaEstimate, num};
+use crate::Estimator;
+
+impl MakTd {
+    /// Replace θ's estimate by the one the estimator holds after exactly `transitions`
+    /// (chronological) on the current features, starting from its prior (module docs). The
+    /// posterior estimator's noise level is the bank's current one; its skip count is kept.
+    /// The instrumental estimator refits without process noise only (q_θ = 0). Errors: the
+    /// Kalman estimator (no batch form), a random θ̂₀, a singular system (the estimate is then
+    /// left as it was).
+    pub fn refit_head(&mut self, transitions: &[GramTransition<'_>]) -> Result<(), LearnerError> {
+        let unsupported = |m: &str| Err(LearnerError::Unsupported(format!("refit_head: {m}")));
+        if self.params.theta0 != Theta0::Zero {
+            return unsupported("the batch form starts from θ̂₀ = 0 (theta0 = Zero)");
+        }
+        let q = &mut self.q;
+        let p0 = self.params.p0;
+        let (r, beta) = match self.params.estimator {
+            Estimator::Posterior { r, forgetting, .. } => (r, forgetting),
+            Estimator::Instrumental { r } if self.params.q_theta == 0.0 => (r, 1.0),
+            Estimator::Instrumental { .. } => return unsupported("process noise q_θ > 0 has no batch form"),
+            Estimator::Kalman => return unsupported("the Kalman estimator has no batch form"),
+        };
+        let grams = BlockGrams::accumulate(&q.features, transitions, beta).map_err(num)?;
+        let l = grams.len;
+        let prior = beta.powi(grams.count as i32) / p0;
+        let a = Mat::from_fn(l, l, |i, k| grams.a[k * l + i] / r + if i == k { prior } else { 0.0 });
+        let b: Vec<f64> = grams.b.iter().map(|v| v / r).collect();
+        let estimate = InstrumentalRls::from_system(&a, &b).map_err(num)?;
+        let refitted = match &q.theta {
+            ThetaEstimate::Posterior(old) => {
+                let theta = estimate.mean().to_vec();
+                let level = self.noise.as_ref().and_then(|n| n.current());
+                let c = weighted_gram(&q.features, transitions, beta, |t, u, v| {
+                    let v2 = level.unwrap_or_else(|| {
+                        let (oa, ob, m) = (t.action * u.len(), t.next_action * v.len(), u.len());
+                        let fitted: f64 = u.iter().zip(&theta[oa..oa + m]).map(|(x, w)| x * w).sum::<f64>()
+                            - t.discount * v.iter().zip(&theta[ob..ob + m]).map(|(x, w)| x * w).sum::<f64>();
+                        makrl_kalman::robust(t.reward - fitted)
+                    });
+                    v2 / (r * r)
+                })
+                .map_err(num)?;
+                let c = Mat::from_fn(l, l, |i, k| c[k * l + i] + if i == k { prior } else { 0.0 });
+                let meat = SandwichMeat::from_meat(&c).map_err(num)?;
+                ThetaEstimate::Posterior(
+                    LstdPosterior::from_parts(estimate, meat, r, beta, old.skipped()).map_err(num)?,
+                )
+            }
+            ThetaEstimate::Instrumental(_) => ThetaEstimate::Instrumental(estimate),
+            ThetaEstimate::Kalman(_) => return unsupported("the Kalman estimator has no batch form"),
+        };
+        q.theta = refitted;
+        q.decision.invalidate();
+        Ok(())
+    }
+}
