@@ -98,11 +98,11 @@ impl BlockGrams {
             }
             if t.discount != 0.0 {
                 features.block_into(t.next, t.next_action, &mut v)?;
-                for k in 0..m {
+                for (k, vk) in v.iter().enumerate() {
                     let col = (ob + k) * l + oa;
-                    let c = w * t.discount * v[k];
-                    for i in 0..m {
-                        out.a[col + i] -= c * u[i];
+                    let c = w * t.discount * vk;
+                    for (x, ui) in out.a[col..col + m].iter_mut().zip(&u) {
+                        *x -= c * ui;
                     }
                 }
             }
