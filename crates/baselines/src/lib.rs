@@ -1,10 +1,10 @@
 //! # makrl-baselines
 //!
-//! The deep-RL baselines the paper compares MAK-TD / MAK-SR with, on a small MLP written on
-//! faer ([`mlp`]): for now **DQN** ([`Dqn`]), independent per agent, with the `paper-lineage`
-//! preset, and **DDPG** ([`Ddpg`]), independent per agent, over real action vectors with OU or
-//! Gaussian noise, and **MADDPG** ([`Maddpg`]) with centralised critics and tanh or
-//! Gumbel-softmax actors. Presets, for all three: `paper_lineage()` (the code the paper's
+//! The deep-RL baselines the paper compares MAK-TD / MAK-SR with, on makrl-nn's small MLP
+//! written on faer ([`mlp`]) and its replay memory ([`replay`]): for now **DQN** ([`Dqn`]),
+//! independent per agent, with the `paper-lineage` preset, and **DDPG** ([`Ddpg`]), independent
+//! per agent, over real action vectors with OU or Gaussian noise, and **MADDPG** ([`Maddpg`])
+//! with centralised critics and tanh or Gumbel-softmax actors. Presets, for all three: `paper_lineage()` (the code the paper's
 //! baselines came from) and `openai_maddpg()` (the MADDPG paper's defaults).
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
 
@@ -12,9 +12,11 @@ mod actor_critic;
 mod ddpg;
 mod dqn;
 mod maddpg;
-pub mod mlp;
 pub mod noise;
-pub mod replay;
+
+/// The network and the replay memory the learners are built on, from makrl-nn (re-exported so
+/// that `makrl_baselines::mlp` and `makrl_baselines::replay` name them here too).
+pub use makrl_nn::{mlp, replay};
 
 /// The name of the actor loss in a step's named diagnostics (DDPG, MADDPG).
 pub const ACTOR_LOSS: &str = "actor_loss";

@@ -1,9 +1,7 @@
 //! The MLP's gradients against central finite differences; Adam on a convex problem.
 
 use faer::Mat;
-use makrl_baselines::mlp::{
-    Activation, Adam, Backprop, Cache, Grads, Mlp, huber, mse, softmax_backward, softmax_columns,
-};
+use makrl_nn::mlp::{Activation, Adam, Backprop, Cache, Grads, Mlp, huber, mse, softmax_backward, softmax_columns};
 use rand::{RngExt, SeedableRng};
 
 fn rng(seed: u64) -> rand_pcg::Pcg64 {
@@ -268,7 +266,7 @@ fn adam_never_keeps_a_subnormal_moment() {
 /// trips of a network (which go through `mlp::padded`) are equal to it and give the same outputs.
 #[test]
 fn padded_matrices_keep_shapes_entries_and_outputs() {
-    use makrl_baselines::mlp::{Activation as A, Cache as C, padded};
+    use makrl_nn::mlp::{Activation as A, Cache as C, padded};
     let z = padded::zeros::<f32>(5, 7);
     assert_eq!((z.nrows(), z.ncols()), (5, 7));
     assert!((0..7).all(|j| z.col_as_slice(j).iter().all(|&v| v == 0.0)));

@@ -241,7 +241,7 @@ impl<T: Real> Backprop<T> {
 
 /// An empty matrix: the starting value of scratch matrices that are shaped on first use (and
 /// the serde default of those a saved learner skips).
-pub(crate) fn empty_mat() -> Mat<f32> {
+pub fn empty_mat() -> Mat<f32> {
     Mat::zeros(0, 0)
 }
 

@@ -3,9 +3,10 @@
 use makrl_core::{LearnerError, ParamCheck, ParamError};
 use rand::{Rng, RngExt};
 
-/// The replay settings every replay learner checks alike: an update every ≥ 1 steps and a
-/// minibatch of at least 1 and at most the capacity.
-pub(crate) fn check_replay(
+/// The replay settings every replay learner checks alike: an update every ≥ 1 steps, a
+/// minibatch of at least 1 and at most the capacity and [`MAX_BATCH`], a capacity of at most
+/// [`MAX_REPLAY`]. The error names the field, from `c`.
+pub fn check_replay(
     c: &ParamCheck,
     update_every: usize,
     batch_size: usize,
@@ -26,8 +27,9 @@ pub(crate) fn check_replay(
     Ok(())
 }
 
-/// Hidden widths: 1 to [`MAX_LAYERS`] layers, each 1 to [`MAX_WIDTH`] units.
-pub(crate) fn check_hidden(c: &ParamCheck, field: &'static str, widths: &[usize]) -> Result<(), ParamError> {
+/// Hidden widths: at most [`MAX_LAYERS`] layers, each of 1 to [`MAX_WIDTH`] units. The error
+/// names `field`, from `c`.
+pub fn check_hidden(c: &ParamCheck, field: &'static str, widths: &[usize]) -> Result<(), ParamError> {
     if widths.len() > MAX_LAYERS {
         return Err(c.error(field, format!("{} hidden layers are more than {MAX_LAYERS}", widths.len())));
     }
@@ -269,6 +271,14 @@ impl Replay {
         self.next
     }
 
+    /// The indices of the stored transitions, oldest first: `next..capacity` then `0..next`
+    /// once the ring is full (the oldest is the one the next push overwrites), `0..len` before.
+    pub fn chronological(&self) -> impl DoubleEndedIterator<Item = usize> + Clone + use<> {
+        // before the ring is full the cursor is the fill count
+        let wrapped = if self.len == self.capacity { self.next..self.capacity } else { 0..0 };
+        wrapped.chain(0..self.next)
+    }
+
     /// Add a transition, overwriting the oldest when full. The values are kept rounded to f32.
     pub fn push(&mut self, obs: &[f64], action: &[f64], reward: f64, next_obs: &[f64], terminal: bool) {
         assert!(
@@ -320,13 +330,13 @@ impl Replay {
 /// Whether every value survives the rounding to f32 that the replay memory and the networks
 /// apply: finite, and no larger in magnitude than `f32::MAX` (1e39 is a finite f64 but an
 /// infinite f32, which would turn the first batch that samples it into NaN weights).
-pub(crate) fn fits_f32<'a>(values: impl IntoIterator<Item = &'a f64>) -> bool {
+pub fn fits_f32<'a>(values: impl IntoIterator<Item = &'a f64>) -> bool {
     values.into_iter().all(|v| v.abs() <= f64::from(f32::MAX))
 }
 
 /// Copy `src` (an observation or action, f64 as the environment gives it) into `dst`, a column
 /// of an f32 network batch, rounding each entry.
-pub(crate) fn copy_rounded(dst: &mut [f32], src: &[f64]) {
+pub fn copy_rounded(dst: &mut [f32], src: &[f64]) {
     for (d, &s) in dst.iter_mut().zip(src) {
         *d = s as f32;
     }
@@ -418,6 +428,31 @@ mod snapshot_tests {
         let loaded = load(&old).unwrap();
         assert_eq!((loaded.obs(0), loaded.next_obs(0), loaded.reward(0)), (r.obs(0), r.next_obs(0), r.reward(0)));
         assert_eq!(r.memory_bytes(), 3 * (2 * 2 + 1 + 1) * 4 + 3);
+    }
+
+    #[test]
+    fn chronological_order_is_push_order() {
+        let mut r = Replay::try_new(4, 1, 1).unwrap();
+        let order = |r: &Replay| r.chronological().collect::<Vec<_>>();
+        let pushed = |r: &Replay| r.chronological().map(|i| r.obs(i)[0]).collect::<Vec<_>>();
+        assert_eq!(order(&r), Vec::<usize>::new());
+        for k in 0..3 {
+            r.push(&[k as f64], &[0.0], 0.0, &[0.0], false);
+        }
+        assert_eq!(order(&r), [0, 1, 2]);
+        r.push(&[3.0], &[0.0], 0.0, &[0.0], false);
+        // full, the cursor back at 0
+        assert_eq!(order(&r), [0, 1, 2, 3]);
+        for k in 4..7 {
+            r.push(&[k as f64], &[0.0], 0.0, &[0.0], false);
+        }
+        assert_eq!(order(&r), [3, 0, 1, 2]);
+        assert_eq!(pushed(&r), [3.0, 4.0, 5.0, 6.0]);
+        assert_eq!(r.chronological().rev().collect::<Vec<_>>(), [2, 1, 0, 3]);
+        // a loaded memory keeps the order
+        let bytes = makrl_snapshot::write("t", 1, &(), &r).unwrap();
+        let (_, back): ((), Replay) = makrl_snapshot::read(&bytes, "t", 1).unwrap();
+        assert_eq!(pushed(&back), [3.0, 4.0, 5.0, 6.0]);
     }
 
     #[test]
