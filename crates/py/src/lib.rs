@@ -682,10 +682,11 @@ fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u
                 "principled-lstd" => MakTdParams::principled_lstd(),
                 "principled-kalman" => MakTdParams::principled_kalman(),
                 "principled-fourier" => MakTdParams::principled_fourier(),
+                "principled-torso" => MakTdParams::principled_torso(),
                 _ => {
                     return Err(unknown(
                         "MAK-TD preset",
-                        "principled, principled-lstd, principled-kalman, principled-fourier",
+                        "principled, principled-lstd, principled-kalman, principled-fourier, principled-torso",
                     ));
                 }
             };

@@ -24,6 +24,8 @@
 //!   order-1 couplings between slices (Konidaris et al. 2011), an alternative to the RBFs;
 //! * [`BlockFeatures`], [`FeatureMap`]: the block layout every map shares, and the enum of the
 //!   maps a learner can hold;
+//! * [`TorsoFeatures`], [`TorsoTrainer`]: learnt features, a small ReLU network's last hidden
+//!   layer, and its training beside the head;
 //! * [`BlockGrams`]: the sums a batch refit of the LSTD head reads from stored transitions,
 //!   accumulated block by block.
 #![cfg_attr(not(test), warn(clippy::unwrap_used))]
@@ -36,6 +38,7 @@ mod fourier;
 mod grams;
 mod map;
 mod rgd;
+mod torso;
 mod usage;
 
 pub use bank::{CovarianceKind, MAX_DIM, RbfBank, RbfError, cholesky};
@@ -48,4 +51,8 @@ pub use fourier::{
 pub use grams::{BlockGrams, GramTransition, weighted_gram};
 pub use map::{BlockFeatures, FeatureKind, FeatureMap};
 pub use rgd::{MAX_RGD_RATE, PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};
+pub use torso::{
+    MAX_TORSO_LAYERS, MAX_TORSO_WIDTH, RefitTarget, StoredTransition, TorsoConfig, TorsoFeatures, TorsoStep,
+    TorsoTrainer,
+};
 pub use usage::AliveTracker;

@@ -10,16 +10,19 @@
 //! * [`FeatureMap::Rbf`]: Gaussian RBF banks ([`Features`]), adapted by restricted gradient
 //!   descent;
 //! * [`FeatureMap::Fourier`]: a fixed Fourier cosine basis over the observation's 2-D slices
-//!   ([`crate::FourierBasis`]).
+//!   ([`crate::FourierBasis`]);
+//! * [`FeatureMap::Torso`]: the last hidden layer of a small ReLU network
+//!   ([`crate::TorsoFeatures`]), learnt beside the head and changed only at exact refits.
 //!
 //! A saved RBF map is the bare [`Features`] map, as before the other maps existed, so old
-//! snapshots decode unchanged; the others are one-key maps `{ fourier: … }`.
+//! snapshots decode unchanged; the others are one-key maps `{ fourier: … }`, `{ torso: … }`.
 
 use crate::bank::{RbfBank, RbfError};
 use crate::config::RbfConfig;
 use crate::features::{Features, RgdScratch, Sharing, SparseFeature};
 use crate::fourier::{FourierBasis, FourierConfig, Slice};
 use crate::rgd::RgdParams;
+use crate::torso::{TorsoConfig, TorsoFeatures};
 
 /// Check an observation's length and finiteness for a map over `obs_dim` components.
 pub(crate) fn check_obs(s: &[f64], obs_dim: usize) -> Result<(), RbfError> {
@@ -162,6 +165,8 @@ pub enum FeatureMap {
     Rbf(Features),
     /// A fixed Fourier cosine basis.
     Fourier(FourierBasis),
+    /// A learnt torso's last hidden layer.
+    Torso(TorsoFeatures),
 }
 
 impl FeatureMap {
@@ -169,7 +174,7 @@ impl FeatureMap {
     pub fn rbf(&self) -> Option<&Features> {
         match self {
             Self::Rbf(f) => Some(f),
-            Self::Fourier(_) => None,
+            _ => None,
         }
     }
 
@@ -177,7 +182,7 @@ impl FeatureMap {
     pub fn rbf_mut(&mut self) -> Option<&mut Features> {
         match self {
             Self::Rbf(f) => Some(f),
-            Self::Fourier(_) => None,
+            _ => None,
         }
     }
 
@@ -185,15 +190,32 @@ impl FeatureMap {
     pub fn fourier(&self) -> Option<&FourierBasis> {
         match self {
             Self::Fourier(f) => Some(f),
-            Self::Rbf(_) => None,
+            _ => None,
         }
     }
 
-    /// The map's kind, as parameters and messages name it: `"rbf"` or `"fourier"`.
+    /// The torso, if this map is one.
+    pub fn torso(&self) -> Option<&TorsoFeatures> {
+        match self {
+            Self::Torso(f) => Some(f),
+            _ => None,
+        }
+    }
+
+    /// The torso, mutably (what a refit replaces).
+    pub fn torso_mut(&mut self) -> Option<&mut TorsoFeatures> {
+        match self {
+            Self::Torso(f) => Some(f),
+            _ => None,
+        }
+    }
+
+    /// The map's kind, as parameters and messages name it: `"rbf"`, `"fourier"` or `"torso"`.
     pub fn kind(&self) -> &'static str {
         match self {
             Self::Rbf(_) => "rbf",
             Self::Fourier(_) => "fourier",
+            Self::Torso(_) => "torso",
         }
     }
 }
@@ -210,14 +232,22 @@ impl From<FourierBasis> for FeatureMap {
     }
 }
 
+impl From<TorsoFeatures> for FeatureMap {
+    fn from(f: TorsoFeatures) -> Self {
+        Self::Torso(f)
+    }
+}
+
 /// Which feature map a learner's parameters ask for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum FeatureKind {
     /// Gaussian RBF banks from the parameters' [`RbfConfig`].
     #[default]
     Rbf,
     /// A Fourier basis over the observation's slices.
     Fourier(FourierConfig),
+    /// A learnt torso's last hidden layer.
+    Torso(TorsoConfig),
 }
 
 impl FeatureKind {
@@ -231,6 +261,15 @@ impl FeatureKind {
         match self {
             Self::Rbf => "rbf",
             Self::Fourier(_) => "fourier",
+            Self::Torso(_) => "torso",
+        }
+    }
+
+    /// The torso's settings, if the features are a torso.
+    pub fn torso(&self) -> Option<&TorsoConfig> {
+        match self {
+            Self::Torso(c) => Some(c),
+            _ => None,
         }
     }
 
@@ -241,6 +280,7 @@ impl FeatureKind {
         match self {
             Self::Rbf => return Ok(()),
             Self::Fourier(c) => c.validate()?,
+            Self::Torso(c) => c.validate()?,
         }
         for (what, rate) in [("rgd.lr_mu", rgd.lr_mu), ("rgd.lr_sigma", rgd.lr_sigma)] {
             if rate != 0.0 {
@@ -270,17 +310,18 @@ impl FeatureKind {
     }
 
     /// The map for `n_actions` actions on `obs_dim`-dimensional observations: RBF banks from
-    /// `rbf` (drawing from `rng`), or a Fourier basis over `slices` (by default
-    /// [`FourierConfig::consecutive_slices`]).
-    pub fn build<R: rand::Rng>(
+    /// `rbf`, a Fourier basis over `slices` (by default [`FourierConfig::consecutive_slices`]),
+    /// or a torso; RBF centres and torso weights are drawn from `rng`.
+    pub fn build(
         &self,
         rbf: &RbfConfig,
         n_actions: usize,
         obs_dim: usize,
         slices: Option<&[Slice]>,
-        rng: &mut R,
+        rng: &mut makrl_core::MakrlRng,
     ) -> Result<FeatureMap, RbfError> {
         match self {
+            Self::Torso(c) => TorsoFeatures::new(obs_dim, n_actions, c, rng).map(FeatureMap::Torso),
             Self::Rbf => rbf.build(n_actions, obs_dim, rng).map(FeatureMap::Rbf),
             Self::Fourier(c) => {
                 let default;
@@ -303,6 +344,7 @@ macro_rules! dispatch {
         match $self {
             FeatureMap::Rbf($f) => $e,
             FeatureMap::Fourier($f) => $e,
+            FeatureMap::Torso($f) => $e,
         }
     };
 }
@@ -348,6 +390,7 @@ impl makrl_core::Validate for FeatureMap {
         match self {
             Self::Rbf(f) => f.validate_state(path),
             Self::Fourier(f) => path.child("fourier", f),
+            Self::Torso(f) => path.child("torso", f),
         }
     }
 }
@@ -360,6 +403,11 @@ impl serde::Serialize for FeatureMap {
             Self::Fourier(f) => {
                 let mut map = serializer.serialize_map(Some(1))?;
                 map.serialize_entry("fourier", f)?;
+                map.end()
+            }
+            Self::Torso(f) => {
+                let mut map = serializer.serialize_map(Some(1))?;
+                map.serialize_entry("torso", f)?;
                 map.end()
             }
         }
@@ -376,6 +424,7 @@ struct StoredFeatureMap {
     banks: Option<Vec<RbfBank>>,
     scratch: Option<RgdScratch>,
     fourier: Option<FourierBasis>,
+    torso: Option<TorsoFeatures>,
 }
 
 impl<'de> serde::Deserialize<'de> for FeatureMap {
@@ -383,6 +432,15 @@ impl<'de> serde::Deserialize<'de> for FeatureMap {
         use serde::de::Error;
         let s = StoredFeatureMap::deserialize(deserializer)?;
         let rbf = s.n_actions.is_some() || s.sharing.is_some() || s.banks.is_some() || s.scratch.is_some();
+        let others = usize::from(s.fourier.is_some()) + usize::from(s.torso.is_some());
+        if others + usize::from(rbf) > 1 {
+            return Err(D::Error::custom(
+                "features: more than one of RBF banks, a `fourier` basis and a `torso`; a feature map is one of them",
+            ));
+        }
+        if let Some(t) = s.torso {
+            return Ok(Self::Torso(t));
+        }
         match (rbf, s.fourier) {
             (true, None) => {
                 let (Some(n_actions), Some(sharing), Some(banks)) = (s.n_actions, s.sharing, s.banks) else {
@@ -393,10 +451,8 @@ impl<'de> serde::Deserialize<'de> for FeatureMap {
                 Ok(Self::Rbf(Features::from_parts(n_actions, sharing, banks, s.scratch.unwrap_or_default())))
             }
             (false, Some(f)) => Ok(Self::Fourier(f)),
-            (true, Some(_)) => {
-                Err(D::Error::custom("features: both RBF banks and a `fourier` basis; a feature map is one of them"))
-            }
-            (false, None) => Err(D::Error::custom("features: neither RBF banks nor a `fourier` basis")),
+            (true, Some(_)) => unreachable!("refused above"),
+            (false, None) => Err(D::Error::custom("features: none of RBF banks, a `fourier` basis or a `torso`")),
         }
     }
 }

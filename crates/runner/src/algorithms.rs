@@ -36,6 +36,9 @@ pub enum KalmanPreset {
     /// The principled choices on a fixed Fourier basis in place of the RBF grid
     /// (`principled_fourier()`); the `fourier` override sets it.
     PrincipledFourier,
+    /// The principled choices on learnt features, a ReLU torso's last hidden layer refitted
+    /// into the head (`principled_torso()`); the `torso` override sets it.
+    PrincipledTorso,
 }
 
 /// The presets of DQN, DDPG and MADDPG.
@@ -122,6 +125,64 @@ pub struct FourierOverride {
     pub range_scale: Option<f64>,
 }
 
+/// The `torso` override of a torso preset: every key of `makrl_rbf::TorsoConfig`, each
+/// optional, e.g. `{ lr = 3e-4, refit_every = 2500 }`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TorsoOverride {
+    /// Hidden widths; the last one sets the head's block length.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hidden: Option<Vec<usize>>,
+    /// Adam's step size.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lr: Option<f64>,
+    /// Minibatch size.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub batch_size: Option<usize>,
+    /// The target torso's soft-update rate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tau: Option<f64>,
+    /// Transitions stored before the first torso step.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub learning_starts: Option<usize>,
+    /// One torso step every this many transitions.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub update_every: Option<usize>,
+    /// Replay capacity, also the refit's window.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay_capacity: Option<usize>,
+    /// Transitions between refits of the head (at the next episode end).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refit_every: Option<u64>,
+    /// The refit's bootstrap actions: `"greedy"` or `"recorded"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refit_target: Option<makrl_rbf::RefitTarget>,
+    /// The reward-model term's weight in the torso's loss.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reward_loss: Option<f64>,
+    /// Clip the torso gradient's norm to this.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grad_clip: Option<f64>,
+}
+
+impl TorsoOverride {
+    fn apply(&self, c: &mut makrl_rbf::TorsoConfig) {
+        if let Some(h) = &self.hidden {
+            c.hidden.clone_from(h);
+        }
+        c.lr = self.lr.unwrap_or(c.lr);
+        c.batch_size = self.batch_size.unwrap_or(c.batch_size);
+        c.tau = self.tau.unwrap_or(c.tau);
+        c.learning_starts = self.learning_starts.unwrap_or(c.learning_starts);
+        c.update_every = self.update_every.unwrap_or(c.update_every);
+        c.replay_capacity = self.replay_capacity.unwrap_or(c.replay_capacity);
+        c.refit_every = self.refit_every.unwrap_or(c.refit_every);
+        c.refit_target = self.refit_target.unwrap_or(c.refit_target);
+        c.reward_loss = self.reward_loss.unwrap_or(c.reward_loss);
+        c.grad_clip = self.grad_clip.or(c.grad_clip);
+    }
+}
+
 /// Which 2-D vectors of an observation get a stopping point (`overrides.stopping_points_on`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -206,6 +267,9 @@ macro_rules! kalman_overrides {
             /// `{ order = 2, pairs = "anchor", range_scale = 1.0 }`.
             #[serde(skip_serializing_if = "Option::is_none")]
             pub fourier: Option<FourierOverride>,
+            /// The torso of a `principled-torso` preset, e.g. `{ lr = 3e-4, refit_every = 2500 }`.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            pub torso: Option<TorsoOverride>,
             $($(#[$fdoc])* #[serde(skip_serializing_if = "Option::is_none")] pub $field: Option<$ty>,)*
         }
 
@@ -224,7 +288,22 @@ macro_rules! kalman_overrides {
                 mut rgd: makrl_rbf::RgdParams,
                 kind: makrl_rbf::FeatureKind,
             ) -> Result<(makrl_rbf::RbfConfig, makrl_rbf::RgdParams, makrl_rbf::FeatureKind), KeyError> {
-                if let makrl_rbf::FeatureKind::Fourier(mut c) = kind {
+                let preset_of = |key: &str| match key {
+                    "fourier" => "principled-fourier",
+                    _ => "principled-torso",
+                };
+                for (key, set, wanted) in [
+                    ("fourier", self.fourier.is_some(), "fourier"),
+                    ("torso", self.torso.is_some(), "torso"),
+                ] {
+                    if set && kind.name() != wanted {
+                        return Err((
+                            format!("overrides.{key}"),
+                            format!("the preset's features are {}; use preset \"{}\"", kind.name(), preset_of(key)),
+                        ));
+                    }
+                }
+                if !kind.is_rbf() {
                     let rbf_keys = [
                         ("n_rbf", self.n_rbf.is_some()),
                         ("input_scale", self.input_scale.is_some()),
@@ -236,23 +315,29 @@ macro_rules! kalman_overrides {
                         ("rgd_lr_sigma", self.rgd_lr_sigma.is_some()),
                     ];
                     if let Some((key, _)) = rbf_keys.iter().find(|(_, set)| *set) {
+                        let what = if kind.name() == "fourier" { "a Fourier basis" } else { "a learnt torso" };
                         return Err((
                             format!("overrides.{key}"),
-                            format!("the preset's features are a Fourier basis; `{key}` applies to RBF features"),
+                            format!("the preset's features are {what}; `{key}` applies to RBF features"),
                         ));
                     }
-                    if let Some(f) = self.fourier {
-                        c.order = f.order.unwrap_or(c.order);
-                        c.pairs = f.pairs.unwrap_or(c.pairs);
-                        c.range_scale = f.range_scale.unwrap_or(c.range_scale);
-                    }
-                    return Ok((rbf, rgd, makrl_rbf::FeatureKind::Fourier(c)));
                 }
-                if self.fourier.is_some() {
-                    return Err((
-                        "overrides.fourier".into(),
-                        "the preset's features are RBFs; use preset \"principled-fourier\"".into(),
-                    ));
+                match kind {
+                    makrl_rbf::FeatureKind::Fourier(mut c) => {
+                        if let Some(f) = self.fourier {
+                            c.order = f.order.unwrap_or(c.order);
+                            c.pairs = f.pairs.unwrap_or(c.pairs);
+                            c.range_scale = f.range_scale.unwrap_or(c.range_scale);
+                        }
+                        return Ok((rbf, rgd, makrl_rbf::FeatureKind::Fourier(c)));
+                    }
+                    makrl_rbf::FeatureKind::Torso(mut c) => {
+                        if let Some(t) = &self.torso {
+                            t.apply(&mut c);
+                        }
+                        return Ok((rbf, rgd, makrl_rbf::FeatureKind::Torso(c)));
+                    }
+                    makrl_rbf::FeatureKind::Rbf => {}
                 }
                 if self.rbf_grid.is_some() {
                     for (key, set) in [("n_rbf", self.n_rbf.is_some()), ("rbf_width", self.rbf_width.is_some())] {
@@ -746,6 +831,7 @@ impl AlgorithmConfig {
                     KalmanPreset::PrincipledLstd => MakTdParams::principled_lstd(),
                     KalmanPreset::PrincipledKalman => MakTdParams::principled_kalman(),
                     KalmanPreset::PrincipledFourier => MakTdParams::principled_fourier(),
+                    KalmanPreset::PrincipledTorso => MakTdParams::principled_torso(),
                 };
                 LearnerParams::Td(overrides.apply(b)?.check().map_err(td_error)?)
             }
@@ -756,6 +842,12 @@ impl AlgorithmConfig {
                     KalmanPreset::PrincipledLstd => MakSrParams::principled_lstd(),
                     KalmanPreset::PrincipledKalman => MakSrParams::principled_kalman(),
                     KalmanPreset::PrincipledFourier => MakSrParams::principled_fourier(),
+                    KalmanPreset::PrincipledTorso => {
+                        return Err((
+                            "preset".into(),
+                            "\"principled-torso\" is MAK-TD's: MAK-SR on a learnt torso is not built yet".into(),
+                        ));
+                    }
                 };
                 LearnerParams::Sr(overrides.apply(b)?.check().map_err(sr_error)?)
             }
@@ -783,6 +875,8 @@ impl AlgorithmConfig {
             LearnerParams::Dqn(p) => Some(p.learning_starts.max(p.batch_size)),
             LearnerParams::Ddpg(p) => Some(p.learning_starts.max(p.batch_size)),
             LearnerParams::Maddpg(p) => Some(p.learning_starts.max(p.batch_size)),
+            LearnerParams::Td(p) => p.features.torso().map(|t| t.learning_starts.max(t.batch_size)),
+            LearnerParams::Sr(p) => p.features.torso().map(|t| t.learning_starts.max(t.batch_size)),
             _ => None,
         }
     }
@@ -924,5 +1018,39 @@ mod tests {
                     .is_err()
             );
         }
+    }
+
+    #[test]
+    fn the_torso_preset_takes_its_keys_and_refuses_the_others() {
+        let base = "learner = 'mak-td'\npreset = 'principled-torso'";
+        let torso = |text: &str| match resolved(text) {
+            Ok(LearnerParams::Td(p)) => Ok(p.features.torso().cloned().unwrap()),
+            Ok(_) => unreachable!(),
+            Err(e) => Err(e),
+        };
+        assert_eq!(torso(base).unwrap(), makrl_rbf::TorsoConfig::default());
+        let set = torso(&format!(
+            "{base}\noverrides = {{ torso = {{ hidden = [32, 16], lr = 1e-3, refit_every = 1000, refit_target = 'recorded' }} }}"
+        ))
+        .unwrap();
+        assert_eq!((set.hidden.as_slice(), set.lr, set.refit_every), (&[32, 16][..], 1e-3, 1000));
+        assert_eq!(set.refit_target, makrl_rbf::RefitTarget::Recorded);
+        let (field, message) = torso(&format!("{base}\noverrides = {{ stopping_points = 0.4 }}")).unwrap_err();
+        assert_eq!(field, "overrides.stopping_points");
+        assert!(message.contains("learnt torso"), "{message}");
+        let (field, message) = torso(&format!("{base}\noverrides = {{ fourier = {{ order = 2 }} }}")).unwrap_err();
+        assert_eq!(field, "overrides.fourier");
+        assert!(message.contains("principled-fourier"), "{message}");
+        let (field, _) =
+            resolved("learner = 'mak-td'\npreset = 'principled'\noverrides = { torso = { lr = 1e-3 } }").unwrap_err();
+        assert_eq!(field, "overrides.torso");
+        let (field, message) =
+            torso(&format!("{base}\noverrides = {{ torso = {{ hidden = [64, 999] }} }}")).unwrap_err();
+        assert_eq!(field, "overrides.torso.hidden", "{message}");
+        // the replay's warm-up is the torso's
+        let warm = entry(&format!("{base}\noverrides = {{ torso = {{ learning_starts = 500 }} }}"));
+        assert_eq!(warm.replay_warm_up(), Some(500));
+        let (field, _) = resolved("learner = 'mak-sr'\npreset = 'principled-torso'").unwrap_err();
+        assert_eq!(field, "preset");
     }
 }

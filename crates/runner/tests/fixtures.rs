@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use makrl_core::{ActContext, Action, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
 use makrl_mpe::{Env, EnvConfig, MpeAction};
 use makrl_runner::{AgentsFile, Scenario, build_learner, run_episode};
-use makrl_td::{MakTd, MakTdParams};
+use makrl_td::{BlockFeatures, MakTd, MakTdParams};
 
 /// simple_spread as the suite runs it (the modern core, 25-step episodes), with two agents and
 /// landmarks: 8 training episodes are 200 steps. The files are kept small (1.2 MB together

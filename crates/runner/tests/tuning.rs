@@ -159,7 +159,12 @@ fn the_suite_files_carry_the_tuned_rows() {
     let rows: toml::Table =
         toml::from_str(&std::fs::read_to_string(workspace().join("docs/results/tuned_rows.toml")).unwrap()).unwrap();
     let tuned = rows["algorithms"].as_table().unwrap();
-    assert_eq!(tuned.len(), 5, "{tuned:?}");
+    // one row per family of the tuning file
+    let tuning: toml::Table =
+        toml::from_str(&std::fs::read_to_string(workspace().join("configs/tuning/suite.toml")).unwrap()).unwrap();
+    let families: std::collections::BTreeSet<String> =
+        tuning["families"].as_table().unwrap().keys().map(|f| format!("{f}-tuned")).collect();
+    assert_eq!(tuned.keys().cloned().collect::<std::collections::BTreeSet<_>>(), families, "{tuned:?}");
     for task in ["simple", "simple_spread", "simple_adversary", "simple_tag", "simple_push"] {
         let text = std::fs::read_to_string(workspace().join(format!("configs/suite/{task}.toml"))).unwrap();
         let file: toml::Table = toml::from_str(&text).unwrap();

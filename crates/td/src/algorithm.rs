@@ -10,11 +10,14 @@ use makrl_core::{
 };
 use makrl_kalman::{Gaussian, InstrumentalRls, KalmanError, LstdPosterior, PosteriorStep, ProcessNoise};
 use makrl_mmae::{Implementation, NoiseEstimate, ScalarBank};
-use makrl_rbf::{AliveTracker, BlockCache, BlockFeatures, FeatureMap, GradTerm, Slice, TdBlocks, rgd_step};
+use makrl_rbf::{
+    AliveTracker, BlockCache, BlockFeatures, FeatureKind, FeatureMap, GradTerm, Slice, TdBlocks, TorsoTrainer, rgd_step,
+};
 
 use crate::{Estimator, MakTdParams, TdError, TdLoss};
 
 mod refit;
+pub use refit::{HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC};
 
 /// θ̂ and how it is estimated (see [`Estimator`]).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -264,6 +267,9 @@ pub struct MakTd {
     train_steps: u64,
     /// which RBFs were alive at the states visited since the episode began (diagnostics)
     alive: AliveTracker,
+    /// the online torso, its target and replay, with torso features
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    trainer: Option<TorsoTrainer>,
 }
 
 impl MakTd {
@@ -330,6 +336,12 @@ impl MakTd {
             makrl_core::ActionRule::Thompson | makrl_core::ActionRule::PosteriorSampling { .. }
         );
         let instrumental = !matches!(params.estimator, Estimator::Kalman);
+        let trainer = match (&params.features, features.torso()) {
+            (FeatureKind::Torso(cfg), Some(head)) => {
+                Some(TorsoTrainer::new(cfg, head, seed.purpose(Purpose::Replay).rng())?)
+            }
+            _ => None,
+        };
         let q = QFunction {
             instrument: vec![0.0; if instrumental { l } else { 0 }],
             decision: BlockCache::new(&features),
@@ -351,6 +363,7 @@ impl MakTd {
             bank,
             noise,
             train_steps: 0,
+            trainer,
         })
     }
 
@@ -469,7 +482,10 @@ impl AgentLearner for MakTd {
     }
 
     fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
-        let (s, s_next, r) = (t.observation, t.next_observation, t.reward);
+        let (s, s_next) = (t.observation, t.next_observation);
+        // with a torso the head learns the reward its replay stores (f32), so that a refit
+        // from the replay reproduces it
+        let r = if self.trainer.is_some() { f64::from(t.reward as f32) } else { t.reward };
         let a = discrete_action(t, self.n_actions, "MAK-TD")?;
         let agent = |e: LearnerError| e.for_agent(t.agent);
         self.alive
@@ -489,6 +505,8 @@ impl AgentLearner for MakTd {
         // l.21–27: RGD on the RBFs
         self.rgd_step(s, s_next, r, gamma);
         self.train_steps += 1;
+        // a torso: store the transition, step the online torso, refit the head when due
+        self.torso_step(t, a, r, diag).map_err(agent)?;
 
         // θ weighs Q here, so the model's reward prediction is hᵀθ = Q(s,a) − γQ(s',a*): its
         // error is the TD error. The paper's loss (Eq. 30, Table 1) is (Q(s,a) − r)², which
@@ -518,7 +536,8 @@ impl AgentLearner for MakTd {
 
     fn memory_bytes(&self) -> usize {
         let q = &self.q;
-        q.features.memory_bytes()
+        self.trainer.as_ref().map_or(0, TorsoTrainer::memory_bytes)
+            + q.features.memory_bytes()
             + q.theta.memory_bytes()
             + (q.row.len() + q.instrument.len() + q.draw.len() + q.normals.len() + 2 * q.features.block_len()) * 8
             + q.decision.memory_bytes()
@@ -664,6 +683,11 @@ impl makrl_core::Validate for MakTd {
             self.explorer.validate_for(e, self.n_actions, q.features.obs_dim(), p.capabilities())
         })?;
         path.check_counter("train_steps", self.train_steps)?;
+        match (&self.trainer, q.features.torso(), &p.features) {
+            (None, None, _) => {}
+            (Some(tr), Some(head), FeatureKind::Torso(cfg)) => path.at("trainer", |t| tr.validate_for(t, head, cfg))?,
+            _ => return Err(path.invalid("trainer", "present exactly when the features are a torso")),
+        }
         path.at("alive", |a| self.alive.validate_for(a, &q.features))
     }
 }

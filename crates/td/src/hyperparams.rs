@@ -3,7 +3,7 @@
 use makrl_core::{ActionRule, Capabilities, ParamCheck, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, PosteriorNoise, WeightRule};
-use makrl_rbf::{FeatureKind, FourierConfig, PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
+use makrl_rbf::{FeatureKind, FourierConfig, PaperCoefficient, RbfConfig, RgdMode, RgdParams, TorsoConfig, WidthInit};
 
 use crate::TdError;
 
@@ -158,6 +158,14 @@ impl MakTdParams {
     pub fn principled_fourier() -> MakTdBuilder {
         Self::principled().features(FeatureKind::Fourier(FourierConfig::default())).rgd(RgdParams::principled(0.0))
     }
+
+    /// [`MakTdParams::principled`] on learnt features: the last hidden layer of a
+    /// [d → 64 → 32] ReLU torso trained by DQN's TD loss through the head's mean weights, the
+    /// head refitted exactly from the replay every 2500 transitions ([`TorsoConfig`]'s
+    /// defaults: the tuned DQN row's optimiser), so RGD is off.
+    pub fn principled_torso() -> MakTdBuilder {
+        Self::principled().features(FeatureKind::Torso(TorsoConfig::default())).rgd(RgdParams::principled(0.0))
+    }
 }
 
 impl MakTdParams {
@@ -245,6 +253,21 @@ impl MakTdBuilder {
         p.action_rule.check(p.capabilities()).map_err(|m| ParamError::new("MAK-TD", "action_rule", m))?;
         p.rbf.validate()?;
         p.features.validate(&p.rgd)?;
+        if p.features.torso().is_some() {
+            // a refit rebuilds θ's estimate from its batch form
+            let refuse =
+                |field, m: &str| Err(ParamError::new("MAK-TD", field, format!("with torso features {m}")).into());
+            match p.estimator {
+                Estimator::Kalman => return refuse("estimator", "needs the posterior or instrumental estimator"),
+                Estimator::Instrumental { .. } if p.q_theta != 0.0 => {
+                    return refuse("q_theta", "must be 0 with the instrumental estimator (no batch form)");
+                }
+                _ => {}
+            }
+            if p.theta0 != Theta0::Zero {
+                return refuse("theta0", "must be Zero (the refit starts from θ̂₀ = 0)");
+            }
+        }
         Ok(p)
     }
 }

@@ -23,9 +23,14 @@ mod algorithm;
 mod errors;
 mod hyperparams;
 
-pub use algorithm::{MAX_PROCESS_NOISE, MakTd, QFunction, ThetaEstimate};
+pub use algorithm::{
+    HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, MAX_PROCESS_NOISE, MakTd, QFunction, TORSO_TD_LOSS_DIAGNOSTIC,
+    ThetaEstimate,
+};
 pub use errors::TdError;
 pub use hyperparams::{Estimator, MakTdBuilder, MakTdParams, TdLoss};
 pub use makrl_core::{Terminal, Theta0};
 pub use makrl_mmae::PosteriorNoise;
-pub use makrl_rbf::{BlockFeatures, FeatureKind, FeatureMap, FourierConfig, Slice, SliceKind};
+pub use makrl_rbf::{
+    BlockFeatures, FeatureKind, FeatureMap, FourierConfig, RefitTarget, Slice, SliceKind, TorsoConfig,
+};
