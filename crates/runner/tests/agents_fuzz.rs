@@ -76,6 +76,21 @@ learner = "mak-sr"
 preset = "principled-kalman"
 overrides = { n_rbf = 3 }
 
+[algorithms.mak-td-fourier]
+learner = "mak-td"
+preset = "principled-fourier"
+overrides = { fourier = { order = 1 } }
+
+[algorithms.mak-td-torso]
+learner = "mak-td"
+preset = "principled-torso"
+overrides = { torso = { hidden = [4, 3], learning_starts = 4, batch_size = 4, replay_capacity = 16, refit_every = 4 } }
+
+[algorithms.mak-sr-fourier]
+learner = "mak-sr"
+preset = "principled-fourier"
+overrides = { fourier = { order = 1 } }
+
 [algorithms.dqn]
 learner = "dqn"
 preset = "paper-lineage"
@@ -377,6 +392,11 @@ fn mak_sr_files_never_panic() {
 }
 
 #[test]
+fn mak_fourier_and_torso_files_never_panic() {
+    fuzz_family(&["mak-td-fourier", "mak-td-torso", "mak-sr-fourier"], None, trials(), 7);
+}
+
+#[test]
 fn dqn_files_never_panic() {
     fuzz_family(&["dqn"], None, trials(), 3);
 }
@@ -403,6 +423,7 @@ fn longer_run() {
     let n = 10 * trials();
     fuzz_family(&["mak-td", "mak-td-principled", "mak-td-lstd", "mak-td-kalman"], None, n, 11);
     fuzz_family(&["mak-sr", "mak-sr-principled", "mak-sr-lstd", "mak-sr-kalman"], None, n, 12);
+    fuzz_family(&["mak-td-fourier", "mak-td-torso", "mak-sr-fourier"], None, n, 17);
     fuzz_family(&["dqn"], None, n, 13);
     fuzz_family(&["ddpg"], None, n, 14);
     fuzz_family(&["maddpg", "maddpg-openai"], Some(TWO_AGENTS), n, 15);

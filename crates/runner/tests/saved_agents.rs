@@ -13,7 +13,8 @@ use makrl_runner::{AgentsFile, EpisodeRecord, Learners, RunnerError, Scenario, b
 /// Every family and preset, on the paper's predator-prey task (two learners of different roles)
 /// and on speaker-listener (agents of different observation lengths and action counts). The
 /// replay learners start learning after 8 transitions, so that the saved networks, targets,
-/// optimiser moments and replay memories have all moved.
+/// optimiser moments and replay memories have all moved; the torso's head is refitted after 30
+/// (at the next episode end), before the save and again after it.
 const ALL: &str = r#"
 [environment]
 scenario = { name = "guided_tag", variant = "2v1" }
@@ -55,6 +56,19 @@ preset = "principled-lstd"
 [algorithms.mak-sr-kalman]
 learner = "mak-sr"
 preset = "principled-kalman"
+
+[algorithms.mak-td-fourier]
+learner = "mak-td"
+preset = "principled-fourier"
+
+[algorithms.mak-td-torso]
+learner = "mak-td"
+preset = "principled-torso"
+overrides = { torso = { learning_starts = 8, refit_every = 30 } }
+
+[algorithms.mak-sr-fourier]
+learner = "mak-sr"
+preset = "principled-fourier"
 
 [algorithms.dqn]
 learner = "dqn"
@@ -147,7 +161,7 @@ fn check_round_trip(text: &str, label: &str) -> usize {
 
 #[test]
 fn every_learner_acts_and_learns_identically_after_save_and_load() {
-    assert_eq!(check_round_trip(ALL, "all"), 12);
+    assert_eq!(check_round_trip(ALL, "all"), 15);
 }
 
 /// Agents whose observation lengths and action counts differ (the speaker cannot move and has
@@ -165,7 +179,7 @@ fn heterogeneous_agents_round_trip() {
         .filter(|b| !b.starts_with("ddpg") && !b.starts_with("maddpg"))
         .collect::<Vec<_>>()
         .join("\n[algorithms.");
-    assert_eq!(check_round_trip(&text, "hetero"), 9);
+    assert_eq!(check_round_trip(&text, "hetero"), 12);
 }
 
 #[test]
