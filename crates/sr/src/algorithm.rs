@@ -16,6 +16,8 @@ use makrl_rbf::{AliveTracker, BlockCache, BlockFeatures, FeatureMap, GradTerm, S
 
 use crate::{M0, MakSrParams, SrError, SrEstimator, SrTarget};
 
+mod refit;
+
 /// Which Kalman filter holds M: the exact structured one, or the dense reference (tests only).
 /// The instrumental estimator ([`SrEstimator::Instrumental`]) has one form and needs `Structured`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
