@@ -699,10 +699,11 @@ fn learner(family: &str, preset: &str, obs_dim: usize, n_actions: usize, seed: u
                 "principled-lstd" => MakSrParams::principled_lstd(),
                 "principled-kalman" => MakSrParams::principled_kalman(),
                 "principled-fourier" => MakSrParams::principled_fourier(),
+                "principled-torso" => MakSrParams::principled_torso(),
                 _ => {
                     return Err(unknown(
                         "MAK-SR preset",
-                        "principled, principled-lstd, principled-kalman, principled-fourier",
+                        "principled, principled-lstd, principled-kalman, principled-fourier, principled-torso",
                     ));
                 }
             };

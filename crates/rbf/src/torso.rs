@@ -429,6 +429,50 @@ impl TorsoTrainer {
         out
     }
 
+    /// Store a transition (x, a, the bootstrap action a*, r, x', terminal) and take a torso
+    /// step when one is due, with the head's weights `w`, the reward model `theta`, the
+    /// discount and the terminal rule; returns the step's losses if one ran, and whether a
+    /// refit is due (only at an `episode_end`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn observe(
+        &mut self,
+        cfg: &TorsoConfig,
+        x: &[f64],
+        (a, a_star): (usize, usize),
+        reward: f64,
+        next: &[f64],
+        terminal: bool,
+        (w, theta): (&[f64], Option<&[f64]>),
+        (gamma, cut, episode_end): (f64, bool, bool),
+    ) -> (Option<TorsoStep>, bool) {
+        self.push(x, a, a_star, reward, next, terminal);
+        let step = self.step_due(cfg).then(|| self.step(cfg, w, theta, gamma, cut));
+        (step, episode_end && self.refit_due(cfg))
+    }
+
+    /// Begin a refit: the head's torso becomes a copy of the online one, and the replay's
+    /// transitions come back with the bootstrap actions of `target` (greedy under the
+    /// pre-refit weights `w_old` on the new torso, or the recorded ones). Returns the head's
+    /// previous network, to put back if the refit fails.
+    pub fn begin_refit(
+        &mut self,
+        head: &mut TorsoFeatures,
+        w_old: &[f64],
+        target: RefitTarget,
+    ) -> Result<(Mlp<f32>, RefitBatch), RbfError> {
+        let stored = self.stored();
+        let old = std::mem::replace(&mut head.net, self.online.clone());
+        self.since_refit = 0;
+        let mut next_actions = Vec::with_capacity(stored.len());
+        for t in &stored {
+            next_actions.push(match target {
+                RefitTarget::Greedy => head.greedy(&t.next, w_old)?.0,
+                RefitTarget::Recorded => t.recorded_next_action,
+            });
+        }
+        Ok((old, RefitBatch { stored, next_actions }))
+    }
+
     /// The replay's transitions, oldest first, as (x, [a, a*], r, x', terminal) rows widened
     /// to f64.
     pub fn stored(&self) -> Vec<StoredTransition> {
@@ -451,6 +495,32 @@ impl TorsoTrainer {
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
         2 * self.online.memory_bytes() + self.adam.memory_bytes(&self.online) + self.replay.memory_bytes()
+    }
+}
+
+/// The transitions a refit reads, with their bootstrap actions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RefitBatch {
+    stored: Vec<StoredTransition>,
+    next_actions: Vec<usize>,
+}
+
+impl RefitBatch {
+    /// The transitions as the refit's sums take them: γ_j = `gamma`, or 0 at a terminal when
+    /// `cut`.
+    pub fn transitions(&self, gamma: f64, cut: bool) -> Vec<crate::GramTransition<'_>> {
+        self.stored
+            .iter()
+            .zip(&self.next_actions)
+            .map(|(t, &next_action)| crate::GramTransition {
+                x: &t.x,
+                action: t.action,
+                reward: t.reward,
+                next: &t.next,
+                next_action,
+                discount: if t.terminal && cut { 0.0 } else { gamma },
+            })
+            .collect()
     }
 }
 

@@ -842,12 +842,7 @@ impl AlgorithmConfig {
                     KalmanPreset::PrincipledLstd => MakSrParams::principled_lstd(),
                     KalmanPreset::PrincipledKalman => MakSrParams::principled_kalman(),
                     KalmanPreset::PrincipledFourier => MakSrParams::principled_fourier(),
-                    KalmanPreset::PrincipledTorso => {
-                        return Err((
-                            "preset".into(),
-                            "\"principled-torso\" is MAK-TD's: MAK-SR on a learnt torso is not built yet".into(),
-                        ));
-                    }
+                    KalmanPreset::PrincipledTorso => MakSrParams::principled_torso(),
                 };
                 LearnerParams::Sr(overrides.apply(b)?.check().map_err(sr_error)?)
             }
@@ -1050,7 +1045,9 @@ mod tests {
         // the replay's warm-up is the torso's
         let warm = entry(&format!("{base}\noverrides = {{ torso = {{ learning_starts = 500 }} }}"));
         assert_eq!(warm.replay_warm_up(), Some(500));
-        let (field, _) = resolved("learner = 'mak-sr'\npreset = 'principled-torso'").unwrap_err();
-        assert_eq!(field, "preset");
+        match resolved("learner = 'mak-sr'\npreset = 'principled-torso'") {
+            Ok(LearnerParams::Sr(p)) => assert_eq!(p.features.torso().unwrap().reward_loss, 1.0),
+            other => panic!("{other:?}"),
+        }
     }
 }

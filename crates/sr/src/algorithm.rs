@@ -12,11 +12,14 @@ use makrl_core::{
 use makrl_kalman::faer::Mat;
 use makrl_kalman::{DenseSrReference, Gaussian, InstrumentalSr, KalmanError, MatrixNormal, ProcessNoise, SandwichMeat};
 use makrl_mmae::{Implementation, NoiseEstimate, ScalarBank, SrMergedBank};
-use makrl_rbf::{AliveTracker, BlockCache, BlockFeatures, FeatureMap, GradTerm, Slice, TdBlocks, rgd_step};
+use makrl_rbf::{
+    AliveTracker, BlockCache, BlockFeatures, FeatureKind, FeatureMap, GradTerm, Slice, TdBlocks, TorsoTrainer, rgd_step,
+};
 
 use crate::{M0, MakSrParams, SrError, SrEstimator, SrTarget};
 
 mod refit;
+pub use refit::{HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC};
 
 /// Which Kalman filter holds M: the exact structured one, or the dense reference (tests only).
 /// The instrumental estimator ([`SrEstimator::Instrumental`]) has one form and needs `Structured`.
@@ -287,6 +290,9 @@ pub struct MakSr {
     train_steps: u64,
     /// which RBFs were alive at the states visited since the episode began (diagnostics)
     alive: AliveTracker,
+    /// the online torso, its target and replay, with torso features
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    trainer: Option<TorsoTrainer>,
 }
 
 impl MakSr {
@@ -408,6 +414,12 @@ impl MakSr {
             params.action_rule,
             makrl_core::ActionRule::Thompson | makrl_core::ActionRule::PosteriorSampling { .. }
         );
+        let trainer = match (&params.features, features.torso()) {
+            (FeatureKind::Torso(cfg), Some(head)) => {
+                Some(TorsoTrainer::new(cfg, head, seed.purpose(Purpose::Replay).rng())?)
+            }
+            _ => None,
+        };
         let mut q = SuccessorQ {
             decision: BlockCache::new(&features),
             pair: TdBlocks::new(&features),
@@ -437,6 +449,7 @@ impl MakSr {
             noise,
             pending: None,
             train_steps: 0,
+            trainer,
         })
     }
 
@@ -636,7 +649,10 @@ impl AgentLearner for MakSr {
     }
 
     fn learn(&mut self, t: &AgentTransition<'_>, diag: &mut StepDiagnostics) -> Result<(), LearnerError> {
-        let (s, s_next, r) = (t.observation, t.next_observation, t.reward);
+        let (s, s_next) = (t.observation, t.next_observation);
+        // with a torso the head learns the reward its replay stores (f32), so that a refit
+        // from the replay reproduces it
+        let r = if self.trainer.is_some() { f64::from(t.reward as f32) } else { t.reward };
         let a = discrete_action(t, self.n_actions, "MAK-SR")?;
         let agent = |e: LearnerError| e.for_agent(t.agent);
         self.alive
@@ -661,6 +677,8 @@ impl AgentLearner for MakSr {
         // l.14: RGD on the RBFs
         self.rgd_step(s, a, r);
         self.train_steps += 1;
+        // a torso: store the transition, step the online torso, refit the head when due
+        self.torso_step(t, a, r, diag).map_err(agent)?;
 
         let reward_err = (r_pred - r).powi(2);
         diag.reward_prediction_sq_error = Some(reward_err);
@@ -691,7 +709,12 @@ impl AgentLearner for MakSr {
             SrFilter::Posterior(f, _, _, meat) => f.memory_bytes() + meat.memory_bytes(),
         };
         let draws = self.q.draw.len() + self.q.draw_w.len() + self.q.normals.len();
-        self.q.features.memory_bytes() + self.q.decision.memory_bytes() + (l * l + l) * 8 + sr + (7 * l + draws) * 8
+        self.trainer.as_ref().map_or(0, TorsoTrainer::memory_bytes)
+            + self.q.features.memory_bytes()
+            + self.q.decision.memory_bytes()
+            + (l * l + l) * 8
+            + sr
+            + (7 * l + draws) * 8
     }
 }
 
@@ -861,6 +884,11 @@ impl makrl_core::Validate for MakSr {
             self.explorer.validate_for(e, self.n_actions, obs_dim, p.capabilities())
         })?;
         path.check_counter("train_steps", self.train_steps)?;
+        match (&self.trainer, q.features.torso(), &p.features) {
+            (None, None, _) => {}
+            (Some(tr), Some(head), FeatureKind::Torso(cfg)) => path.at("trainer", |t| tr.validate_for(t, head, cfg))?,
+            _ => return Err(path.invalid("trainer", "present exactly when the features are a torso")),
+        }
         path.at("alive", |a| self.alive.validate_for(a, &q.features))
     }
 }

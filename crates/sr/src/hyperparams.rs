@@ -3,7 +3,7 @@
 use makrl_core::{ActionRule, Capabilities, ParamCheck, ParamError, Terminal, Theta0};
 use makrl_kalman::CovarianceForm;
 use makrl_mmae::{PAPER_R_CANDIDATES, PosteriorNoise, WeightRule};
-use makrl_rbf::{FeatureKind, FourierConfig, PaperCoefficient, RbfConfig, RgdMode, RgdParams, WidthInit};
+use makrl_rbf::{FeatureKind, FourierConfig, PaperCoefficient, RbfConfig, RgdMode, RgdParams, TorsoConfig, WidthInit};
 
 use crate::SrError;
 
@@ -163,6 +163,16 @@ impl MakSrParams {
     /// defaults) in place of the adapted RBF grid, so RGD is off.
     pub fn principled_fourier() -> MakSrBuilder {
         Self::principled().features(FeatureKind::Fourier(FourierConfig::default())).rgd(RgdParams::principled(0.0))
+    }
+
+    /// [`MakSrParams::principled`] on learnt features: the last hidden layer of a
+    /// [d → 64 → 32] ReLU torso trained by DQN's TD loss through w = M̂ᵀθ̂ plus the reward
+    /// model's loss through θ̂ (weight 1: successor features need r in φ's span), the head
+    /// refitted exactly from the replay every 2500 transitions ([`TorsoConfig`]'s defaults
+    /// otherwise), so RGD is off.
+    pub fn principled_torso() -> MakSrBuilder {
+        let torso = TorsoConfig { reward_loss: 1.0, ..TorsoConfig::default() };
+        Self::principled().features(FeatureKind::Torso(torso)).rgd(RgdParams::principled(0.0))
     }
 
     /// The previous principled preset: the SR's TD fixed point as a point estimate
@@ -359,6 +369,26 @@ impl MakSrBuilder {
         p.action_rule.check(p.capabilities()).map_err(|m| ParamError::new("MAK-SR", "action_rule", m))?;
         p.rbf.validate()?;
         p.features.validate(&p.rgd)?;
+        if p.features.torso().is_some() {
+            // a refit rebuilds the state from its batch forms
+            let refuse = |field: &'static str, m: &str| err(field, format!("with torso features {m}"));
+            match p.estimator {
+                SrEstimator::Kalman => return refuse("estimator", "needs the posterior or instrumental estimator"),
+                SrEstimator::Instrumental { .. } if p.q_m != 0.0 => {
+                    return refuse("q_m", "must be 0 with the instrumental estimator (no batch form)");
+                }
+                _ => {}
+            }
+            if p.theta0 != Theta0::Zero || p.m0 != M0::Zero {
+                return refuse("theta0", "needs θ̂₀ = 0 and M̂₀ = 0 (the refit starts from them)");
+            }
+            if p.q_theta != 0.0 || p.sr_transition != 1.0 {
+                return refuse("q_theta", "needs q_θ = 0 and an SR transition of 1 (no batch form otherwise)");
+            }
+            if p.sr_target != SrTarget::Greedy {
+                return refuse("sr_target", "needs the greedy SR target (the replay holds a* of the greedy rule)");
+            }
+        }
         Ok(p)
     }
 }

@@ -26,9 +26,14 @@ mod hyperparams;
 /// The name of the SR feature-prediction error ‖φ − M⁻g‖² / L in a step's named diagnostics.
 pub const SR_FEATURE_SQ_ERROR: &str = "sr_feature_sq_error";
 
-pub use algorithm::{MAX_PROCESS_NOISE, MakSr, SrBackend, SuccessorQ};
+pub use algorithm::{
+    HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, MAX_PROCESS_NOISE, MakSr, SrBackend, SuccessorQ,
+    TORSO_TD_LOSS_DIAGNOSTIC,
+};
 pub use errors::SrError;
 pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrEstimator, SrTarget};
 pub use makrl_core::{Terminal, Theta0};
 pub use makrl_mmae::PosteriorNoise;
-pub use makrl_rbf::{BlockFeatures, FeatureKind, FeatureMap, FourierConfig, Slice, SliceKind};
+pub use makrl_rbf::{
+    BlockFeatures, FeatureKind, FeatureMap, FourierConfig, RefitTarget, Slice, SliceKind, TorsoConfig,
+};

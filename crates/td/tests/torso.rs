@@ -1,13 +1,16 @@
 //! MAK-TD on learnt features: the torso's refit against the recursion (a frozen torso's refit
 //! changes nothing), refits on a learning torso, and snapshots across a refit.
 
-use makrl_core::{ActContext, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
-use makrl_kalman::faer::Mat;
+#[path = "../../../tests/common/torso_stream.rs"]
+mod torso_stream;
+use torso_stream::{col, rel};
+
+use makrl_core::SeedTree;
 use makrl_td::{
     BlockFeatures, Estimator, FeatureKind, HEAD_REFIT_DIAGNOSTIC, MakTd, MakTdParams, PosteriorNoise, RefitTarget,
     TORSO_TD_LOSS_DIAGNOSTIC, ThetaEstimate, TorsoConfig,
 };
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 
 fn params(torso: TorsoConfig, beta: f64) -> MakTdParams {
     MakTdParams::principled_torso()
@@ -19,52 +22,10 @@ fn params(torso: TorsoConfig, beta: f64) -> MakTdParams {
         .unwrap()
 }
 
-/// `steps` transitions of a random 4-D stream with episodes of 37 steps; returns the named
-/// diagnostics seen.
-fn drive(learner: &mut MakTd, rng: &mut rand_pcg::Pcg64, steps: usize) -> Vec<(usize, &'static str)> {
-    let draw = |rng: &mut rand_pcg::Pcg64| (0..4).map(|_| rng.random_range(-2.0..2.0)).collect::<Vec<f64>>();
-    let mut s = draw(rng);
-    let mut seen = Vec::new();
-    for k in 0..steps {
-        let a = learner.act(&s, Mode::Train, ActContext { agent: 0, lookahead: None }).unwrap();
-        let next = draw(rng);
-        let end = k % 37 == 36;
-        let reward = s[0] - 0.5 * s[3] + rng.random_range(-1.0..1.0);
-        let t = AgentTransition {
-            agent: 0,
-            observation: &s,
-            action: a,
-            reward,
-            next_observation: &next,
-            terminal: end,
-            episode_end: end,
-        };
-        let mut diag = StepDiagnostics::default();
-        learner.learn(&t, &mut diag).unwrap();
-        for name in [HEAD_REFIT_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC, makrl_kalman::SKIPPED_STEP_DIAGNOSTIC] {
-            if diag.named.get(name).is_some() {
-                seen.push((k, name));
-            }
-        }
-        if end {
-            learner.begin_episode(Mode::Train);
-            s = draw(rng);
-        } else {
-            s = next;
-        }
-    }
-    seen
-}
+const NAMES: [&str; 3] = [HEAD_REFIT_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC, makrl_kalman::SKIPPED_STEP_DIAGNOSTIC];
 
-fn rel(x: &Mat<f64>, y: &Mat<f64>) -> f64 {
-    let (mut scale, mut diff) = (0.0f64, 0.0f64);
-    for j in 0..y.ncols() {
-        for i in 0..y.nrows() {
-            scale = scale.max(y[(i, j)].abs());
-            diff = diff.max((x[(i, j)] - y[(i, j)]).abs());
-        }
-    }
-    diff / scale
+fn drive(learner: &mut MakTd, rng: &mut rand_pcg::Pcg64, steps: usize) -> Vec<(usize, &'static str)> {
+    torso_stream::drive(learner, rng, steps, &NAMES)
 }
 
 fn posterior(l: &MakTd) -> &makrl_kalman::LstdPosterior {
@@ -89,7 +50,6 @@ fn a_frozen_torsos_refit_reproduces_the_recursion() {
         let mut refitted = learner.clone();
         assert!(refitted.refit_from_replay().unwrap());
         let (a, b) = (posterior(&learner), posterior(&refitted));
-        let col = |v: &[f64]| Mat::from_fn(v.len(), 1, |i, _| v[i]);
         for (what, e) in [
             ("θ̂", rel(&col(b.mean()), &col(a.mean()))),
             ("P", rel(b.gain_matrix(), a.gain_matrix())),
@@ -119,7 +79,6 @@ fn a_learning_torso_is_refitted_at_episode_ends() {
     let mut again = learner.clone();
     again.refit_from_replay().unwrap();
     let (a, b) = (posterior(&learner), posterior(&again));
-    let col = |v: &[f64]| Mat::from_fn(v.len(), 1, |i, _| v[i]);
     // the online torso trained after the last refit (at 887), so the features differ now
     assert!(rel(&col(b.mean()), &col(a.mean())) > 0.0);
 }

@@ -19,7 +19,7 @@
 use makrl_core::{LearnerError, Theta0};
 use makrl_kalman::faer::Mat;
 use makrl_kalman::{Gaussian, InstrumentalRls, InstrumentalSr, SandwichMeat};
-use makrl_rbf::{BlockGrams, GramTransition, weighted_gram};
+use makrl_rbf::{BlockGrams, FeatureKind, GramTransition, weighted_gram};
 
 use super::{MakSr, SrFilter, num};
 use crate::{M0, SrEstimator};
@@ -88,5 +88,79 @@ impl MakSr {
         q.decision.invalidate();
         self.pending = None;
         Ok(())
+    }
+}
+
+/// A named diagnostic: 1 at a step whose episode end refitted the head on a new torso.
+pub const HEAD_REFIT_DIAGNOSTIC: &str = "head_refit";
+/// A named diagnostic: 1 at a step whose refit failed (a singular system); the head and its
+/// features are then left as they were.
+pub const HEAD_REFIT_FAILED_DIAGNOSTIC: &str = "head_refit_failed";
+/// A named diagnostic: the torso step's TD loss (1/2B) Σ (q_j − y_j)², through w = M̂ᵀθ̂.
+pub const TORSO_TD_LOSS_DIAGNOSTIC: &str = "torso_td_loss";
+
+impl MakSr {
+    /// The torso's part of a training step (docs/algorithms.md, "Learned features"): store the
+    /// transition with the bootstrap action the SR used, step the online torso on the TD loss
+    /// through w = M̂ᵀθ̂ and the reward loss through θ̂ when due, and at an episode end with
+    /// `refit_every` transitions since the last refit, refit the head on the online torso.
+    pub(super) fn torso_step(
+        &mut self,
+        t: &makrl_core::AgentTransition<'_>,
+        a: usize,
+        r: f64,
+        diag: &mut makrl_core::StepDiagnostics,
+    ) -> Result<(), LearnerError> {
+        let (Some(trainer), FeatureKind::Torso(cfg)) = (self.trainer.as_mut(), &self.params.features) else {
+            return Ok(());
+        };
+        let cut = self.params.terminal == makrl_core::Terminal::Cut;
+        let (step, refit_due) = trainer.observe(
+            cfg,
+            t.observation,
+            (a, self.q.pair.next_action()),
+            r,
+            t.next_observation,
+            t.terminal,
+            (&self.q.w, Some(self.q.theta.mean())),
+            (self.params.gamma, cut, t.episode_end),
+        );
+        if let Some(step) = step {
+            if !(step.td_loss.is_finite() && step.reward_loss.is_finite()) {
+                return Err(LearnerError::NonFinite { agent: None, what: "the torso's loss".into() });
+            }
+            diag.named.set(TORSO_TD_LOSS_DIAGNOSTIC, step.td_loss);
+        }
+        if refit_due {
+            let ok = self.refit_from_replay()?;
+            diag.named.set(if ok { HEAD_REFIT_DIAGNOSTIC } else { HEAD_REFIT_FAILED_DIAGNOSTIC }, 1.0);
+        }
+        Ok(())
+    }
+
+    /// Refit now: the head's torso becomes the online torso, and θ's posterior, M̂ and w's
+    /// posterior are rebuilt from the replay on it ([`MakSr::refit_head`]), with the
+    /// bootstrap actions of the torso's `refit_target` (greedy under the pre-refit w). Returns
+    /// false, leaving the head and its features as they were, when a system is singular; an
+    /// error for learners without a torso.
+    pub fn refit_from_replay(&mut self) -> Result<bool, LearnerError> {
+        let (Some(trainer), FeatureKind::Torso(cfg), Some(head)) =
+            (self.trainer.as_mut(), &self.params.features, self.q.features.torso_mut())
+        else {
+            return Err(LearnerError::Unsupported("refit_from_replay: the features are not a torso".into()));
+        };
+        let (old, batch) = trainer.begin_refit(head, &self.q.w, cfg.refit_target).map_err(num)?;
+        let cut = self.params.terminal == makrl_core::Terminal::Cut;
+        match self.refit_head(&batch.transitions(self.params.gamma, cut)) {
+            Ok(()) => Ok(true),
+            Err(LearnerError::Numerical { .. }) => {
+                if let Some(head) = self.q.features.torso_mut() {
+                    head.set_net(&old);
+                }
+                self.q.decision.invalidate();
+                Ok(false)
+            }
+            Err(e) => Err(e),
+        }
     }
 }

@@ -20,7 +20,7 @@
 use makrl_core::{LearnerError, Theta0};
 use makrl_kalman::faer::Mat;
 use makrl_kalman::{InstrumentalRls, LstdPosterior, SandwichMeat};
-use makrl_rbf::{BlockFeatures, BlockGrams, FeatureKind, GramTransition, weighted_gram};
+use makrl_rbf::{BlockGrams, FeatureKind, GramTransition, weighted_gram};
 
 use super::{MakTd, ThetaEstimate, num};
 use crate::Estimator;
@@ -103,16 +103,24 @@ impl MakTd {
         let (Some(trainer), FeatureKind::Torso(cfg)) = (self.trainer.as_mut(), &self.params.features) else {
             return Ok(());
         };
-        trainer.push(t.observation, a, self.q.pair.next_action(), r, t.next_observation, t.terminal);
-        if trainer.step_due(cfg) {
-            let cut = self.params.terminal == makrl_core::Terminal::Cut;
-            let step = trainer.step(cfg, self.q.theta.mean(), None, self.params.gamma, cut);
+        let cut = self.params.terminal == makrl_core::Terminal::Cut;
+        let (step, refit_due) = trainer.observe(
+            cfg,
+            t.observation,
+            (a, self.q.pair.next_action()),
+            r,
+            t.next_observation,
+            t.terminal,
+            (self.q.theta.mean(), None),
+            (self.params.gamma, cut, t.episode_end),
+        );
+        if let Some(step) = step {
             if !step.td_loss.is_finite() {
                 return Err(LearnerError::NonFinite { agent: None, what: "the torso's TD loss".into() });
             }
             diag.named.set(TORSO_TD_LOSS_DIAGNOSTIC, step.td_loss);
         }
-        if t.episode_end && trainer.refit_due(cfg) {
+        if refit_due {
             let ok = self.refit_from_replay()?;
             diag.named.set(if ok { HEAD_REFIT_DIAGNOSTIC } else { HEAD_REFIT_FAILED_DIAGNOSTIC }, 1.0);
         }
@@ -124,39 +132,14 @@ impl MakTd {
     /// torso's `refit_target`. Returns false, leaving the head and its features as they were,
     /// when the system is singular; an error for learners without a torso.
     pub fn refit_from_replay(&mut self) -> Result<bool, LearnerError> {
-        let (Some(trainer), FeatureKind::Torso(cfg)) = (self.trainer.as_mut(), &self.params.features) else {
+        let (Some(trainer), FeatureKind::Torso(cfg), Some(head)) =
+            (self.trainer.as_mut(), &self.params.features, self.q.features.torso_mut())
+        else {
             return Err(LearnerError::Unsupported("refit_from_replay: the features are not a torso".into()));
         };
-        let stored = trainer.stored();
-        let online = trainer.online().clone();
-        trainer.refitted();
-        let target = cfg.refit_target;
-        let w_old = self.q.theta.mean().to_vec();
-        let Some(head) = self.q.features.torso_mut() else { unreachable!("a trainer comes with a torso") };
-        let old = head.net().clone();
-        head.set_net(&online);
-        let mut next_actions = Vec::with_capacity(stored.len());
-        for t in &stored {
-            next_actions.push(match target {
-                makrl_rbf::RefitTarget::Greedy => head.greedy(&t.next, &w_old).map_err(num)?.0,
-                makrl_rbf::RefitTarget::Recorded => t.recorded_next_action,
-            });
-        }
+        let (old, batch) = trainer.begin_refit(head, self.q.theta.mean(), cfg.refit_target).map_err(num)?;
         let cut = self.params.terminal == makrl_core::Terminal::Cut;
-        let gamma = self.params.gamma;
-        let transitions: Vec<GramTransition<'_>> = stored
-            .iter()
-            .zip(&next_actions)
-            .map(|(t, &next_action)| GramTransition {
-                x: &t.x,
-                action: t.action,
-                reward: t.reward,
-                next: &t.next,
-                next_action,
-                discount: if t.terminal && cut { 0.0 } else { gamma },
-            })
-            .collect();
-        match self.refit_head(&transitions) {
+        match self.refit_head(&batch.transitions(self.params.gamma, cut)) {
             Ok(()) => Ok(true),
             Err(LearnerError::Numerical { .. }) => {
                 if let Some(head) = self.q.features.torso_mut() {
