@@ -3,7 +3,7 @@
 //! observations, five actions), all in one sitting so that the ratios to the tuned DQN are
 //! measured together (issue 39's cost target: ≤ 2× the tuned DQN).
 //!
-//! Each row is built from configs/suite/simple_spread.toml (the torso row from its preset),
+//! Each row is built from configs/suite/simple_spread.toml (the torso rows from their presets),
 //! trained for a warm-up of 120 episodes (3000 steps an agent: past every warm-up, one torso
 //! refit), then criterion times one training episode of 25 steps; the throughput is per agent
 //! step (75 an episode).
@@ -23,9 +23,11 @@ fn rows(s: &Scenario) -> Vec<(String, AlgorithmConfig)> {
             .iter()
             .map(|name| (name.to_string(), s.file.algorithms[*name].clone()))
             .collect();
-    let torso: AlgorithmConfig =
-        toml::from_str("learner = 'mak-td'\npreset = 'principled-torso'").expect("the torso entry");
-    out.push(("mak-td-torso".into(), torso));
+    for learner in ["mak-td", "mak-sr"] {
+        let torso: AlgorithmConfig =
+            toml::from_str(&format!("learner = '{learner}'\npreset = 'principled-torso'")).expect("the torso entry");
+        out.push((format!("{learner}-torso"), torso));
+    }
     out
 }
 
