@@ -8,7 +8,7 @@ preset="paper-lineage")`` share one interface::
     agent.learn(obs, a, reward, next_obs, terminated, truncated)
 
 Presets are the Rust crates' (``principled``, ``principled-lstd``, ``principled-kalman``,
-``principled-fourier`` for MAK-TD and MAK-SR; ``paper-lineage`` and ``openai-maddpg`` for DQN).
+``principled-fourier``, ``principled-torso`` for MAK-TD and MAK-SR; ``paper-lineage`` and ``openai-maddpg`` for DQN).
 ``principled-fourier`` reads the observation as consecutive 2-D vectors, the first the agent's
 own velocity (bounds ±2), the others positions relative to it (±2.5). ``faithful`` is refused
 here: the paper's action rule simulates every action in the environment, a lookahead your own

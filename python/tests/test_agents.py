@@ -84,7 +84,8 @@ def _run(agent, env, steps, seed):
 
 @pytest.mark.parametrize("cls,preset", [(MakTd, "principled"), (MakTd, "principled-lstd"), (MakSr, "principled"),
                                         (MakSr, "principled-kalman"), (MakTd, "principled-fourier"),
-                                        (MakSr, "principled-fourier"), (Dqn, "paper-lineage")])
+                                        (MakSr, "principled-fourier"), (MakTd, "principled-torso"),
+                                        (MakSr, "principled-torso"), (Dqn, "paper-lineage")])
 def test_save_load_acts_and_learns_identically(cls, preset, tmp_path):
     import copy
     import pickle
