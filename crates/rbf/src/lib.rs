@@ -52,7 +52,7 @@ pub use grams::{BlockGrams, GramTransition, weighted_gram};
 pub use map::{BlockFeatures, FeatureKind, FeatureMap};
 pub use rgd::{MAX_RGD_RATE, PaperCoefficient, RgdMode, RgdParams, RgdReport, rgd_step};
 pub use torso::{
-    MAX_TORSO_LAYERS, MAX_TORSO_WIDTH, RefitBatch, RefitTarget, StoredTransition, TorsoConfig, TorsoFeatures,
-    TorsoStep, TorsoTrainer,
+    MAX_TORSO_GRAD_NORM, MAX_TORSO_LAYERS, MAX_TORSO_WIDTH, RefitBatch, RefitTarget, StoredTransition, TorsoConfig,
+    TorsoFeatures, TorsoStep, TorsoTrainer,
 };
 pub use usage::AliveTracker;

@@ -38,6 +38,11 @@ pub const MAX_TORSO_WIDTH: usize = 256;
 /// The most hidden layers a torso may have.
 pub const MAX_TORSO_LAYERS: usize = 4;
 
+/// The largest gradient norm a torso step applies: beyond it (or at a non-finite loss) the step
+/// is skipped and reported ([`TorsoStep::skipped`]), since Adam's second moments, g² in f32,
+/// would overflow to ∞ near 1.8·10¹⁹ and freeze the torso for good.
+pub const MAX_TORSO_GRAD_NORM: f64 = 1e15;
+
 /// How a torso is shaped and trained. The defaults are the tuned DQN row's optimiser settings
 /// (docs/results/tuned_rows.toml) on a [d → 64 → 32] network.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -292,6 +297,9 @@ pub struct TorsoStep {
     pub td_loss: f64,
     /// (1/2B) Σ ρ_j² (0 without a reward model).
     pub reward_loss: f64,
+    /// The step was not applied: a non-finite loss, or a gradient norm beyond
+    /// [`MAX_TORSO_GRAD_NORM`] (the torso and Adam are left as they were).
+    pub skipped: bool,
 }
 
 impl TorsoTrainer {
@@ -362,8 +370,9 @@ impl TorsoTrainer {
     /// One Adam step of ℓ(ψ) (module docs) on a minibatch, with the head's weights `w`
     /// (length D·(units + 1)), the reward model `theta` (same layout; used when
     /// `cfg.reward_loss` is positive), discount `gamma` and `cut` whether a terminal
-    /// transition bootstraps nothing. A non-finite loss leaves the torso as it was and is
-    /// returned for the caller to report.
+    /// transition bootstraps nothing. A non-finite loss or a gradient norm beyond
+    /// [`MAX_TORSO_GRAD_NORM`] leaves the torso and Adam as they were, and the step says so
+    /// ([`TorsoStep::skipped`]) for the caller to report.
     pub fn step(&mut self, cfg: &TorsoConfig, w: &[f64], theta: Option<&[f64]>, gamma: f64, cut: bool) -> TorsoStep {
         let idx = self.replay.sample(cfg.batch_size, &mut self.rng);
         let (d, b) = (self.replay.obs_dim(), idx.len());
@@ -416,11 +425,23 @@ impl TorsoTrainer {
                 }
             }
         }
-        let out = TorsoStep { td_loss: f64::from(td_loss * inv_b), reward_loss: f64::from(reward_loss * inv_b) };
+        let mut out = TorsoStep {
+            td_loss: f64::from(td_loss * inv_b),
+            reward_loss: f64::from(reward_loss * inv_b),
+            skipped: false,
+        };
         if !(out.td_loss.is_finite() && out.reward_loss.is_finite()) {
+            out.skipped = true;
             return out;
         }
         self.online.backward_into(&self.cache, &self.d_out, Some(&mut self.grads), &mut self.backprop, false);
+        let norm = f64::from(self.grads.norm());
+        if !(norm.is_finite() && norm <= MAX_TORSO_GRAD_NORM) {
+            // the gradient is scratch, but it is saved with the learner: leave none behind
+            self.grads = Grads::zeros_like(&self.online);
+            out.skipped = true;
+            return out;
+        }
         if let Some(c) = cfg.grad_clip {
             self.grads.clip_norm(c as f32);
         }
@@ -747,5 +768,30 @@ mod tests {
             }
             assert_ne!(tr.online, before);
         }
+    }
+
+    #[test]
+    fn a_step_whose_gradient_would_overflow_adam_is_skipped() {
+        let cfg = TorsoConfig { batch_size: 4, learning_starts: 4, replay_capacity: 8, ..TorsoConfig::default() };
+        let head = TorsoFeatures::new(3, 2, &cfg, &mut MakrlRng::seed_from_u64(1)).unwrap();
+        let mut tr = TorsoTrainer::new(&cfg, &head, MakrlRng::seed_from_u64(2)).unwrap();
+        for k in 0..4 {
+            tr.push(&[0.5, -0.2, k as f64], k % 2, 0, 1.0, &[0.1, 0.3, 0.2], false);
+        }
+        let (online, adam) = (tr.online.clone(), tr.adam.clone());
+        // head weights of 1e30: the loss overflows f32, and at 1e17 the gradient passes 1e15
+        for scale in [1e30, 1e17] {
+            let w = vec![scale; 2 * 33];
+            let step = tr.step(&cfg, &w, None, 0.9, true);
+            assert!(step.skipped, "{scale}: {step:?}");
+            assert_eq!(tr.online, online);
+            assert_eq!(tr.adam.moments(), adam.moments());
+            // what a saved learner holds stays valid
+            tr.validate_for(&mut makrl_core::FieldPath::default(), &head, &cfg).unwrap();
+        }
+        let step = tr.step(&cfg, &vec![0.1; 2 * 33], None, 0.9, true);
+        assert!(!step.skipped && step.td_loss.is_finite());
+        assert_ne!(tr.online, online);
+        makrl_core::validate_state(&head).unwrap();
     }
 }

@@ -19,7 +19,9 @@ use makrl_rbf::{
 use crate::{M0, MakSrParams, SrError, SrEstimator, SrTarget};
 
 mod refit;
-pub use refit::{HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC};
+pub use refit::{
+    HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, TORSO_STEP_SKIPPED_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC,
+};
 
 /// Which Kalman filter holds M: the exact structured one, or the dense reference (tests only).
 /// The instrumental estimator ([`SrEstimator::Instrumental`]) has one form and needs `Structured`.

@@ -28,7 +28,7 @@ pub const SR_FEATURE_SQ_ERROR: &str = "sr_feature_sq_error";
 
 pub use algorithm::{
     HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, MAX_PROCESS_NOISE, MakSr, SrBackend, SuccessorQ,
-    TORSO_TD_LOSS_DIAGNOSTIC,
+    TORSO_STEP_SKIPPED_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC,
 };
 pub use errors::SrError;
 pub use hyperparams::{M0, MakSrBuilder, MakSrParams, SrEstimator, SrTarget};

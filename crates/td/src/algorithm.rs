@@ -17,7 +17,9 @@ use makrl_rbf::{
 use crate::{Estimator, MakTdParams, TdError, TdLoss};
 
 mod refit;
-pub use refit::{HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC};
+pub use refit::{
+    HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, TORSO_STEP_SKIPPED_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC,
+};
 
 /// θ̂ and how it is estimated (see [`Estimator`]).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]

@@ -24,8 +24,8 @@ mod errors;
 mod hyperparams;
 
 pub use algorithm::{
-    HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, MAX_PROCESS_NOISE, MakTd, QFunction, TORSO_TD_LOSS_DIAGNOSTIC,
-    ThetaEstimate,
+    HEAD_REFIT_DIAGNOSTIC, HEAD_REFIT_FAILED_DIAGNOSTIC, MAX_PROCESS_NOISE, MakTd, QFunction,
+    TORSO_STEP_SKIPPED_DIAGNOSTIC, TORSO_TD_LOSS_DIAGNOSTIC, ThetaEstimate,
 };
 pub use errors::TdError;
 pub use hyperparams::{Estimator, MakTdBuilder, MakTdParams, TdLoss};

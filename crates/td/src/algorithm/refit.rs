@@ -85,6 +85,9 @@ pub const HEAD_REFIT_DIAGNOSTIC: &str = "head_refit";
 /// A named diagnostic: 1 at a step whose refit failed (a singular system); the head and its
 /// features are then left as they were.
 pub const HEAD_REFIT_FAILED_DIAGNOSTIC: &str = "head_refit_failed";
+/// A named diagnostic: 1 at a step whose torso step was skipped (a non-finite loss, or a
+/// gradient norm beyond [`makrl_rbf::MAX_TORSO_GRAD_NORM`]).
+pub const TORSO_STEP_SKIPPED_DIAGNOSTIC: &str = "torso_step_skipped";
 /// A named diagnostic: the torso step's TD loss (1/2B) Σ (q_j − y_j)².
 pub const TORSO_TD_LOSS_DIAGNOSTIC: &str = "torso_td_loss";
 
@@ -114,11 +117,11 @@ impl MakTd {
             (self.q.theta.mean(), None),
             (self.params.gamma, cut, t.episode_end),
         );
-        if let Some(step) = step {
-            if !step.td_loss.is_finite() {
-                return Err(LearnerError::NonFinite { agent: None, what: "the torso's TD loss".into() });
-            }
-            diag.named.set(TORSO_TD_LOSS_DIAGNOSTIC, step.td_loss);
+        match step {
+            // a diverging torso keeps its weights; the head goes on with the features it has
+            Some(step) if step.skipped => diag.named.set(TORSO_STEP_SKIPPED_DIAGNOSTIC, 1.0),
+            Some(step) => diag.named.set(TORSO_TD_LOSS_DIAGNOSTIC, step.td_loss),
+            None => {}
         }
         if refit_due {
             let ok = self.refit_from_replay()?;
