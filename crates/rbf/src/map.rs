@@ -492,9 +492,9 @@ mod tests {
         let mut both = f.clone();
         both["fourier"] = serde_json::to_value(&basis).unwrap();
         let err = serde_json::from_value::<FeatureMap>(both).unwrap_err().to_string();
-        assert!(err.contains("features: both"), "{err}");
+        assert!(err.contains("features: more than one of"), "{err}");
         let err = serde_json::from_value::<FeatureMap>(serde_json::json!({})).unwrap_err().to_string();
-        assert!(err.contains("features: neither"), "{err}");
+        assert!(err.contains("features: none of"), "{err}");
         let mut partial = f.clone();
         partial.as_object_mut().unwrap().remove("banks");
         let err = serde_json::from_value::<FeatureMap>(partial).unwrap_err().to_string();
