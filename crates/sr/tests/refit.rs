@@ -2,6 +2,12 @@
 //! refitting from the very stream they saw, with constant noise levels and the bootstrap
 //! actions they used, gives back θ's posterior, M̂, w and w's posterior (test R2).
 
+// the stream itself is not used here: these tests record the bootstrap actions they refit with
+#[allow(dead_code)]
+#[path = "../../../tests/common/torso_stream.rs"]
+mod torso_stream;
+use torso_stream::{col, rel};
+
 use makrl_core::{ActContext, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics, ValueModel};
 use makrl_kalman::faer::Mat;
 use makrl_rbf::GramTransition;
@@ -66,17 +72,6 @@ fn run(beta: f64, steps: usize) -> (MakSr, Vec<Stored>) {
     (learner, stored)
 }
 
-fn rel(x: &Mat<f64>, y: &Mat<f64>) -> f64 {
-    let (mut scale, mut diff) = (0.0f64, 0.0f64);
-    for j in 0..y.ncols() {
-        for i in 0..y.nrows() {
-            scale = scale.max(y[(i, j)].abs());
-            diff = diff.max((x[(i, j)] - y[(i, j)]).abs());
-        }
-    }
-    diff / scale
-}
-
 /// Q̂ and Var(Q) at a few states, every action: w and Σ_w seen through φ.
 fn values(l: &mut MakSr) -> (Mat<f64>, Mat<f64>) {
     let states: Vec<Vec<f64>> =
@@ -112,7 +107,6 @@ fn a_refit_from_the_recursions_stream_reproduces_its_state() {
             .collect();
         let mut refitted = learner.clone();
         refitted.refit_head(&transitions).unwrap();
-        let col = |v: &[f64]| Mat::from_fn(v.len(), 1, |i, _| v[i]);
         let ((qa, va), (qb, vb)) = (values(&mut learner), values(&mut refitted));
         for (what, e) in [
             ("θ̂", rel(&col(refitted.theta().mean()), &col(learner.theta().mean()))),

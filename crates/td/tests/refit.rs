@@ -2,8 +2,13 @@
 //! on a fixed feature map, refitting from the very stream the recursion saw, with a constant
 //! noise level and the bootstrap actions it used, gives back θ̂, P, the meat C and Σ.
 
+// the stream itself is not used here: these tests record the bootstrap actions they refit with
+#[allow(dead_code)]
+#[path = "../../../tests/common/torso_stream.rs"]
+mod torso_stream;
+use torso_stream::{col, rel};
+
 use makrl_core::{ActContext, AgentLearner, AgentTransition, Mode, SeedTree, StepDiagnostics};
-use makrl_kalman::faer::Mat;
 use makrl_rbf::GramTransition;
 use makrl_td::{Estimator, MakTd, MakTdParams, PosteriorNoise, ThetaEstimate};
 use rand::{RngExt, SeedableRng};
@@ -68,18 +73,6 @@ fn run(beta: f64, steps: usize) -> (MakTd, Vec<Stored>) {
     (learner, stored)
 }
 
-fn rel(x: &Mat<f64>, y: &Mat<f64>) -> f64 {
-    let mut scale = 0.0f64;
-    let mut diff = 0.0f64;
-    for j in 0..y.ncols() {
-        for i in 0..y.nrows() {
-            scale = scale.max(y[(i, j)].abs());
-            diff = diff.max((x[(i, j)] - y[(i, j)]).abs());
-        }
-    }
-    diff / scale
-}
-
 #[test]
 fn a_refit_from_the_recursions_stream_reproduces_its_posterior() {
     for beta in [1.0, 0.99] {
@@ -100,7 +93,6 @@ fn a_refit_from_the_recursions_stream_reproduces_its_posterior() {
         let (ThetaEstimate::Posterior(a), ThetaEstimate::Posterior(b)) = (learner.theta(), refitted.theta()) else {
             panic!("posterior estimates")
         };
-        let col = |v: &[f64]| Mat::from_fn(v.len(), 1, |i, _| v[i]);
         let errors = [
             ("θ̂", rel(&col(b.mean()), &col(a.mean()))),
             ("P", rel(b.gain_matrix(), a.gain_matrix())),
